@@ -1,0 +1,477 @@
+"""Scenario configuration: frozen dataclasses, loaded from YAML and validated at load.
+
+Every error is a :class:`~ct_pin.errors.ConfigError` naming the file, the dotted field and what
+would be valid. Unknown keys are errors. Units are SI; a field whose name ends in ``_deg`` is in
+degrees. ``docs/config.md`` documents every field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin, get_type_hints
+
+import yaml
+
+from ct_pin.errors import ConfigError
+
+Vec3 = tuple[float, float, float]
+Vec6 = tuple[float, float, float, float, float, float]
+
+
+class _Invalid(ValueError):
+    """Raised inside ``__post_init__``: (field name, message)."""
+
+    def __init__(self, field_name: str, message: str) -> None:
+        super().__init__(message)
+        self.field_name = field_name
+        self.message = message
+
+
+def _positive(obj: Any, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        vals = v if isinstance(v, tuple) else (v,)
+        if any(not (x > 0) for x in vals):
+            raise _Invalid(n, f"must be > 0, got {v}")
+
+
+def _non_negative(obj: Any, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        vals = v if isinstance(v, tuple) else (v,)
+        if any(not (x >= 0) for x in vals):
+            raise _Invalid(n, f"must be >= 0, got {v}")
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Initial state of the payload frame.
+
+    Attributes:
+        position: geometric centre in the world (m).
+        euler_zxy: ``[phi, theta, psi]`` roll, pitch, yaw (rad).
+        velocity: linear velocity of the geometric centre, world (m/s).
+        angular_velocity: world axes (rad/s).
+    """
+
+    position: Vec3 = (0.0, 0.0, 0.0)
+    euler_zxy: Vec3 = (0.0, 0.0, 0.0)
+    velocity: Vec3 = (0.0, 0.0, 0.0)
+    angular_velocity: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Goal:
+    """Goal of the geometric centre (m) and desired yaw (rad); desired velocity is zero."""
+
+    position: Vec3 = (1.0, 1.0, 1.0)
+    yaw: float = 0.0
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Simulation, control and logging rates (Hz); each must divide the previous one."""
+
+    sim_hz: float = 1000.0
+    control_hz: float = 1000.0
+    log_hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        _positive(self, "sim_hz", "control_hz", "log_hz")
+        for a, b in (("sim_hz", "control_hz"), ("control_hz", "log_hz")):
+            ratio = getattr(self, a) / getattr(self, b)
+            if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+                raise _Invalid(
+                    b, f"must divide {a} ({getattr(self, a)} Hz) a whole number of times, got {getattr(self, b)} Hz"
+                )
+
+
+@dataclass(frozen=True)
+class RotorConfig:
+    """Rotor limits and dynamics (see :class:`ct_pin.plant.RotorParams`)."""
+
+    thrust_min: float = 0.0
+    thrust_max: float = 8.0
+    drag_coefficient: float = 0.016
+    time_constant: float = 0.0
+
+    def __post_init__(self) -> None:
+        _non_negative(self, "thrust_min", "drag_coefficient", "time_constant")
+        if not self.thrust_min < self.thrust_max:
+            raise _Invalid(
+                "thrust_max", f"must be greater than thrust_min ({self.thrust_min}), got {self.thrust_max}"
+            )
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """F/T sensor imperfections in sensor axes (see :class:`ct_pin.sensors.FtNoise`)."""
+
+    force_noise_std: float = 0.0
+    torque_noise_std: float = 0.0
+    force_bias: Vec3 = (0.0, 0.0, 0.0)
+    torque_bias: Vec3 = (0.0, 0.0, 0.0)
+    delay_steps: int = 0
+
+    def __post_init__(self) -> None:
+        _non_negative(self, "force_noise_std", "torque_noise_std")
+        if self.delay_steps not in (0, 1):
+            raise _Invalid("delay_steps", f"must be 0 or 1, got {self.delay_steps}")
+
+
+@dataclass(frozen=True)
+class Gains:
+    """The paper's gains (section 6); vectors are per axis ``x y z`` or ``[f; tau]``.
+
+    Attributes:
+        kp: reference-model position gain, eq. 14 (1/s^2).
+        kd: reference-model velocity gain, eq. 14 (1/s).
+        kp_eta: orientation gain, eq. 18 (N m/rad).
+        kd_eta: angular-rate gain, eq. 18 (N m s/rad).
+        kpz: vertical proportional gain, eq. 26 (1/kg).
+        K: per-drone feedback gain K_i, eq. 24 (diagonal).
+        Omega: contact-wrench error gain, eq. 23 (diagonal).
+        Psi: contact-wrench error integral gain, eq. 23 (diagonal).
+        lam: reference-velocity gain Lambda when ``reference_velocity: lambda`` (1/s).
+    """
+
+    kp: Vec3 = (0.05, 0.1, 0.1)
+    kd: Vec3 = (6.0, 6.0, 0.9)
+    kp_eta: Vec3 = (0.1, 0.1, 0.01)
+    kd_eta: Vec3 = (0.001, 0.001, 0.001)
+    kpz: float = 4.0
+    K: Vec6 = (0.1, 0.1, 0.1, 0.004, 0.008, 0.001)
+    Omega: Vec6 = (0.1, 0.1, 0.1, 0.01, 0.01, 0.01)
+    Psi: Vec6 = (0.01, 0.01, 0.01, 0.01, 0.01, 0.01)
+    lam: Vec3 = (0.1, 0.1, 0.1)
+
+    def __post_init__(self) -> None:
+        _positive(self, "kp", "kd", "kpz")
+        _non_negative(self, "kp_eta", "kd_eta", "K", "Omega", "Psi", "lam")
+
+
+@dataclass(frozen=True)
+class AttitudeConfig:
+    """Per-drone attitude PD (inner loop) on the shared attitude.
+
+    Attributes:
+        kp: N m/rad per axis (roll, pitch, yaw).
+        kd: N m s/rad per axis.
+    """
+
+    kp: Vec3 = (2.0, 2.0, 0.5)
+    kd: Vec3 = (0.5, 0.5, 0.3)
+
+    def __post_init__(self) -> None:
+        _positive(self, "kp", "kd")
+
+
+@dataclass(frozen=True)
+class FuzzyConfig:
+    """FL FT-FC scaling (DESIGN.md section 4) and evaluation.
+
+    Attributes:
+        rules: rule-base YAML (relative to the scenario file, or ``paper`` for Table 1).
+        theta_max_deg: output universe: the FL output +-1 maps to +-theta_max (deg).
+        force_scale: force input scale (N); 0 means auto, ``(m_o/n) g theta_max``.
+        torque_scale: torque input scale (N m); 0 means auto, ``kp_att theta_max``.
+        evaluation: ``surface`` (precomputed, interpolated) or ``exact`` (Mamdani each step).
+        grid: surface grid points per input.
+    """
+
+    rules: str = "paper"
+    theta_max_deg: float = 15.0
+    force_scale: float = 0.0
+    torque_scale: float = 0.0
+    evaluation: Literal["surface", "exact"] = "surface"
+    grid: int = 401
+
+    def __post_init__(self) -> None:
+        _positive(self, "theta_max_deg", "grid")
+        _non_negative(self, "force_scale", "torque_scale")
+        if self.theta_max_deg >= 60:
+            raise _Invalid("theta_max_deg", f"must be below 60 degrees, got {self.theta_max_deg}")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The decentralised controller (paper section 5).
+
+    Attributes:
+        type: ``fuzzy`` (FL FT-FC) or ``linear`` (a bilinear map in the FL's place).
+        reference_velocity: ``integral`` of the reference acceleration or ``lambda`` e_o.
+        thrust_law: ``paper`` (eq. 26 as written) or ``feedforward`` (F_iz^d passed 1:1).
+        gains: the paper's gains.
+        attitude: inner-loop attitude PD.
+        fuzzy: FL scaling and evaluation.
+    """
+
+    type: Literal["fuzzy", "linear"] = "fuzzy"
+    reference_velocity: Literal["integral", "lambda"] = "integral"
+    thrust_law: Literal["paper", "feedforward"] = "paper"
+    gains: Gains = field(default_factory=Gains)
+    attitude: AttitudeConfig = field(default_factory=AttitudeConfig)
+    fuzzy: FuzzyConfig = field(default_factory=FuzzyConfig)
+
+
+@dataclass(frozen=True)
+class AllocatorConfig:
+    """Allocation of the object wrench to drones (see ``docs/allocation.md``).
+
+    Attributes:
+        type: ``pinv`` (eq. 21-22), ``weighted_pinv`` or ``qp``.
+        force_weight: weight of contact forces in the weighted norm.
+        torque_weight: weight of contact torques in the weighted norm.
+        margin: thrust margin kept free for attitude control by the QP's bounds (N).
+        torque_max: bound on each contact-torque component (N m); 0 means auto (the FL
+            torque universe).
+        lateral_force_max: bound on body-x/y contact forces (N); 0 means none.
+        solver: qpsolvers backend for ``qp``.
+        slack_weight: weight of the unallocated wrench in the QP.
+    """
+
+    type: str = "pinv"
+    force_weight: float = 1.0
+    torque_weight: float = 1.0
+    margin: float = 0.5
+    torque_max: float = 0.0
+    lateral_force_max: float = 0.0
+    solver: str = "osqp"
+    slack_weight: float = 1e6
+
+    def __post_init__(self) -> None:
+        _positive(self, "force_weight", "torque_weight", "slack_weight")
+        _non_negative(self, "margin", "torque_max", "lateral_force_max")
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    """When a run is stopped as diverged, and the workspace goals must lie in.
+
+    Attributes:
+        max_tilt_deg: stop when the tilt exceeds this (deg).
+        ground_z: stop when the payload's origin falls below this height (m).
+        workspace_min: lower corner of the allowed goal box (m).
+        workspace_max: upper corner (m).
+    """
+
+    max_tilt_deg: float = 60.0
+    ground_z: float = -5.0
+    workspace_min: Vec3 = (-50.0, -50.0, -10.0)
+    workspace_max: Vec3 = (50.0, 50.0, 50.0)
+
+    def __post_init__(self) -> None:
+        if not 0 < self.max_tilt_deg <= 180:
+            raise _Invalid("max_tilt_deg", f"must be in (0, 180], got {self.max_tilt_deg}")
+        if any(a >= b for a, b in zip(self.workspace_min, self.workspace_max, strict=True)):
+            raise _Invalid("workspace_max", "must exceed workspace_min on every axis")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete scenario.
+
+    Attributes:
+        name: scenario name (used for run directories).
+        urdf: the assembly URDF (relative paths are resolved against the scenario file).
+        duration: simulated time (s).
+        integrator: ``rk4`` or ``euler`` (semi-implicit).
+        seed: seed of every random number in the run.
+        initial_state: initial payload state.
+        goal: goal position and yaw.
+        rates: simulation, control and log rates.
+        rotors: rotor limits.
+        sensors: F/T sensor imperfections.
+        controller: the decentralised controller.
+        allocator: wrench allocation.
+        limits: divergence limits and workspace.
+    """
+
+    name: str = "scenario"
+    urdf: str = "../urdf/paper_triangle.urdf"
+    duration: float = 30.0
+    integrator: Literal["rk4", "euler"] = "rk4"
+    seed: int = 0
+    initial_state: InitialState = field(default_factory=InitialState)
+    goal: Goal = field(default_factory=Goal)
+    rates: Rates = field(default_factory=Rates)
+    rotors: RotorConfig = field(default_factory=RotorConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    allocator: AllocatorConfig = field(default_factory=AllocatorConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    source: str = field(default="", compare=False)
+    """The file it was loaded from (not a YAML key)."""
+
+    def __post_init__(self) -> None:
+        _positive(self, "duration")
+        for axis, (g, lo, hi) in enumerate(
+            zip(self.goal.position, self.limits.workspace_min, self.limits.workspace_max, strict=True)
+        ):
+            if not lo <= g <= hi:
+                raise _Invalid(
+                    "goal",
+                    f"goal.position[{axis}] = {g} lies outside the workspace "
+                    f"[{lo}, {hi}] (limits.workspace_min/max)",
+                )
+
+    @property
+    def urdf_path(self) -> Path:
+        """The URDF path, resolved against the scenario file's folder."""
+        p = Path(self.urdf)
+        if not p.is_absolute() and self.source:
+            p = Path(self.source).parent / p
+        return p
+
+    @property
+    def sim_dt(self) -> float:
+        """Integration step (s)."""
+        return 1.0 / self.rates.sim_hz
+
+    @property
+    def substeps(self) -> int:
+        """Plant steps per control step."""
+        return round(self.rates.sim_hz / self.rates.control_hz)
+
+
+# ---------------------------------------------------------------------------- loading
+def _type_name(tp: Any) -> str:
+    origin = get_origin(tp)
+    if origin is Literal:
+        return " or ".join(repr(a) for a in get_args(tp))
+    if origin is tuple:
+        return f"a list of {len(get_args(tp))} numbers"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(value: Any, tp: Any, fieldpath: str, path: str) -> Any:
+    origin = get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"must be a mapping of fields, got {type(value).__name__}", path, fieldpath)
+        return _build(tp, value, fieldpath, path)  # type: ignore[arg-type]
+    if origin is Literal:
+        choices = get_args(tp)
+        if value not in choices:
+            raise ConfigError(f"must be one of {', '.join(map(repr, choices))}; got {value!r}", path, fieldpath)
+        return value
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(value, list | tuple) or len(value) != len(args):
+            raise ConfigError(f"must be a list of {len(args)} numbers, got {value!r}", path, fieldpath)
+        return tuple(_convert(v, a, f"{fieldpath}[{i}]", path) for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if origin in (typing.Union, types.UnionType):
+        for a in get_args(tp):
+            try:
+                return _convert(value, a, fieldpath, path)
+            except ConfigError:
+                continue
+        raise ConfigError(f"must be {' or '.join(_type_name(a) for a in get_args(tp))}, got {value!r}", path, fieldpath)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"must be a number, got {value!r}", path, fieldpath)
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ConfigError(f"must be finite, got {value!r}", path, fieldpath)
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"must be an integer, got {value!r}", path, fieldpath)
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"must be a string, got {value!r}", path, fieldpath)
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"must be true or false, got {value!r}", path, fieldpath)
+        return value
+    raise ConfigError(f"unsupported field type {tp}", path, fieldpath)  # pragma: no cover
+
+
+def _build(cls: type, data: dict[str, Any], prefix: str, path: str) -> Any:
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        where = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        raise ConfigError(f"unknown key; valid keys here: {', '.join(fields)}", path, where)
+    kwargs = {}
+    for name, value in data.items():
+        fp = f"{prefix}.{name}" if prefix else name
+        kwargs[name] = _convert(value, hints[name], fp, path)
+    try:
+        return cls(**kwargs)
+    except _Invalid as exc:
+        fp = f"{prefix}.{exc.field_name}" if prefix else exc.field_name
+        raise ConfigError(exc.message, path, fp) from None
+
+
+def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario:
+    """Build and validate a :class:`Scenario` from a plain mapping.
+
+    Raises:
+        ConfigError: naming ``source``, the field and what would be valid.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError("the top level must be a mapping of fields", source)
+    sc = _build(Scenario, data, "", source)
+    return dataclasses.replace(sc, source=source)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load a scenario YAML file.
+
+    Raises:
+        ConfigError: missing/unreadable file, YAML syntax (with its line), or invalid content.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError:
+        raise ConfigError("file not found", str(p)) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read: {exc.strerror}", str(p)) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(f"{line}YAML syntax error: {problem}", str(p)) from None
+    if data is None:
+        data = {}
+    return scenario_from_dict(data, str(p))
+
+
+def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
+    """The scenario as plain data (enough to rerun); the URDF path is made absolute."""
+
+    def conv(obj: Any) -> Any:
+        if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+            return {f.name: conv(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.name != "source"}
+        if isinstance(obj, tuple):
+            return [conv(x) for x in obj]
+        return obj
+
+    d: dict[str, Any] = conv(sc)
+    d["urdf"] = str(sc.urdf_path.resolve())
+    return d
+
+
+def replace_field(sc: Scenario, dotted: str, value: Any) -> Scenario:
+    """Return a copy of ``sc`` with one dotted field replaced and re-validated."""
+    d = scenario_to_dict(sc)
+    node = d
+    keys = dotted.split(".")
+    for k in keys[:-1]:
+        if not isinstance(node.get(k), dict):
+            raise ConfigError(f"no such field group {k!r}", sc.source, dotted)
+        node = node[k]
+    if keys[-1] not in node:
+        raise ConfigError("no such field", sc.source, dotted)
+    node[keys[-1]] = value
+    return scenario_from_dict(d, sc.source)

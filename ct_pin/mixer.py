@@ -1,0 +1,53 @@
+"""Rotor mixing for one quadrotor, pure numpy.
+
+A rotor k with thrust ``t_k >= 0`` along unit axis ``a_k`` at ``p_k`` (sensor frame S) applies
+at the sensor origin the wrench ``t_k [a_k; p_k x a_k - spin_k c a_k]`` where ``c`` (m) is the
+rotor's drag-to-thrust ratio: the drag torque opposes the rotor's spin.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ct_pin.geometry import DroneGeometry
+from ct_pin.spatial import FloatArray
+
+
+def rotor_wrench_matrix(drone: DroneGeometry, drag_coefficient: float) -> FloatArray:
+    """Matrix B (6x4) with ``wrench_sensor_at_origin = B @ thrusts`` for one drone.
+
+    Args:
+        drone: the drone's geometry.
+        drag_coefficient: rotor drag torque per unit thrust (m).
+    """
+    a = drone.axis_sensor_rotors
+    p = drone.p_sensor_rotors
+    torque = np.cross(p, a) - (drone.rotor_spin * drag_coefficient)[:, None] * a
+    return np.vstack([a.T, torque.T])
+
+
+def control_wrench_matrix(drone: DroneGeometry, drag_coefficient: float) -> FloatArray:
+    """The 4x4 map from rotor thrusts to ``[T_collective, tau_x, tau_y, tau_z]`` about the CoM.
+
+    Collective thrust is along the drone's thrust axis (mean rotor axis); torques are about the
+    drone's CoM in S axes. Invert it to mix.
+    """
+    B = rotor_wrench_matrix(drone, drag_coefficient)
+    axis = drone.axis_sensor_rotors.mean(axis=0)
+    axis /= np.linalg.norm(axis)
+    # torque about the CoM = torque about S origin - c x f
+    c = drone.p_sensor_com
+    torque_com = B[3:] - np.cross(c, B[:3].T).T
+    return np.vstack([axis @ B[:3], torque_com])
+
+
+def mixer_matrix(drone: DroneGeometry, drag_coefficient: float) -> FloatArray:
+    """Inverse of :func:`control_wrench_matrix`: ``thrusts = M @ [T, tau_x, tau_y, tau_z]``.
+
+    Raises:
+        ValueError: if the rotor layout cannot produce independent roll, pitch and yaw torques.
+    """
+    A = control_wrench_matrix(drone, drag_coefficient)
+    if abs(np.linalg.det(A)) < 1e-12:
+        raise ValueError(f"{drone.name}: rotor layout gives a singular mixer")
+    return np.linalg.inv(A)

@@ -1,0 +1,43 @@
+"""Desired object wrench F_o^d, eq. 20, with Pinocchio's RNEA on the payload-only model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ct_pin.model import AssemblyModel
+from ct_pin.reference import Reference
+from ct_pin.sensors import ObjectState
+from ct_pin.spatial import FloatArray
+
+
+class ObjectWrench:
+    """``F_o^d = M_o(p_o) pddot_or + C_o(p_o, pdot_o) pdot_or + g_o(p_o)`` (eq. 20).
+
+    RNEA on the payload alone (free-flyer at the geometric centre, inertia with the CG lever)
+    at the measured pose, with the reference velocity and acceleration. The result is moved to
+    the CG and expressed in world axes, the frame of the grasp matrix.
+    """
+
+    def __init__(self, am: AssemblyModel) -> None:
+        self.model = am.payload_model
+        self.data = am.payload_data
+        self.p_body_cg = am.geometry.p_body_cg.copy()
+
+    def desired(self, q: FloatArray, state: ObjectState, ref: Reference) -> FloatArray:
+        """F_o^d about the payload CG, world axes, shape (6,).
+
+        Args:
+            q: measured free-flyer configuration (7,).
+            state: measured object state.
+            ref: the reference model's output this step.
+        """
+        R = state.R_world_body
+        v_ref = np.concatenate([R.T @ ref.rdot_or, R.T @ ref.omega_or])
+        a_ref = np.concatenate([R.T @ ref.rddot_or, R.T @ ref.alpha_or])
+        tau = pin.rnea(self.model, self.data, q, v_ref, a_ref)  # wrench at B origin, B axes
+        f_w = R @ tau[:3]
+        m_w = R @ tau[3:]
+        # Moment about the CG: m_cg = m_o - (p_cg - p_o) x f.
+        m_cg = m_w - np.cross(R @ self.p_body_cg, f_w)
+        return np.concatenate([f_w, m_cg])

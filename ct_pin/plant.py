@@ -1,0 +1,160 @@
+"""The Pinocchio plant: rotor thrusts -> external forces -> ``aba`` -> SE(3) integration.
+
+State: Pinocchio free-flyer configuration ``q = [x y z qx qy qz qw]`` (payload frame B in the
+world) and velocity ``v = [v_B; omega_B]`` in B's local axes. Rotor thrusts are held constant
+over a step (zero-order hold); an optional first-order motor lag sits between the commanded and
+the actual thrust.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ct_pin.model import AssemblyModel
+from ct_pin.spatial import FloatArray
+
+
+@dataclass(frozen=True)
+class RotorParams:
+    """Rotor limits and dynamics shared by every rotor.
+
+    Attributes:
+        thrust_min: N (>= 0 for fixed-pitch rotors).
+        thrust_max: N.
+        drag_coefficient: rotor drag torque per unit thrust (m).
+        time_constant: first-order motor lag (s); 0 means the thrust follows the command at once.
+    """
+
+    thrust_min: float = 0.0
+    thrust_max: float = 8.0
+    drag_coefficient: float = 0.016
+    time_constant: float = 0.0
+
+
+def rotor_joint_wrench_matrix(am: AssemblyModel, drag_coefficient: float) -> FloatArray:
+    """Matrix (6, 4n) mapping all rotor thrusts (drone-major) to the wrench on the root joint.
+
+    The wrench is at the root joint's origin in its local axes (payload frame B), the frame in
+    which ``pin.aba`` takes external forces.
+    """
+    cols = []
+    for drone, frames in zip(am.geometry.drones, am.drone_frames, strict=True):
+        for k, fid in enumerate(frames.rotor_frame_ids):
+            jMr = am.model.frames[fid].placement
+            spin = float(drone.rotor_spin[k])
+            f_rotor = pin.Force(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -spin * drag_coefficient]))
+            cols.append(jMr.act(f_rotor).vector)
+    return np.array(cols).T
+
+
+class Plant:
+    """Rigid-assembly dynamics integrated with RK4 (default) or semi-implicit Euler on SE(3).
+
+    Args:
+        am: the loaded assembly.
+        rotors: rotor limits and dynamics.
+        dt: integration step (s).
+        integrator: ``"rk4"`` or ``"euler"`` (semi-implicit).
+    """
+
+    def __init__(
+        self, am: AssemblyModel, rotors: RotorParams, dt: float, integrator: str = "rk4"
+    ) -> None:
+        if integrator not in ("rk4", "euler"):
+            raise ValueError(f"integrator must be 'rk4' or 'euler', got {integrator!r}")
+        self.am = am
+        self.model = am.model
+        self.data = am.data
+        self.rotors = rotors
+        self.dt = float(dt)
+        self.integrator = integrator
+        self.n = am.n
+        self.B_joint = rotor_joint_wrench_matrix(am, rotors.drag_coefficient)
+        self.q = pin.neutral(self.model)
+        self.v = np.zeros(6)
+        self.t = 0.0
+        self.thrusts = np.zeros((self.n, 4))
+        """Actual rotor thrusts (N), shape (n, 4), after lag, clipping and faults."""
+        self.effectiveness = np.ones((self.n, 4))
+        """Rotor effectiveness in [0, 1] (fault injection), shape (n, 4)."""
+        self.stuck: dict[tuple[int, int], float] = {}
+        self._tau0 = np.zeros(6)
+        self._fext = pin.StdVec_Force()
+        self._fext.append(pin.Force.Zero())
+        self._fext.append(pin.Force.Zero())
+        self._lag = 0.0 if rotors.time_constant <= 0 else 1.0 - np.exp(-self.dt / rotors.time_constant)
+
+    # ------------------------------------------------------------------ state
+    def set_state(self, q: FloatArray, v: FloatArray, t: float = 0.0) -> None:
+        """Set configuration (7,), local velocity (6,) and time (s)."""
+        self.q = np.array(q, dtype=np.float64)
+        self.v = np.array(v, dtype=np.float64)
+        self.t = float(t)
+
+    @property
+    def R_world_body(self) -> FloatArray:
+        """Payload attitude, shape (3, 3)."""
+        return pin.Quaternion(self.q[6], self.q[3], self.q[4], self.q[5]).toRotationMatrix()
+
+    # ------------------------------------------------------------------ dynamics
+    def body_wrench(self, thrusts: FloatArray) -> FloatArray:
+        """Rotor wrench on the root joint (B origin, B axes) for thrusts (n, 4); shape (6,)."""
+        return self.B_joint @ thrusts.reshape(-1)
+
+    def acceleration(self, q: FloatArray, v: FloatArray, wrench_body: FloatArray) -> FloatArray:
+        """Spatial acceleration of the root joint (local axes) under a body wrench; shape (6,)."""
+        self._fext[1] = pin.Force(wrench_body)
+        return pin.aba(self.model, self.data, q, v, self._tau0, self._fext)  # type: ignore[no-any-return]
+
+    def apply_command(self, thrust_cmd: FloatArray) -> None:
+        """Update the actual thrusts from a command (n, 4): lag, faults, clipping."""
+        cmd = np.clip(thrust_cmd, self.rotors.thrust_min, self.rotors.thrust_max)
+        if self._lag:
+            self.thrusts = self.thrusts + self._lag * (cmd - self.thrusts)
+        else:
+            self.thrusts = cmd
+        actual = self.thrusts * self.effectiveness
+        for (i, k), value in self.stuck.items():
+            actual[i, k] = value
+        self._actual = actual
+
+    @property
+    def actual_thrusts(self) -> FloatArray:
+        """Thrusts the rotors produce this step (after faults), shape (n, 4)."""
+        return getattr(self, "_actual", self.thrusts)
+
+    def step(self, thrust_cmd: FloatArray | None = None) -> None:
+        """Advance one step ``dt`` with the given thrust command (or the last one)."""
+        if thrust_cmd is not None:
+            self.apply_command(thrust_cmd)
+        wrench = self.body_wrench(self.actual_thrusts)
+        model, q, v, h = self.model, self.q, self.v, self.dt
+        if self.integrator == "euler":
+            a = self.acceleration(q, v, wrench)
+            self.v = v + h * a
+            self.q = pin.integrate(model, q, self.v * h)
+        else:
+            # Runge-Kutta-Munthe-Kaas: stages live in the tangent space at q, and a stage's
+            # body velocity v_j is mapped there by dexp^-1(theta_j) v_j, truncated after the
+            # bracket term. Without it angular momentum drifts ~1e-6 over 10 s at 1 kHz.
+            self._fext[1] = pin.Force(wrench)
+            fext, tau0, data, Motion = self._fext, self._tau0, self.data, pin.Motion
+            k1 = pin.aba(model, data, q, v, tau0, fext)
+            th = (0.5 * h) * v
+            v2 = v + (0.5 * h) * k1
+            k2 = pin.aba(model, data, pin.integrate(model, q, th), v2, tau0, fext)
+            d2 = v2 + 0.5 * (Motion(th).action @ v2)
+            th = (0.5 * h) * d2
+            v3 = v + (0.5 * h) * k2
+            k3 = pin.aba(model, data, pin.integrate(model, q, th), v3, tau0, fext)
+            d3 = v3 + 0.5 * (Motion(th).action @ v3)
+            th = h * d3
+            v4 = v + h * k3
+            k4 = pin.aba(model, data, pin.integrate(model, q, th), v4, tau0, fext)
+            d4 = v4 + 0.5 * (Motion(th).action @ v4)
+            self.q = pin.integrate(model, q, (h / 6.0) * (v + 2.0 * (d2 + d3) + d4))
+            self.v = v + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        self.t += h

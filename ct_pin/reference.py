@@ -1,0 +1,107 @@
+"""Object reference model, eq. 14-19.
+
+Every drone can run this itself: it uses only the broadcast object state, the goal and static
+knowledge, and it is deterministic, so all drones hold the same reference. The simulation
+computes it once per control step and hands the same result to each drone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ct_pin.sensors import ObjectState
+from ct_pin.spatial import FloatArray
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Output of the reference model at one control step (world axes).
+
+    Attributes:
+        rddot_or: reference acceleration, eq. 14 (m/s^2), shape (3,).
+        rdot_or: reference velocity (m/s), shape (3,).
+        eta_or: reference orientation ``[phi, theta, psi]``, eq. 15-17 (rad), shape (3,).
+        alpha_or: reference angular acceleration, eq. 18 (rad/s^2), shape (3,).
+        omega_or: reference angular velocity (zero, as in the paper), shape (3,).
+        s_o: velocity error, eq. 19, ``[rdot_o - rdot_or; omega - omega_or]``, shape (6,).
+        e_o: position error ``r_o^d - r_o`` (m), shape (3,).
+    """
+
+    rddot_or: FloatArray
+    rdot_or: FloatArray
+    eta_or: FloatArray
+    alpha_or: FloatArray
+    omega_or: FloatArray
+    s_o: FloatArray
+    e_o: FloatArray
+
+
+class ReferenceModel:
+    """Eq. 14-19 with a configurable reference velocity.
+
+    Args:
+        kp, kd: eq. 14 gains per axis, shape (3,).
+        kp_eta, kd_eta: eq. 18 gains per axis, shape (3,).
+        inertia_cg_body: payload inertia about its CG in B axes (kg m^2), (3, 3).
+        reference_velocity: ``integral`` (rdot_or = integral of rddot_or, from 0) or ``lambda``
+            (rdot_or = Lambda e_o).
+        lam: Lambda per axis (1/s), shape (3,).
+        gravity: g (m/s^2).
+    """
+
+    def __init__(
+        self,
+        kp: FloatArray,
+        kd: FloatArray,
+        kp_eta: FloatArray,
+        kd_eta: FloatArray,
+        inertia_cg_body: FloatArray,
+        reference_velocity: str = "integral",
+        lam: FloatArray | None = None,
+        gravity: float = 9.81,
+    ) -> None:
+        self.kp, self.kd = np.asarray(kp, float), np.asarray(kd, float)
+        self.kp_eta, self.kd_eta = np.asarray(kp_eta, float), np.asarray(kd_eta, float)
+        self.inertia_cg_body = np.asarray(inertia_cg_body, float)
+        if reference_velocity not in ("integral", "lambda"):
+            raise ValueError(f"reference_velocity must be 'integral' or 'lambda', got {reference_velocity!r}")
+        self.mode = reference_velocity
+        self.lam = np.zeros(3) if lam is None else np.asarray(lam, float)
+        self.g = gravity
+        self.rdot_or = np.zeros(3)
+
+    def reset(self) -> None:
+        """Restart the reference-velocity integrator at zero."""
+        self.rdot_or = np.zeros(3)
+
+    def update(
+        self,
+        state: ObjectState,
+        r_goal: FloatArray,
+        psi_goal: float,
+        dt: float,
+        rdot_goal: FloatArray | None = None,
+    ) -> Reference:
+        """Advance the reference model one control step of ``dt`` seconds."""
+        rdot_d = np.zeros(3) if rdot_goal is None else rdot_goal
+        e_o = r_goal - state.r_o
+        rddot = self.kp * e_o + self.kd * (rdot_d - state.rdot_o)  # eq. 14
+        if self.mode == "integral":
+            self.rdot_or = self.rdot_or + rddot * dt
+            rdot_or = self.rdot_or
+        else:
+            rdot_or = self.lam * e_o
+        s, c = np.sin(psi_goal), np.cos(psi_goal)
+        eta_or = np.array(
+            [(rddot[0] * s - rddot[1] * c) / self.g, (rddot[0] * c + rddot[1] * s) / self.g, psi_goal]
+        )  # eq. 15-17
+        omega_or = np.zeros(3)
+        R = state.R_world_body
+        I_world = R @ self.inertia_cg_body @ R.T
+        d_eta = eta_or - state.eta
+        d_eta[2] = (d_eta[2] + np.pi) % (2 * np.pi) - np.pi
+        alpha = np.linalg.solve(I_world, self.kp_eta * d_eta + self.kd_eta * (omega_or - state.omega))  # eq. 18
+        s_o = np.concatenate([state.rdot_o - rdot_or, state.omega - omega_or])  # eq. 19
+        return Reference(rddot, rdot_or.copy(), eta_or, alpha, omega_or, s_o, e_o)

@@ -1,0 +1,84 @@
+"""Pure numpy spatial algebra: skew matrices, Z-X-Y Euler angles, wrench transport.
+
+Conventions (docs/conventions.md): wrenches are 6-vectors ``[force; torque]`` (linear part
+first); a wrench "at P" has its torque taken about point P; angles in radians.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def skew(v: FloatArray) -> FloatArray:
+    """Return the 3x3 matrix ``hat(v)`` with ``hat(v) @ a == np.cross(v, a)``.
+
+    Args:
+        v: vector, shape (3,).
+    """
+    return np.array(
+        [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]], dtype=np.float64
+    )
+
+
+def rotation_zxy(psi: float, phi: float, theta: float) -> FloatArray:
+    """Rotation matrix of the paper's eq. 4, ``R = Rz(psi) @ Rx(phi) @ Ry(theta)``.
+
+    Args:
+        psi: yaw (rad). phi: roll (rad). theta: pitch (rad).
+
+    Returns:
+        R_world_body, shape (3, 3).
+    """
+    cps, sps = np.cos(psi), np.sin(psi)
+    cph, sph = np.cos(phi), np.sin(phi)
+    cth, sth = np.cos(theta), np.sin(theta)
+    return np.array(
+        [
+            [cps * cth - sph * sps * sth, -cph * sps, cps * sth + sph * sps * cth],
+            [cth * sps + cps * sph * sth, cph * cps, sps * sth - cps * cth * sph],
+            [-cph * sth, sph, cph * cth],
+        ]
+    )
+
+
+def euler_zxy(R_world_body: FloatArray) -> FloatArray:
+    """Z-X-Y Euler angles of a rotation matrix, the inverse of :func:`rotation_zxy`.
+
+    Returns:
+        ``[phi, theta, psi]`` (roll, pitch, yaw; rad), shape (3,). Roll lies in
+        [-pi/2, pi/2]; pitch and yaw in (-pi, pi].
+    """
+    R = R_world_body
+    phi = float(np.arcsin(np.clip(R[2, 1], -1.0, 1.0)))
+    theta = float(np.arctan2(-R[2, 0], R[2, 2]))
+    psi = float(np.arctan2(-R[0, 1], R[1, 1]))
+    return np.array([phi, theta, psi])
+
+
+def tilt_angle(R_world_body: FloatArray) -> float:
+    """Angle (rad) between the body z axis and the world z axis."""
+    return float(np.arccos(np.clip(R_world_body[2, 2], -1.0, 1.0)))
+
+
+def transport_wrench(wrench_at_a: FloatArray, p_a_minus_b: FloatArray) -> FloatArray:
+    """Move a wrench's reference point from A to B (same axes).
+
+    Args:
+        wrench_at_a: ``[f; tau_a]``, shape (6,) or (..., 6).
+        p_a_minus_b: position of A relative to B in the wrench's axes, shape (3,) or (..., 3).
+
+    Returns:
+        ``[f; tau_a + (p_a - p_b) x f]``, same shape as ``wrench_at_a``.
+    """
+    out = np.array(wrench_at_a, dtype=np.float64, copy=True)
+    out[..., 3:] += np.cross(p_a_minus_b, out[..., :3])
+    return out
+
+
+def rotate_wrench(R: FloatArray, wrench: FloatArray) -> FloatArray:
+    """Express a wrench (or a stack of wrenches, shape (..., 6)) in rotated axes: ``R @ f, R @ tau``."""
+    w = np.asarray(wrench, dtype=np.float64)
+    return np.concatenate([w[..., :3] @ R.T, w[..., 3:] @ R.T], axis=-1)
