@@ -32,7 +32,7 @@ from ct_pin.geometry import AssemblyGeometry
 from ct_pin.mixer import mixer_matrix
 from ct_pin.reference import Reference
 from ct_pin.sensors import ObjectState
-from ct_pin.spatial import FloatArray
+from ct_pin.spatial import FloatArray, cross
 
 
 @dataclass(frozen=True)
@@ -160,7 +160,7 @@ class DroneControllers:
         s_o = ref.s_o
         # W_i^T s_o = [s_lin + s_ang x d_i; s_ang]
         WTs = np.empty((self.n, 6))
-        WTs[:, :3] = s_o[:3] + np.cross(s_o[3:], d_world)
+        WTs[:, :3] = s_o[:3] + cross(s_o[3:], d_world)
         WTs[:, 3:] = s_o[3:]
         dF = F_des_world - F_meas
         self.eta_F += dF * dt

@@ -8,7 +8,7 @@ import pinocchio as pin
 from ct_pin.model import AssemblyModel
 from ct_pin.reference import Reference
 from ct_pin.sensors import ObjectState
-from ct_pin.spatial import FloatArray
+from ct_pin.spatial import FloatArray, cross
 
 
 class ObjectWrench:
@@ -39,5 +39,5 @@ class ObjectWrench:
         f_w = R @ tau[:3]
         m_w = R @ tau[3:]
         # Moment about the CG: m_cg = m_o - (p_cg - p_o) x f.
-        m_cg = m_w - np.cross(R @ self.p_body_cg, f_w)
+        m_cg = m_w - cross(R @ self.p_body_cg, f_w)
         return np.concatenate([f_w, m_cg])

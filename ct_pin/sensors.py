@@ -19,7 +19,7 @@ import pinocchio as pin
 
 from ct_pin.mixer import rotor_wrench_matrix
 from ct_pin.model import AssemblyModel
-from ct_pin.spatial import FloatArray, euler_zxy
+from ct_pin.spatial import FloatArray, cross, euler_zxy
 
 
 @dataclass(frozen=True)
@@ -137,13 +137,13 @@ class FtSensors:
         Ia = np.einsum("nij,nj->ni", self.inertia_sensor, aS)
         w, vl = vS[:, 3:], vS[:, :3]
         ne = Ia
-        ne[:, :3] += np.cross(w, h[:, :3])
-        ne[:, 3:] += np.cross(w, h[:, 3:]) + np.cross(vl, h[:, :3])
+        ne[:, :3] += cross(w, h[:, :3])
+        ne[:, 3:] += cross(w, h[:, 3:]) + cross(vl, h[:, :3])
         rotor = np.einsum("nij,nj->ni", self.B_rotor, thrusts)
         # Gravity in sensor axes: R_SW (0, 0, -m g), at the CoM.
         down_S = -(R_world_body @ self.R_body_sensor).transpose(0, 2, 1)[:, :, 2]  # (n, 3)
         fg = down_S * self.weight[:, None]
-        grav = np.concatenate([fg, np.cross(self.p_sensor_com, fg)], axis=1)
+        grav = np.concatenate([fg, cross(self.p_sensor_com, fg)], axis=1)
         return rotor + grav - ne  # type: ignore[no-any-return]
 
     def to_world(self, R_world_body: FloatArray, wrench_sensor: FloatArray) -> FloatArray:

@@ -12,6 +12,17 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 
+def cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Row-wise cross product of (..., 3) arrays; a few times cheaper than ``np.cross`` on small arrays."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def skew(v: FloatArray) -> FloatArray:
     """Return the 3x3 matrix ``hat(v)`` with ``hat(v) @ a == np.cross(v, a)``.
 
@@ -74,7 +85,7 @@ def transport_wrench(wrench_at_a: FloatArray, p_a_minus_b: FloatArray) -> FloatA
         ``[f; tau_a + (p_a - p_b) x f]``, same shape as ``wrench_at_a``.
     """
     out = np.array(wrench_at_a, dtype=np.float64, copy=True)
-    out[..., 3:] += np.cross(p_a_minus_b, out[..., :3])
+    out[..., 3:] += cross(np.asarray(p_a_minus_b, dtype=np.float64), out[..., :3])
     return out
 
 
