@@ -22,6 +22,7 @@ Per drone, one control step:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,12 @@ from ct_pin.mixer import mixer_matrix
 from ct_pin.reference import Reference
 from ct_pin.sensors import ObjectState
 from ct_pin.spatial import FloatArray, cross
+
+
+@functools.lru_cache(maxsize=8)
+def fuzzy_surface(rule_base: FuzzyRuleBase, n_grid: int) -> FuzzySurface:
+    """The precomputed control surface of a rule base (cached: building it takes ~1 s)."""
+    return FuzzySurface(rule_base, n_grid=n_grid)
 
 
 @dataclass(frozen=True)
@@ -111,7 +118,7 @@ class DroneControllers:
         self.rule_base = rule_base
         if cfg.type == "fuzzy":
             if fz.evaluation == "surface":
-                self._fl = FuzzySurface(rule_base, n_grid=fz.grid)
+                self._fl = fuzzy_surface(rule_base, fz.grid)
             else:
                 self._fl = lambda a, b: mamdani_exact(rule_base, a, b)
         self.eta_F = np.zeros((self.n, 6))

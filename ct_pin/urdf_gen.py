@@ -139,7 +139,7 @@ def triangle_from_sides(l1: float, l2: float, l3: float) -> FloatArray:
 
 
 def _fmt(values: FloatArray | tuple[float, ...] | list[float]) -> str:
-    return " ".join(f"{float(x):.10g}" for x in values)
+    return " ".join(f"{float(x):.15g}" for x in values)
 
 
 def _write_obj(path: Path, vertices: FloatArray, thickness: float) -> None:
@@ -147,7 +147,7 @@ def _write_obj(path: Path, vertices: FloatArray, thickness: float) -> None:
     k = len(vertices)
     lines = ["# ct-pin payload mesh"]
     for z in (-thickness / 2, thickness / 2):
-        lines += [f"v {x:.10g} {y:.10g} {z:.10g}" for x, y in vertices]
+        lines += [f"v {x:.15g} {y:.15g} {z:.15g}" for x, y in vertices]
     # Ear-free fan from vertex 0 is only valid for star-shaped polygons; triangulate by ear
     # clipping so that concave outlines (L shapes) are drawn correctly.
     tris = _ear_clip(vertices)
@@ -217,9 +217,9 @@ def assembly_urdf(spec: AssemblySpec, mesh_filename: str | None) -> str:
         '  <link name="payload">',
         "    <inertial>",
         f'      <origin xyz="{_fmt(plate.cg_offset)}" rpy="0 0 0"/>',
-        f'      <mass value="{plate.mass:.10g}"/>',
-        f'      <inertia ixx="{inertia[0, 0]:.10g}" ixy="{inertia[0, 1]:.10g}" ixz="0" '
-        f'iyy="{inertia[1, 1]:.10g}" iyz="0" izz="{inertia[2, 2]:.10g}"/>',
+        f'      <mass value="{plate.mass:.15g}"/>',
+        f'      <inertia ixx="{inertia[0, 0]:.15g}" ixy="{inertia[0, 1]:.15g}" ixz="0" '
+        f'iyy="{inertia[1, 1]:.15g}" iyz="0" izz="{inertia[2, 2]:.15g}"/>',
         "    </inertial>",
     ]
     if mesh_filename is not None:
@@ -240,14 +240,14 @@ def assembly_urdf(spec: AssemblySpec, mesh_filename: str | None) -> str:
             f'  <joint name="{name}_mount" type="fixed">',
             '    <parent link="payload"/>',
             f'    <child link="{name}"/>',
-            f'    <origin xyz="{_fmt(mount)}" rpy="0 0 {yaw:.10g}"/>',
+            f'    <origin xyz="{_fmt(mount)}" rpy="0 0 {yaw:.15g}"/>',
             "  </joint>",
             f'  <link name="{name}">',
             "    <inertial>",
             '      <origin xyz="0 0 0" rpy="0 0 0"/>',
-            f'      <mass value="{drone.mass:.10g}"/>',
-            f'      <inertia ixx="{drone.inertia_diag[0]:.10g}" ixy="0" ixz="0" '
-            f'iyy="{drone.inertia_diag[1]:.10g}" iyz="0" izz="{drone.inertia_diag[2]:.10g}"/>',
+            f'      <mass value="{drone.mass:.15g}"/>',
+            f'      <inertia ixx="{drone.inertia_diag[0]:.15g}" ixy="0" ixz="0" '
+            f'iyy="{drone.inertia_diag[1]:.15g}" iyz="0" izz="{drone.inertia_diag[2]:.15g}"/>',
             "    </inertial>",
             "    <visual>",
             "      <geometry>",
@@ -270,7 +270,7 @@ def assembly_urdf(spec: AssemblySpec, mesh_filename: str | None) -> str:
                 f'  <joint name="{name}_rotor_{k}_joint" type="fixed">',
                 f'    <parent link="{name}"/>',
                 f'    <child link="{name}_rotor_{k}"/>',
-                f'    <origin xyz="{rx:.10g} {ry:.10g} 0" rpy="0 0 0"/>',
+                f'    <origin xyz="{rx:.15g} {ry:.15g} 0" rpy="0 0 0"/>',
                 f'    <axis xyz="0 0 {spin}"/>',
                 "  </joint>",
                 f'  <link name="{name}_rotor_{k}"/>',

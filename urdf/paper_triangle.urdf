@@ -5,7 +5,7 @@
     <inertial>
       <origin xyz="0.08 0.07 0" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="0.000786303155" ixy="0.0001246677389" ixz="0" iyy="0.002451474623" iyz="0" izz="0.003234444444"/>
+      <inertia ixx="0.000786303155006858" ixy="0.000124667738885556" ixz="0" iyy="0.00245147462277092" iyz="0" izz="0.00323444444444444"/>
     </inertial>
     <visual>
       <geometry>
@@ -17,7 +17,7 @@
   <joint name="drone_1_mount" type="fixed">
     <parent link="payload"/>
     <child link="drone_1"/>
-    <origin xyz="-0.2559259259 -0.08857970921 0" rpy="0 0 0"/>
+    <origin xyz="-0.255925925925926 -0.0885797092081585 0" rpy="0 0 0"/>
   </joint>
   <link name="drone_1">
     <inertial>
@@ -68,7 +68,7 @@
   <joint name="drone_2_mount" type="fixed">
     <parent link="payload"/>
     <child link="drone_2"/>
-    <origin xyz="0.2840740741 -0.08857970921 0" rpy="0 0 0"/>
+    <origin xyz="0.284074074074074 -0.0885797092081585 0" rpy="0 0 0"/>
   </joint>
   <link name="drone_2">
     <inertial>
@@ -119,7 +119,7 @@
   <joint name="drone_3_mount" type="fixed">
     <parent link="payload"/>
     <child link="drone_3"/>
-    <origin xyz="-0.02814814815 0.1771594184 0" rpy="0 0 0"/>
+    <origin xyz="-0.0281481481481481 0.177159418416317 0" rpy="0 0 0"/>
   </joint>
   <link name="drone_3">
     <inertial>

@@ -1,0 +1,53 @@
+"""Eq. 20 with Pinocchio's RNEA against a hand-written Newton-Euler; the reference model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ct_pin.model import AssemblyModel
+from ct_pin.object_wrench import ObjectWrench
+from ct_pin.reference import Reference, ReferenceModel
+from ct_pin.sensors import object_state
+
+
+def test_object_wrench_equals_hand_newton_euler(paper_model: AssemblyModel) -> None:
+    am = paper_model
+    ow = ObjectWrench(am)
+    rng = np.random.default_rng(11)
+    m, rG, I = am.geometry.payload_mass, am.geometry.p_body_cg, am.geometry.payload_inertia_cg
+    for _ in range(50):
+        R = pin.rpy.rpyToMatrix(*rng.uniform(-0.5, 0.5, 3))
+        q = pin.SE3ToXYZQUAT(pin.SE3(R, rng.normal(size=3)))
+        st = object_state(q, np.concatenate([rng.normal(size=3), rng.normal(size=3)]), 0.0)
+        acc, vel, alpha = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+        ref = Reference(acc, vel, np.zeros(3), alpha, np.zeros(3), np.zeros(6), np.zeros(3))
+        F = ow.desired(q, st, ref)
+        # With omega_or = 0 the CG's reference acceleration is rddot_or + alpha x R r_G.
+        rG_w = R @ rG
+        f = m * (acc + np.cross(alpha, rG_w) + np.array([0, 0, 9.81]))
+        tau = (R @ I @ R.T) @ alpha
+        np.testing.assert_allclose(F, np.concatenate([f, tau]), atol=1e-12)
+
+
+def test_hover_wrench_is_weight() -> None:
+    rm = ReferenceModel(np.ones(3), np.ones(3), np.ones(3), np.ones(3), np.eye(3))
+    q = np.array([1.0, 1.0, 1.0, 0, 0, 0, 1.0])
+    st = object_state(q, np.zeros(6), 0.0)
+    ref = rm.update(st, np.array([1.0, 1.0, 1.0]), 0.0, 1e-3)
+    np.testing.assert_allclose(ref.rddot_or, 0.0)
+    np.testing.assert_allclose(ref.s_o, 0.0)
+
+
+def test_reference_velocity_integral_and_lambda() -> None:
+    kp, kd = np.array([0.5, 0.5, 0.5]), np.array([1.0, 1.0, 1.0])
+    st = object_state(np.array([0, 0, 0, 0, 0, 0, 1.0]), np.zeros(6), 0.0)
+    goal = np.array([1.0, 2.0, 3.0])
+    integ = ReferenceModel(kp, kd, np.ones(3), np.ones(3), np.eye(3), "integral")
+    for _ in range(10):
+        ref = integ.update(st, goal, 0.0, 0.01)
+    np.testing.assert_allclose(ref.rdot_or, kp * goal * 0.1)  # integral of a constant
+    lam = ReferenceModel(kp, kd, np.ones(3), np.ones(3), np.eye(3), "lambda", np.full(3, 0.3))
+    np.testing.assert_allclose(lam.update(st, goal, 0.0, 0.01).rdot_or, 0.3 * goal)
+    # eq. 15-16 at zero yaw: phi_or = -a_y / g, theta_or = a_x / g
+    np.testing.assert_allclose(ref.eta_or[:2], [-ref.rddot_or[1] / 9.81, ref.rddot_or[0] / 9.81])
