@@ -1,4 +1,4 @@
-"""The ``ct-pin`` command line: ``run``, ``plot``, ``compare``, ``replay``, ``make-urdf``, ``bench``.
+"""The ``ct-pin`` command line: ``run``, ``plot``, ``compare``, ``replay`` and more.
 
 Built as ``main(argv=None)`` over one argument parser so tests call it directly. Bad input (any
 :class:`~ct_pin.errors.CtPinError`) becomes a one-line message on stderr and exit status 2.
@@ -53,7 +53,9 @@ SUMMARY_ROWS = [
 def summary_table(summary: dict[str, Any]) -> str:
     """A short two-column text table of a run's summary."""
     width = max(len(label) for _, label in SUMMARY_ROWS)
-    lines = [f"{summary.get('scenario')} ({summary.get('allocator')}, {summary.get('n_drones')} drones)"]
+    lines = [
+        f"{summary.get('scenario')} ({summary.get('allocator')}, {summary.get('n_drones')} drones)"
+    ]
     lines += [f"  {label:<{width}}  {_fmt(summary.get(key))}" for key, label in SUMMARY_ROWS]
     return "\n".join(lines)
 
@@ -99,7 +101,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(summary_table(result.summary))
     if not args.no_plots:
         _plots(out)
-    print(f"results: {out}/ (summary.json, log.npz, config.yaml{', plots/*.png' if not args.no_plots else ''})")
+    extra = "" if args.no_plots else ", plots/*.png"
+    print(f"results: {out}/ (summary.json, log.npz, config.yaml{extra})")
     return 0
 
 
@@ -158,15 +161,30 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="simulate a scenario")
-    r.add_argument("config", nargs="?", default=str(DEFAULT_CONFIG), help="scenario YAML (default: the paper's)")
+    r.add_argument(
+        "config",
+        nargs="?",
+        default=str(DEFAULT_CONFIG),
+        help="scenario YAML (default: the paper's)",
+    )
     r.add_argument("--out", help="run directory (default runs/<scenario>-<timestamp>/)")
     r.add_argument("--allocator", help="override allocator.type (pinv, weighted_pinv, qp)")
-    r.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a config field, e.g. --set duration=5")
+    r.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a config field, e.g. --set duration=5",
+    )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="do not write plots")
     r.add_argument("--meshcat", action="store_true", help="stream the run to a meshcat viewer")
-    r.add_argument("--meshcat-rate", type=float, default=30.0, help="frames per simulated second (default 30)")
-    r.add_argument("--realtime", action="store_true", help="with --meshcat, pace the simulation to real time")
+    r.add_argument(
+        "--meshcat-rate", type=float, default=30.0, help="frames per simulated second (default 30)"
+    )
+    r.add_argument(
+        "--realtime", action="store_true", help="with --meshcat, pace the simulation to real time"
+    )
     r.set_defaults(func=cmd_run)
 
     pl = sub.add_parser("plot", help="write the paper's figures for a run directory")
@@ -176,7 +194,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("replay", help="replay runs in the browser (meshcat animation)")
     rp.add_argument("run_dirs", nargs="+", help="one run directory, or several shown side by side")
     rp.add_argument("--html", help="write a self-contained HTML file instead of serving")
-    rp.add_argument("--no-wait", action="store_true", help="do not wait for Enter after opening the viewer")
+    rp.add_argument(
+        "--no-wait", action="store_true", help="do not wait for Enter after opening the viewer"
+    )
     rp.set_defaults(func=cmd_replay)
 
     for register in _EXTRA_COMMANDS:

@@ -22,7 +22,7 @@ Vec3 = tuple[float, float, float]
 Vec6 = tuple[float, float, float, float, float, float]
 
 
-class _Invalid(ValueError):
+class _InvalidError(ValueError):
     """Raised inside ``__post_init__``: (field name, message)."""
 
     def __init__(self, field_name: str, message: str) -> None:
@@ -36,7 +36,7 @@ def _positive(obj: Any, *names: str) -> None:
         v = getattr(obj, n)
         vals = v if isinstance(v, tuple) else (v,)
         if any(not (x > 0) for x in vals):
-            raise _Invalid(n, f"must be > 0, got {v}")
+            raise _InvalidError(n, f"must be > 0, got {v}")
 
 
 def _non_negative(obj: Any, *names: str) -> None:
@@ -44,7 +44,7 @@ def _non_negative(obj: Any, *names: str) -> None:
         v = getattr(obj, n)
         vals = v if isinstance(v, tuple) else (v,)
         if any(not (x >= 0) for x in vals):
-            raise _Invalid(n, f"must be >= 0, got {v}")
+            raise _InvalidError(n, f"must be >= 0, got {v}")
 
 
 @dataclass(frozen=True)
@@ -85,8 +85,10 @@ class Rates:
         for a, b in (("sim_hz", "control_hz"), ("control_hz", "log_hz")):
             ratio = getattr(self, a) / getattr(self, b)
             if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
-                raise _Invalid(
-                    b, f"must divide {a} ({getattr(self, a)} Hz) a whole number of times, got {getattr(self, b)} Hz"
+                raise _InvalidError(
+                    b,
+                    f"must divide {a} ({getattr(self, a)} Hz) a whole number of times, "
+                    f"got {getattr(self, b)} Hz",
                 )
 
 
@@ -102,8 +104,9 @@ class RotorConfig:
     def __post_init__(self) -> None:
         _non_negative(self, "thrust_min", "drag_coefficient", "time_constant")
         if not self.thrust_min < self.thrust_max:
-            raise _Invalid(
-                "thrust_max", f"must be greater than thrust_min ({self.thrust_min}), got {self.thrust_max}"
+            raise _InvalidError(
+                "thrust_max",
+                f"must be greater than thrust_min ({self.thrust_min}), got {self.thrust_max}",
             )
 
 
@@ -120,7 +123,7 @@ class SensorConfig:
     def __post_init__(self) -> None:
         _non_negative(self, "force_noise_std", "torque_noise_std")
         if self.delay_steps not in (0, 1):
-            raise _Invalid("delay_steps", f"must be 0 or 1, got {self.delay_steps}")
+            raise _InvalidError("delay_steps", f"must be 0 or 1, got {self.delay_steps}")
 
 
 @dataclass(frozen=True)
@@ -194,7 +197,9 @@ class FuzzyConfig:
         _positive(self, "theta_max_deg", "grid")
         _non_negative(self, "force_scale", "torque_scale")
         if self.theta_max_deg >= 60:
-            raise _Invalid("theta_max_deg", f"must be below 60 degrees, got {self.theta_max_deg}")
+            raise _InvalidError(
+                "theta_max_deg", f"must be below 60 degrees, got {self.theta_max_deg}"
+            )
 
 
 @dataclass(frozen=True)
@@ -266,9 +271,9 @@ class LimitsConfig:
 
     def __post_init__(self) -> None:
         if not 0 < self.max_tilt_deg <= 180:
-            raise _Invalid("max_tilt_deg", f"must be in (0, 180], got {self.max_tilt_deg}")
+            raise _InvalidError("max_tilt_deg", f"must be in (0, 180], got {self.max_tilt_deg}")
         if any(a >= b for a, b in zip(self.workspace_min, self.workspace_max, strict=True)):
-            raise _Invalid("workspace_max", "must exceed workspace_min on every axis")
+            raise _InvalidError("workspace_max", "must exceed workspace_min on every axis")
 
 
 @dataclass(frozen=True)
@@ -310,10 +315,15 @@ class Scenario:
     def __post_init__(self) -> None:
         _positive(self, "duration")
         for axis, (g, lo, hi) in enumerate(
-            zip(self.goal.position, self.limits.workspace_min, self.limits.workspace_max, strict=True)
+            zip(
+                self.goal.position,
+                self.limits.workspace_min,
+                self.limits.workspace_max,
+                strict=True,
+            )
         ):
             if not lo <= g <= hi:
-                raise _Invalid(
+                raise _InvalidError(
                     "goal",
                     f"goal.position[{axis}] = {g} lies outside the workspace "
                     f"[{lo}, {hi}] (limits.workspace_min/max)",
@@ -352,25 +362,38 @@ def _convert(value: Any, tp: Any, fieldpath: str, path: str) -> Any:
     origin = get_origin(tp)
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
-            raise ConfigError(f"must be a mapping of fields, got {type(value).__name__}", path, fieldpath)
+            raise ConfigError(
+                f"must be a mapping of fields, got {type(value).__name__}", path, fieldpath
+            )
         return _build(tp, value, fieldpath, path)  # type: ignore[arg-type]
     if origin is Literal:
         choices = get_args(tp)
         if value not in choices:
-            raise ConfigError(f"must be one of {', '.join(map(repr, choices))}; got {value!r}", path, fieldpath)
+            raise ConfigError(
+                f"must be one of {', '.join(map(repr, choices))}; got {value!r}", path, fieldpath
+            )
         return value
     if origin is tuple:
         args = get_args(tp)
         if not isinstance(value, list | tuple) or len(value) != len(args):
-            raise ConfigError(f"must be a list of {len(args)} numbers, got {value!r}", path, fieldpath)
-        return tuple(_convert(v, a, f"{fieldpath}[{i}]", path) for i, (v, a) in enumerate(zip(value, args, strict=True)))
+            raise ConfigError(
+                f"must be a list of {len(args)} numbers, got {value!r}", path, fieldpath
+            )
+        return tuple(
+            _convert(v, a, f"{fieldpath}[{i}]", path)
+            for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
     if origin in (typing.Union, types.UnionType):
         for a in get_args(tp):
             try:
                 return _convert(value, a, fieldpath, path)
             except ConfigError:
                 continue
-        raise ConfigError(f"must be {' or '.join(_type_name(a) for a in get_args(tp))}, got {value!r}", path, fieldpath)
+        raise ConfigError(
+            f"must be {' or '.join(_type_name(a) for a in get_args(tp))}, got {value!r}",
+            path,
+            fieldpath,
+        )
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"must be a number, got {value!r}", path, fieldpath)
@@ -405,7 +428,7 @@ def _build(cls: type, data: dict[str, Any], prefix: str, path: str) -> Any:
         kwargs[name] = _convert(value, hints[name], fp, path)
     try:
         return cls(**kwargs)
-    except _Invalid as exc:
+    except _InvalidError as exc:
         fp = f"{prefix}.{exc.field_name}" if prefix else exc.field_name
         raise ConfigError(exc.message, path, fp) from None
 
@@ -452,7 +475,11 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
 
     def conv(obj: Any) -> Any:
         if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-            return {f.name: conv(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.name != "source"}
+            return {
+                f.name: conv(getattr(obj, f.name))
+                for f in dataclasses.fields(obj)
+                if f.name != "source"
+            }
         if isinstance(obj, tuple):
             return [conv(x) for x in obj]
         return obj

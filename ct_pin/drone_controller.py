@@ -14,8 +14,9 @@ Per drone, one control step:
    +y demand meets the quadrant a +x demand meets in pitch:
    ``phi^d = -theta_max FL(u_fy / f_s, -u_tau_phi / t_s)``.
 4. Z axis (eq. 26): ``rddot_z^d = k_pz (u_fz - m_o g / n)``; thrust law ``paper``:
-   ``T = (m_i + m_o/n)(g + rddot_z^d)``; ``feedforward``: ``T = m_i (g + rddot_or,z) + F_iz^d + (m_i + m_o/n)
-   k_pz (u_fz - F_iz^d)``; both divided by ``cos(phi) cos(theta)``.
+   ``T = (m_i + m_o/n)(g + rddot_z^d)``; ``feedforward``:
+   ``T = m_i (g + rddot_or,z) + F_iz^d + (m_i + m_o/n) k_pz (u_fz - F_iz^d)``;
+   both divided by ``cos(phi) cos(theta)``.
 5. Attitude PD on the shared attitude (desired yaw 0) -> body torques; mixer -> 4 rotor thrusts,
    clipped to the rotor limits.
 """
@@ -23,9 +24,11 @@ Per drone, one control step:
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from ct_pin.config import ControllerConfig
 from ct_pin.fuzzy import FuzzyRuleBase, FuzzySurface, mamdani_exact
@@ -54,8 +57,9 @@ class DroneOutputs:
         attitude_des: ``[phi^d, theta^d]`` (rad), shape (n, 2).
         rddot_z_des: eq. 26 desired vertical acceleration (m/s^2), shape (n,).
         collective: collective thrust (N), shape (n,).
-        saturated: any rotor of the drone at a bound, shape (n,).
-        ft_held: the drone's F/T reading was not finite and the last valid one was used, (n,).
+        saturated: any rotor of the drone at a bound, shape (n,), bool.
+        ft_held: the drone's F/T reading was not finite and the last valid one was used,
+            shape (n,), bool.
     """
 
     thrust_cmd: FloatArray
@@ -64,8 +68,8 @@ class DroneOutputs:
     attitude_des: FloatArray
     rddot_z_des: FloatArray
     collective: FloatArray
-    saturated: FloatArray
-    ft_held: FloatArray
+    saturated: npt.NDArray[np.bool_]
+    ft_held: npt.NDArray[np.bool_]
 
 
 class DroneControllers:
@@ -116,6 +120,7 @@ class DroneControllers:
             np.full(2, fz.torque_scale) if fz.torque_scale else self.kp_att[:2] * self.theta_max
         )
         self.rule_base = rule_base
+        self._fl: Callable[[FloatArray, FloatArray], FloatArray]
         if cfg.type == "fuzzy":
             if fz.evaluation == "surface":
                 self._fl = fuzzy_surface(rule_base, fz.grid)
@@ -154,7 +159,7 @@ class DroneControllers:
             dt: control period (s).
         """
         # Fault tolerance: hold a drone's last valid reading when the new one is not finite.
-        bad = ~np.isfinite(F_meas_world).all(axis=1)
+        bad: npt.NDArray[np.bool_] = np.asarray(~np.isfinite(F_meas_world).all(axis=1))
         F_meas = F_meas_world
         if bad.any():
             F_meas = np.where(bad[:, None], self.last_ft, F_meas_world)

@@ -63,7 +63,9 @@ class DroneGeometry:
             ("axis_sensor_rotors", (4, 3)),
             ("rotor_spin", (4,)),
         ]:
-            object.__setattr__(self, attr, _frozen(getattr(self, attr), shape, f"{self.name}.{attr}"))
+            object.__setattr__(
+                self, attr, _frozen(getattr(self, attr), shape, f"{self.name}.{attr}")
+            )
 
     @property
     def arm_length(self) -> float:
@@ -106,7 +108,9 @@ class AssemblyGeometry:
     def __post_init__(self) -> None:
         object.__setattr__(self, "p_body_cg", _frozen(self.p_body_cg, (3,), "p_body_cg"))
         object.__setattr__(
-            self, "payload_inertia_cg", _frozen(self.payload_inertia_cg, (3, 3), "payload_inertia_cg")
+            self,
+            "payload_inertia_cg",
+            _frozen(self.payload_inertia_cg, (3, 3), "payload_inertia_cg"),
         )
         if not self.drones:
             raise ValueError("an assembly needs at least one drone")

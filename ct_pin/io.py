@@ -60,4 +60,4 @@ def write_yaml(path: str | Path, data: Any) -> None:
 
 def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     """Write a compressed .npz atomically."""
-    _atomic(Path(path), lambda fh: np.savez_compressed(fh, **arrays), mode="wb")
+    _atomic(Path(path), lambda fh: np.savez_compressed(fh, **arrays), mode="wb")  # type: ignore[arg-type]

@@ -50,4 +50,4 @@ def mixer_matrix(drone: DroneGeometry, drag_coefficient: float) -> FloatArray:
     A = control_wrench_matrix(drone, drag_coefficient)
     if abs(np.linalg.det(A)) < 1e-12:
         raise ValueError(f"{drone.name}: rotor layout gives a singular mixer")
-    return np.linalg.inv(A)
+    return np.asarray(np.linalg.inv(A), dtype=np.float64)

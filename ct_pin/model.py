@@ -92,7 +92,9 @@ def _origin(el: ET.Element | None, where: str, path: str) -> pin.SE3:
     return pin.SE3(pin.rpy.rpyToMatrix(rpy), xyz)
 
 
-def _parse(path: Path) -> tuple[str, dict[str, _Link | None], dict[str, _Joint], dict[str, list[str]]]:
+def _parse(
+    path: Path,
+) -> tuple[str, dict[str, _Link | None], dict[str, _Joint], dict[str, list[str]]]:
     spath = str(path)
     try:
         root = ET.parse(path).getroot()
@@ -148,7 +150,9 @@ def _parse(path: Path) -> tuple[str, dict[str, _Link | None], dict[str, _Joint],
         if parent is None or child is None:
             raise UrdfError("joint needs <parent link> and <child link>", spath, where)
         axis_el = el.find("axis")
-        axis = _vec(None if axis_el is None else axis_el.get("xyz"), "1 0 0", where + " axis", spath)
+        axis = _vec(
+            None if axis_el is None else axis_el.get("xyz"), "1 0 0", where + " axis", spath
+        )
         joints[name] = _Joint(
             name,
             el.get("type", ""),
@@ -198,7 +202,9 @@ class AssemblyModel:
             raise UrdfError("no link named 'payload' (the root link of the assembly)", spath)
         payload_link = links["payload"]
         if payload_link is None:
-            raise UrdfError("the payload needs an <inertial> with a positive mass", spath, "link 'payload'")
+            raise UrdfError(
+                "the payload needs an <inertial> with a positive mass", spath, "link 'payload'"
+            )
         child_joint = {j.child: j for j in joints.values()}
         if "payload" in child_joint:
             raise UrdfError(
@@ -210,17 +216,21 @@ class AssemblyModel:
             (n for n in links if _DRONE_RE.match(n)), key=lambda s: int(s.split("_")[1])
         )
         if not drone_names:
-            raise UrdfError("no drone: expected links named drone_1, drone_2, ... (docs/urdf.md)", spath)
+            raise UrdfError(
+                "no drone: expected links named drone_1, drone_2, ... (docs/urdf.md)", spath
+            )
         expected = [f"drone_{i}" for i in range(1, len(drone_names) + 1)]
         if drone_names != expected:
-            raise UrdfError(f"drones must be numbered 1..n without gaps, found {drone_names}", spath)
+            raise UrdfError(
+                f"drones must be numbered 1..n without gaps, found {drone_names}", spath
+            )
         for uri_list in meshes.values():
             for uri in uri_list:
                 if not resolve_mesh_uri(uri, self.urdf_path.parent).exists():
                     owner = next(k for k, v in meshes.items() if uri in v)
                     raise UrdfError(
-                        f"mesh {uri!r} not found (package:// URIs resolve against {package_dirs()}; "
-                        "relative paths against the URDF's folder)",
+                        f"mesh {uri!r} not found (package:// URIs resolve against "
+                        f"{package_dirs()}; relative paths against the URDF's folder)",
                         spath,
                         f"link '{owner}'",
                     )
@@ -235,7 +245,8 @@ class AssemblyModel:
         if self.model.nv != 6:
             movable = [j.name for j in joints.values() if j.type != "fixed"]
             raise UrdfError(
-                f"the assembly must be one rigid body (every joint fixed); movable joints: {movable}",
+                "the assembly must be one rigid body (every joint fixed); "
+                f"movable joints: {movable}",
                 spath,
             )
 
@@ -260,7 +271,8 @@ class AssemblyModel:
                 )
             if mount.type != "fixed":
                 raise UrdfError(
-                    f"mount joint type is '{mount.type}', expected 'fixed' (drones are rigidly attached)",
+                    f"mount joint type is '{mount.type}', expected 'fixed' "
+                    "(drones are rigidly attached)",
                     spath,
                     f"joint '{mount.name}'",
                 )
@@ -277,7 +289,8 @@ class AssemblyModel:
             extra = [
                 j.child
                 for j in joints.values()
-                if j.parent == dn and re.match(rf"^{dn}_rotor_(\d+)$", j.child)
+                if j.parent == dn
+                and re.match(rf"^{dn}_rotor_(\d+)$", j.child)
                 and j.child not in {f"{dn}_rotor_{k}" for k in range(1, 5)}
             ]
             found = [j.child for j in rotor_joints if j is not None and j.parent == dn]
@@ -330,7 +343,9 @@ class AssemblyModel:
             rids = tuple(frame_id(f"{dn}_rotor_{k}") for k in range(1, 5))
             jMs = self.model.frames[sid].placement
             if not np.allclose(jMs.homogeneous, bMs.homogeneous, atol=1e-9):
-                raise UrdfError("sensor placement differs between Pinocchio and the XML", spath, where)
+                raise UrdfError(
+                    "sensor placement differs between Pinocchio and the XML", spath, where
+                )
             frames.append(DroneFrames(sid, rids, jMs.copy()))  # type: ignore[arg-type]
 
         pl = payload_link

@@ -45,7 +45,9 @@ def rotor_joint_wrench_matrix(am: AssemblyModel, drag_coefficient: float) -> Flo
         for k, fid in enumerate(frames.rotor_frame_ids):
             jMr = am.model.frames[fid].placement
             spin = float(drone.rotor_spin[k])
-            f_rotor = pin.Force(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -spin * drag_coefficient]))
+            f_rotor = pin.Force(
+                np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -spin * drag_coefficient])
+            )
             cols.append(jMr.act(f_rotor).vector)
     return np.array(cols).T
 
@@ -85,7 +87,9 @@ class Plant:
         self._fext = pin.StdVec_Force()
         self._fext.append(pin.Force.Zero())
         self._fext.append(pin.Force.Zero())
-        self._lag = 0.0 if rotors.time_constant <= 0 else 1.0 - np.exp(-self.dt / rotors.time_constant)
+        self._lag = (
+            0.0 if rotors.time_constant <= 0 else 1.0 - np.exp(-self.dt / rotors.time_constant)
+        )
 
     # ------------------------------------------------------------------ state
     def set_state(self, q: FloatArray, v: FloatArray, t: float = 0.0) -> None:
@@ -107,7 +111,7 @@ class Plant:
     def acceleration(self, q: FloatArray, v: FloatArray, wrench_body: FloatArray) -> FloatArray:
         """Spatial acceleration of the root joint (local axes) under a body wrench; shape (6,)."""
         self._fext[1] = pin.Force(wrench_body)
-        return pin.aba(self.model, self.data, q, v, self._tau0, self._fext)  # type: ignore[no-any-return]
+        return np.asarray(pin.aba(self.model, self.data, q, v, self._tau0, self._fext))
 
     def apply_command(self, thrust_cmd: FloatArray) -> None:
         """Update the actual thrusts from a command (n, 4): lag, faults, clipping."""

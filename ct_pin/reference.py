@@ -66,7 +66,9 @@ class ReferenceModel:
         self.kp_eta, self.kd_eta = np.asarray(kp_eta, float), np.asarray(kd_eta, float)
         self.inertia_cg_body = np.asarray(inertia_cg_body, float)
         if reference_velocity not in ("integral", "lambda"):
-            raise ValueError(f"reference_velocity must be 'integral' or 'lambda', got {reference_velocity!r}")
+            raise ValueError(
+                f"reference_velocity must be 'integral' or 'lambda', got {reference_velocity!r}"
+            )
         self.mode = reference_velocity
         self.lam = np.zeros(3) if lam is None else np.asarray(lam, float)
         self.g = gravity
@@ -95,13 +97,19 @@ class ReferenceModel:
             rdot_or = self.lam * e_o
         s, c = np.sin(psi_goal), np.cos(psi_goal)
         eta_or = np.array(
-            [(rddot[0] * s - rddot[1] * c) / self.g, (rddot[0] * c + rddot[1] * s) / self.g, psi_goal]
+            [
+                (rddot[0] * s - rddot[1] * c) / self.g,
+                (rddot[0] * c + rddot[1] * s) / self.g,
+                psi_goal,
+            ]
         )  # eq. 15-17
         omega_or = np.zeros(3)
         R = state.R_world_body
         I_world = R @ self.inertia_cg_body @ R.T
         d_eta = eta_or - state.eta
         d_eta[2] = (d_eta[2] + np.pi) % (2 * np.pi) - np.pi
-        alpha = np.linalg.solve(I_world, self.kp_eta * d_eta + self.kd_eta * (omega_or - state.omega))  # eq. 18
+        alpha = np.linalg.solve(
+            I_world, self.kp_eta * d_eta + self.kd_eta * (omega_or - state.omega)
+        )  # eq. 18
         s_o = np.concatenate([state.rdot_o - rdot_or, state.omega - omega_or])  # eq. 19
         return Reference(rddot, rdot_or.copy(), eta_or, alpha, omega_or, s_o, e_o)

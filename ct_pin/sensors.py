@@ -144,7 +144,7 @@ class FtSensors:
         down_S = -(R_world_body @ self.R_body_sensor).transpose(0, 2, 1)[:, :, 2]  # (n, 3)
         fg = down_S * self.weight[:, None]
         grav = np.concatenate([fg, cross(self.p_sensor_com, fg)], axis=1)
-        return rotor + grav - ne  # type: ignore[no-any-return]
+        return rotor + grav - ne
 
     def to_world(self, R_world_body: FloatArray, wrench_sensor: FloatArray) -> FloatArray:
         """Rotate sensor-axes wrenches (n, 6) into world axes (same points)."""

@@ -216,13 +216,21 @@ class Simulation:
         self.sensors = FtSensors(
             self.am,
             r.drag_coefficient,
-            FtNoise(s.force_noise_std, s.torque_noise_std, s.force_bias, s.torque_bias, s.delay_steps),
+            FtNoise(
+                s.force_noise_std, s.torque_noise_std, s.force_bias, s.torque_bias, s.delay_steps
+            ),
             self.rng,
         )
         g = sc.controller.gains
         self.reference = ReferenceModel(
-            np.array(g.kp), np.array(g.kd), np.array(g.kp_eta), np.array(g.kd_eta),
-            geo.payload_inertia_cg, sc.controller.reference_velocity, np.array(g.lam), geo.gravity,
+            np.array(g.kp),
+            np.array(g.kd),
+            np.array(g.kp_eta),
+            np.array(g.kd_eta),
+            geo.payload_inertia_cg,
+            sc.controller.reference_velocity,
+            np.array(g.lam),
+            geo.gravity,
         )
         self.object_wrench = ObjectWrench(self.am)
         self.controllers = DroneControllers(
@@ -264,9 +272,19 @@ class Simulation:
         for _ in range(self.sc.substeps):
             p.step(out.thrust_cmd)
         return StepRecord(
-            t=t, q=q, v_world=state.rdot_o, omega_world=state.omega, eta=state.eta, ref=ref,
-            wrench_des_obj=F_o_d, unallocated=res.unallocated_world, F_des=res.wrenches_world,
-            F_meas=F_meas, F_true=F_true, out=out, thrusts=out.thrust_cmd,
+            t=t,
+            q=q,
+            v_world=state.rdot_o,
+            omega_world=state.omega,
+            eta=state.eta,
+            ref=ref,
+            wrench_des_obj=F_o_d,
+            unallocated=res.unallocated_world,
+            F_des=res.wrenches_world,
+            F_meas=F_meas,
+            F_true=F_true,
+            out=out,
+            thrusts=out.thrust_cmd,
             alloc_time=res.solve_time_s,
         )
 
@@ -307,7 +325,6 @@ def summarize(
     df = (log["ft_true"] - log["ft_des"])[last] if len(t) else np.zeros((0, n, 6))
     rms_f = float(np.sqrt(np.mean(np.sum(df[..., :3] ** 2, axis=-1)))) if df.size else None
     rms_t = float(np.sqrt(np.mean(np.sum(df[..., 3:] ** 2, axis=-1)))) if df.size else None
-    alloc = log["alloc_time"]
     return {
         "scenario": sc.name,
         "allocator": sc.allocator.type,
@@ -373,12 +390,19 @@ def run(
     sim = Simulation(sc, model)
     n = sim.am.n
     control_hz = sc.rates.control_hz
-    steps = int(round(sc.duration * control_hz))
-    decim = max(1, int(round(control_hz / sc.rates.log_hz)))
+    steps = round(sc.duration * control_hz)
+    decim = max(1, round(control_hz / sc.rates.log_hz))
     log = RunLog(n, steps // decim + 2)
     stats: dict[str, Any] = {
-        "steps": 0, "saturated_steps": 0, "max_tilt": 0.0, "max_abs_yaw": 0.0, "peak_thrust": 0.0,
-        "alloc_time_sum": 0.0, "alloc_time_max": 0.0, "ft_held": 0, "sim_time": 0.0,
+        "steps": 0,
+        "saturated_steps": 0,
+        "max_tilt": 0.0,
+        "max_abs_yaw": 0.0,
+        "peak_thrust": 0.0,
+        "alloc_time_sum": 0.0,
+        "alloc_time_max": 0.0,
+        "ft_held": 0,
+        "sim_time": 0.0,
         "final_error": float("nan"),
     }
     bar = None
@@ -395,7 +419,7 @@ def run(
             stats["steps"] += 1
             if rec.out.saturated.any():
                 stats["saturated_steps"] += 1
-            phi, theta, psi = rec.eta
+            _phi, _theta, psi = rec.eta
             stats["max_abs_yaw"] = max(stats["max_abs_yaw"], abs(psi))
             stats["max_tilt"] = max(stats["max_tilt"], tilt_angle(sim.plant.R_world_body))
             stats["peak_thrust"] = max(stats["peak_thrust"], float(rec.thrusts.max()))

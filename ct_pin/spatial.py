@@ -13,7 +13,7 @@ FloatArray = NDArray[np.float64]
 
 
 def cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise cross product of (..., 3) arrays; a few times cheaper than ``np.cross`` on small arrays."""
+    """Row-wise cross product of (..., 3) arrays (cheaper than ``np.cross`` on small arrays)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
@@ -29,16 +29,16 @@ def skew(v: FloatArray) -> FloatArray:
     Args:
         v: vector, shape (3,).
     """
-    return np.array(
-        [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]], dtype=np.float64
-    )
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]], dtype=np.float64)
 
 
 def rotation_zxy(psi: float, phi: float, theta: float) -> FloatArray:
     """Rotation matrix of the paper's eq. 4, ``R = Rz(psi) @ Rx(phi) @ Ry(theta)``.
 
     Args:
-        psi: yaw (rad). phi: roll (rad). theta: pitch (rad).
+        psi: yaw (rad).
+        phi: roll (rad).
+        theta: pitch (rad).
 
     Returns:
         R_world_body, shape (3, 3).
@@ -90,6 +90,6 @@ def transport_wrench(wrench_at_a: FloatArray, p_a_minus_b: FloatArray) -> FloatA
 
 
 def rotate_wrench(R: FloatArray, wrench: FloatArray) -> FloatArray:
-    """Express a wrench (or a stack of wrenches, shape (..., 6)) in rotated axes: ``R @ f, R @ tau``."""
+    """Express wrenches (shape (..., 6)) in rotated axes: ``R @ f, R @ tau``."""
     w = np.asarray(wrench, dtype=np.float64)
     return np.concatenate([w[..., :3] @ R.T, w[..., 3:] @ R.T], axis=-1)

@@ -20,8 +20,13 @@ def _inputs(rng: np.random.Generator, n: int) -> tuple:
     q[3:] /= np.linalg.norm(q[3:])
     st = object_state(q, rng.normal(scale=0.2, size=6), 1.0)
     ref = Reference(
-        rng.normal(size=3), rng.normal(size=3), np.zeros(3), rng.normal(size=3), np.zeros(3),
-        rng.normal(scale=0.3, size=6), rng.normal(size=3),
+        rng.normal(size=3),
+        rng.normal(size=3),
+        np.zeros(3),
+        rng.normal(size=3),
+        np.zeros(3),
+        rng.normal(scale=0.3, size=6),
+        rng.normal(size=3),
     )
     F_des = rng.normal(scale=0.3, size=(n, 6))
     F_meas = F_des + rng.normal(scale=0.1, size=(n, 6))
@@ -33,7 +38,9 @@ def _bank(am: AssemblyModel, **kw: object) -> DroneControllers:
     return DroneControllers(am.geometry, cfg, paper_rule_base(), 0.0, 8.0, 0.016)
 
 
-def test_one_drones_reading_does_not_change_another_drones_command(paper_model: AssemblyModel) -> None:
+def test_one_drones_reading_does_not_change_another_drones_command(
+    paper_model: AssemblyModel,
+) -> None:
     rng = np.random.default_rng(5)
     st, ref, F_des, F_meas = _inputs(rng, 3)
     a, b = _bank(paper_model), _bank(paper_model)

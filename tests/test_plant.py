@@ -35,7 +35,8 @@ def test_hover_thrusts_solved_by_hand_give_zero_acceleration() -> None:
     com = am.assembly_com_body  # assembly CG in B
     M = am.total_mass
     # Unknowns: one collective thrust per drone, equal on its four rotors (the rotor drag
-    # torques then cancel within a drone). Conditions: sum T = M g; sum T (x_i, y_i) = M g (x_c, y_c).
+    # torques then cancel within a drone).
+    # Conditions: sum T = M g; sum T (x_i, y_i) = M g (x_c, y_c).
     mounts = np.array([d.p_body_sensor for d in am.geometry.drones])
     A = np.vstack([np.ones(3), mounts[:, 0], mounts[:, 1]])
     b = M * G * np.array([1.0, com[0], com[1]])
@@ -113,4 +114,4 @@ def test_rotor_drag_torque_sign_follows_spin() -> None:
     assert drone.rotor_spin[0] == -1
     r = drone.p_body_sensor + drone.p_sensor_rotors[0]
     np.testing.assert_allclose(w[:3], [0, 0, 1.0])
-    np.testing.assert_allclose(w[3:], np.cross(r, [0, 0, 1.0]) + [0, 0, 0.02], atol=1e-12)
+    np.testing.assert_allclose(w[3:], np.cross(r, [0, 0, 1.0]) + np.array([0, 0, 0.02]), atol=1e-12)

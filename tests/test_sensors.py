@@ -11,7 +11,9 @@ from ct_pin.plant import Plant, RotorParams
 from ct_pin.sensors import FtNoise, FtSensors, object_state
 
 
-def _payload_newton_euler(am: AssemblyModel, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+def _payload_newton_euler(
+    am: AssemblyModel, q: np.ndarray, v: np.ndarray, a: np.ndarray
+) -> np.ndarray:
     """Eq. 8 by hand: m_o (a_cg + g e_z) and I_o alpha + omega x I_o omega, about the CG, world."""
     oMb = pin.XYZQUATToSE3(q)
     R = oMb.rotation

@@ -13,10 +13,21 @@ from ct_pin.simulation import ExitStatus, run
 from tests.conftest import CONFIGS
 
 REQUIRED_KEYS = {
-    "scenario", "allocator", "n_drones", "duration_s", "exit_status", "final_position_error_m",
-    "settle_time_s", "max_abs_yaw_rad", "max_tilt_rad", "peak_rotor_thrust_N",
-    "rotor_thrust_max_N", "saturated_fraction", "contact_wrench_rms_error_last_5s",
-    "wall_time_s", "real_time_factor",
+    "scenario",
+    "allocator",
+    "n_drones",
+    "duration_s",
+    "exit_status",
+    "final_position_error_m",
+    "settle_time_s",
+    "max_abs_yaw_rad",
+    "max_tilt_rad",
+    "peak_rotor_thrust_N",
+    "rotor_thrust_max_N",
+    "saturated_fraction",
+    "contact_wrench_rms_error_last_5s",
+    "wall_time_s",
+    "real_time_factor",
 }
 
 
@@ -29,7 +40,7 @@ def short_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
 
 
 def test_run_directory_is_complete(short_run: tuple[Path, dict]) -> None:
-    out, summary = short_run
+    out, _summary = short_run
     assert {p.name for p in out.iterdir()} >= {"config.yaml", "log.npz", "summary.json"}
     on_disk = json.loads((out / "summary.json").read_text())
     assert REQUIRED_KEYS <= set(on_disk)

@@ -50,7 +50,7 @@ def _mount_offsets(config: dict[str, Any]) -> np.ndarray | None:
 
 def _quat_to_R(q: np.ndarray) -> np.ndarray:
     x, y, z, w = q[..., 3], q[..., 4], q[..., 5], q[..., 6]
-    R = np.empty(q.shape[:-1] + (3, 3))
+    R = np.empty((*q.shape[:-1], 3, 3))
     R[..., 0, 0] = 1 - 2 * (y * y + z * z)
     R[..., 0, 1] = 2 * (x * y - z * w)
     R[..., 0, 2] = 2 * (x * z + y * w)
@@ -63,7 +63,9 @@ def _quat_to_R(q: np.ndarray) -> np.ndarray:
     return R
 
 
-def fig4_pose(log: dict[str, np.ndarray], mounts: np.ndarray | None, path: Path, drone: int = 0) -> None:
+def fig4_pose(
+    log: dict[str, np.ndarray], mounts: np.ndarray | None, path: Path, drone: int = 0
+) -> None:
     """Fig. 4: position and orientation of drone 1, desired (red dashed) vs actual (blue)."""
     plt = _plt()
     t = log["t"]
@@ -103,10 +105,30 @@ def fig5_fl(log: dict[str, np.ndarray], path: Path, drone: int = 0) -> None:
     att = np.rad2deg(log["attitude_des"][:, drone])
     fig, axes = plt.subplots(3, 3, figsize=(12, 8), sharex=True)
     rows = [
-        (u[:, 0], "$u_{f_x}$ [N]", u[:, 4], "$u_{\\tau_\\theta}$ [N m]", att[:, 1], "$\\theta^d$ [deg]"),
-        (u[:, 1], "$u_{f_y}$ [N]", u[:, 3], "$u_{\\tau_\\phi}$ [N m]", att[:, 0], "$\\phi^d$ [deg]"),
-        (u[:, 2], "$u_{f_z}$ [N]", log["ft_des"][:, drone, 2], "$F_{iz}^d$ [N]",
-         log["rddot_z_des"][:, drone], "$\\ddot r_{iz}^d$ [m/s$^2$]"),
+        (
+            u[:, 0],
+            "$u_{f_x}$ [N]",
+            u[:, 4],
+            "$u_{\\tau_\\theta}$ [N m]",
+            att[:, 1],
+            "$\\theta^d$ [deg]",
+        ),
+        (
+            u[:, 1],
+            "$u_{f_y}$ [N]",
+            u[:, 3],
+            "$u_{\\tau_\\phi}$ [N m]",
+            att[:, 0],
+            "$\\phi^d$ [deg]",
+        ),
+        (
+            u[:, 2],
+            "$u_{f_z}$ [N]",
+            log["ft_des"][:, drone, 2],
+            "$F_{iz}^d$ [N]",
+            log["rddot_z_des"][:, drone],
+            "$\\ddot r_{iz}^d$ [m/s$^2$]",
+        ),
     ]
     for r, row in enumerate(rows):
         for c in range(3):
@@ -116,7 +138,9 @@ def fig5_fl(log: dict[str, np.ndarray], path: Path, drone: int = 0) -> None:
             ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
-    fig.suptitle(f"Drone {drone + 1}: FL inputs (left, middle) and outputs (right); z controller (bottom)")
+    fig.suptitle(
+        f"Drone {drone + 1}: FL inputs (left, middle) and outputs (right); z controller (bottom)"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -127,7 +151,14 @@ def fig6_contact(log: dict[str, np.ndarray], path: Path, drone: int = 0) -> None
     plt = _plt()
     t = log["t"]
     des, act = log["ft_des"][:, drone], log["ft_true"][:, drone]
-    labels = ["$f_x$ [N]", "$f_y$ [N]", "$f_z$ [N]", "$\\tau_x$ [N m]", "$\\tau_y$ [N m]", "$\\tau_z$ [N m]"]
+    labels = [
+        "$f_x$ [N]",
+        "$f_y$ [N]",
+        "$f_z$ [N]",
+        "$\\tau_x$ [N m]",
+        "$\\tau_y$ [N m]",
+        "$\\tau_z$ [N m]",
+    ]
     fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
     for k in range(6):
         ax = axes[k // 3, k % 3]
@@ -212,7 +243,8 @@ def overview(log: dict[str, np.ndarray], summary: dict[str, Any], path: Path) ->
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     fig.suptitle(
-        f"{summary.get('scenario', '')} [{summary.get('allocator', '')}]: {summary.get('exit_status', '')}"
+        f"{summary.get('scenario', '')} [{summary.get('allocator', '')}]: "
+        f"{summary.get('exit_status', '')}"
     )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -228,7 +260,13 @@ def plot_run(run_dir: str | Path) -> list[Path]:
     if len(log["t"]) == 0:
         return []
     mounts = _mount_offsets(config)
-    files = [out / "overview.png", out / "fig4_pose_drone1.png", out / "fig5_fl_drone1.png", out / "fig6_contact_drone1.png", out / "fig3_fl_surface.png"]
+    files = [
+        out / "overview.png",
+        out / "fig4_pose_drone1.png",
+        out / "fig5_fl_drone1.png",
+        out / "fig6_contact_drone1.png",
+        out / "fig3_fl_surface.png",
+    ]
     overview(log, summary, files[0])
     fig4_pose(log, mounts, files[1])
     fig5_fl(log, files[2])
@@ -236,6 +274,10 @@ def plot_run(run_dir: str | Path) -> list[Path]:
     from ct_pin.fuzzy import load_rule_base, paper_rule_base
 
     rules = (config.get("controller", {}).get("fuzzy", {}) or {}).get("rules", "paper")
-    rb = paper_rule_base() if rules == "paper" else load_rule_base(Path(config.get("_source_dir", ".")) / rules)
+    rb = (
+        paper_rule_base()
+        if rules == "paper"
+        else load_rule_base(Path(config.get("_source_dir", ".")) / rules)
+    )
     fig3_surface(rb, files[4])
     return files
