@@ -30,6 +30,8 @@ from ct_pin.errors import ConfigError
 
 __all__ = [
     "LABELS",
+    "MF_KINDS",
+    "PAPER_TABLE1",
     "FuzzyRuleBase",
     "FuzzySurface",
     "MembershipFunction",
@@ -108,7 +110,6 @@ class MembershipFunction:
 
     Raises:
         ConfigError: unknown kind, wrong number of params, non-finite or unordered params.
-
     """
 
     label: str
@@ -152,7 +153,6 @@ class MembershipFunction:
 
         Returns:
             Degrees in ``[0, 1]``, same shape as ``x`` (float64).
-
         """
         xa = np.asarray(x, dtype=np.float64)
         flat = xa.reshape(-1)
@@ -219,7 +219,6 @@ class FuzzyRuleBase:
     Raises:
         ConfigError: on any invalid field; ``field`` names it as the YAML loader spells it
             (``rules[1][3]``, ``input_mfs.NM``).
-
     """
 
     input_universe: tuple[float, float] = (-1.0, 1.0)
@@ -347,7 +346,6 @@ def paper_rule_base() -> FuzzyRuleBase:
 
     Returns:
         The validated rule base (cached; it is immutable).
-
     """
     mfs = tuple(MembershipFunction(label, kind, params) for label, kind, params in _PAPER_MF_PARAMS)
     return FuzzyRuleBase(
@@ -369,7 +367,6 @@ def rule_base_to_dict(rb: FuzzyRuleBase) -> dict[str, Any]:
     Returns:
         A dict of lists, floats, ints and strings that ``yaml.safe_dump`` can write and
         :func:`load_rule_base` reads back to an equal rule base.
-
     """
 
     def mfs(group: tuple[MembershipFunction, ...]) -> dict[str, Any]:
@@ -404,7 +401,6 @@ def rule_base_from_dict(
         ConfigError: unknown or missing keys, wrong types, unknown labels, a table that is not
             5x5, MFs that do not cover the universe, ...; the message names the field and what
             would be valid.
-
     """
     pre = f"{field_prefix}." if field_prefix else ""
 
@@ -495,7 +491,6 @@ def load_rule_base(path: str | Path) -> FuzzyRuleBase:
     Raises:
         ConfigError: the file cannot be read, is not valid YAML, or does not describe a valid
             rule base (see :func:`rule_base_from_dict`). The message names the file.
-
     """
     name = str(path)
     try:
@@ -598,7 +593,6 @@ class _Compiled:
         Args:
             u_force: clipped force inputs, shape ``(N,)``.
             u_torque: clipped torque inputs, shape ``(N,)``.
-
         """
         mu_f = np.stack([mf(u_force) for mf in self.input_mfs], axis=1)  # (N, 5)
         mu_t = np.stack([mf(u_torque) for mf in self.input_mfs], axis=1)
@@ -620,7 +614,6 @@ class _Compiled:
         Returns:
             ``((cell_rise, valid_rise), (cell_fall, valid_fall))``, each array the shape of
             ``levels``; invalid cells hold an arbitrary in-range index.
-
         """
         n_pts = self.grid.size
         ok = (levels > 0.0) & (levels <= self.ymax[term])
@@ -725,7 +718,6 @@ def mamdani_exact(rb: FuzzyRuleBase, u_force: npt.ArrayLike, u_torque: npt.Array
         Normalised output (desired tilt) in the output universe, float64 array of the
         broadcast shape (0-d for scalar inputs). NaN where an input is NaN; 0 where no rule
         fires (impossible for a valid rule base, whose MFs cover the universe).
-
     """
     uf, ut = np.broadcast_arrays(
         np.asarray(u_force, dtype=np.float64), np.asarray(u_torque, dtype=np.float64)
@@ -773,7 +765,6 @@ class FuzzySurface:
         nodes: node coordinates, shape ``(n_grid,)``, shared by both inputs.
         values: exact output at the nodes, shape ``(n_grid, n_grid)``, indexed
             ``[torque node, force node]`` (read-only).
-
     """
 
     _SMALL = 8
@@ -810,7 +801,6 @@ class FuzzySurface:
 
         Returns:
             Normalised output; NaN if an input is NaN.
-
         """
         lo, hi, inv_h, last, a, b, c, d = self._fast
         if u_force != u_force or u_torque != u_torque:  # NaN
@@ -838,7 +828,6 @@ class FuzzySurface:
         Returns:
             Normalised output, float64 array of the broadcast shape (0-d for scalars);
             NaN where an input is NaN.
-
         """
         if type(u_force) in _SCALAR_TYPES and type(u_torque) in _SCALAR_TYPES:
             uf0, ut0 = cast(float, u_force), cast(float, u_torque)
@@ -883,7 +872,6 @@ class FuzzySurface:
 
         Returns:
             The measured maximum absolute error (normalised output units).
-
         """
         n = self.n_grid - 1 if n_check is None else int(n_check)
         if n < 1:
