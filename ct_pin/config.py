@@ -213,6 +213,8 @@ class ControllerConfig:
         gains: the paper's gains.
         attitude: inner-loop attitude PD.
         fuzzy: FL scaling and evaluation.
+        implementation: ``compiled`` (the numba kernel, when available) or ``numpy`` (the
+            reference path); both give the same result to round-off.
     """
 
     type: Literal["fuzzy", "linear"] = "fuzzy"
@@ -221,6 +223,7 @@ class ControllerConfig:
     gains: Gains = field(default_factory=Gains)
     attitude: AttitudeConfig = field(default_factory=AttitudeConfig)
     fuzzy: FuzzyConfig = field(default_factory=FuzzyConfig)
+    implementation: Literal["compiled", "numpy"] = "compiled"
 
 
 @dataclass(frozen=True)

@@ -24,19 +24,21 @@ Per drone, one control step:
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
+from ct_pin import kernels
 from ct_pin.config import ControllerConfig
 from ct_pin.fuzzy import FuzzyRuleBase, FuzzySurface, mamdani_exact
 from ct_pin.geometry import AssemblyGeometry
 from ct_pin.mixer import mixer_matrix
 from ct_pin.reference import Reference
 from ct_pin.sensors import ObjectState
-from ct_pin.spatial import FloatArray, cross
+from ct_pin.spatial import FloatArray, skew
 
 
 @functools.lru_cache(maxsize=8)
@@ -52,7 +54,7 @@ class DroneOutputs:
     Attributes:
         thrust_cmd: rotor thrust commands after clipping (N), shape (n, 4).
         u: eq. 24 inputs ``[u_fx u_fy u_fz u_tau_phi u_tau_theta u_tau_psi]``, world axes, (n, 6).
-        fl_inputs: normalised FL inputs ``[pitch force, pitch torque, roll force, roll torque]``
+        fl_inputs: normalised FL inputs ``[pitch force, roll force, pitch torque, roll torque]``
             after saturation to the universe, shape (n, 4).
         attitude_des: ``[phi^d, theta^d]`` (rad), shape (n, 2).
         rddot_z_des: eq. 26 desired vertical acceleration (m/s^2), shape (n,).
@@ -128,7 +130,54 @@ class DroneControllers:
                 self._fl = lambda a, b: mamdani_exact(rule_base, a, b)
         self.eta_F = np.zeros((self.n, 6))
         self.last_ft = np.full((self.n, 6), np.nan)
-        self.last_ft_valid = False
+        # Precomputed for the hot path (all row-wise).
+        self._K_Omega = self.K * self.Omega
+        self._K_Psi = self.K * self.Psi
+        # s_ang x (R d_i) = R (s_ang_B x d_i) = R (-hat(d_i)) s_ang_B, stacked over drones.
+        self._minus_hat_d = np.vstack([-skew(d) for d in self.d_body])  # (3n, 3)
+        # FL inputs [pitch force, roll force, pitch torque, roll torque] from u's columns.
+        self._fl_cols = np.array([0, 1, 4, 3])
+        self._fl_scale = np.array(
+            [
+                1.0 / self.force_scale,
+                1.0 / self.force_scale,
+                1.0 / self.torque_scale[1],
+                -1.0 / self.torque_scale[0],
+            ]
+        )
+        self._att_sign = np.array([-self.theta_max, self.theta_max])
+        self._z_offset = self.m_o * self.g / self.n
+        self._sensor_aligned = bool(np.allclose(self.R_body_sensor, np.eye(3)))
+        self._no_fault = np.zeros(self.n, dtype=bool)
+        self._wrench_cmd = np.zeros((self.n, 4))
+        self._err = np.zeros((self.n, 3))
+        self._thrust_mid = 0.5 * (thrust_min + thrust_max)
+        self._thrust_half = 0.5 * (thrust_max - thrust_min) - 1e-12
+        # The compiled kernel: surface lookup (or the linear map) plus everything above.
+        self._use_kernel = (
+            kernels.AVAILABLE
+            and cfg.implementation == "compiled"
+            and (cfg.type == "linear" or fz.evaluation == "surface")
+        )
+        if cfg.type == "fuzzy" and fz.evaluation == "surface":
+            surf = fuzzy_surface(rule_base, fz.grid)
+            self._surface_values = np.ascontiguousarray(surf.values)
+            lo, hi = rule_base.input_universe
+            self._surface_range = np.array([lo, hi, (fz.grid - 1) / (hi - lo)])
+        else:
+            self._surface_values = np.zeros((2, 2))
+            self._surface_range = np.array([-1.0, 1.0, 0.5])
+        self._gains = np.concatenate(
+            [
+                self.K,
+                self._K_Omega,
+                self._K_Psi,
+                self._fl_scale,
+                [self.theta_max, self.kpz, self._z_offset, self.g, thrust_min, thrust_max],
+                self.kp_att,
+                self.kd_att,
+            ]
+        )
 
     def reset(self) -> None:
         """Zero the contact-error integrals and forget the last valid readings."""
@@ -151,6 +200,57 @@ class DroneControllers:
     ) -> DroneOutputs:
         """One control step of every drone (row-wise; see the module docstring).
 
+        Uses the compiled kernel (:mod:`ct_pin.kernels`) when it applies, else
+        :meth:`step_reference`. Arguments and result as for :meth:`step_reference`.
+        """
+        if not self._use_kernel:
+            return self.step_reference(state, ref, F_des_world, F_meas_world, dt)
+        F_meas, bad = self._filter_readings(F_des_world, F_meas_world)
+        n = self.n
+        out = DroneOutputs(
+            thrust_cmd=np.empty((n, 4)),
+            u=np.empty((n, 6)),
+            fl_inputs=np.empty((n, 4)),
+            attitude_des=np.empty((n, 2)),
+            rddot_z_des=np.empty(n),
+            collective=np.empty(n),
+            saturated=np.empty(n, dtype=np.bool_),
+            ft_held=bad,
+        )
+        kernels.drone_step(
+            F_des_world, F_meas, self.eta_F, ref.s_o, state.R_world_body, state.eta,
+            state.omega, float(ref.rddot_or[2]), dt, self.d_body, self.R_body_sensor,
+            self.mixers, self.m_i, self.m_share, self._gains, self._surface_values,
+            self._surface_range, self.cfg.type == "linear", self.cfg.thrust_law == "feedforward",
+            out.thrust_cmd, out.u, out.fl_inputs, out.attitude_des, out.rddot_z_des,
+            out.collective, out.saturated,
+        )  # fmt: skip
+        return out
+
+    def _filter_readings(
+        self, F_des_world: FloatArray, F_meas_world: FloatArray
+    ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        """Hold a drone's last valid reading when the new one is not finite (row-wise)."""
+        if math.isfinite(float(F_meas_world.sum())):
+            self.last_ft = F_meas_world
+            return F_meas_world, self._no_fault
+        bad = np.asarray(~np.isfinite(F_meas_world).all(axis=1))
+        F_meas = np.where(bad[:, None], self.last_ft, F_meas_world)
+        # Before any valid reading exists, trust the desired wrench (zero error).
+        F_meas = np.where(np.isfinite(F_meas), F_meas, F_des_world)
+        self.last_ft = np.where(bad[:, None], self.last_ft, F_meas_world)
+        return F_meas, bad
+
+    def step_reference(
+        self,
+        state: ObjectState,
+        ref: Reference,
+        F_des_world: FloatArray,
+        F_meas_world: FloatArray,
+        dt: float,
+    ) -> DroneOutputs:
+        """One control step of every drone in numpy (the reference path; row-wise).
+
         Args:
             state: broadcast object state.
             ref: broadcast reference (each drone computes the same).
@@ -158,71 +258,65 @@ class DroneControllers:
             F_meas_world: each drone's own F/T reading, world axes at its mount, (n, 6).
             dt: control period (s).
         """
-        # Fault tolerance: hold a drone's last valid reading when the new one is not finite.
-        bad: npt.NDArray[np.bool_] = np.asarray(~np.isfinite(F_meas_world).all(axis=1))
-        F_meas = F_meas_world
-        if bad.any():
-            F_meas = np.where(bad[:, None], self.last_ft, F_meas_world)
-            # Before any valid reading exists, trust the desired wrench (zero error).
-            F_meas = np.where(np.isfinite(F_meas), F_meas, F_des_world)
-        self.last_ft = np.where(bad[:, None], self.last_ft, F_meas_world)
+        F_meas, bad = self._filter_readings(F_des_world, F_meas_world)
 
         R = state.R_world_body
-        d_world = self.d_body @ R.T  # (n, 3)
         s_o = ref.s_o
-        # W_i^T s_o = [s_lin + s_ang x d_i; s_ang]
-        WTs = np.empty((self.n, 6))
-        WTs[:, :3] = s_o[:3] + cross(s_o[3:], d_world)
+        n = self.n
+        # W_i^T s_o = [s_lin + s_ang x d_i; s_ang] (eq. 23's first term)
+        WTs = np.empty((n, 6))
+        WTs[:, :3] = s_o[:3] + (self._minus_hat_d @ (s_o[3:] @ R)).reshape(n, 3) @ R.T
         WTs[:, 3:] = s_o[3:]
         dF = F_des_world - F_meas
         self.eta_F += dF * dt
-        s_i = WTs - self.Omega * dF - self.Psi * self.eta_F  # eq. 23
-        u = F_des_world - self.K * s_i  # eq. 24
+        # u = F^d - K s_i with s_i = W_i^T s_o - Omega dF - Psi eta_F   (eq. 23-24)
+        u = F_des_world - self.K * WTs + self._K_Omega * dF + self._K_Psi * self.eta_F
 
-        # FL FT-FC, pitch and (mirrored) roll.
-        xf_p = np.clip(u[:, 0] / self.force_scale, -1.0, 1.0)
-        xt_p = np.clip(u[:, 4] / self.torque_scale[1], -1.0, 1.0)
-        xf_r = np.clip(u[:, 1] / self.force_scale, -1.0, 1.0)
-        xt_r = np.clip(-u[:, 3] / self.torque_scale[0], -1.0, 1.0)
-        out = self.fl(np.concatenate([xf_p, xf_r]), np.concatenate([xt_p, xt_r]))
-        theta_d = self.theta_max * out[: self.n]
-        phi_d = -self.theta_max * out[self.n :]
+        # FL FT-FC: pitch from (u_fx, u_tau_theta); roll mirrored from (u_fy, -u_tau_phi).
+        # (np.minimum/np.maximum: np.clip costs a few microseconds more on small arrays)
+        X = np.minimum(np.maximum(u.take(self._fl_cols, axis=1) * self._fl_scale, -1.0), 1.0)
+        out = self.fl(X[:, :2].T.ravel(), X[:, 2:].T.ravel())  # [pitch (n); roll (n)]
+        att_des = out.reshape(2, n)[::-1].T * self._att_sign  # [phi^d, theta^d]
 
         # Z axis, eq. 26, and the thrust law.
-        rz = self.kpz * (u[:, 2] - self.m_o * self.g / self.n)
+        u_fz = u[:, 2]
+        rz = self.kpz * (u_fz - self._z_offset)
         phi, theta, psi = state.eta
-        tilt = max(np.cos(phi) * np.cos(theta), 0.5)
+        tilt = max(math.cos(phi) * math.cos(theta), 0.5)
         if self.cfg.thrust_law == "paper":
             collective = self.m_share * (self.g + rz)
         else:
             # The drone's own weight and inertia, then its contact-force demand passed 1:1.
+            f_dz = F_des_world[:, 2]
             collective = (
                 self.m_i * (self.g + ref.rddot_or[2])
-                + F_des_world[:, 2]
-                + self.m_share * self.kpz * (u[:, 2] - F_des_world[:, 2])
+                + f_dz
+                + (self.m_share * self.kpz) * (u_fz - f_dz)
             )
         collective = collective / tilt
 
         # Attitude PD on the shared attitude, body axes; yaw torque demand fed forward.
-        omega_b = R.T @ state.omega
-        err = np.stack(
-            [phi_d - phi, theta_d - theta, np.full(self.n, -((psi + np.pi) % (2 * np.pi) - np.pi))],
-            axis=1,
-        )
-        torque_b = self.kp_att * err - self.kd_att * omega_b
-        torque_b[:, 2] += (R.T @ np.array([0.0, 0.0, 1.0]))[2] * u[:, 5]
-        torque_s = np.einsum("nji,nj->ni", self.R_body_sensor, torque_b)  # into sensor axes
-        wrench_cmd = np.concatenate([collective[:, None], torque_s], axis=1)
-        thrusts = np.einsum("nij,nj->ni", self.mixers, wrench_cmd)
-        clipped = np.clip(thrusts, self.thrust_min, self.thrust_max)
-        saturated = (
-            (thrusts <= self.thrust_min + 1e-12) | (thrusts >= self.thrust_max - 1e-12)
-        ).any(axis=1)
+        err = self._err
+        err[:, :2] = att_des
+        err[:, 0] -= phi
+        err[:, 1] -= theta
+        err[:, 2] = -((psi + math.pi) % (2 * math.pi) - math.pi)
+        torque_b = self.kp_att * err - self.kd_att * (state.omega @ R)
+        torque_b[:, 2] += R[2, 2] * u[:, 5]
+        wrench_cmd = self._wrench_cmd
+        wrench_cmd[:, 0] = collective
+        if self._sensor_aligned:
+            wrench_cmd[:, 1:] = torque_b
+        else:
+            wrench_cmd[:, 1:] = np.einsum("nji,nj->ni", self.R_body_sensor, torque_b)
+        thrusts = np.matmul(self.mixers, wrench_cmd[:, :, None])[:, :, 0]
+        clipped = np.minimum(np.maximum(thrusts, self.thrust_min), self.thrust_max)
+        saturated = (np.abs(thrusts - self._thrust_mid) >= self._thrust_half).any(axis=1)
         return DroneOutputs(
             thrust_cmd=clipped,
             u=u,
-            fl_inputs=np.stack([xf_p, xt_p, xf_r, xt_r], axis=1),
-            attitude_des=np.stack([phi_d, theta_d], axis=1),
+            fl_inputs=X,
+            attitude_des=att_des,
             rddot_z_des=rz,
             collective=collective,
             saturated=saturated,

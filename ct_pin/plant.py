@@ -115,7 +115,7 @@ class Plant:
 
     def apply_command(self, thrust_cmd: FloatArray) -> None:
         """Update the actual thrusts from a command (n, 4): lag, faults, clipping."""
-        cmd = np.clip(thrust_cmd, self.rotors.thrust_min, self.rotors.thrust_max)
+        cmd = np.minimum(np.maximum(thrust_cmd, self.rotors.thrust_min), self.rotors.thrust_max)
         if self._lag:
             self.thrusts = self.thrusts + self._lag * (cmd - self.thrusts)
         else:

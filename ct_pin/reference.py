@@ -7,6 +7,7 @@ computes it once per control step and hands the same result to each drone.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,6 +73,7 @@ class ReferenceModel:
         self.mode = reference_velocity
         self.lam = np.zeros(3) if lam is None else np.asarray(lam, float)
         self.g = gravity
+        self._inertia_inv_body = np.linalg.inv(self.inertia_cg_body)
         self.rdot_or = np.zeros(3)
 
     def reset(self) -> None:
@@ -95,21 +97,16 @@ class ReferenceModel:
             rdot_or = self.rdot_or
         else:
             rdot_or = self.lam * e_o
-        s, c = np.sin(psi_goal), np.cos(psi_goal)
-        eta_or = np.array(
-            [
-                (rddot[0] * s - rddot[1] * c) / self.g,
-                (rddot[0] * c + rddot[1] * s) / self.g,
-                psi_goal,
-            ]
-        )  # eq. 15-17
+        s, c = math.sin(psi_goal), math.cos(psi_goal)
+        ax, ay = float(rddot[0]), float(rddot[1])
+        eta_or = np.array([(ax * s - ay * c) / self.g, (ax * c + ay * s) / self.g, psi_goal])
+        # eq. 15-17
         omega_or = np.zeros(3)
         R = state.R_world_body
-        I_world = R @ self.inertia_cg_body @ R.T
         d_eta = eta_or - state.eta
-        d_eta[2] = (d_eta[2] + np.pi) % (2 * np.pi) - np.pi
-        alpha = np.linalg.solve(
-            I_world, self.kp_eta * d_eta + self.kd_eta * (omega_or - state.omega)
-        )  # eq. 18
+        d_eta[2] = (d_eta[2] + math.pi) % (2 * math.pi) - math.pi
+        # eq. 18, with I_o in world axes: I_world^-1 = R I_body^-1 R^T
+        torque = self.kp_eta * d_eta + self.kd_eta * (omega_or - state.omega)
+        alpha = R @ (self._inertia_inv_body @ (torque @ R))
         s_o = np.concatenate([state.rdot_o - rdot_or, state.omega - omega_or])  # eq. 19
         return Reference(rddot, rdot_or.copy(), eta_or, alpha, omega_or, s_o, e_o)

@@ -19,7 +19,7 @@ import pinocchio as pin
 
 from ct_pin.mixer import rotor_wrench_matrix
 from ct_pin.model import AssemblyModel
-from ct_pin.spatial import FloatArray, cross, euler_zxy
+from ct_pin.spatial import FloatArray, euler_zxy, skew
 
 
 @dataclass(frozen=True)
@@ -75,12 +75,12 @@ class FtNoise:
     delay_steps: int = 0
 
 
-def _motion_action(M: pin.SE3) -> FloatArray:
-    return np.array(M.action)
-
-
 class FtSensors:
     """All drones' F/T sensors, vectorised over drones.
+
+    Everything is computed in the payload frame B with stacked per-drone matrices, so one
+    reading of all n sensors costs a dozen numpy calls whatever n is. Wrenches are returned at
+    each mount point (the sensor origin) in B axes; :meth:`to_world` rotates them.
 
     Args:
         am: the assembly.
@@ -97,21 +97,40 @@ class FtSensors:
         rng: np.random.Generator | None = None,
     ) -> None:
         self.am = am
-        self.n = am.n
+        n = self.n = am.n
         g = am.geometry.gravity
         geo = am.geometry.drones
-        # Sensor-frame motion from root-joint motion: v_S = X_S @ v_B.
-        self.X_sensor_body = np.stack([_motion_action(fr.jMs.inverse()) for fr in am.drone_frames])
+        inertia_b, gravity_b, rotor_b, to_mount = [], [], [], []
+        for d, fr in zip(geo, am.drone_frames, strict=True):
+            Y_b = fr.jMs.act(
+                pin.Inertia(d.mass, d.p_sensor_com.copy(), d.inertia_sensor_com.copy())
+            )
+            inertia_b.append(Y_b.matrix())
+            c = Y_b.lever  # drone CoM in B
+            G = np.zeros((6, 3))
+            G[:3] = d.mass * g * np.eye(3)
+            G[3:] = d.mass * g * skew(c)
+            gravity_b.append(G)
+            B_s = rotor_wrench_matrix(d, drag_coefficient)  # at sensor origin, S axes
+            X = np.zeros((6, 6))  # force transform S -> B origin
+            X[:3, :3] = X[3:, 3:] = fr.jMs.rotation
+            X[3:, :3] = skew(fr.jMs.translation) @ fr.jMs.rotation
+            rotor_b.append(X @ B_s)
+            T = np.eye(6)  # force transport from B origin to the mount, B axes
+            T[3:, :3] = -skew(fr.jMs.translation)
+            to_mount.append(T)
+        self.inertia_stack = np.vstack(inertia_b)  # (6n, 6)
+        self.gravity_stack = np.vstack(gravity_b)  # (6n, 3)
+        self.rotor_stack = np.stack(rotor_b)  # (n, 6, 4), wrench at B origin
+        self.to_mount = np.stack(to_mount)  # (n, 6, 6)
         self.R_body_sensor = np.stack([fr.jMs.rotation for fr in am.drone_frames])
-        self.inertia_sensor = np.stack([d.spatial_inertia_sensor for d in geo])
-        self.B_rotor = np.stack([rotor_wrench_matrix(d, drag_coefficient) for d in geo])
-        self.weight = np.array([d.mass * g for d in geo])
-        self.p_sensor_com = np.stack([d.p_sensor_com for d in geo])
+        self._sensor_aligned = bool(np.allclose(self.R_body_sensor, np.eye(3)))
         self.noise = noise or FtNoise()
         self.rng = rng or np.random.default_rng(0)
         self._bias = np.concatenate([self.noise.force_bias, self.noise.torque_bias])
         self._std = np.array([self.noise.force_std] * 3 + [self.noise.torque_std] * 3)
         self._previous: FloatArray | None = None
+        self._n6 = (n, 6)
 
     def true_wrenches(
         self,
@@ -120,7 +139,10 @@ class FtSensors:
         a_body: FloatArray,
         thrusts: FloatArray,
     ) -> FloatArray:
-        """Exact contact wrenches in each sensor's axes, at each sensor origin.
+        """Exact contact wrenches at each mount point, in payload (B) axes.
+
+        ``F_i = rotors_i + weight_i - (I_i a + v x* I_i v)``, all at B's origin, then moved to
+        the mount.
 
         Args:
             R_world_body: attitude (3, 3).
@@ -129,41 +151,38 @@ class FtSensors:
             thrusts: actual rotor thrusts (n, 4) (N).
 
         Returns:
-            F_i in sensor axes S_i, shape (n, 6).
+            F_i at mount i in B axes, shape (n, 6).
         """
-        vS = self.X_sensor_body @ v_body  # (n, 6)
-        aS = self.X_sensor_body @ a_body
-        h = np.einsum("nij,nj->ni", self.inertia_sensor, vS)  # momentum [lin; ang]
-        Ia = np.einsum("nij,nj->ni", self.inertia_sensor, aS)
-        w, vl = vS[:, 3:], vS[:, :3]
-        ne = Ia
-        ne[:, :3] += cross(w, h[:, :3])
-        ne[:, 3:] += cross(w, h[:, 3:]) + cross(vl, h[:, :3])
-        rotor = np.einsum("nij,nj->ni", self.B_rotor, thrusts)
-        # Gravity in sensor axes: R_SW (0, 0, -m g), at the CoM.
-        down_S = -(R_world_body @ self.R_body_sensor).transpose(0, 2, 1)[:, :, 2]  # (n, 3)
-        fg = down_S * self.weight[:, None]
-        grav = np.concatenate([fg, cross(self.p_sensor_com, fg)], axis=1)
-        return rotor + grav - ne
+        n6 = self._n6
+        Ia = (self.inertia_stack @ a_body).reshape(n6)
+        h = (self.inertia_stack @ v_body).reshape(n6)
+        # v x* h = -ad_v^T h; row-wise: h @ (-ad_v)
+        ne = Ia - h @ pin.Motion(v_body).action
+        rotor = np.einsum("nij,nj->ni", self.rotor_stack, thrusts)
+        grav = (self.gravity_stack @ (-R_world_body[2])).reshape(n6)
+        return np.einsum("nij,nj->ni", self.to_mount, rotor + grav - ne)
 
-    def to_world(self, R_world_body: FloatArray, wrench_sensor: FloatArray) -> FloatArray:
-        """Rotate sensor-axes wrenches (n, 6) into world axes (same points)."""
-        R_ws = R_world_body @ self.R_body_sensor  # (n, 3, 3)
-        f = np.einsum("nij,nj->ni", R_ws, wrench_sensor[:, :3])
-        t = np.einsum("nij,nj->ni", R_ws, wrench_sensor[:, 3:])
+    def to_world(self, R_world_body: FloatArray, wrench_body: FloatArray) -> FloatArray:
+        """Rotate B-axes wrenches (n, 6) into world axes (same points)."""
+        return (wrench_body.reshape(-1, 3) @ R_world_body.T).reshape(wrench_body.shape)
+
+    def _sensor_to_body(self, w_sensor: FloatArray) -> FloatArray:
+        if self._sensor_aligned:
+            return w_sensor
+        f = np.einsum("nij,nj->ni", self.R_body_sensor, w_sensor[:, :3])
+        t = np.einsum("nij,nj->ni", self.R_body_sensor, w_sensor[:, 3:])
         return np.concatenate([f, t], axis=1)
 
-    def measure_from_true(self, R_world_body: FloatArray, true_sensor: FloatArray) -> FloatArray:
-        """What the sensors report given the true wrenches in sensor axes (n, 6).
+    def measure_from_true(self, R_world_body: FloatArray, true_body: FloatArray) -> FloatArray:
+        """What the sensors report given the true wrenches at the mounts in B axes (n, 6).
 
-        True wrench + bias + Gaussian noise (sensor axes), optionally one sample late, rotated
-        into world axes at each mount; shape (n, 6).
+        True wrench + bias + Gaussian noise (both in each sensor's own axes), optionally one
+        sample late, rotated into world axes at each mount; shape (n, 6).
         """
-        reading = true_sensor
-        if self._std.any():
-            reading = reading + self.rng.standard_normal(reading.shape) * self._std
-        if self._bias.any():
-            reading = reading + self._bias
+        reading = true_body
+        if self._std.any() or self._bias.any():
+            err = self.rng.standard_normal(reading.shape) * self._std + self._bias
+            reading = reading + self._sensor_to_body(err)
         world = self.to_world(R_world_body, reading)
         if self.noise.delay_steps:
             previous, self._previous = self._previous, world

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ from ct_pin.object_wrench import ObjectWrench
 from ct_pin.plant import Plant, RotorParams
 from ct_pin.reference import ReferenceModel
 from ct_pin.sensors import FtNoise, FtSensors, ObjectState, object_state
-from ct_pin.spatial import FloatArray, rotation_zxy, tilt_angle
+from ct_pin.spatial import FloatArray, rotation_zxy
 
 
 class ExitStatus(enum.StrEnum):
@@ -248,6 +249,7 @@ class Simulation:
         self.plant.apply_command(self.hover_thrusts())
         self.goal = np.array(sc.goal.position)
         self.control_dt = 1.0 / sc.rates.control_hz
+        self._max_tilt = math.radians(sc.limits.max_tilt_deg)
 
     def hover_thrusts(self) -> FloatArray:
         """Per-rotor thrust if every rotor carried an equal share of the total weight (n, 4)."""
@@ -288,16 +290,23 @@ class Simulation:
             alloc_time=res.solve_time_s,
         )
 
-    def check(self) -> ExitStatus | None:
-        """The divergence checks on the plant's current state (None if fine)."""
+    def check(self) -> tuple[ExitStatus | None, float]:
+        """The divergence checks on the plant's current state.
+
+        Returns:
+            The reason to stop (None if fine) and the current tilt angle (rad).
+        """
         q, v = self.plant.q, self.plant.v
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            return ExitStatus.NON_FINITE
-        if tilt_angle(self.plant.R_world_body) > np.deg2rad(self.sc.limits.max_tilt_deg):
-            return ExitStatus.TILT_LIMIT
+        if not math.isfinite(float(q.sum() + v.sum())):
+            return ExitStatus.NON_FINITE, math.nan
+        # cos(tilt) = R[2, 2] = 1 - 2 (qx^2 + qy^2)
+        qx, qy = float(q[3]), float(q[4])
+        tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
+        if tilt > self._max_tilt:
+            return ExitStatus.TILT_LIMIT, tilt
         if q[2] < self.sc.limits.ground_z:
-            return ExitStatus.BELOW_GROUND
-        return None
+            return ExitStatus.BELOW_GROUND, tilt
+        return None, tilt
 
 
 def summarize(
@@ -416,23 +425,29 @@ def run(
     try:
         for k in range(steps):
             rec = sim.control_step()
+            bad, tilt = sim.check()
             stats["steps"] += 1
             if rec.out.saturated.any():
                 stats["saturated_steps"] += 1
-            _phi, _theta, psi = rec.eta
-            stats["max_abs_yaw"] = max(stats["max_abs_yaw"], abs(psi))
-            stats["max_tilt"] = max(stats["max_tilt"], tilt_angle(sim.plant.R_world_body))
-            stats["peak_thrust"] = max(stats["peak_thrust"], float(rec.thrusts.max()))
+            psi = abs(float(rec.eta[2]))
+            if psi > stats["max_abs_yaw"]:
+                stats["max_abs_yaw"] = psi
+            if tilt > stats["max_tilt"]:
+                stats["max_tilt"] = tilt
+            peak = float(rec.thrusts.max())
+            if peak > stats["peak_thrust"]:
+                stats["peak_thrust"] = peak
             stats["alloc_time_sum"] += rec.alloc_time
-            stats["alloc_time_max"] = max(stats["alloc_time_max"], rec.alloc_time)
-            stats["ft_held"] += int(rec.out.ft_held.sum())
+            if rec.alloc_time > stats["alloc_time_max"]:
+                stats["alloc_time_max"] = rec.alloc_time
+            if rec.out.ft_held.any():
+                stats["ft_held"] += int(rec.out.ft_held.sum())
             if k % decim == 0:
                 log.append(rec)
             if on_step is not None:
                 on_step(sim, rec)
             if bar is not None and k % 1000 == 0:
                 bar.update(min(1000, steps - bar.n))
-            bad = sim.check()
             if bad is not None:
                 status = bad
                 break

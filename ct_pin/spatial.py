@@ -6,6 +6,8 @@ first); a wrench "at P" has its torque taken about point P; angles in radians.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -62,10 +64,10 @@ def euler_zxy(R_world_body: FloatArray) -> FloatArray:
         ``[phi, theta, psi]`` (roll, pitch, yaw; rad), shape (3,). Roll lies in
         [-pi/2, pi/2]; pitch and yaw in (-pi, pi].
     """
-    R = R_world_body
-    phi = float(np.arcsin(np.clip(R[2, 1], -1.0, 1.0)))
-    theta = float(np.arctan2(-R[2, 0], R[2, 2]))
-    psi = float(np.arctan2(-R[0, 1], R[1, 1]))
+    R = R_world_body.tolist()  # plain floats: math is much cheaper than numpy on scalars
+    phi = math.asin(max(-1.0, min(1.0, R[2][1])))
+    theta = math.atan2(-R[2][0], R[2][2])
+    psi = math.atan2(-R[0][1], R[1][1])
     return np.array([phi, theta, psi])
 
 
