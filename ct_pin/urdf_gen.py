@@ -1,7 +1,23 @@
 """Write URDFs that follow the ct-pin convention (docs/urdf.md) from a small shape description.
 
-Pure Python + numpy: computes the plate's mass properties in closed form (uniform prism plus an
-optional CG shift) and writes the URDF and an OBJ mesh of the payload beside it.
+Pure Python + numpy: computes the payload's mass properties in closed form (a uniform prism,
+an optional CG shift, optional point masses combined exactly by the parallel-axis theorem) and
+writes the URDF and an OBJ mesh of the payload beside it.
+
+Two levels:
+
+- :class:`AssemblySpec` (with :class:`PlateSpec`, :class:`PointMass`, :class:`DroneSpec`) is the
+  concrete description: vertices, masses and mount placements in the payload frame B.
+  :func:`write_assembly` writes it.
+- :class:`ShapeSpec` is the small user-facing description (a preset or a vertex list, mass or
+  density, CG offset or point masses, mount points by vertices / list / evenly spaced on the
+  boundary, drone types). :func:`shape_from_dict` / :func:`load_shape` read it from YAML,
+  :func:`build_assembly` turns it into an :class:`AssemblySpec`, :func:`write_shape` writes it.
+  ``ct-pin make-urdf`` (:mod:`ct_pin.make_urdf`) is its command line.
+
+Frames: B, the payload frame, sits at the geometric centre (the centroid of the outline, at
+mid-depth of the prism); x and y span the outline's plane, z is its normal (the prism spans
+``z in [-depth/2, +depth/2]``).
 """
 
 from __future__ import annotations
@@ -9,12 +25,15 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Literal, get_args
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from ct_pin.errors import ConfigError
 from ct_pin.spatial import FloatArray
 
 HECTOR_MESH = (
@@ -23,7 +42,23 @@ HECTOR_MESH = (
 HECTOR_ARM_M = 0.31
 """Approximate rotor-centre radius of the hector mesh (m); the mesh is scaled so it matches L."""
 
+POINT_MASS_DENSITY = 7800.0
+"""Density (kg/m^3, steel) used only to size the sphere that draws a point mass."""
 
+Vec3 = tuple[float, float, float]
+
+
+class ShapeError(ConfigError):
+    """A shape description (YAML file, mapping or ``make-urdf`` options) is invalid.
+
+    Args:
+        message: what is wrong and what would be valid.
+        path: the shape file, when known.
+        field: the offending key (``size``, ``point_masses[0].mass``), when known.
+    """
+
+
+# ---------------------------------------------------------------------------- specs
 @dataclass(frozen=True)
 class DroneSpec:
     """A quadrotor type.
@@ -40,6 +75,81 @@ class DroneSpec:
     arm_length: float = 0.12
     mesh: str = HECTOR_MESH
 
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.mass) and self.mass > 0):
+            raise ValueError(f"drone mass must be a positive number (kg), got {self.mass}")
+        if not (math.isfinite(self.arm_length) and self.arm_length > 0):
+            raise ValueError(f"drone arm_length must be positive (m), got {self.arm_length}")
+        if len(self.inertia_diag) != 3 or not all(
+            math.isfinite(x) and x > 0 for x in self.inertia_diag
+        ):
+            raise ValueError(
+                f"drone inertia_diag must be three positive numbers (kg m^2), got "
+                f"{self.inertia_diag}"
+            )
+
+
+DRONE_TYPES: dict[str, DroneSpec] = {"hector": DroneSpec()}
+"""Named drone types. ``hector``: the paper's 1 kg quadrotor, L = 0.12 m, drawn with the hector
+mesh of example-robot-data."""
+
+
+def drone_of_type(
+    type_name: str = "hector",
+    mass: float | None = None,
+    arm_length: float | None = None,
+    inertia_diag: Sequence[float] | None = None,
+) -> DroneSpec:
+    """A drone of a named type with optional overrides.
+
+    Without an explicit ``inertia_diag`` the type's inertia is scaled as a geometrically similar
+    airframe: ``I = I_type (m / m_type) (L / L_type)^2``.
+
+    Args:
+        type_name: a key of :data:`DRONE_TYPES`.
+        mass: kg (default: the type's).
+        arm_length: L (m) (default: the type's).
+        inertia_diag: principal inertia about the CoM (kg m^2), shape (3,).
+
+    Raises:
+        ValueError: unknown type or invalid numbers.
+    """
+    if type_name not in DRONE_TYPES:
+        raise ValueError(f"unknown drone type {type_name!r}; known: {', '.join(DRONE_TYPES)}")
+    base = DRONE_TYPES[type_name]
+    m = base.mass if mass is None else float(mass)
+    L = base.arm_length if arm_length is None else float(arm_length)
+    if inertia_diag is None:
+        s = (m / base.mass) * (L / base.arm_length) ** 2 if m > 0 and L > 0 else 1.0
+        diag = tuple(float(x) * s for x in base.inertia_diag)
+    else:
+        diag = tuple(float(x) for x in inertia_diag)
+    if len(diag) != 3:
+        raise ValueError(f"drone inertia_diag must be three numbers, got {list(diag)}")
+    return DroneSpec(mass=m, inertia_diag=(diag[0], diag[1], diag[2]), arm_length=L, mesh=base.mesh)
+
+
+@dataclass(frozen=True)
+class PointMass:
+    """A point mass added to the payload (ballast, a battery, a tool).
+
+    Attributes:
+        mass: kg, positive.
+        position: where it sits, relative to the geometric centre in the payload frame B (m),
+            shape (3,).
+    """
+
+    mass: float
+    position: Vec3
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.mass) and self.mass > 0):
+            raise ValueError(f"point mass must be a positive number (kg), got {self.mass}")
+        if len(self.position) != 3 or not all(math.isfinite(x) for x in self.position):
+            raise ValueError(
+                f"point mass position must be three finite numbers (m), got {self.position}"
+            )
+
 
 @dataclass(frozen=True)
 class PlateSpec:
@@ -48,17 +158,21 @@ class PlateSpec:
     Attributes:
         vertices: polygon vertices in the payload frame's xy plane, shape (k, 2); the frame
             origin is placed at the polygon's centroid (the geometric centre).
-        thickness: m.
-        mass: kg.
-        cg_offset: r_G, CG relative to the geometric centre (m), shape (3,). The rotational
-            inertia about the CG is that of the uniform prism about its centroid (a thin-plate
-            model of a plate whose mass is not uniform).
+        thickness: prism depth along z (m); for a box payload, its height.
+        mass: kg, of the prism (point masses come on top).
+        cg_offset: CG of the prism relative to the geometric centre (m), shape (3,). The
+            rotational inertia about it is that of the uniform prism about its centroid (a
+            model of a plate whose mass is not uniform). Without point masses this is the
+            payload's r_G.
+        point_masses: extra point masses; the payload's CG and inertia then combine the prism
+            and the points exactly (parallel-axis theorem, products of inertia included).
     """
 
     vertices: tuple[tuple[float, float], ...]
     thickness: float = 0.01
     mass: float = 0.2
     cg_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    point_masses: tuple[PointMass, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -69,8 +183,11 @@ class AssemblySpec:
         name: robot name (also the file stem).
         plate: the payload.
         mounts: mount points relative to the geometric centre (m), shape (n, 3).
-        mount_yaw: yaw of each drone's frame relative to the payload (rad), shape (n,).
+        mount_yaw: yaw of each drone's frame relative to the payload (rad), shape (n,) or
+            empty (all zero).
         drones: one DroneSpec per mount (or one shared).
+        mount_rpy: full orientation of each drone's frame relative to the payload, URDF
+            roll-pitch-yaw (rad), shape (n, 3) or empty; when given it replaces ``mount_yaw``.
     """
 
     name: str
@@ -78,8 +195,25 @@ class AssemblySpec:
     mounts: tuple[tuple[float, float, float], ...]
     mount_yaw: tuple[float, ...] = ()
     drones: tuple[DroneSpec, ...] = field(default_factory=lambda: (DroneSpec(),))
+    mount_rpy: tuple[tuple[float, float, float], ...] = ()
 
 
+@dataclass(frozen=True)
+class MassProperties:
+    """Mass properties of a rigid body.
+
+    Attributes:
+        mass: kg.
+        com: centre of mass in the body frame (m), shape (3,).
+        inertia: rotational inertia about ``com``, body axes (kg m^2), shape (3, 3).
+    """
+
+    mass: float
+    com: FloatArray
+    inertia: FloatArray
+
+
+# ---------------------------------------------------------------------------- polygons
 def polygon_area_centroid(vertices: FloatArray) -> tuple[float, FloatArray]:
     """Signed area and centroid of a simple polygon (shoelace formula)."""
     v = np.asarray(vertices, dtype=np.float64)
@@ -125,6 +259,41 @@ def plate_inertia_about_centroid(vertices: FloatArray, thickness: float, mass: f
     return np.array([[ixx, ixy, 0.0], [ixy, iyy, 0.0], [0.0, 0.0, izz]])
 
 
+def parallel_axis(mass: float, r: FloatArray) -> FloatArray:
+    """Inertia (kg m^2, 3x3) of a point mass ``mass`` (kg) at ``r`` (m, shape (3,)) about 0.
+
+    ``m (|r|^2 I - r r^T)``: the term the parallel-axis theorem adds when an inertia is moved
+    from a body's CG to a point at ``-r`` from it; its off-diagonal entries are the products
+    of inertia ``-m x y`` etc.
+    """
+    r = np.asarray(r, dtype=np.float64)
+    return np.asarray(mass * (float(r @ r) * np.eye(3) - np.outer(r, r)), dtype=np.float64)
+
+
+def payload_mass_properties(plate: PlateSpec) -> MassProperties:
+    """Mass, CG (in B) and inertia about the CG of a plate payload and its point masses.
+
+    Without point masses: the plate's mass, ``cg_offset`` and the uniform prism's inertia about
+    its centroid, exactly as given. With point masses: the exact combination
+    ``M = m_p + sum m_k``, ``c = (m_p r_p + sum m_k p_k) / M``,
+    ``I_c = I_p + P(m_p, r_p - c) + sum P(m_k, p_k - c)`` with ``P`` :func:`parallel_axis`.
+    """
+    verts = np.asarray(plate.vertices, dtype=np.float64)
+    _, centroid = polygon_area_centroid(verts)
+    I_plate = plate_inertia_about_centroid(verts - centroid, plate.thickness, plate.mass)
+    c_plate = np.array(plate.cg_offset, dtype=np.float64)
+    if not plate.point_masses:
+        return MassProperties(float(plate.mass), c_plate, I_plate)
+    masses = np.array([plate.mass] + [pm.mass for pm in plate.point_masses], dtype=np.float64)
+    points = np.vstack([c_plate] + [np.array(pm.position, float) for pm in plate.point_masses])
+    M = float(masses.sum())
+    c = (masses[:, None] * points).sum(axis=0) / M
+    inertia = I_plate.copy()
+    for m, p in zip(masses, points, strict=True):
+        inertia += parallel_axis(float(m), p - c)
+    return MassProperties(M, c, 0.5 * (inertia + inertia.T))
+
+
 def triangle_from_sides(l1: float, l2: float, l3: float) -> FloatArray:
     """Vertices (counter-clockwise, centroid at the origin) of a triangle with side lengths.
 
@@ -141,12 +310,104 @@ def triangle_from_sides(l1: float, l2: float, l3: float) -> FloatArray:
     return v - v.mean(axis=0)
 
 
+def rectangle_vertices(size_x: float, size_y: float) -> FloatArray:
+    """Counter-clockwise corners of a ``size_x`` by ``size_y`` (m) rectangle centred at 0.
+
+    Returns:
+        Shape (4, 2), starting at ``(-x/2, -y/2)``.
+    """
+    hx, hy = size_x / 2.0, size_y / 2.0
+    return np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+
+
+def regular_polygon_vertices(n_sides: int, radius: float, rotation: float = 0.0) -> FloatArray:
+    """Counter-clockwise vertices of a regular polygon centred at 0.
+
+    Args:
+        n_sides: number of sides (>= 3).
+        radius: circumradius (m).
+        rotation: angle of the first vertex from +x (rad).
+
+    Returns:
+        Shape (n_sides, 2).
+    """
+    a = rotation + 2.0 * np.pi * np.arange(n_sides) / n_sides
+    return np.stack([radius * np.cos(a), radius * np.sin(a)], axis=1)
+
+
+def l_shape_vertices(size_x: float, size_y: float, width_x: float, width_y: float) -> FloatArray:
+    """Counter-clockwise vertices of an L-shaped outline with its outer corner at 0.
+
+    The horizontal leg spans ``[0, size_x] x [0, width_y]``, the vertical leg
+    ``[0, width_x] x [0, size_y]`` (m). Vertex 4, ``(width_x, width_y)``, is the reflex corner.
+
+    Returns:
+        Shape (6, 2).
+    """
+    return np.array(
+        [
+            [0.0, 0.0],
+            [size_x, 0.0],
+            [size_x, width_y],
+            [width_x, width_y],
+            [width_x, size_y],
+            [0.0, size_y],
+        ]
+    )
+
+
+def boundary_points(vertices: FloatArray, n: int, start: float = 0.0) -> FloatArray:
+    """``n`` points evenly spaced by arc length along a closed polygon's boundary.
+
+    Args:
+        vertices: the polygon, shape (k, 2).
+        n: number of points.
+        start: where the first point sits, as a fraction of the perimeter measured from
+            vertex 1 along the boundary (counter-clockwise for a CCW polygon), in [0, 1).
+
+    Returns:
+        Shape (n, 2), in the vertices' coordinates.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    edges = np.roll(v, -1, axis=0) - v
+    lengths = np.linalg.norm(edges, axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    s = ((start + np.arange(n) / n) % 1.0) * cum[-1]
+    idx = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(v) - 1)
+    t = (s - cum[idx]) / lengths[idx]
+    return np.asarray(v[idx] + t[:, None] * edges[idx], dtype=np.float64)
+
+
+def _is_simple_polygon(v: FloatArray) -> bool:
+    """No two non-adjacent edges of the closed polygon intersect."""
+    k = len(v)
+
+    def orient(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
+        return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+    for i in range(k):
+        a, b = v[i], v[(i + 1) % k]
+        for j in range(i + 1, k):
+            if j == i or (j + 1) % k == i or (i + 1) % k == j:
+                continue
+            c, d = v[j], v[(j + 1) % k]
+            o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
+            if o1 * o2 < 0 and o3 * o4 < 0:
+                return False
+    return True
+
+
+# ---------------------------------------------------------------------------- writing
+def _num(x: float) -> str:
+    return f"{float(x) + 0.0:.15g}"  # + 0.0 turns -0.0 into 0.0
+
+
 def _fmt(values: FloatArray | tuple[float, ...] | list[float]) -> str:
-    return " ".join(f"{float(x):.15g}" for x in values)
+    return " ".join(_num(x) for x in values)
 
 
 def _write_obj(path: Path, vertices: FloatArray, thickness: float) -> None:
-    """A closed prism mesh of the polygon (fan triangulation; fine for convex and L shapes)."""
+    """A closed prism mesh of the polygon (ear-clipped caps; fine for convex and L shapes)."""
     k = len(vertices)
     lines = ["# ct-pin payload mesh"]
     for z in (-thickness / 2, thickness / 2):
@@ -201,28 +462,56 @@ def _atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def _per_drone(spec: AssemblySpec) -> tuple[tuple[DroneSpec, ...], list[str]]:
+    """The drone of each mount and the ``rpy`` attribute text of each mount joint."""
+    n = len(spec.mounts)
+    if len(spec.drones) == n:
+        drones = spec.drones
+    elif len(spec.drones) == 1:
+        drones = spec.drones * n
+    else:
+        raise ValueError(
+            f"drones: give one DroneSpec or one per mount ({n}), got {len(spec.drones)}"
+        )
+    if spec.mount_rpy:
+        if len(spec.mount_rpy) != n:
+            raise ValueError(
+                f"mount_rpy: give one (roll, pitch, yaw) per mount ({n}), got {len(spec.mount_rpy)}"
+            )
+        rpys = [_fmt(rpy) for rpy in spec.mount_rpy]
+    else:
+        if spec.mount_yaw and len(spec.mount_yaw) != n:
+            raise ValueError(f"mount_yaw: give one yaw per mount ({n}), got {len(spec.mount_yaw)}")
+        yaws = spec.mount_yaw if spec.mount_yaw else (0.0,) * n
+        rpys = [f"0 0 {yaw:.15g}" for yaw in yaws]
+    return drones, rpys
+
+
 def assembly_urdf(spec: AssemblySpec, mesh_filename: str | None) -> str:
-    """Render the URDF text of an assembly (see docs/urdf.md for the convention)."""
+    """Render the URDF text of an assembly (see docs/urdf.md for the convention).
+
+    Raises:
+        ValueError: clockwise or degenerate polygon, or per-mount lists of the wrong length.
+    """
     plate = spec.plate
     verts = np.asarray(plate.vertices, dtype=np.float64)
-    area, centroid = polygon_area_centroid(verts)
+    area, _ = polygon_area_centroid(verts)
     if area <= 0:
         raise ValueError("polygon vertices must be counter-clockwise with positive area")
-    verts = verts - centroid
-    inertia = plate_inertia_about_centroid(verts, plate.thickness, plate.mass)
-    n = len(spec.mounts)
-    drones = spec.drones if len(spec.drones) == n else spec.drones * n
-    yaws = spec.mount_yaw if len(spec.mount_yaw) == n else (0.0,) * n
+    mp = payload_mass_properties(plate)
+    inertia = mp.inertia
+    drones, rpys = _per_drone(spec)
     out = [
         '<?xml version="1.0"?>',
         "<!-- Generated by ct_pin.urdf_gen; convention: docs/urdf.md -->",
         f"<robot name={quoteattr(spec.name)}>",
         '  <link name="payload">',
         "    <inertial>",
-        f'      <origin xyz="{_fmt(plate.cg_offset)}" rpy="0 0 0"/>',
-        f'      <mass value="{plate.mass:.15g}"/>',
-        f'      <inertia ixx="{inertia[0, 0]:.15g}" ixy="{inertia[0, 1]:.15g}" ixz="0" '
-        f'iyy="{inertia[1, 1]:.15g}" iyz="0" izz="{inertia[2, 2]:.15g}"/>',
+        f'      <origin xyz="{_fmt(mp.com)}" rpy="0 0 0"/>',
+        f'      <mass value="{mp.mass:.15g}"/>',
+        f'      <inertia ixx="{_num(inertia[0, 0])}" ixy="{_num(inertia[0, 1])}" '
+        f'ixz="{_num(inertia[0, 2])}" '
+        f'iyy="{_num(inertia[1, 1])}" iyz="{_num(inertia[1, 2])}" izz="{_num(inertia[2, 2])}"/>',
         "    </inertial>",
     ]
     if mesh_filename is not None:
@@ -234,8 +523,19 @@ def assembly_urdf(spec: AssemblySpec, mesh_filename: str | None) -> str:
             '      <material name="payload"><color rgba="0.85 0.55 0.2 1"/></material>',
             "    </visual>",
         ]
+    for pm in plate.point_masses:
+        radius = (3.0 * pm.mass / (4.0 * math.pi * POINT_MASS_DENSITY)) ** (1.0 / 3.0)
+        out += [
+            "    <visual>",
+            f'      <origin xyz="{_fmt(pm.position)}" rpy="0 0 0"/>',
+            "      <geometry>",
+            f'        <sphere radius="{radius:.6g}"/>',
+            "      </geometry>",
+            '      <material name="point_mass"><color rgba="0.3 0.3 0.35 1"/></material>',
+            "    </visual>",
+        ]
     out.append("  </link>")
-    for i, (mount, drone, yaw) in enumerate(zip(spec.mounts, drones, yaws, strict=True), start=1):
+    for i, (mount, drone, rpy) in enumerate(zip(spec.mounts, drones, rpys, strict=True), start=1):
         L = drone.arm_length
         s = L / HECTOR_ARM_M
         name = f"drone_{i}"
@@ -243,7 +543,7 @@ def assembly_urdf(spec: AssemblySpec, mesh_filename: str | None) -> str:
             f'  <joint name="{name}_mount" type="fixed">',
             '    <parent link="payload"/>',
             f'    <child link="{name}"/>',
-            f'    <origin xyz="{_fmt(mount)}" rpy="0 0 {yaw:.15g}"/>',
+            f'    <origin xyz="{_fmt(mount)}" rpy="{rpy}"/>',
             "  </joint>",
             f'  <link name="{name}">',
             "    <inertial>",
@@ -292,8 +592,9 @@ def write_assembly(spec: AssemblySpec, urdf_path: str | Path) -> Path:
     verts = np.asarray(spec.plate.vertices, dtype=np.float64)
     _, centroid = polygon_area_centroid(verts)
     mesh_rel = f"meshes/{urdf_path.stem}_payload.obj"
+    text = assembly_urdf(spec, mesh_rel)  # validate before writing anything
     _write_obj(urdf_path.parent / mesh_rel, verts - centroid, spec.plate.thickness)
-    _atomic_write(urdf_path, assembly_urdf(spec, mesh_rel))
+    _atomic_write(urdf_path, text)
     return urdf_path
 
 
@@ -311,3 +612,603 @@ def paper_triangle_spec() -> AssemblySpec:
         ),
         mounts=tuple((float(x), float(y), 0.0) for x, y in verts),
     )
+
+
+# ---------------------------------------------------------------------------- shapes
+Preset = Literal["triangle", "rectangle", "polygon", "L", "box", "vertices"]
+MountMode = Literal["vertices", "boundary", "list"]
+PRESETS: tuple[str, ...] = get_args(Preset)
+MOUNT_MODES: tuple[str, ...] = get_args(MountMode)
+
+
+def _finite_positive(x: float) -> bool:
+    return isinstance(x, int | float) and math.isfinite(x) and x > 0
+
+
+@dataclass(frozen=True)
+class ShapeSpec:
+    """A small description of a payload and its drones, from which a URDF is generated.
+
+    Positions (``vertices``, ``point_masses``, ``mount_points``) are in the *outline's
+    coordinates*: those of the given vertices, or of the preset (centred at 0 for triangle,
+    rectangle, polygon and box; outer corner at 0 for L). The URDF's payload frame B is at the
+    outline's centroid, so they are shifted by it in x and y. ``cg_offset`` is r_G itself,
+    relative to the geometric centre.
+
+    Attributes:
+        name: robot name.
+        preset: ``triangle`` (``sides`` = three side lengths), ``rectangle`` (``size``),
+            ``polygon`` (``n_sides``, ``radius``, ``rotation``), ``L`` (``size`` outer,
+            ``leg_width``), ``box`` (``size``, ``height``) or ``vertices`` (``vertices``).
+        sides: triangle side lengths l1 (v1-v2), l2 (v2-v3), l3 (v3-v1) (m).
+        size: outer extent (x, y) (m) of rectangle, box and L.
+        leg_width: L-shape leg widths (m): ``(w,)`` for both, or ``(width_x, width_y)`` with
+            ``width_x`` the vertical leg's extent in x and ``width_y`` the horizontal leg's in y.
+        n_sides: regular polygon's number of sides.
+        radius: regular polygon's circumradius (m).
+        rotation: regular polygon's first-vertex angle from +x (rad).
+        vertices: counter-clockwise polygon, shape (k, 2) (m).
+        thickness: plate depth along z (m); not used by ``box``.
+        height: box height along z (m); ``box`` only.
+        mass: mass of the uniform prism (kg); give exactly one of ``mass`` and ``density``.
+        density: kg/m^3; mass = density x area x depth.
+        cg_offset: prism CG relative to the geometric centre (m), shape (3,).
+        point_masses: point masses added to the prism (positions in outline coordinates).
+        mounts: ``vertices`` (one drone per outline vertex; for a box, the top-face corners),
+            ``boundary`` (``n_drones`` evenly spaced along the outline from
+            ``boundary_start``) or ``list`` (``mount_points``).
+        mount_points: explicit mount points, each (x, y) or (x, y, z) (m).
+        n_drones: number of drones; 0 means as many as ``mounts`` gives (required for
+            ``boundary``).
+        boundary_start: first boundary mount as a fraction of the perimeter from vertex 1,
+            in [0, 1).
+        mount_z: z of the mounts (m) where not given explicitly; default 0 (mid-plane) for
+            plates, ``+height/2`` (top face) for a box.
+        mount_yaw: drone yaw relative to the payload (rad): empty (0), one value for all, one
+            per drone, or ``"radial"`` (each drone's +x pointing away from the centre).
+        mount_rpy: full URDF roll-pitch-yaw per drone (rad), shape (n, 3); replaces
+            ``mount_yaw``.
+        drones: one DroneSpec for all drones, or one per drone.
+    """
+
+    name: str
+    preset: Preset = "vertices"
+    sides: tuple[float, ...] = ()
+    size: tuple[float, ...] = ()
+    leg_width: tuple[float, ...] = ()
+    n_sides: int = 0
+    radius: float = 0.0
+    rotation: float = 0.0
+    vertices: tuple[tuple[float, float], ...] = ()
+    thickness: float = 0.01
+    height: float = 0.0
+    mass: float | None = None
+    density: float | None = None
+    cg_offset: Vec3 = (0.0, 0.0, 0.0)
+    point_masses: tuple[PointMass, ...] = ()
+    mounts: MountMode = "vertices"
+    mount_points: tuple[tuple[float, ...], ...] = ()
+    n_drones: int = 0
+    boundary_start: float = 0.0
+    mount_z: float | None = None
+    mount_yaw: tuple[float, ...] | Literal["radial"] = ()
+    mount_rpy: tuple[Vec3, ...] = ()
+    drones: tuple[DroneSpec, ...] = field(default_factory=lambda: (DroneSpec(),))
+
+    def __post_init__(self) -> None:
+        def bad(key: str, msg: str) -> ShapeError:
+            return ShapeError(msg, None, key)
+
+        if not self.name:
+            raise bad("name", "must be a non-empty string")
+        if self.preset not in PRESETS:
+            raise bad("preset", f"must be one of {', '.join(PRESETS)}; got {self.preset!r}")
+        p = self.preset
+        need = {
+            "triangle": {"sides"},
+            "rectangle": {"size"},
+            "polygon": {"n_sides", "radius"},
+            "L": {"size", "leg_width"},
+            "box": {"size", "height"},
+            "vertices": {"vertices"},
+        }[p]
+        used = {
+            k
+            for k, v in (
+                ("sides", self.sides),
+                ("size", self.size),
+                ("leg_width", self.leg_width),
+                ("n_sides", self.n_sides),
+                ("radius", self.radius),
+                ("vertices", self.vertices),
+                ("height", self.height),
+            )
+            if v
+        }
+        if self.rotation:
+            used.add("rotation")
+        allowed = need | ({"rotation"} if p == "polygon" else set())
+        extra = sorted(used - allowed)
+        if extra:
+            raise bad(
+                extra[0], f"does not apply to preset {p!r} (it takes {', '.join(sorted(need))})"
+            )
+        missing = sorted(need - used)
+        if missing:
+            raise bad(missing[0], f"preset {p!r} needs {', '.join(sorted(need))}")
+        if p == "triangle":
+            if len(self.sides) != 3 or not all(_finite_positive(x) for x in self.sides):
+                raise bad(
+                    "sides",
+                    f"a triangle needs three positive side lengths (m), got {list(self.sides)}",
+                )
+            a, b, c = self.sides
+            if not (a < b + c and b < a + c and c < a + b):
+                raise bad("sides", f"side lengths {a}, {b}, {c} violate the triangle inequality")
+        if p in ("rectangle", "box", "L") and (
+            len(self.size) != 2 or not all(_finite_positive(x) for x in self.size)
+        ):
+            raise bad("size", f"must be two positive lengths (x, y) in m, got {list(self.size)}")
+        if p == "polygon":
+            if (
+                isinstance(self.n_sides, bool)
+                or not isinstance(self.n_sides, int)
+                or self.n_sides < 3
+            ):
+                raise bad(
+                    "n_sides",
+                    f"a regular polygon needs an integer >= 3 sides, got {self.n_sides!r}",
+                )
+            if not _finite_positive(self.radius):
+                raise bad("radius", f"must be a positive circumradius (m), got {self.radius}")
+        if p == "L":
+            w = self.leg_width
+            if len(w) not in (1, 2) or not all(_finite_positive(x) for x in w):
+                raise bad("leg_width", f"must be one or two positive widths (m), got {list(w)}")
+            wx, wy = (w[0], w[0]) if len(w) == 1 else (w[0], w[1])
+            if not (wx < self.size[0] and wy < self.size[1]):
+                raise bad(
+                    "leg_width",
+                    f"legs ({wx}, {wy}) must be narrower than the outer size {list(self.size)}",
+                )
+        if p == "box" and not _finite_positive(self.height):
+            raise bad("height", f"must be a positive box height (m), got {self.height}")
+        if p == "vertices":
+            v = np.asarray(self.vertices, dtype=np.float64)
+            if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3 or not np.all(np.isfinite(v)):
+                raise bad("vertices", "must be at least three finite (x, y) pairs (m)")
+            area, _ = polygon_area_centroid(v)
+            if not area > 1e-12:
+                raise bad(
+                    "vertices",
+                    "must be counter-clockwise and enclose a positive area "
+                    f"(signed area {area:.3g} m^2)",
+                )
+            if not _is_simple_polygon(v):
+                raise bad("vertices", "the outline intersects itself")
+        if p != "box" and not _finite_positive(self.thickness):
+            raise bad("thickness", f"must be positive (m), got {self.thickness}")
+        if (self.mass is None) == (self.density is None):
+            raise bad("mass", "give exactly one of mass (kg) and density (kg/m^3)")
+        if self.mass is not None and not _finite_positive(self.mass):
+            raise bad("mass", f"must be a positive number (kg), got {self.mass}")
+        if self.density is not None and not _finite_positive(self.density):
+            raise bad("density", f"must be a positive number (kg/m^3), got {self.density}")
+        if len(self.cg_offset) != 3 or not all(math.isfinite(x) for x in self.cg_offset):
+            raise bad("cg", f"must be three finite numbers (m), got {list(self.cg_offset)}")
+        if self.mounts not in MOUNT_MODES:
+            raise bad("mounts", f"must be one of {', '.join(MOUNT_MODES)}; got {self.mounts!r}")
+        if self.mounts == "list":
+            if not self.mount_points:
+                raise bad("mounts", "an explicit mount list needs at least one point")
+            for i, mpt in enumerate(self.mount_points):
+                if len(mpt) not in (2, 3) or not all(math.isfinite(x) for x in mpt):
+                    raise bad(f"mounts[{i}]", f"must be (x, y) or (x, y, z) in m, got {list(mpt)}")
+        elif self.mount_points:
+            raise bad("mounts", f"mount points given but mounts is {self.mounts!r}")
+        if self.mounts == "boundary" and self.n_drones < 1:
+            raise bad("drones", "evenly spaced boundary mounts need the number of drones")
+        if (
+            isinstance(self.n_drones, bool)
+            or not isinstance(self.n_drones, int)
+            or self.n_drones < 0
+        ):
+            raise bad("drones", f"must be a non-negative integer, got {self.n_drones!r}")
+        if not 0.0 <= self.boundary_start < 1.0:
+            raise bad("boundary_start", f"must be in [0, 1), got {self.boundary_start}")
+        if self.mount_z is not None and not math.isfinite(self.mount_z):
+            raise bad("mount_z", f"must be finite (m), got {self.mount_z}")
+        if not self.drones:
+            raise bad("drone", "needs at least one drone type")
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def depth(self) -> float:
+        """Prism depth along z (m): the box height, else the plate thickness."""
+        return self.height if self.preset == "box" else self.thickness
+
+    def outline(self) -> FloatArray:
+        """The outline's vertices in outline coordinates (m), counter-clockwise, shape (k, 2)."""
+        p = self.preset
+        if p == "triangle":
+            return triangle_from_sides(*self.sides)
+        if p in ("rectangle", "box"):
+            return rectangle_vertices(self.size[0], self.size[1])
+        if p == "polygon":
+            return regular_polygon_vertices(self.n_sides, self.radius, self.rotation)
+        if p == "L":
+            w = self.leg_width
+            wx, wy = (w[0], w[0]) if len(w) == 1 else (w[0], w[1])
+            return l_shape_vertices(self.size[0], self.size[1], wx, wy)
+        return np.asarray(self.vertices, dtype=np.float64)
+
+    def plate_mass(self) -> float:
+        """Mass of the uniform prism (kg), from ``mass`` or ``density``."""
+        if self.mass is not None:
+            return float(self.mass)
+        area, _ = polygon_area_centroid(self.outline())
+        assert self.density is not None
+        return float(self.density * area * self.depth)
+
+
+def build_assembly(shape: ShapeSpec) -> AssemblySpec:
+    """Turn a shape description into the concrete :class:`AssemblySpec` (payload frame B).
+
+    Raises:
+        ShapeError: inconsistent drone counts or per-drone lists, or mounts all on one line.
+    """
+    verts = shape.outline()
+    _, centroid = polygon_area_centroid(verts)
+    c3 = np.array([centroid[0], centroid[1], 0.0])
+    z_default = shape.depth / 2.0 if shape.preset == "box" else 0.0
+    z0 = z_default if shape.mount_z is None else float(shape.mount_z)
+    if shape.mounts == "vertices":
+        pts = np.column_stack([verts, np.full(len(verts), z0)])
+        if shape.n_drones and shape.n_drones != len(pts):
+            raise ShapeError(
+                f"{shape.n_drones} drones but mounts: vertices gives {len(pts)} (one per "
+                "vertex); use mounts: boundary or an explicit list for another count",
+                None,
+                "drones",
+            )
+    elif shape.mounts == "boundary":
+        xy = boundary_points(verts, shape.n_drones, shape.boundary_start)
+        pts = np.column_stack([xy, np.full(len(xy), z0)])
+    else:
+        pts = np.array([(m[0], m[1], m[2] if len(m) == 3 else z0) for m in shape.mount_points])
+        if shape.n_drones and shape.n_drones != len(pts):
+            raise ShapeError(
+                f"{shape.n_drones} drones but {len(pts)} mount points are listed", None, "drones"
+            )
+    pts = pts - c3
+    n = len(pts)
+    centred = pts - pts.mean(axis=0)
+    if n < 3 or np.linalg.matrix_rank(centred, tol=1e-9) < 2:
+        raise ShapeError(
+            f"the {n} mount point(s) lie on one line: the drones' forces could not produce "
+            "every object moment (the grasp matrix would lose rank); use at least three "
+            "mounts not on a line",
+            None,
+            "mounts",
+        )
+    if len(shape.drones) not in (1, n):
+        raise ShapeError(
+            f"give one drone type for all or one per drone ({n}), got {len(shape.drones)}",
+            None,
+            "drone",
+        )
+    yaw: tuple[float, ...] = ()
+    if shape.mount_yaw == "radial":
+        yaw = tuple(float(math.atan2(p[1], p[0])) for p in pts)
+    elif shape.mount_yaw:
+        ys = tuple(float(y) for y in shape.mount_yaw)
+        if len(ys) == 1:
+            ys = ys * n
+        if len(ys) != n:
+            raise ShapeError(
+                f"give one yaw for all or one per drone ({n}), got {len(ys)}", None, "mount_yaw"
+            )
+        yaw = ys
+    if shape.mount_rpy and len(shape.mount_rpy) != n:
+        raise ShapeError(
+            f"give one (roll, pitch, yaw) per drone ({n}), got {len(shape.mount_rpy)}",
+            None,
+            "mount_rpy",
+        )
+    point_masses = tuple(
+        PointMass(pm.mass, (pm.position[0] - c3[0], pm.position[1] - c3[1], pm.position[2]))
+        for pm in shape.point_masses
+    )
+    plate = PlateSpec(
+        vertices=tuple((float(x), float(y)) for x, y in verts),
+        thickness=float(shape.depth),
+        mass=shape.plate_mass(),
+        cg_offset=(
+            float(shape.cg_offset[0]),
+            float(shape.cg_offset[1]),
+            float(shape.cg_offset[2]),
+        ),
+        point_masses=point_masses,
+    )
+    return AssemblySpec(
+        name=shape.name,
+        plate=plate,
+        mounts=tuple((float(x), float(y), float(z)) for x, y, z in pts),
+        mount_yaw=yaw,
+        drones=shape.drones,
+        mount_rpy=tuple(shape.mount_rpy),
+    )
+
+
+def write_shape(shape: ShapeSpec | Mapping[str, Any], urdf_path: str | Path) -> Path:
+    """Generate the URDF (and payload mesh) of a shape: the Python face of ``ct-pin make-urdf``.
+
+    Args:
+        shape: a :class:`ShapeSpec`, or a mapping in the YAML format of :func:`shape_from_dict`
+            (its name defaults to the URDF's file stem).
+        urdf_path: where to write; the mesh goes to ``meshes/<stem>_payload.obj`` beside it.
+
+    Returns:
+        The URDF path.
+
+    Raises:
+        ShapeError: an invalid description.
+    """
+    urdf_path = Path(urdf_path)
+    if not isinstance(shape, ShapeSpec):
+        shape = shape_from_dict(shape, "<dict>", default_name=urdf_path.stem)
+    return write_assembly(build_assembly(shape), urdf_path)
+
+
+# ---------------------------------------------------------------------------- YAML loading
+SHAPE_KEYS: dict[str, str] = {
+    "name": "robot name (default: the file's stem)",
+    "preset": f"one of {', '.join(PRESETS)}",
+    "sides": "triangle: three side lengths (m); polygon: number of sides",
+    "size": "rectangle, box, L: outer (x, y) (m)",
+    "leg_width": "L: leg width (m), or (width_x, width_y)",
+    "radius": "polygon: circumradius (m)",
+    "rotation_deg": "polygon: first vertex angle from +x (deg)",
+    "vertices": "vertices preset: list of [x, y] (m), counter-clockwise",
+    "thickness": "plate depth (m)",
+    "height": "box height (m)",
+    "mass": "prism mass (kg)",
+    "density": "prism density (kg/m^3)",
+    "cg": "prism CG offset from the geometric centre [x, y, z] (m)",
+    "point_masses": "list of {mass: kg, position: [x, y, z] m}",
+    "mounts": "vertices, boundary, or a list of [x, y] / [x, y, z] (m)",
+    "drones": "number of drones",
+    "boundary_start": "boundary: first mount as a fraction of the perimeter, [0, 1)",
+    "mount_z": "z of the mounts (m)",
+    "mount_yaw_deg": "a number, one per drone, or radial",
+    "mount_rpy_deg": "list of [roll, pitch, yaw] (deg), one per drone",
+    "drone": "{type, mass, arm_length, inertia} or a list of those, one per drone",
+}
+_DRONE_KEYS = ("type", "mass", "arm_length", "inertia")
+
+
+def _number(value: Any, key: str, source: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ShapeError(f"must be a finite number, got {value!r}", source, key)
+    return float(value)
+
+
+def _numbers(value: Any, key: str, source: str, lengths: tuple[int, ...]) -> tuple[float, ...]:
+    if isinstance(value, int | float) and not isinstance(value, bool) and 1 in lengths:
+        value = [value]
+    if not isinstance(value, list | tuple) or len(value) not in lengths:
+        want = " or ".join(str(k) for k in lengths)
+        raise ShapeError(f"must be a list of {want} numbers, got {value!r}", source, key)
+    return tuple(_number(v, f"{key}[{i}]", source) for i, v in enumerate(value))
+
+
+def _drone_from_dict(value: Any, key: str, source: str) -> DroneSpec:
+    if isinstance(value, str):
+        value = {"type": value}
+    if not isinstance(value, Mapping):
+        raise ShapeError(f"must be a mapping with keys {', '.join(_DRONE_KEYS)}", source, key)
+    unknown = sorted(set(value) - set(_DRONE_KEYS))
+    if unknown:
+        raise ShapeError(
+            f"unknown key; valid keys: {', '.join(_DRONE_KEYS)}", source, f"{key}.{unknown[0]}"
+        )
+    t = value.get("type", "hector")
+    if t not in DRONE_TYPES:
+        raise ShapeError(
+            f"unknown drone type {t!r}; known: {', '.join(DRONE_TYPES)}", source, f"{key}.type"
+        )
+    mass = _number(value["mass"], f"{key}.mass", source) if "mass" in value else None
+    arm = (
+        _number(value["arm_length"], f"{key}.arm_length", source) if "arm_length" in value else None
+    )
+    inertia = (
+        _numbers(value["inertia"], f"{key}.inertia", source, (3,)) if "inertia" in value else None
+    )
+    try:
+        return drone_of_type(t, mass, arm, inertia)
+    except ValueError as exc:
+        raise ShapeError(str(exc), source, key) from None
+
+
+def shape_from_dict(
+    data: Mapping[str, Any], source: str = "<dict>", default_name: str = ""
+) -> ShapeSpec:
+    """Build and validate a :class:`ShapeSpec` from a plain mapping (a shape YAML file).
+
+    Keys (all SI, angles in degrees where the key ends in ``_deg``): see :data:`SHAPE_KEYS`
+    and ``docs/shapes.md``. Unknown keys are errors.
+
+    Args:
+        data: the mapping.
+        source: the file it came from, for messages.
+        default_name: the name when ``data`` has none.
+
+    Raises:
+        ShapeError: naming ``source``, the key and what would be valid.
+    """
+    if not isinstance(data, Mapping):
+        raise ShapeError("the top level must be a mapping of keys", source)
+    unknown = sorted(set(data) - set(SHAPE_KEYS))
+    if unknown:
+        raise ShapeError(f"unknown key; valid keys: {', '.join(SHAPE_KEYS)}", source, unknown[0])
+    kw: dict[str, Any] = {}
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name:
+        raise ShapeError(f"must be a non-empty string, got {name!r}", source, "name")
+    kw["name"] = name
+    preset = data.get("preset", "vertices")
+    if preset not in PRESETS:
+        raise ShapeError(f"must be one of {', '.join(PRESETS)}; got {preset!r}", source, "preset")
+    kw["preset"] = preset
+    if "sides" in data:
+        if preset == "polygon":
+            v = data["sides"]
+            if isinstance(v, list | tuple) and len(v) == 1:
+                v = v[0]
+            if isinstance(v, bool) or not (
+                isinstance(v, int) or (isinstance(v, float) and v.is_integer())
+            ):
+                raise ShapeError(
+                    f"a polygon's sides must be an integer count, got {v!r}", source, "sides"
+                )
+            kw["n_sides"] = int(v)
+        else:
+            kw["sides"] = _numbers(data["sides"], "sides", source, (3,))
+    if preset == "box" and "thickness" in data:
+        raise ShapeError("a box takes height, not thickness", source, "thickness")
+    if "size" in data:
+        kw["size"] = _numbers(data["size"], "size", source, (2,))
+    if "leg_width" in data:
+        kw["leg_width"] = _numbers(data["leg_width"], "leg_width", source, (1, 2))
+    for key in ("radius", "thickness", "height", "mass", "density", "boundary_start", "mount_z"):
+        if key in data:
+            kw[key] = _number(data[key], key, source)
+    if "rotation_deg" in data:
+        kw["rotation"] = math.radians(_number(data["rotation_deg"], "rotation_deg", source))
+    if "vertices" in data:
+        vs = data["vertices"]
+        if not isinstance(vs, list | tuple):
+            raise ShapeError(f"must be a list of [x, y] pairs, got {vs!r}", source, "vertices")
+        kw["vertices"] = tuple(
+            _numbers(v, f"vertices[{i}]", source, (2,)) for i, v in enumerate(vs)
+        )
+    if "cg" in data:
+        kw["cg_offset"] = _numbers(data["cg"], "cg", source, (3,))
+    if "point_masses" in data:
+        pms = data["point_masses"]
+        if not isinstance(pms, list | tuple):
+            raise ShapeError("must be a list of {mass, position}", source, "point_masses")
+        out = []
+        for i, pm in enumerate(pms):
+            key = f"point_masses[{i}]"
+            if not isinstance(pm, Mapping) or set(pm) != {"mass", "position"}:
+                raise ShapeError(
+                    "must be a mapping with exactly mass (kg) and position "
+                    f"[x, y, z] (m), got {pm!r}",
+                    source,
+                    key,
+                )
+            m = _number(pm["mass"], f"{key}.mass", source)
+            pos = _numbers(pm["position"], f"{key}.position", source, (3,))
+            try:
+                out.append(PointMass(m, (pos[0], pos[1], pos[2])))
+            except ValueError as exc:
+                raise ShapeError(str(exc), source, f"{key}.mass") from None
+        kw["point_masses"] = tuple(out)
+    if "mounts" in data:
+        m = data["mounts"]
+        if isinstance(m, str):
+            if m not in ("vertices", "boundary"):
+                raise ShapeError(
+                    f"must be vertices, boundary or a list of points; got {m!r}", source, "mounts"
+                )
+            kw["mounts"] = m
+        elif isinstance(m, list | tuple):
+            kw["mounts"] = "list"
+            kw["mount_points"] = tuple(
+                _numbers(p, f"mounts[{i}]", source, (2, 3)) for i, p in enumerate(m)
+            )
+        else:
+            raise ShapeError(
+                f"must be vertices, boundary or a list of points; got {m!r}", source, "mounts"
+            )
+    if "drones" in data:
+        d = data["drones"]
+        if isinstance(d, bool) or not isinstance(d, int) or d < 1:
+            raise ShapeError(f"must be a positive integer, got {d!r}", source, "drones")
+        kw["n_drones"] = d
+    if "mount_yaw_deg" in data:
+        y = data["mount_yaw_deg"]
+        if y == "radial":
+            kw["mount_yaw"] = "radial"
+        else:
+            if isinstance(y, int | float) and not isinstance(y, bool):
+                y = [y]
+            if not isinstance(y, list | tuple) or not y:
+                raise ShapeError(
+                    f"must be a number, a list of numbers or radial; got {y!r}",
+                    source,
+                    "mount_yaw_deg",
+                )
+            kw["mount_yaw"] = tuple(
+                math.radians(_number(v, f"mount_yaw_deg[{i}]", source)) for i, v in enumerate(y)
+            )
+    if "mount_rpy_deg" in data:
+        r = data["mount_rpy_deg"]
+        if not isinstance(r, list | tuple) or not r:
+            raise ShapeError(
+                "must be a list of [roll, pitch, yaw], one per drone", source, "mount_rpy_deg"
+            )
+        rpys = []
+        for i, v in enumerate(r):
+            a = _numbers(v, f"mount_rpy_deg[{i}]", source, (3,))
+            rpys.append((math.radians(a[0]), math.radians(a[1]), math.radians(a[2])))
+        kw["mount_rpy"] = tuple(rpys)
+    if "drone" in data:
+        dv = data["drone"]
+        if isinstance(dv, list | tuple):
+            if not dv:
+                raise ShapeError("needs at least one drone", source, "drone")
+            kw["drones"] = tuple(
+                _drone_from_dict(x, f"drone[{i}]", source) for i, x in enumerate(dv)
+            )
+        else:
+            kw["drones"] = (_drone_from_dict(dv, "drone", source),)
+    try:
+        shape = ShapeSpec(**kw)
+        build_assembly(shape)  # the count and rank checks
+    except ShapeError as exc:
+        field_name = {
+            "n_sides": "sides",
+            "cg_offset": "cg",
+            "mount_yaw": "mount_yaw_deg",
+            "mount_rpy": "mount_rpy_deg",
+            "rotation": "rotation_deg",
+        }.get(exc.field or "", exc.field)
+        raise ShapeError(exc.detail, source, field_name) from None
+    return shape
+
+
+def load_shape(path: str | Path) -> ShapeSpec:
+    """Load a shape YAML file (its name defaults to the file's stem).
+
+    Raises:
+        ShapeError: missing/unreadable file, YAML syntax (with its line), or invalid content.
+    """
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError:
+        raise ShapeError("file not found", str(p)) from None
+    except OSError as exc:
+        raise ShapeError(f"cannot read: {exc.strerror}", str(p)) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ShapeError(f"{line}YAML syntax error: {problem}", str(p)) from None
+    return shape_from_dict(data if data is not None else {}, str(p), default_name=p.stem)
