@@ -235,6 +235,35 @@ class AssemblyModel:
                         f"link '{owner}'",
                     )
 
+        # --- Structure from the XML alone, before Pinocchio parses it (its parser refuses some
+        # movable joints, e.g. a revolute without limits, with a message naming nothing).
+        for dn in drone_names:
+            mount = child_joint.get(dn)
+            where = f"link '{dn}'"
+            if mount is None or mount.parent != "payload":
+                raise UrdfError("a drone must be attached to 'payload' by a joint", spath, where)
+            if mount.name != f"{dn}_mount":
+                raise UrdfError(
+                    f"its joint to the payload must be named '{dn}_mount', found '{mount.name}'",
+                    spath,
+                    where,
+                )
+            if mount.type != "fixed":
+                raise UrdfError(
+                    f"mount joint type is '{mount.type}', expected 'fixed' "
+                    "(drones are rigidly attached)",
+                    spath,
+                    f"joint '{mount.name}'",
+                )
+        for j in joints.values():
+            if j.type != "fixed":
+                raise UrdfError(
+                    f"joint type is '{j.type}', expected 'fixed' "
+                    "(the assembly must be one rigid body)",
+                    spath,
+                    f"joint '{j.name}'",
+                )
+
         # --- Pinocchio model of the whole rigid assembly.
         try:
             self.model = pin.buildModelFromUrdf(spath, pin.JointModelFreeFlyer())
@@ -259,23 +288,8 @@ class AssemblyModel:
         frames: list[DroneFrames] = []
         inertias: list[pin.Inertia] = []
         for dn in drone_names:
-            mount = child_joint.get(dn)
+            mount = child_joint[dn]  # checked above: fixed, named drone_<i>_mount
             where = f"link '{dn}'"
-            if mount is None or mount.parent != "payload":
-                raise UrdfError("a drone must be attached to 'payload' by a joint", spath, where)
-            if mount.name != f"{dn}_mount":
-                raise UrdfError(
-                    f"its joint to the payload must be named '{dn}_mount', found '{mount.name}'",
-                    spath,
-                    where,
-                )
-            if mount.type != "fixed":
-                raise UrdfError(
-                    f"mount joint type is '{mount.type}', expected 'fixed' "
-                    "(drones are rigidly attached)",
-                    spath,
-                    f"joint '{mount.name}'",
-                )
             dl = links[dn]
             if dl is None:
                 raise UrdfError("a drone needs an <inertial> with a positive mass", spath, where)
@@ -399,10 +413,16 @@ class AssemblyModel:
             d = self.geometry.d_body_cg_mounts
             centred = d - d.mean(axis=0)
             if np.linalg.matrix_rank(centred, tol=1e-6) < 2:
+                n = self.geometry.n
+                pts = "; ".join(
+                    " ".join(f"{x:.4g}" for x in dr.p_body_sensor) for dr in self.geometry.drones
+                )
                 raise UrdfError(
                     "all drone mounts lie on one line: the drones' forces cannot produce every "
-                    "object moment (the grasp matrix's force part loses rank)",
+                    "object moment (the grasp matrix's force part loses rank); expected at "
+                    f"least three mounts not on a line, found ({pts}) m",
                     str(self.urdf_path),
+                    "joints " + ", ".join(f"'drone_{i}_mount'" for i in range(1, n + 1)),
                 )
 
     # ------------------------------------------------------------------ helpers
