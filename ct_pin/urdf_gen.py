@@ -226,6 +226,13 @@ def polygon_area_centroid(vertices: FloatArray) -> tuple[float, FloatArray]:
     return float(area), np.array([cx, cy])
 
 
+def polygon_area(vertices: FloatArray) -> float:
+    """Signed area (m^2) of a simple polygon: positive when counter-clockwise."""
+    v = np.asarray(vertices, dtype=np.float64)
+    x, y = v[:, 0], v[:, 1]
+    return float(0.5 * (x * np.roll(y, -1) - np.roll(x, -1) * y).sum())
+
+
 def polygon_second_moments(vertices: FloatArray) -> FloatArray:
     """Area second moments ``[[Sxx, Sxy], [Sxy, Syy]]`` = integral of ``[x; y][x y] dA``.
 
@@ -729,6 +736,10 @@ class ShapeSpec:
             used.add("rotation")
         allowed = need | ({"rotation"} if p == "polygon" else set())
         extra = sorted(used - allowed)
+        key_of = {"n_sides": "sides"}  # ShapeSpec field -> its key in a shape file
+        need = {key_of.get(k, k) for k in need}
+        used = {key_of.get(k, k) for k in used}
+        extra = [key_of.get(k, k) for k in extra]
         if extra:
             raise bad(
                 extra[0], f"does not apply to preset {p!r} (it takes {', '.join(sorted(need))})"
@@ -777,15 +788,15 @@ class ShapeSpec:
             v = np.asarray(self.vertices, dtype=np.float64)
             if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3 or not np.all(np.isfinite(v)):
                 raise bad("vertices", "must be at least three finite (x, y) pairs (m)")
-            area, _ = polygon_area_centroid(v)
+            if not _is_simple_polygon(v):
+                raise bad("vertices", "the outline intersects itself")
+            area = polygon_area(v)
             if not area > 1e-12:
                 raise bad(
                     "vertices",
                     "must be counter-clockwise and enclose a positive area "
                     f"(signed area {area:.3g} m^2)",
                 )
-            if not _is_simple_polygon(v):
-                raise bad("vertices", "the outline intersects itself")
         if p != "box" and not _finite_positive(self.thickness):
             raise bad("thickness", f"must be positive (m), got {self.thickness}")
         if (self.mass is None) == (self.density is None):
@@ -846,7 +857,7 @@ class ShapeSpec:
         """Mass of the uniform prism (kg), from ``mass`` or ``density``."""
         if self.mass is not None:
             return float(self.mass)
-        area, _ = polygon_area_centroid(self.outline())
+        area = polygon_area(self.outline())
         assert self.density is not None
         return float(self.density * area * self.depth)
 
