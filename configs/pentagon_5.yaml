@@ -1,0 +1,33 @@
+# The pentagon_5 payload (urdf/shapes/pentagon_5.yaml; every geometry and mass number lives in its URDF)
+# flown with the tuned gain preset of configs/paper_triangle_tuned.yaml, goal (1, 1, 1).
+name: pentagon_5
+urdf: ../urdf/pentagon_5.urdf
+duration: 30.0
+seed: 0
+initial_state:
+  position: [0.0, 0.0, 0.0]
+goal:
+  position: [1.0, 1.0, 1.0]
+rates:
+  sim_hz: 1000
+  control_hz: 1000
+  log_hz: 50
+rotors:
+  thrust_min: 0.0
+  thrust_max: 8.0
+  drag_coefficient: 0.016
+controller:
+  type: fuzzy
+  reference_velocity: integral
+  thrust_law: paper
+  gains:
+    kp: [0.6, 0.6, 0.6]
+    kd: [1.6, 1.6, 1.6]
+    kp_eta: [0.1, 0.1, 0.01]
+    kd_eta: [0.001, 0.001, 0.001]
+    kpz: 4.0
+    K: [0.1, 0.1, 0.1, 0.004, 0.008, 0.001]
+    Omega: [0.1, 0.1, 0.1, 0.01, 0.01, 0.01]
+    Psi: [0.01, 0.01, 0.01, 0.01, 0.01, 0.01]
+allocator:
+  type: pinv
