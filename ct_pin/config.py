@@ -8,6 +8,7 @@ degrees. ``docs/config.md`` documents every field.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import types
 import typing
 from dataclasses import dataclass, field
@@ -66,7 +67,12 @@ class InitialState:
 
 @dataclass(frozen=True)
 class Goal:
-    """Goal of the geometric centre (m) and desired yaw (rad); desired velocity is zero."""
+    """Goal of the geometric centre; desired velocity and acceleration there are zero.
+
+    Attributes:
+        position: goal r_o^d of the geometric centre, world (m).
+        yaw: desired yaw psi_o^d (rad); the paper uses 0.
+    """
 
     position: Vec3 = (1.0, 1.0, 1.0)
     yaw: float = 0.0
@@ -74,7 +80,13 @@ class Goal:
 
 @dataclass(frozen=True)
 class Rates:
-    """Simulation, control and logging rates (Hz); each must divide the previous one."""
+    """Simulation, control and logging rates; each must divide the previous one.
+
+    Attributes:
+        sim_hz: integration rate (Hz).
+        control_hz: controller rate (Hz); sim_hz / control_hz plant steps per control step.
+        log_hz: rate of the samples kept in ``log.npz`` (Hz); bounds memory on long runs.
+    """
 
     sim_hz: float = 1000.0
     control_hz: float = 1000.0
@@ -94,7 +106,14 @@ class Rates:
 
 @dataclass(frozen=True)
 class RotorConfig:
-    """Rotor limits and dynamics (see :class:`ct_pin.plant.RotorParams`)."""
+    """Rotor limits and dynamics, shared by every rotor.
+
+    Attributes:
+        thrust_min: lowest thrust a rotor produces (N).
+        thrust_max: highest thrust (N); must exceed thrust_min.
+        drag_coefficient: rotor drag torque per unit thrust (m).
+        time_constant: first-order motor lag (s); 0 means none.
+    """
 
     thrust_min: float = 0.0
     thrust_max: float = 8.0
@@ -112,7 +131,15 @@ class RotorConfig:
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """F/T sensor imperfections in sensor axes (see :class:`ct_pin.sensors.FtNoise`)."""
+    """F/T sensor imperfections, in each sensor's own axes.
+
+    Attributes:
+        force_noise_std: Gaussian noise on each force component (N).
+        torque_noise_std: Gaussian noise on each torque component (N m).
+        force_bias: constant force bias (N).
+        torque_bias: constant torque bias (N m).
+        delay_steps: readings one control step late (1) or not (0).
+    """
 
     force_noise_std: float = 0.0
     torque_noise_std: float = 0.0
@@ -233,7 +260,9 @@ class AllocatorConfig:
     Attributes:
         type: ``pinv`` (eq. 21-22), ``weighted_pinv`` or ``qp``.
         force_weight: weight of contact forces in the weighted norm.
-        torque_weight: weight of contact torques in the weighted norm.
+        torque_weight: weight of contact torques in the weighted norm (``pinv`` ignores both
+            weights; the default 100 makes ``weighted_pinv`` and ``qp`` prefer thrust
+            differences across the payload to contact torques).
         margin: thrust margin kept free for attitude control by the QP's bounds (N).
         torque_max: bound on each contact-torque component (N m); 0 means auto (the FL
             torque universe).
@@ -244,7 +273,7 @@ class AllocatorConfig:
 
     type: str = "pinv"
     force_weight: float = 1.0
-    torque_weight: float = 1.0
+    torque_weight: float = 100.0
     margin: float = 0.5
     torque_max: float = 0.0
     lateral_force_max: float = 0.0
@@ -505,3 +534,74 @@ def replace_field(sc: Scenario, dotted: str, value: Any) -> Scenario:
         raise ConfigError("no such field", sc.source, dotted)
     node[keys[-1]] = value
     return scenario_from_dict(d, sc.source)
+
+
+def _attribute_docs(cls: type) -> dict[str, str]:
+    """The ``Attributes:`` entries of a dataclass's Google-style docstring."""
+    doc = inspect.cleandoc(cls.__doc__ or "").splitlines()
+    out: dict[str, str] = {}
+    in_attrs, current = False, None
+    for line in doc:
+        stripped = line.strip()
+        if stripped == "Attributes:":
+            in_attrs = True
+            continue
+        if not in_attrs or not stripped:
+            continue
+        indent = len(line) - len(line.lstrip())
+        if indent <= 4 and ":" in stripped and not stripped.startswith("``"):
+            name, _, text = stripped.partition(":")
+            current = name.strip()
+            out[current] = text.strip()
+        elif current is not None:
+            out[current] += " " + stripped
+    return out
+
+
+def config_reference_markdown() -> str:
+    """``docs/config.md``: every scenario field with its default and meaning."""
+    lines = [
+        "# Scenario configuration reference",
+        "",
+        "Generated from `ct_pin/config.py` by `python -m ct_pin.config` (a test keeps it in",
+        "sync). Units are SI; fields ending in `_deg` are degrees. Unknown keys are errors.",
+        "",
+    ]
+
+    def section(cls: type, prefix: str) -> None:
+        docs = _attribute_docs(cls)
+        summary = (cls.__doc__ or "").strip().splitlines()[0]
+        lines.extend(
+            [
+                f"## `{prefix or 'top level'}`",
+                "",
+                summary,
+                "",
+                "| field | default | meaning |",
+                "|---|---|---|",
+            ]
+        )
+        nested = []
+        hints = get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            if f.name == "source":
+                continue
+            tp = hints[f.name]
+            if dataclasses.is_dataclass(tp):
+                nested.append((tp, f"{prefix}.{f.name}" if prefix else f.name))
+                lines.append(f"| `{f.name}` | see below | {docs.get(f.name, '')} |")
+                continue
+            default = f.default if f.default is not dataclasses.MISSING else "-"
+            if isinstance(default, tuple):
+                default = list(default)
+            lines.append(f"| `{f.name}` | `{default}` | {docs.get(f.name, '')} |")
+        lines.append("")
+        for tp, p in nested:
+            section(tp, p)
+
+    section(Scenario, "")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    print(config_reference_markdown(), end="")

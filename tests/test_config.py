@@ -73,3 +73,10 @@ def test_round_trip_and_replace() -> None:
     assert short.duration == 2.0 and short.controller == sc.controller
     with pytest.raises(ConfigError, match="no such field"):
         replace_field(sc, "controller.nope", 1)
+
+
+def test_docs_config_md_is_current() -> None:
+    from ct_pin.config import config_reference_markdown
+
+    doc = (CONFIGS.parent / "docs" / "config.md").read_text()
+    assert doc == config_reference_markdown(), "regenerate: python -m ct_pin.config > docs/config.md"

@@ -281,3 +281,40 @@ def plot_run(run_dir: str | Path) -> list[Path]:
     )
     fig3_surface(rb, files[4])
     return files
+
+
+def plot_comparison(runs: dict[str, Path], out_dir: Path) -> list[Path]:
+    """Overlay position error, tilt and peak rotor thrust vs time, one line per allocator."""
+    plt = _plt()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    limit = None
+    for name, d in runs.items():
+        log, summary, _ = load_run(d)
+        if len(log["t"]) == 0:
+            continue
+        t = log["t"]
+        err = np.linalg.norm(log["position"] - log["goal"], axis=1)
+        R = _quat_to_R(log["q"])
+        tilt = np.rad2deg(np.arccos(np.clip(R[:, 2, 2], -1, 1)))
+        label = f"{name} ({summary.get('exit_status', '')})"
+        axes[0].semilogy(t, np.maximum(err, 1e-6), label=label)
+        axes[1].plot(t, tilt, label=label)
+        axes[2].plot(t, log["thrust"].reshape(len(t), -1).max(axis=1), label=label)
+        limit = summary.get("rotor_thrust_max_N", limit)
+    axes[0].axhline(0.05, color="k", ls=":", lw=0.8)
+    axes[0].set_ylabel("position error [m]")
+    axes[1].set_ylabel("tilt [deg]")
+    axes[2].set_ylabel("peak rotor thrust [N]")
+    if limit is not None:
+        axes[2].axhline(limit, color="r", ls=":", label="thrust limit")
+    axes[2].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("allocators compared")
+    fig.tight_layout()
+    path = out_dir / "comparison.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
