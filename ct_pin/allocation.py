@@ -1,0 +1,830 @@
+"""Wrench allocation: split the desired object wrench into per-drone contact wrenches (eq. 21-22).
+
+Given the desired object wrench ``F_o^d`` (about the payload CG, world axes) and the attitude
+``R_world_body``, an allocator returns each drone's desired contact wrench ``F_i^d`` (at its
+mount point, world axes) with ``W F^d = F_o^d`` where possible. Three allocators share one
+interface (:class:`Allocator`):
+
+- ``pinv``: the paper's pseudo-inverse ``F^d = W^+ F_o^d`` (eq. 21-22), unit weights.
+- ``weighted_pinv``: the weighted minimum-norm inverse (force and torque components weighted
+  separately), which lets the CG moment go into force differences across the payload
+  instead of equal contact torques (DESIGN.md section 4).
+- ``qp``: a quadratic program with per-rotor thrust bounds and optional contact torque and
+  lateral force bounds: exact (``W F = F_o^d``) and equal to ``weighted_pinv`` while no bound
+  is active; when the demand is not reachable, the lifted QP with a wrench-error slack gives
+  the closest reachable wrench.
+
+Everything is computed in the payload frame B, where the grasp matrix ``W_B`` is constant
+(``d_i`` from the CG to mount i in B axes): ``F_o^B = blockdiag(R, R)^T F_o^W`` and
+``F_i^W = blockdiag(R, R) F_i^B``. The math is written out in ``docs/allocation.md``.
+
+Rotor bounds. In static balance drone i's rotors supply its contact wrench plus its own weight:
+``w_rotors^S = blockdiag(R_BS, R_BS)^T F_i^B + m_i g [u; c_i x u]`` with ``u = R_BS^T R^T e_z``
+(world up in the sensor frame S), ``c_i`` the drone CoM in S. The implied thrusts are
+``t_i = pinv(B_i) w_rotors^S = A_i F_i^B + C_i (R^T e_z)`` with ``B_i`` the 6x4 rotor wrench
+matrix; ``A_i`` (4x6) and ``C_i`` (4x3) are constant.
+"""
+
+from __future__ import annotations
+
+import abc
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+import qpsolvers
+import scipy.sparse as spa
+
+from ct_pin.errors import AllocationError
+from ct_pin.geometry import AssemblyGeometry
+from ct_pin.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
+from ct_pin.mixer import rotor_wrench_matrix
+from ct_pin.spatial import FloatArray, skew
+
+__all__ = [
+    "ALLOCATORS",
+    "STATUSES",
+    "AllocationLimits",
+    "AllocationResult",
+    "Allocator",
+    "PinvAllocator",
+    "QpAllocator",
+    "WeightedPinvAllocator",
+    "available_qp_solvers",
+    "build_allocation_qp",
+    "make_allocator",
+]
+
+#: Values of :attr:`AllocationResult.status`.
+#: ``ok``: ``W F = F_o^d`` and every bound holds. ``saturated`` (pinv allocators only):
+#: ``W F = F_o^d`` but an implied rotor thrust or a contact bound is violated.
+#: ``best_effort`` (qp): the demand is not reachable within the bounds; the result is the
+#: closest reachable wrench, bounds respected. ``solver_failed`` (qp): the solver did not
+#: return a usable solution (or the bounds alone are contradictory, or the input was not
+#: finite); the wrenches are the weighted pseudo-inverse fallback.
+STATUSES: tuple[str, ...] = ("ok", "saturated", "best_effort", "solver_failed")
+
+#: Relative tolerance on the unallocated wrench: ``best_effort`` when
+#: ``||F_o^d - W F|| > WRENCH_TOL * max(1, ||F_o^d||)`` (N and N m mixed, Euclidean norm).
+WRENCH_TOL = 1e-6
+
+#: Tolerance, as a fraction of the thrust range ``thrust_max - thrust_min``, for a QP rotor
+#: thrust to count as at its bound and for a QP solution to count as respecting its bounds.
+#: Polished OSQP and daqp solutions meet the bounds to ~1e-12 N; OSQP's unpolished best-effort
+#: solutions (polishing fails on some saturated problems) only to ~1e-4 N.
+BOUND_TOL = 1e-4
+
+_OSQP_SETTINGS: dict[str, Any] = {
+    "eps_abs": 1e-7,
+    "eps_rel": 1e-7,
+    "polishing": True,
+    "warm_starting": True,
+    "verbose": False,
+    "max_iter": 20000,
+}
+# The best-effort (slack) QP is ill-conditioned by design (slack penalty >> force weights);
+# OSQP copes better without Ruiz scaling on most such problems, with it on the rest, so the
+# allocator keeps one solver of each and tries them in turn.
+_OSQP_SLACK_SETTINGS: tuple[dict[str, Any], ...] = (
+    {**_OSQP_SETTINGS, "scaling": 0},
+    _OSQP_SETTINGS,
+)
+
+
+def _check_finite(name: str, value: float, low: float | None, low_open: bool = True) -> None:
+    """Raise AllocationError unless ``value`` is finite (and above ``low`` when given)."""
+    ok = isinstance(value, int | float) and bool(np.isfinite(value))
+    if ok and low is not None:
+        ok = value > low if low_open else value >= low
+    if not ok:
+        rng = "a finite number"
+        if low is not None:
+            rng = f"a finite number {'>' if low_open else '>='} {low:g}"
+        raise AllocationError(f"AllocationLimits.{name} must be {rng}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class AllocationLimits:
+    """Bounds, weights and solver choice of an allocator.
+
+    Attributes:
+        thrust_min: lowest thrust one rotor can produce (N).
+        thrust_max: highest thrust one rotor can produce (N), > thrust_min and > 0.
+        margin: the QP keeps every rotor inside ``[thrust_min + margin, thrust_max - margin]``
+            (N, >= 0, less than half the thrust range) so attitude control keeps authority.
+        drag_coefficient: rotor drag torque per unit thrust (m, >= 0).
+        torque_max: bound on each component of each drone's contact torque, payload axes
+            (N m, >= 0), or None for no bound. QP only.
+        lateral_force_max: bound on the payload-frame x and y components of each drone's
+            contact force (N, >= 0), or None for no bound. QP only.
+        force_weight: weight of contact force components in the weighted norm (1/N^2, > 0).
+        torque_weight: weight of contact torque components (1/(N m)^2, > 0).
+        slack_weight: weight of the wrench-error slack in the best-effort QP, relative to the
+            weakest direction of the weighted grasp (> 0): ``P_e = slack_weight /
+            lambda_min(W M^-1 W^T)``. Used only when the demand is not reachable; larger
+            values give a closer wrench at the price of harder (slower) solves.
+        solver: a qpsolvers backend name; ``osqp`` uses persistent solvers set up once.
+
+    """
+
+    thrust_min: float
+    thrust_max: float
+    margin: float = 0.0
+    drag_coefficient: float = 0.016
+    torque_max: float | None = None
+    lateral_force_max: float | None = None
+    force_weight: float = 1.0
+    torque_weight: float = 1.0
+    slack_weight: float = 1e6
+    solver: str = "osqp"
+
+    def __post_init__(self) -> None:
+        _check_finite("thrust_min", self.thrust_min, None)
+        _check_finite("thrust_max", self.thrust_max, 0.0)
+        if not self.thrust_max > self.thrust_min:
+            raise AllocationError(
+                f"AllocationLimits.thrust_max must be > thrust_min ({self.thrust_min!r}), "
+                f"got {self.thrust_max!r}"
+            )
+        _check_finite("margin", self.margin, 0.0, low_open=False)
+        half_range = 0.5 * (self.thrust_max - self.thrust_min)
+        if not self.margin < half_range:
+            raise AllocationError(
+                f"AllocationLimits.margin must be in [0, {half_range:g}) N (half the thrust range "
+                f"[{self.thrust_min:g}, {self.thrust_max:g}]) so the thrust box is non-empty, "
+                f"got {self.margin!r}"
+            )
+        _check_finite("drag_coefficient", self.drag_coefficient, 0.0, low_open=False)
+        if self.torque_max is not None:
+            _check_finite("torque_max", self.torque_max, 0.0, low_open=False)
+        if self.lateral_force_max is not None:
+            _check_finite("lateral_force_max", self.lateral_force_max, 0.0, low_open=False)
+        for name in ("force_weight", "torque_weight", "slack_weight"):
+            _check_finite(name, getattr(self, name), 0.0)
+        if not isinstance(self.solver, str) or not self.solver:
+            raise AllocationError(
+                f"AllocationLimits.solver must be a qpsolvers backend name, one of "
+                f"{available_qp_solvers()}, got {self.solver!r}"
+            )
+
+
+@dataclass(frozen=True)
+class AllocationResult:
+    """Output of one :meth:`Allocator.allocate` call (n drones).
+
+    Attributes:
+        wrenches_world: desired contact wrenches ``F_i^d = [f; tau]`` at each mount, world
+            axes (N, N m), shape (n, 6).
+        unallocated_world: ``F_o^d - W F^d`` about the CG, world axes (N, N m), shape (6,).
+        rotor_thrusts: implied static rotor thrusts ``t_i`` (N), shape (n, 4).
+        active_bounds: per rotor, -1 at/below its lower bound, +1 at/above its upper bound,
+            0 inside; int8, shape (n, 4). Pinv allocators compare against the physical box
+            ``effectiveness * [thrust_min, thrust_max]``, the QP against its margin box.
+        status: one of :data:`STATUSES`.
+        feasible: True iff ``status == "ok"``: the wrench is allocated and every bound holds.
+        solve_time_s: wall time of the whole ``allocate`` call (s).
+        detail: the solver's own status or the reason for a failure ("" when ok).
+
+    """
+
+    wrenches_world: FloatArray
+    unallocated_world: FloatArray
+    rotor_thrusts: FloatArray
+    active_bounds: np.ndarray
+    status: str
+    feasible: bool
+    solve_time_s: float
+    detail: str = ""
+
+
+def available_qp_solvers() -> list[str]:
+    """Names of the installed qpsolvers backends (``qpsolvers.available_solvers``)."""
+    return list(qpsolvers.available_solvers)
+
+
+def _check_solver(name: str) -> None:
+    available = available_qp_solvers()
+    if name not in available:
+        raise AllocationError(
+            f"QP solver {name!r} is unknown or not installed; installed qpsolvers backends: "
+            f"{available}. Install more with 'pip install ct-pin[solvers]' or "
+            f"'pip install qpsolvers[{name}]'."
+        )
+
+
+@dataclass
+class _AllocationModel:
+    """Everything that depends only on geometry and limits, in the payload frame B.
+
+    Shapes use n drones and ``nv = 6n + 6`` QP variables ``x = [F^B; e^B]``.
+    """
+
+    geometry: AssemblyGeometry
+    limits: AllocationLimits
+    n: int = field(init=False)
+    W: FloatArray = field(init=False)  # (6, 6n) grasp matrix in B
+    weights: FloatArray = field(init=False)  # (6n,) force/torque weights
+    pinv: FloatArray = field(init=False)  # (6n, 6) unit-weight pseudo-inverse
+    wpinv: FloatArray = field(init=False)  # (6n, 6) weighted pseudo-inverse
+    A3: FloatArray = field(init=False)  # (n, 4, 6) thrusts per unit contact wrench (B axes)
+    A_blk: FloatArray = field(init=False)  # (4n, 6n) block diagonal of A3
+    C: FloatArray = field(init=False)  # (4n, 3) thrusts per unit "world up in B axes" vector
+    T_pinv: FloatArray = field(init=False)  # (4n, 6) A_blk @ pinv
+    T_wpinv: FloatArray = field(init=False)  # (4n, 6) A_blk @ wpinv
+    slack_penalty: float = field(init=False)  # diagonal of P for e
+    box_index: np.ndarray = field(init=False)  # indices of F^B with a constant box bound
+    box_bound: FloatArray = field(init=False)  # their (symmetric) bounds
+
+    def __post_init__(self) -> None:
+        geometry, limits = self.geometry, self.limits
+        n = geometry.n
+        self.n = n
+        self.W = grasp_matrix(geometry.d_body_cg_mounts)
+        self.weights = np.tile(
+            np.repeat([limits.force_weight, limits.torque_weight], 3).astype(np.float64), n
+        )
+        self.pinv = pseudo_inverse(self.W)
+        self.wpinv = weighted_pseudo_inverse(self.W, self.weights)
+
+        self.A3 = np.zeros((n, 4, 6))
+        self.C = np.zeros((4 * n, 3))
+        for i, drone in enumerate(geometry.drones):
+            B = rotor_wrench_matrix(drone, limits.drag_coefficient)
+            if np.linalg.matrix_rank(B) < 4:
+                raise AllocationError(
+                    f"{drone.name}: its rotor wrench matrix has rank < 4 (rotor layout cannot "
+                    "produce independent thrust, roll, pitch and yaw)"
+                )
+            B_pinv = np.linalg.pinv(B)  # (4, 6)
+            R_bs = drone.R_body_sensor
+            self.A3[i, :, :3] = B_pinv[:, :3] @ R_bs.T
+            self.A3[i, :, 3:] = B_pinv[:, 3:] @ R_bs.T
+            # weight support m g [u; c x u] with u = R_BS^T z_B, z_B = R^T e_z
+            support = np.vstack([np.eye(3), skew(drone.p_sensor_com)]) @ R_bs.T
+            self.C[4 * i : 4 * i + 4] = drone.mass * geometry.gravity * (B_pinv @ support)
+        self.A_blk = np.zeros((4 * n, 6 * n))
+        for i in range(n):
+            self.A_blk[4 * i : 4 * i + 4, 6 * i : 6 * i + 6] = self.A3[i]
+        self.T_pinv = self.A_blk @ self.pinv
+        self.T_wpinv = self.A_blk @ self.wpinv
+
+        # Slack penalty normalised by the weakest direction of G = W M^-1 W^T (G is the same in
+        # every frame), so slack_weight means the same for any geometry and weights: with no
+        # bound active the slack QP would leave (I + s G)^-1 F_o, at most
+        # ||F_o|| / (1 + slack_weight).
+        G = (self.W / self.weights) @ self.W.T
+        lam_min = float(np.linalg.eigvalsh(G)[0])
+        self.slack_penalty = limits.slack_weight / lam_min
+
+        index: list[np.ndarray] = []
+        bound: list[np.ndarray] = []
+        if limits.torque_max is not None:
+            idx = (6 * np.arange(n)[:, None] + np.arange(3, 6)).ravel()
+            index.append(idx)
+            bound.append(np.full(idx.size, float(limits.torque_max)))
+        if limits.lateral_force_max is not None:
+            idx = (6 * np.arange(n)[:, None] + np.arange(2)).ravel()
+            index.append(idx)
+            bound.append(np.full(idx.size, float(limits.lateral_force_max)))
+        self.box_index = np.concatenate(index) if index else np.zeros(0, dtype=np.intp)
+        self.box_bound = np.concatenate(bound) if bound else np.zeros(0)
+
+    @property
+    def nv(self) -> int:
+        """Number of QP variables."""
+        return 6 * self.n + 6
+
+    def thrust_box(self, effectiveness: FloatArray, margin: float) -> tuple[FloatArray, FloatArray]:
+        """Per-rotor thrust bounds (N), each shape (4n,), scaled by rotor effectiveness."""
+        eff = effectiveness.ravel()
+        lo = eff * (self.limits.thrust_min + margin)
+        hi = eff * (self.limits.thrust_max - margin)
+        return lo, hi
+
+    def p_diag(self) -> FloatArray:
+        """Diagonal of the QP cost matrix P, shape (nv,)."""
+        return np.concatenate([self.weights, np.full(6, self.slack_penalty)])
+
+    def problem(
+        self,
+        wrench_body: FloatArray,
+        up_body: FloatArray,
+        lo: FloatArray,
+        hi: FloatArray,
+        with_slack: bool = True,
+    ) -> qpsolvers.Problem:
+        """Build the QP for one step as a dense :class:`qpsolvers.Problem`.
+
+        With the slack: variables ``[F^B; e]``, ``W_B F + e = F_o^B``; without it: variables
+        ``F^B``, ``W_B F = F_o^B`` (infeasible when the bounds cannot meet the demand).
+        """
+        n6 = 6 * self.n
+        nv = n6 + 6 if with_slack else n6
+        offset = self.C @ up_body
+        P = np.diag(self.p_diag()[:nv])
+        q = np.zeros(nv)
+        G_thr = np.zeros((4 * self.n, nv))
+        G_thr[:, :n6] = self.A_blk
+        G = np.vstack([G_thr, -G_thr])
+        h = np.concatenate([hi - offset, offset - lo])
+        A = np.hstack([self.W, np.eye(6)]) if with_slack else self.W.copy()
+        if not self.box_index.size:
+            return qpsolvers.Problem(P, q, G, h, A, wrench_body.copy())
+        lb = np.full(nv, -np.inf)
+        ub = np.full(nv, np.inf)
+        lb[self.box_index] = -self.box_bound
+        ub[self.box_index] = self.box_bound
+        return qpsolvers.Problem(P, q, G, h, A, wrench_body.copy(), lb, ub)
+
+    def constraint_matrix(self, with_slack: bool) -> spa.csc_matrix:
+        """OSQP's constant ``A``: rows ``[equality (6); thrusts (4n); boxes]``."""
+        n6 = 6 * self.n
+        nv = n6 + 6 if with_slack else n6
+        nb = self.box_index.size
+        A = np.zeros((6 + 4 * self.n + nb, nv))
+        A[:6, :n6] = self.W
+        if with_slack:
+            A[:6, n6:] = np.eye(6)
+        A[6 : 6 + 4 * self.n, :n6] = self.A_blk
+        A[6 + 4 * self.n + np.arange(nb), self.box_index] = 1.0
+        return spa.csc_matrix(A)
+
+
+def _to_body(R_world_body: FloatArray, wrench_world: FloatArray) -> FloatArray:
+    """``blockdiag(R, R)^T @ wrench``, shape (6,)."""
+    return (np.reshape(wrench_world, (2, 3)) @ R_world_body).ravel()
+
+
+def build_allocation_qp(
+    geometry: AssemblyGeometry,
+    limits: AllocationLimits,
+    R_world_body: FloatArray,
+    wrench_world_at_cg: FloatArray,
+    effectiveness: FloatArray | None = None,
+    with_slack: bool = True,
+) -> qpsolvers.Problem:
+    """Build the lifted allocation QP for one step, fresh (for inspection and any solver).
+
+    Variables ``x = [F^B (6n); e (6)]``: the contact wrenches ``F_i^B = [f; tau]`` at each mount
+    and the unallocated wrench ``e`` about the CG, all in payload axes B (N, N m). The problem::
+
+        minimise    1/2 x^T P x,   P = diag(w_f, w_f, w_f, w_t, w_t, w_t, ..., s, ..., s)
+        subject to  W_B F + e = F_o^B                              (A x = b)
+                    lo - C z_B <= A_blk F <= hi - C z_B            (G x <= h, both sides)
+                    |tau_ij| <= torque_max, |f_ix|, |f_iy| <= lateral_force_max   (lb, ub)
+
+    with ``z_B = R^T e_z``, ``lo, hi = effectiveness * (thrust_min + margin, thrust_max -
+    margin)`` and ``s`` the normalised slack penalty (``docs/allocation.md``).
+
+    Args:
+        geometry: the assembly.
+        limits: bounds and weights (``limits.solver`` is not used here).
+        R_world_body: payload attitude, rotation W <- B, shape (3, 3).
+        wrench_world_at_cg: desired object wrench ``F_o^d`` about the CG, world axes (N, N m),
+            shape (6,).
+        effectiveness: rotor effectiveness in [0, 1], shape (n, 4); None means all healthy.
+        with_slack: False drops ``e`` and makes ``W_B F = F_o^B`` a hard equality (the
+            problem :class:`QpAllocator` solves first; infeasible when the demand is not
+            reachable).
+
+    Returns:
+        The problem; ``solution.x[:6n]`` rotated by ``blockdiag(R, R)`` gives ``F^d`` in world
+        axes.
+
+    """
+    model = _AllocationModel(geometry, limits)
+    eff = np.ones((model.n, 4)) if effectiveness is None else _check_health(effectiveness, model.n)
+    R = np.asarray(R_world_body, dtype=np.float64)
+    lo, hi = model.thrust_box(eff, limits.margin)
+    wrench_body = _to_body(R, np.asarray(wrench_world_at_cg, dtype=np.float64))
+    return model.problem(wrench_body, R[2].copy(), lo, hi, with_slack)
+
+
+def _check_health(effectiveness: FloatArray, n: int) -> FloatArray:
+    eff = np.array(effectiveness, dtype=np.float64)
+    if eff.shape != (n, 4) or not np.all(np.isfinite(eff)) or eff.min() < 0 or eff.max() > 1:
+        raise AllocationError(
+            f"rotor effectiveness must be an ({n}, 4) array of numbers in [0, 1], got {eff!r}"
+        )
+    return eff
+
+
+class Allocator(abc.ABC):
+    """Base class: maps ``(R_world_body, F_o^d)`` to per-drone contact wrenches.
+
+    Args:
+        geometry: the assembly (mount points, drones' rotor layouts and masses).
+        limits: bounds, weights and solver.
+
+    Raises:
+        AllocationError: if the grasp matrix lacks rank 6 or a drone's rotor layout is singular.
+
+    """
+
+    name: ClassVar[str]
+
+    def __init__(self, geometry: AssemblyGeometry, limits: AllocationLimits) -> None:
+        self.geometry = geometry
+        self.limits = limits
+        self._model = _AllocationModel(geometry, limits)
+        self._effectiveness = np.ones((geometry.n, 4))
+
+    @property
+    def effectiveness(self) -> FloatArray:
+        """Rotor effectiveness known to the allocator, shape (n, 4), copy."""
+        return self._effectiveness.copy()
+
+    def set_drone_health(self, effectiveness: FloatArray) -> None:
+        """Tell the allocator how much thrust each rotor can still produce.
+
+        Rotor k of drone i can produce thrusts in ``effectiveness[i, k] * [thrust_min,
+        thrust_max]`` (a rotor at 0 produces nothing); reported thrusts are produced thrusts.
+
+        Args:
+            effectiveness: values in [0, 1] (1 = healthy), shape (n, 4).
+
+        Raises:
+            AllocationError: on a wrong shape or a value outside [0, 1].
+
+        """
+        self._effectiveness = _check_health(effectiveness, self.geometry.n)
+        self._health_changed()
+
+    def _health_changed(self) -> None:  # noqa: B027 - optional hook
+        """Update whatever depends on the rotor effectiveness (subclass hook)."""
+
+    @abc.abstractmethod
+    def allocate(
+        self, R_world_body: FloatArray, wrench_world_at_cg: FloatArray
+    ) -> AllocationResult:
+        """Allocate the desired object wrench to the drones.
+
+        Args:
+            R_world_body: payload attitude, rotation W <- B, shape (3, 3).
+            wrench_world_at_cg: desired object wrench ``F_o^d = [f; tau]`` about the CG, world
+                axes (N, N m), shape (6,).
+
+        Returns:
+            The contact wrenches and diagnostics.
+
+        """
+
+
+class _PinvBase(Allocator):
+    """Precomputed (weighted) pseudo-inverse in B: one matrix-vector product per call.
+
+    ``[F^B; t] = M [F_o^B; z_B]`` with the constant ``M = [[K, 0], [A_blk K, C]]`` (K the
+    pseudo-inverse) and ``[F_o^B; z_B]`` one 3x3 product ``[f; tau; e_z] R``.
+    """
+
+    _use_weights: ClassVar[bool]
+
+    def __init__(self, geometry: AssemblyGeometry, limits: AllocationLimits) -> None:
+        super().__init__(geometry, limits)
+        m = self._model
+        n = m.n
+        K = m.wpinv if self._use_weights else m.pinv
+        T = m.T_wpinv if self._use_weights else m.T_pinv
+        # rows: F^B (6n), t (4n), -t (4n)
+        self._M = np.zeros((14 * n, 9))
+        self._M[: 6 * n, :6] = K
+        self._M[6 * n : 10 * n, :6] = T
+        self._M[6 * n : 10 * n, 6:] = m.C
+        self._M[10 * n :] = -self._M[6 * n : 10 * n]
+        self._buf = np.zeros((3, 3))
+        self._buf[2, 2] = 1.0
+        self._box_index = m.box_index
+        self._box_bound = m.box_bound * (1.0 + 1e-9) + 1e-12
+        self._health_changed()
+
+    def _health_changed(self) -> None:
+        lo, hi = self._model.thrust_box(self._effectiveness, 0.0)
+        tol = 1e-9 * max(1.0, self.limits.thrust_max)
+        # [t; -t] >= _at: at or beyond a bound; > _beyond: violated
+        self._at = np.concatenate([hi - tol, -lo - tol])
+        self._beyond = np.concatenate([hi + tol, -lo + tol])
+
+    def allocate(
+        self, R_world_body: FloatArray, wrench_world_at_cg: FloatArray
+    ) -> AllocationResult:
+        """See :meth:`Allocator.allocate`. Non-finite inputs propagate to the outputs.
+
+        ``unallocated_world`` is zero: ``W W^+ = I`` holds by construction (rank 6 checked at
+        construction), so ``W F^d = F_o^d`` to round-off.
+        """
+        t0 = time.perf_counter()
+        R = R_world_body
+        n = self._model.n
+        buf = self._buf
+        buf[:2] = np.reshape(wrench_world_at_cg, (2, 3))
+        y = self._M @ (buf @ R).ravel()
+        wrenches_world = (y[: 6 * n].reshape(2 * n, 3) @ R.T).reshape(n, 6)
+        thrusts = y[6 * n : 10 * n]
+        at = y[6 * n :] >= self._at
+        active = at[: 4 * n].view(np.int8) - at[4 * n :].view(np.int8)
+        violated = bool((y[6 * n :] > self._beyond).any())
+        if self._box_index.size and not violated:
+            violated = bool((np.abs(y[self._box_index]) > self._box_bound).any())
+        return AllocationResult(
+            wrenches_world=wrenches_world,
+            unallocated_world=np.zeros(6),
+            rotor_thrusts=thrusts.reshape(n, 4),
+            active_bounds=active.reshape(n, 4),
+            status="saturated" if violated else "ok",
+            feasible=not violated,
+            solve_time_s=time.perf_counter() - t0,
+            detail="implied thrusts or contact bounds violated" if violated else "",
+        )
+
+
+class PinvAllocator(_PinvBase):
+    """The paper's pseudo-inverse allocation ``F^d = W^T (W W^T)^-1 F_o^d`` (eq. 21-22).
+
+    Bounds are not enforced; they only set ``status``, ``feasible`` and ``active_bounds``.
+    """
+
+    name = "pinv"
+    _use_weights = False
+
+
+class WeightedPinvAllocator(_PinvBase):
+    """Weighted minimum-norm allocation ``argmin F^T M F s.t. W F = F_o^d``.
+
+    ``M = diag(force_weight x3, torque_weight x3, ...)``; a large torque weight moves the CG
+    moment from contact torques into force differences across the payload. Bounds are not
+    enforced.
+    """
+
+    name = "weighted_pinv"
+    _use_weights = True
+
+
+class _PersistentOsqp:
+    """One OSQP solver set up once (constant P and A); each solve updates only l and u."""
+
+    def __init__(
+        self,
+        P_diag: FloatArray,
+        A: spa.csc_matrix,
+        lower: FloatArray,
+        upper: FloatArray,
+        settings: dict[str, Any],
+    ) -> None:
+        import osqp
+
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P=spa.diags(P_diag, format="csc"),
+            q=np.zeros(P_diag.size),
+            A=A,
+            l=lower,
+            u=upper,
+            **settings,
+        )
+        self._rejected = (
+            int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE),
+            int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE),
+            int(osqp.SolverStatus.OSQP_DUAL_INFEASIBLE),
+            int(osqp.SolverStatus.OSQP_DUAL_INFEASIBLE_INACCURATE),
+            int(osqp.SolverStatus.OSQP_NON_CVX),
+            int(osqp.SolverStatus.OSQP_UNSOLVED),
+        )
+        self._n_rows = A.shape[0]
+
+    def solve(self, lower: FloatArray, upper: FloatArray) -> tuple[FloatArray | None, str]:
+        """Return ``(x, status)``.
+
+        x is None when OSQP found the problem infeasible; after an iteration or time limit it
+        is the last iterate, which the caller accepts only if it passes its own checks.
+        """
+        self._solver.update(l=lower, u=upper)
+        res = self._solver.solve(raise_error=False)
+        if int(res.info.status_val) in self._rejected:
+            return None, f"osqp: {res.info.status}"
+        return np.array(res.x, dtype=np.float64), f"osqp: {res.info.status}"
+
+    def restart_from(self, x: FloatArray) -> None:
+        """Warm-start the next solve at x with zero duals (after a failed solve)."""
+        self._solver.warm_start(x=x, y=np.zeros(self._n_rows))
+
+
+class QpAllocator(Allocator):
+    """Constrained allocation: thrust, contact torque and lateral force bounds.
+
+    Each call solves, in the payload frame B, first the QP with the hard equality
+    ``W_B F = F_o^B`` (``build_allocation_qp(..., with_slack=False)``): while it is feasible
+    its solution is exact, and equals the weighted pseudo-inverse when no bound is active.
+    Only when it is infeasible (or its solver fails) the lifted QP with the wrench-error slack
+    ``e`` (:func:`build_allocation_qp`) gives the closest reachable wrench (status
+    ``best_effort``). Why two stages: the slack alone biases every feasible solution by
+    ``(I + s G_active)^-1 F_o``, up to 1e-3 of ``F_o`` when bounds are active (see
+    ``docs/allocation.md``).
+
+    For ``limits.solver == "osqp"`` both problems live in persistent OSQP solvers set up here
+    (constant P and A; each call updates l and u only and warm-starts). Any other installed
+    qpsolvers backend solves freshly built problems each call. ``allocate`` never raises on
+    numerical trouble: it returns ``status="solver_failed"`` with the weighted pseudo-inverse.
+
+    Raises:
+        AllocationError: unknown or uninstalled solver; ``torque_max == 0`` with all mounts on
+            one line (the force-only grasp has rank < 6); see also :class:`Allocator`.
+
+    """
+
+    name = "qp"
+
+    def __init__(self, geometry: AssemblyGeometry, limits: AllocationLimits) -> None:
+        if limits.solver != "osqp":
+            _check_solver(limits.solver)
+        super().__init__(geometry, limits)
+        m = self._model
+        if limits.torque_max == 0.0:
+            force_grasp = m.W.reshape(6, m.n, 6)[:, :, :3].reshape(6, 3 * m.n)
+            rank = int(np.linalg.matrix_rank(force_grasp))
+            if rank < 6:
+                raise AllocationError(
+                    f"torque_max = 0 leaves only contact forces, and their grasp matrix has rank "
+                    f"{rank} < 6 (are all mounts on one line?): some object torques could never "
+                    "be produced"
+                )
+        n4 = 4 * m.n
+        self._rows_thr = slice(6, 6 + n4)
+        self._l = np.concatenate([np.zeros(6 + n4), -m.box_bound])
+        self._u = np.concatenate([np.zeros(6 + n4), m.box_bound])
+        self._bound_tol = BOUND_TOL * (limits.thrust_max - limits.thrust_min)
+        self._health_changed()
+        self._hard: _PersistentOsqp | None = None
+        self._soft: list[_PersistentOsqp] = []
+        if limits.solver == "osqp":
+            self._update_bounds(np.zeros(6), np.array([0.0, 0.0, 1.0]))
+            p_diag = m.p_diag()
+            self._hard = _PersistentOsqp(
+                p_diag[: 6 * m.n], m.constraint_matrix(False), self._l, self._u, _OSQP_SETTINGS
+            )
+            self._soft = [
+                _PersistentOsqp(p_diag, m.constraint_matrix(True), self._l, self._u, settings)
+                for settings in _OSQP_SLACK_SETTINGS
+            ]
+
+    def _health_changed(self) -> None:
+        self._lo, self._hi = self._model.thrust_box(self._effectiveness, self.limits.margin)
+
+    def _update_bounds(self, wrench_body: FloatArray, up_body: FloatArray) -> None:
+        offset = self._model.C @ up_body
+        self._l[:6] = wrench_body
+        self._u[:6] = wrench_body
+        self._l[self._rows_thr] = self._lo - offset
+        self._u[self._rows_thr] = self._hi - offset
+
+    def _solve(
+        self,
+        wrench_body: FloatArray,
+        up_body: FloatArray,
+        with_slack: bool,
+        persistent: _PersistentOsqp | None,
+    ) -> tuple[FloatArray | None, str]:
+        """Solve one of the two QPs; return ``(x, solver_status)``, x None on failure.
+
+        ``persistent`` is the OSQP solver to use, or None for a fresh qpsolvers problem.
+        """
+        try:
+            if persistent is not None:
+                return persistent.solve(self._l, self._u)
+            problem = self._model.problem(wrench_body, up_body, self._lo, self._hi, with_slack)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                solution = qpsolvers.solve_problem(problem, solver=self.limits.solver)
+            if not solution.found or solution.x is None:
+                return None, f"{self.limits.solver}: no solution"
+            return np.asarray(solution.x, dtype=np.float64), f"{self.limits.solver}: solved"
+        except Exception as exc:  # never raise on numerical trouble
+            return None, f"{self.limits.solver}: {type(exc).__name__}: {exc}"
+
+    def _thrusts(self, F_body: FloatArray, up_body: FloatArray) -> FloatArray:
+        m = self._model
+        return np.einsum("kij,kj->ki", m.A3, F_body.reshape(m.n, 6)).ravel() + m.C @ up_body
+
+    def _clip_box(self, F_body: FloatArray) -> FloatArray:
+        """Clip the simple (torque, lateral force) bounds; solvers meet them to a tolerance."""
+        box = self._model.box_index
+        if box.size:
+            bound = self._model.box_bound
+            F_body[box] = np.clip(F_body[box], -bound, bound)
+        return F_body
+
+    def _within_bounds(self, thrusts: FloatArray) -> bool:
+        tol = self._bound_tol
+        return not (np.any(thrusts < self._lo - tol) or np.any(thrusts > self._hi + tol))
+
+    def allocate(
+        self, R_world_body: FloatArray, wrench_world_at_cg: FloatArray
+    ) -> AllocationResult:
+        """See :meth:`Allocator.allocate`.
+
+        Status ``ok``: the hard-equality QP was solved (``||F_o^d - W F|| <= WRENCH_TOL
+        max(1, ||F_o^d||)``, thrusts within ``BOUND_TOL``). ``best_effort``: it was not, and the
+        slack QP's closest wrench leaves more than that unallocated. ``solver_failed``: neither
+        gave a finite solution within the bounds (or the input was not finite).
+        """
+        t0 = time.perf_counter()
+        m = self._model
+        n6 = 6 * m.n
+        R = np.asarray(R_world_body, dtype=np.float64)
+        wrench_world = np.asarray(wrench_world_at_cg, dtype=np.float64)
+        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(wrench_world))):
+            return self._failure(R, np.zeros(6), np.array([0.0, 0.0, 1.0]), t0, "non-finite input")
+        wrench_body = _to_body(R, wrench_world)
+        up_body = R[2].copy()
+        self._update_bounds(wrench_body, up_body)
+        tol = WRENCH_TOL * max(1.0, float(np.linalg.norm(wrench_body)))
+
+        x, detail = self._solve(wrench_body, up_body, with_slack=False, persistent=self._hard)
+        if x is not None and x.shape == (n6,) and np.all(np.isfinite(x)):
+            x = self._clip_box(x)
+            thrusts = self._thrusts(x, up_body)
+            residual = wrench_body - m.W @ x
+            if self._within_bounds(thrusts) and np.linalg.norm(residual) <= tol:
+                return self._result(R, x, residual, thrusts, "ok", t0, detail)
+        details = [f"hard equality: {detail}"]
+
+        # persistent OSQP: unscaled first (better on these saturated problems), then Ruiz-scaled
+        candidates: list[_PersistentOsqp | None] = [*self._soft] or [None]
+        for soft in candidates:
+            x, detail = self._solve(wrench_body, up_body, with_slack=True, persistent=soft)
+            details.append(f"with slack: {detail}")
+            if x is None or x.shape != (n6 + 6,) or not np.all(np.isfinite(x)):
+                continue
+            F_body = self._clip_box(x[:n6])
+            thrusts = self._thrusts(F_body, up_body)
+            if not self._within_bounds(thrusts):
+                details[-1] += " (bounds violated)"
+                continue
+            if self._hard is not None:
+                self._hard.restart_from(F_body)
+            residual = wrench_body - m.W @ F_body  # the truth, whatever the solver's e says
+            status = "best_effort" if np.linalg.norm(residual) > tol else "ok"
+            return self._result(R, F_body, residual, thrusts, status, t0, "; ".join(details))
+        return self._failure(R, wrench_body, up_body, t0, "; ".join(details))
+
+    def _result(
+        self,
+        R: FloatArray,
+        F_body: FloatArray,
+        residual_body: FloatArray,
+        thrusts: FloatArray,
+        status: str,
+        t0: float,
+        detail: str,
+    ) -> AllocationResult:
+        n = self._model.n
+        tol = self._bound_tol
+        at_lo = thrusts <= self._lo + tol
+        at_hi = thrusts >= self._hi - tol
+        active = at_hi.view(np.int8) - at_lo.view(np.int8)
+        active[at_lo & at_hi] = -1  # a dead rotor (lo == hi == 0) reads as "at its lower bound"
+        return AllocationResult(
+            wrenches_world=(F_body.reshape(2 * n, 3) @ R.T).reshape(n, 6),
+            unallocated_world=(residual_body.reshape(2, 3) @ R.T).ravel(),
+            rotor_thrusts=thrusts.reshape(n, 4),
+            active_bounds=active.reshape(n, 4),
+            status=status,
+            feasible=status == "ok",
+            solve_time_s=time.perf_counter() - t0,
+            detail="" if status == "ok" else detail,
+        )
+
+    def _failure(
+        self, R: FloatArray, wrench_body: FloatArray, up_body: FloatArray, t0: float, detail: str
+    ) -> AllocationResult:
+        """Weighted pseudo-inverse fallback (finite whenever the inputs are finite)."""
+        m = self._model
+        if not np.all(np.isfinite(R)):
+            R, up_body = np.eye(3), np.array([0.0, 0.0, 1.0])
+        F_body = m.wpinv @ wrench_body
+        thrusts = m.T_wpinv @ wrench_body + m.C @ up_body
+        residual_body = wrench_body - m.W @ F_body
+        return self._result(R, F_body, residual_body, thrusts, "solver_failed", t0, detail)
+
+
+ALLOCATORS: dict[str, type[Allocator]] = {
+    cls.name: cls for cls in (PinvAllocator, WeightedPinvAllocator, QpAllocator)
+}
+
+
+def make_allocator(name: str, geometry: AssemblyGeometry, limits: AllocationLimits) -> Allocator:
+    """Create an allocator by name (``pinv``, ``weighted_pinv`` or ``qp``).
+
+    Raises:
+        AllocationError: on an unknown name (the message lists the valid ones), or any error of
+            the allocator's constructor.
+
+    """
+    try:
+        cls = ALLOCATORS[name]
+    except (KeyError, TypeError):
+        raise AllocationError(
+            f"unknown allocator {name!r}; valid names: {sorted(ALLOCATORS)}"
+        ) from None
+    return cls(geometry, limits)
