@@ -1042,7 +1042,7 @@ def _drone_from_dict(value: Any, key: str, source: str) -> DroneSpec:
 
 
 def shape_from_dict(
-    data: Mapping[str, Any], source: str = "<dict>", default_name: str = ""
+    data: Mapping[str, Any], source: str = "<dict>", default_name: str = "assembly"
 ) -> ShapeSpec:
     """Build and validate a :class:`ShapeSpec` from a plain mapping (a shape YAML file).
 
