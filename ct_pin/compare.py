@@ -40,7 +40,8 @@ def _cell(key: str, s: dict[str, Any]) -> str:
         f, t = (v or {}).get("force_N"), (v or {}).get("torque_Nm")
         return "-" if f is None else f"{f:.3g}, {t:.3g}"
     if key == "allocation_time_s":
-        return f"{v['mean'] * 1e6:.1f} / {v['max'] * 1e6:.1f}"
+        times = v or {"mean": float("nan"), "max": float("nan")}
+        return f"{times['mean'] * 1e6:.1f} / {times['max'] * 1e6:.1f}"
     if v is None:
         return "-"
     if isinstance(v, float):

@@ -271,7 +271,7 @@ class AllocatorConfig:
         slack_weight: weight of the unallocated wrench in the QP.
     """
 
-    type: str = "pinv"
+    type: Literal["pinv", "weighted_pinv", "qp"] = "pinv"
     force_weight: float = 1.0
     torque_weight: float = 100.0
     margin: float = 0.5
@@ -283,6 +283,102 @@ class AllocatorConfig:
     def __post_init__(self) -> None:
         _positive(self, "force_weight", "torque_weight", "slack_weight")
         _non_negative(self, "margin", "torque_max", "lateral_force_max")
+        if self.type == "qp":
+            import qpsolvers
+
+            installed = list(qpsolvers.available_solvers)
+            if self.solver not in installed:
+                raise _InvalidError(
+                    "solver",
+                    f"QP solver {self.solver!r} is not installed; installed: "
+                    f"{', '.join(installed)} (more: pip install 'qpsolvers[{self.solver}]')",
+                )
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """One injected fault, from time ``at`` on (for ``duration`` seconds, 0 = for good).
+
+    Attributes:
+        kind: ``rotor_effectiveness`` (rotor thrust scaled by ``effectiveness``),
+            ``rotor_stuck`` (rotor held at ``thrust``), ``drone_lost`` (all four rotors of the
+            drone give no thrust; its mass stays attached), ``sensor_bias`` (``force`` /
+            ``torque`` added), ``sensor_drift`` (``force`` / ``torque`` added per second),
+            ``sensor_noise`` (extra Gaussian noise ``force_std`` / ``torque_std``),
+            ``sensor_dropout`` (the F/T sensor reports NaN).
+        at: start time (s).
+        drone: drone number, 1..n.
+        rotor: rotor number 1..4 (rotor faults).
+        effectiveness: remaining effectiveness in [0, 1] (``rotor_effectiveness``).
+        thrust: stuck thrust (N) (``rotor_stuck``).
+        force: force bias (N) or drift (N/s), sensor axes.
+        torque: torque bias (N m) or drift (N m/s), sensor axes.
+        force_std: extra force noise (N).
+        torque_std: extra torque noise (N m).
+        duration: how long the fault lasts (s); 0 means until the end.
+    """
+
+    kind: Literal[
+        "rotor_effectiveness",
+        "rotor_stuck",
+        "drone_lost",
+        "sensor_bias",
+        "sensor_drift",
+        "sensor_noise",
+        "sensor_dropout",
+    ] = "rotor_effectiveness"
+    at: float = 0.0
+    drone: int = 1
+    rotor: int = 1
+    effectiveness: float = 0.0
+    thrust: float = 0.0
+    force: Vec3 = (0.0, 0.0, 0.0)
+    torque: Vec3 = (0.0, 0.0, 0.0)
+    force_std: float = 0.0
+    torque_std: float = 0.0
+    duration: float = 0.0
+
+    def __post_init__(self) -> None:
+        _non_negative(self, "at", "thrust", "force_std", "torque_std", "duration")
+        if self.drone < 1:
+            raise _InvalidError("drone", f"must be a drone number >= 1, got {self.drone}")
+        if not 1 <= self.rotor <= 4:
+            raise _InvalidError("rotor", f"must be 1, 2, 3 or 4, got {self.rotor}")
+        if not 0.0 <= self.effectiveness <= 1.0:
+            raise _InvalidError("effectiveness", f"must be in [0, 1], got {self.effectiveness}")
+
+
+@dataclass(frozen=True)
+class FaultDetection:
+    """Whether, and how late, the allocator learns of rotor and drone faults.
+
+    Attributes:
+        inform_allocator: tell the allocator the remaining rotor effectiveness after the
+            detection delay (the ``qp`` then re-allocates around a failed rotor or drone).
+        delay: detection delay (s).
+    """
+
+    inform_allocator: bool = False
+    delay: float = 0.1
+
+    def __post_init__(self) -> None:
+        _non_negative(self, "delay")
+
+
+@dataclass(frozen=True)
+class BeliefConfig:
+    """What the controllers believe of the payload, when it differs from the URDF (mismatch).
+
+    Attributes:
+        payload_mass: believed payload mass (kg); 0 means the URDF's.
+        cg_error: believed CG minus true CG, payload axes (m).
+    """
+
+    payload_mass: float = 0.0
+    cg_error: Vec3 = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        _non_negative(self, "payload_mass")
 
 
 @dataclass(frozen=True)
@@ -326,6 +422,9 @@ class Scenario:
         controller: the decentralised controller.
         allocator: wrench allocation.
         limits: divergence limits and workspace.
+        faults: injected faults (a list; see ``FaultConfig``).
+        fault_detection: whether the allocator learns of rotor faults, and how late.
+        belief: the controllers' belief of the payload (model mismatch).
     """
 
     name: str = "scenario"
@@ -341,6 +440,9 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     allocator: AllocatorConfig = field(default_factory=AllocatorConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
+    faults: tuple[FaultConfig, ...] = ()
+    fault_detection: FaultDetection = field(default_factory=FaultDetection)
+    belief: BeliefConfig = field(default_factory=BeliefConfig)
     source: str = field(default="", compare=False)
     """The file it was loaded from (not a YAML key)."""
 
@@ -405,6 +507,11 @@ def _convert(value: Any, tp: Any, fieldpath: str, path: str) -> Any:
                 f"must be one of {', '.join(map(repr, choices))}; got {value!r}", path, fieldpath
             )
         return value
+    if origin is tuple and len(get_args(tp)) == 2 and get_args(tp)[1] is Ellipsis:
+        item = get_args(tp)[0]
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"must be a list, got {value!r}", path, fieldpath)
+        return tuple(_convert(v, item, f"{fieldpath}[{i}]", path) for i, v in enumerate(value))
     if origin is tuple:
         args = get_args(tp)
         if not isinstance(value, list | tuple) or len(value) != len(args):
@@ -477,13 +584,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     return dataclasses.replace(sc, source=source)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Load a scenario YAML file.
-
-    Raises:
-        ConfigError: missing/unreadable file, YAML syntax (with its line), or invalid content.
-    """
-    p = Path(path)
+def _read_yaml(p: Path) -> dict[str, Any]:
     try:
         text = p.read_text()
     except FileNotFoundError:
@@ -498,8 +599,49 @@ def load_scenario(path: str | Path) -> Scenario:
         problem = getattr(exc, "problem", None) or str(exc)
         raise ConfigError(f"{line}YAML syntax error: {problem}", str(p)) from None
     if data is None:
-        data = {}
-    return scenario_from_dict(data, str(p))
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError("the top level must be a mapping of fields", str(p))
+    return data
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """Deep-merge mappings; lists and scalars in ``over`` replace those in ``base``."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _resolve_base(p: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """Read a scenario file, following ``base:`` (relative to the file) recursively."""
+    data = _read_yaml(p)
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(f"must be a path to a scenario file, got {base!r}", str(p), "base")
+    bp = (p.parent / base).resolve()
+    if bp in seen or bp == p.resolve():
+        raise ConfigError(f"circular base: {bp}", str(p), "base")
+    base_data = _resolve_base(bp, (*seen, p.resolve()))
+    # the base's relative URDF path is relative to the base file
+    if "urdf" in base_data and "urdf" not in data and not Path(base_data["urdf"]).is_absolute():
+        base_data["urdf"] = str((bp.parent / base_data["urdf"]).resolve())
+    return _merge(base_data, data)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load a scenario YAML file (optionally built on another with ``base: FILE``).
+
+    A file with ``base: other.yaml`` starts from that scenario and overrides the fields it
+    gives (mappings merge, lists and values replace).
+
+    Raises:
+        ConfigError: missing/unreadable file, YAML syntax (with its line), or invalid content.
+    """
+    p = Path(path)
+    return scenario_from_dict(_resolve_base(p), str(p))
 
 
 def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
@@ -581,14 +723,14 @@ def config_reference_markdown() -> str:
                 "|---|---|---|",
             ]
         )
-        nested = []
+        nested: list[tuple[type, str]] = []
         hints = get_type_hints(cls)
         for f in dataclasses.fields(cls):
             if f.name == "source":
                 continue
             tp = hints[f.name]
             if dataclasses.is_dataclass(tp):
-                nested.append((tp, f"{prefix}.{f.name}" if prefix else f.name))
+                nested.append((typing.cast(type, tp), f"{prefix}.{f.name}" if prefix else f.name))
                 lines.append(f"| `{f.name}` | see below | {docs.get(f.name, '')} |")
                 continue
             default = f.default if f.default is not dataclasses.MISSING else "-"

@@ -164,6 +164,20 @@ def _parse(
     return root.get("name", path.stem), links, joints, meshes
 
 
+def payload_only_model(inertia: pin.Inertia, gravity: pin.Motion) -> pin.Model:
+    """A free-flyer Pinocchio model of the payload alone (for the object wrench, eq. 20).
+
+    Args:
+        inertia: the payload's spatial inertia in its frame B (CG lever included).
+        gravity: the gravity to use.
+    """
+    model = pin.Model()
+    model.gravity = gravity
+    jid = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
+    model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
+    return model
+
+
 @dataclass(frozen=True)
 class DroneFrames:
     """Pinocchio frame ids and placements of one drone.
@@ -377,10 +391,7 @@ class AssemblyModel:
         self._check_mass_properties()
         self._check_grasp_rank()
 
-        self.payload_model = pin.Model()
-        self.payload_model.gravity = self.model.gravity
-        jid = self.payload_model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
-        self.payload_model.appendBodyToJoint(jid, self.payload_inertia, pin.SE3.Identity())
+        self.payload_model = payload_only_model(self.payload_inertia, self.model.gravity)
         self.payload_data = self.payload_model.createData()
 
     # ------------------------------------------------------------------ checks

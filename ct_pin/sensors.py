@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 import pinocchio as pin
 
 from ct_pin.mixer import rotor_wrench_matrix
@@ -131,6 +132,23 @@ class FtSensors:
         self._std = np.array([self.noise.force_std] * 3 + [self.noise.torque_std] * 3)
         self._previous: FloatArray | None = None
         self._n6 = (n, 6)
+        self._fault_bias: FloatArray | None = None
+        self._fault_std: FloatArray | None = None
+        self._dropout: npt.NDArray[np.bool_] | None = None
+
+    def set_faults(
+        self, bias: FloatArray, noise_std: FloatArray, dropout: npt.NDArray[np.bool_]
+    ) -> None:
+        """Set per-drone sensor faults (sensor axes).
+
+        Args:
+            bias: extra bias, shape (n, 6).
+            noise_std: extra noise standard deviation, shape (n, 6).
+            dropout: sensors that report NaN, shape (n,).
+        """
+        self._fault_bias = bias if bias.any() else None
+        self._fault_std = noise_std if noise_std.any() else None
+        self._dropout = dropout if dropout.any() else None
 
     def true_wrenches(
         self,
@@ -183,6 +201,15 @@ class FtSensors:
         if self._std.any() or self._bias.any():
             err = self.rng.standard_normal(reading.shape) * self._std + self._bias
             reading = reading + self._sensor_to_body(err)
+        if self._fault_bias is not None or self._fault_std is not None:
+            err = np.zeros(reading.shape)
+            if self._fault_std is not None:
+                err += self.rng.standard_normal(reading.shape) * self._fault_std
+            if self._fault_bias is not None:
+                err += self._fault_bias
+            reading = reading + self._sensor_to_body(err)
+        if self._dropout is not None:
+            reading = np.where(self._dropout[:, None], np.nan, reading)
         world = self.to_world(R_world_body, reading)
         if self.noise.delay_steps:
             previous, self._previous = self._previous, world

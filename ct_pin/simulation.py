@@ -30,7 +30,9 @@ from ct_pin.allocation import AllocationLimits, Allocator, make_allocator
 from ct_pin.config import Scenario, scenario_to_dict
 from ct_pin.drone_controller import DroneControllers, DroneOutputs
 from ct_pin.errors import CtPinError, SimulationError
+from ct_pin.faults import FaultInjector
 from ct_pin.fuzzy import FuzzyRuleBase, load_rule_base, paper_rule_base
+from ct_pin.geometry import AssemblyGeometry
 from ct_pin.io import write_json, write_npz, write_yaml
 from ct_pin.model import AssemblyModel
 from ct_pin.object_wrench import ObjectWrench
@@ -48,6 +50,7 @@ class ExitStatus(enum.StrEnum):
     NON_FINITE = "diverged: non-finite state"
     BELOW_GROUND = "diverged: payload below the ground plane"
     INTERRUPTED = "interrupted"
+    ERROR = "error"
 
 
 SETTLE_TOLERANCE_M = 0.05
@@ -204,7 +207,9 @@ class Simulation:
     def __init__(self, sc: Scenario, model: AssemblyModel | None = None) -> None:
         self.sc = sc
         self.am = model or AssemblyModel(sc.urdf_path)
-        geo = self.am.geometry
+        true_geo = self.am.geometry
+        # What the controllers believe (model mismatch); the plant always uses the URDF.
+        geo, belief_inertia = belief_geometry(sc, true_geo)
         r = sc.rotors
         self.plant = Plant(
             self.am,
@@ -233,7 +238,7 @@ class Simulation:
             np.array(g.lam),
             geo.gravity,
         )
-        self.object_wrench = ObjectWrench(self.am)
+        self.object_wrench = ObjectWrench(self.am, belief_inertia)
         self.controllers = DroneControllers(
             geo, sc.controller, load_rules(sc), r.thrust_min, r.thrust_max, r.drag_coefficient
         )
@@ -250,6 +255,9 @@ class Simulation:
         self.goal = np.array(sc.goal.position)
         self.control_dt = 1.0 / sc.rates.control_hz
         self._max_tilt = math.radians(sc.limits.max_tilt_deg)
+        self.faults = FaultInjector(
+            sc.faults, sc.fault_detection, self.plant, self.sensors, self.allocator, sc.source
+        )
 
     def hover_thrusts(self) -> FloatArray:
         """Per-rotor thrust if every rotor carried an equal share of the total weight (n, 4)."""
@@ -260,6 +268,7 @@ class Simulation:
         """Sense, control and integrate one control period."""
         p = self.plant
         q, v, t = p.q, p.v, p.t
+        self.faults.update(t)
         state: ObjectState = object_state(q, v, t)
         R = state.R_world_body
         thrusts_now = p.actual_thrusts
@@ -307,6 +316,24 @@ class Simulation:
         if q[2] < self.sc.limits.ground_z:
             return ExitStatus.BELOW_GROUND, tilt
         return None, tilt
+
+
+def belief_geometry(
+    sc: Scenario, geo: AssemblyGeometry
+) -> tuple[AssemblyGeometry, pin.Inertia | None]:
+    """The geometry the controllers believe in, and the believed payload inertia (or None).
+
+    ``belief.payload_mass`` (0: the URDF's) and ``belief.cg_error`` (added to the true CG)
+    change only what the controllers, the reference model, the object wrench and the allocator
+    use; the rotational inertia about the CG is kept.
+    """
+    b = sc.belief
+    if b.payload_mass == 0.0 and not any(b.cg_error):
+        return geo, None
+    mass = b.payload_mass or geo.payload_mass
+    cg = geo.p_body_cg + np.array(b.cg_error)
+    believed = dataclasses.replace(geo, payload_mass=mass, p_body_cg=cg, _cache={})
+    return believed, pin.Inertia(mass, cg.copy(), geo.payload_inertia_cg.copy())
 
 
 def summarize(
@@ -393,10 +420,10 @@ def run(
         The summary, the log and the output directory.
     """
     out = Path(out_dir) if out_dir is not None else None
+    sim = Simulation(sc, model)  # bad input fails here, before anything is written
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         write_yaml(out / "config.yaml", scenario_to_dict(sc))
-    sim = Simulation(sc, model)
     n = sim.am.n
     control_hz = sc.rates.control_hz
     steps = round(sc.duration * control_hz)
@@ -420,6 +447,7 @@ def run(
 
         bar = tqdm(total=steps, unit="step", desc=sc.name, mininterval=0.5, leave=False)
     status = ExitStatus.COMPLETED
+    crash: Exception | None = None
     wall0 = time.perf_counter()
     rec: StepRecord | None = None
     try:
@@ -453,6 +481,9 @@ def run(
                 break
     except KeyboardInterrupt:
         status = ExitStatus.INTERRUPTED
+    except Exception as exc:  # a bug or a numerical failure: save what we have, then re-raise
+        status = ExitStatus.ERROR
+        crash = exc
     finally:
         if bar is not None:
             bar.close()
@@ -467,9 +498,17 @@ def run(
     arrays = log.arrays()
     arrays["goal"] = sim.goal
     summary = summarize(sc, n, arrays, stats, status, wall)
+    summary["fault_events"] = [{"t": e.t, "event": e.description} for e in sim.faults.events]
+    if crash is not None:
+        summary["exit_status"] = f"{ExitStatus.ERROR}: {type(crash).__name__}: {crash}"
     if out is not None:
         write_npz(out / "log.npz", arrays)
         write_json(out / "summary.json", summary)
+    if crash is not None:
+        raise SimulationError(
+            f"the run stopped with {type(crash).__name__}: {crash}"
+            + (f" (log and summary kept in {out})" if out is not None else "")
+        ) from crash
     return RunResult(summary, arrays, out)
 
 

@@ -1,0 +1,289 @@
+"""Bad input, runtime faults, interruption, crashes, model mismatch (issue 7)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ct_pin.cli import main
+from ct_pin.config import ControllerConfig, load_scenario, replace_field
+from ct_pin.drone_controller import DroneControllers
+from ct_pin.errors import SimulationError
+from ct_pin.fuzzy import paper_rule_base
+from ct_pin.model import AssemblyModel
+from ct_pin.reference import Reference
+from ct_pin.sensors import object_state
+from ct_pin.simulation import Simulation, run
+from ct_pin.spatial import rotation_zxy
+from tests.conftest import CONFIGS, PAPER_URDF
+
+TUNED = CONFIGS / "paper_triangle_tuned.yaml"
+
+
+def _cli_error(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    code = main(args)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def _write(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _scenario_text(extra: str, urdf: Path = PAPER_URDF) -> str:
+    return f"urdf: {urdf}\nduration: 0.05\n{extra}\n"
+
+
+@pytest.mark.parametrize(
+    ("body", "words"),
+    [
+        ("duration: [1, 2\n", "YAML syntax error"),
+        ("controler: {type: fuzzy}", "controler: unknown key"),
+        ("duration: fast", "duration: must be a number"),
+        ("rotors: {thrust_min: 5.0, thrust_max: 4.0}", "rotors.thrust_max: must be greater"),
+        ("rates: {sim_hz: 1000, control_hz: 300}", "rates.control_hz: must divide"),
+        ("goal: {position: [80, 0, 1]}", "lies outside the workspace"),
+        ("allocator: {type: magic}", "allocator.type: must be one of 'pinv'"),
+        ("allocator: {type: qp, solver: gurobi}", "installed: "),
+        (
+            "faults: [{kind: rotor_effectiveness, drone: 7}]",
+            "faults[0].drone: drone 7 does not exist",
+        ),
+        ("faults: [{kind: rotor_effectiveness, effectiveness: 1.5}]", "faults[0].effectiveness"),
+    ],
+)
+def test_bad_scenario_values(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], body: str, words: str
+) -> None:
+    p = _write(tmp_path, "bad.yaml", _scenario_text(body))
+    line = _cli_error(
+        ["run", str(p), "--quiet", "--no-plots", "--out", str(tmp_path / "o")], capsys
+    )
+    assert "bad.yaml" in line and words in line
+    assert not (tmp_path / "o").exists()  # nothing half-written
+
+
+def test_missing_and_unreadable_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert "file not found" in _cli_error(["run", str(tmp_path / "nope.yaml")], capsys)
+    d = tmp_path / "adir.yaml"
+    d.mkdir()
+    assert "cannot read" in _cli_error(["run", str(d)], capsys)
+
+
+def test_bad_urdfs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    missing = _write(tmp_path, "m.yaml", _scenario_text("", tmp_path / "none.urdf"))
+    assert "none.urdf: file not found" in _cli_error(["run", str(missing)], capsys)
+    bad_xml = _write(tmp_path, "x.urdf", "<robot name='x'><link name='payload'>")
+    p = _write(tmp_path, "x.yaml", _scenario_text("", bad_xml))
+    assert "malformed XML" in _cli_error(["run", str(p)], capsys)
+    text = PAPER_URDF.read_text().replace('<mass value="0.2"/>', '<mass value="-0.2"/>')
+    neg = _write(
+        tmp_path, "neg.urdf", text.replace("meshes/", str(PAPER_URDF.parent / "meshes") + "/")
+    )
+    p = _write(tmp_path, "n.yaml", _scenario_text("", neg))
+    line = _cli_error(["run", str(p)], capsys)
+    assert "link 'payload'" in line and "positive" in line
+
+
+def test_rule_table_of_wrong_shape(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import yaml
+
+    rules = yaml.safe_load((CONFIGS / "fuzzy" / "paper_table1.yaml").read_text())
+    rules["rules"] = rules["rules"][:4]
+    rp = tmp_path / "rules.yaml"
+    rp.write_text(yaml.safe_dump(rules))
+    p = _write(tmp_path, "r.yaml", _scenario_text(f"controller: {{fuzzy: {{rules: {rp}}}}}"))
+    line = _cli_error(["run", str(p)], capsys)
+    assert "rules.yaml" in line and "5x5" in line
+
+
+def _check_run_dir(out: Path) -> dict:
+    summary = json.loads((out / "summary.json").read_text())
+    with np.load(out / "log.npz") as z:
+        assert z["t"].size >= 1 and np.all(np.isfinite(z["q"]))
+    assert (out / "config.yaml").exists()
+    load_scenario(out / "config.yaml")  # enough to rerun
+    return summary
+
+
+FAULTS = [
+    {"kind": "rotor_effectiveness", "at": 0.2, "drone": 1, "rotor": 2, "effectiveness": 0.3},
+    {"kind": "rotor_stuck", "at": 0.2, "drone": 2, "rotor": 1, "thrust": 4.0},
+    {"kind": "drone_lost", "at": 0.2, "drone": 3},
+    {"kind": "sensor_bias", "at": 0.2, "drone": 1, "force": [0.5, 0, 0]},
+    {"kind": "sensor_drift", "at": 0.2, "drone": 1, "torque": [0, 0.05, 0]},
+    {"kind": "sensor_noise", "at": 0.2, "drone": 2, "force_std": 0.3},
+    {"kind": "sensor_dropout", "at": 0.2, "drone": 2, "duration": 0.3},
+]
+
+
+@pytest.mark.parametrize("fault", FAULTS, ids=[f["kind"] for f in FAULTS])
+def test_each_fault_leaves_a_complete_run_directory(tmp_path: Path, fault: dict) -> None:
+    sc = replace_field(load_scenario(TUNED), "duration", 1.0)
+    sc = replace_field(sc, "faults", [fault])
+    sc = replace_field(sc, "fault_detection", {"inform_allocator": True, "delay": 0.05})
+    sc = replace_field(sc, "allocator.type", "qp")
+    summary = _check_run_dir(run(sc, tmp_path).out_dir or tmp_path)
+    assert any(fault["kind"] in e["event"] for e in summary["fault_events"])
+    if fault["kind"] == "sensor_dropout":
+        assert summary["ft_readings_held"] == 300  # 0.3 s at 1 kHz, one drone
+    informed = any("allocator informed" in e["event"] for e in summary["fault_events"])
+    # a stuck rotor keeps a fixed thrust, which rotor effectiveness cannot describe
+    assert informed == (fault["kind"] in ("rotor_effectiveness", "drone_lost"))
+
+
+def test_faults_act_on_the_plant_and_the_allocator() -> None:
+    sc = replace_field(load_scenario(TUNED), "allocator.type", "qp")
+    sc = replace_field(sc, "faults", [{"kind": "drone_lost", "at": 0.01, "drone": 3}])
+    sc = replace_field(sc, "fault_detection", {"inform_allocator": True, "delay": 0.02})
+    sim = Simulation(sc)
+    for _ in range(40):
+        rec = sim.control_step()
+    assert np.all(sim.plant.actual_thrusts[2] == 0.0)  # drone 3 gives no thrust
+    res = sim.allocator.allocate(sim.plant.R_world_body, rec.wrench_des_obj)
+    assert np.allclose(res.rotor_thrusts[2], 0.0, atol=1e-6)  # and the QP knows it
+
+
+def test_diverging_run_keeps_log_summary_and_plots(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "div"
+    args = [
+        "run",
+        str(TUNED),
+        "--out",
+        str(out),
+        "--quiet",
+        "--set",
+        "limits.ground_z=0.5",
+        "--set",
+        "duration=2",
+    ]
+    assert main(args) == 0
+    summary = _check_run_dir(out)
+    assert summary["exit_status"] == "diverged: payload below the ground plane"
+    assert (out / "plots" / "overview.png").exists()
+    capsys.readouterr()
+
+
+def test_crash_keeps_the_run_and_says_why(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from ct_pin import allocation
+
+    calls = {"n": 0}
+    original = allocation.PinvAllocator.allocate
+
+    def flaky(
+        self: allocation.PinvAllocator, R: np.ndarray, w: np.ndarray
+    ) -> allocation.AllocationResult:
+        calls["n"] += 1
+        if calls["n"] > 200:
+            raise RuntimeError("solver exploded")
+        return original(self, R, w)
+
+    monkeypatch.setattr(allocation.PinvAllocator, "allocate", flaky)
+    sc = replace_field(load_scenario(TUNED), "duration", 1.0)
+    with pytest.raises(SimulationError, match="solver exploded"):
+        run(sc, tmp_path)
+    summary = _check_run_dir(tmp_path)
+    assert summary["exit_status"].startswith("error: RuntimeError: solver exploded")
+
+
+def test_ctrl_c_on_the_command_line(tmp_path: Path) -> None:
+    out = tmp_path / "int"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ct_pin.cli", "run", str(TUNED), "--out", str(out)]
+        + ["--set", "duration=600"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 120
+    while not (out / "config.yaml").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.5)  # let it fly a little
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr
+    summary = _check_run_dir(out)
+    assert summary["exit_status"] == "interrupted"
+    assert 0 < summary["duration_s"] < 600
+    assert (out / "plots" / "overview.png").exists()
+    assert "Traceback" not in stderr
+
+
+def test_model_mismatch_changes_only_the_belief() -> None:
+    sc = replace_field(
+        load_scenario(TUNED), "belief", {"cg_error": [0.05, 0.0, 0.0], "payload_mass": 0.3}
+    )
+    sim = Simulation(sc)
+    true = sim.am.geometry
+    assert sim.controllers.m_o == 0.3
+    shift = np.array([0.05, 0.0, 0.0])
+    np.testing.assert_allclose(sim.object_wrench.p_body_cg, true.p_body_cg + shift)
+    assert true.payload_mass == 0.2  # the plant keeps the URDF
+    np.testing.assert_allclose(sim.allocator.geometry.p_body_cg, true.p_body_cg + shift)
+
+
+# ---------------------------------------------------------------- property-based
+_model = AssemblyModel(PAPER_URDF)
+finite = st.floats(-50, 50, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(finite, min_size=36, max_size=36),
+    st.floats(-0.5, 0.5),
+    st.floats(-0.5, 0.5),
+    st.sampled_from(["fuzzy", "linear"]),
+)
+def test_drone_controller_outputs_finite_and_within_rotor_limits(
+    values: list[float], roll: float, pitch: float, typ: str
+) -> None:
+    cfg = dataclasses.replace(ControllerConfig(), type=typ)
+    bank = DroneControllers(_model.geometry, cfg, paper_rule_base(), 0.0, 8.0, 0.016)
+    v = np.array(values)
+
+    q = pin.SE3ToXYZQUAT(pin.SE3(rotation_zxy(0.0, roll, pitch), v[:3] / 10))
+    state = object_state(q, v[3:9] / 10, 0.0)
+    ref = Reference(
+        v[9:12], v[12:15], np.zeros(3), np.zeros(3), np.zeros(3), np.r_[v[15:18], v[:3] / 50], v[:3]
+    )
+    F_des = v[18:36].reshape(3, 6)
+    out = bank.step(state, ref, F_des, F_des[::-1], 1e-3)
+    assert np.all(np.isfinite(out.thrust_cmd))
+    assert np.all((out.thrust_cmd >= 0.0) & (out.thrust_cmd <= 8.0))
+    assert np.all(np.abs(out.attitude_des) <= np.deg2rad(15) + 1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-3, 3), st.floats(-3, 3))
+def test_linear_baseline_is_odd_and_fl_follows_table_signs(x: float, y: float) -> None:
+    cfg = dataclasses.replace(ControllerConfig(), type="linear")
+    lin = DroneControllers(_model.geometry, cfg, paper_rule_base(), 0.0, 8.0, 0.016)
+    a = lin.fl(np.array([x]), np.array([y]))
+    b = lin.fl(np.array([-x]), np.array([-y]))
+    np.testing.assert_allclose(a, -b, atol=1e-15)
+    fl = DroneControllers(_model.geometry, ControllerConfig(), paper_rule_base(), 0.0, 8.0, 0.016)
+    out = float(fl.fl(np.array([x]), np.array([y]))[0])
+    # Table 1: both inputs >= PM gives >= PM; both <= NM gives <= Z (row NM, col NM is NM).
+    if x >= 0.5 and y >= 0.5:
+        assert out >= 0.5 - 1e-9
+    if x <= -0.5 and y <= -0.5:
+        assert out <= 1e-9
