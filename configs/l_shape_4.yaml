@@ -19,7 +19,10 @@ rotors:
 controller:
   type: fuzzy
   reference_velocity: integral
-  thrust_law: paper
+  # feedforward, not paper: this payload's CG moment is carried by force differences between
+  # drones, which eq. 26 as written amplifies by k_pz (m_i + m_o/n) ~ 4.6x; with the qp
+  # allocator the paper law then drifts away (docs/shapes.md). Both allocators fly with this.
+  thrust_law: feedforward
   gains:
     kp: [0.6, 0.6, 0.6]
     kd: [1.6, 1.6, 1.6]
