@@ -610,6 +610,42 @@ class _PersistentOsqp:
         self._solver.warm_start(x=x, y=np.zeros(self._n_rows))
 
 
+class _DirectDaqp:
+    """daqp called directly on arrays prepared once (qpsolvers would rebuild them each call).
+
+    Same interface as :class:`_PersistentOsqp`: constant H and A, only the bounds change; the
+    previous solution warm-starts the active set. Rows ``[equality (6); the rest]``.
+    """
+
+    def __init__(self, P_diag: FloatArray, A: spa.csc_matrix) -> None:
+        import daqp
+
+        self._daqp = daqp
+        self._H = np.ascontiguousarray(np.diag(P_diag))  # daqp wants contiguous arrays
+        self._f = np.zeros(P_diag.size)
+        self._A = np.ascontiguousarray(A.toarray())
+        self._sense = np.zeros(self._A.shape[0], dtype=np.int32)
+        self._sense[:6] = 5  # equality rows
+        self._x: FloatArray | None = None
+
+    def solve(self, lower: FloatArray, upper: FloatArray) -> tuple[FloatArray | None, str]:
+        """Return ``(x, status)``; x None unless daqp reports an optimum."""
+        kwargs = {} if self._x is None else {"primal_start": self._x}
+        x, _, flag, _ = self._daqp.solve(
+            self._H, self._f, self._A, np.ascontiguousarray(upper), np.ascontiguousarray(lower),
+            self._sense.copy(), **kwargs,
+        )  # fmt: skip
+        if flag < 1:
+            self._x = None
+            return None, f"daqp: exit flag {flag}"
+        self._x = np.asarray(x, dtype=np.float64)
+        return self._x, "daqp: optimal"
+
+    def restart_from(self, x: FloatArray) -> None:
+        """Warm-start the next solve at x."""
+        self._x = np.array(x, dtype=np.float64)
+
+
 class QpAllocator(Allocator):
     """Constrained allocation: thrust, contact torque and lateral force bounds.
 
@@ -623,7 +659,8 @@ class QpAllocator(Allocator):
     ``docs/allocation.md``).
 
     For ``limits.solver == "osqp"`` both problems live in persistent OSQP solvers set up here
-    (constant P and A; each call updates l and u only and warm-starts). Any other installed
+    (constant P and A; each call updates l and u only and warm-starts); for ``"daqp"`` the
+    arrays are prepared once and daqp is called directly, warm-started. Any other installed
     qpsolvers backend solves freshly built problems each call. ``allocate`` never raises on
     numerical trouble: it returns ``status="solver_failed"`` with the weighted pseudo-inverse.
 
@@ -636,7 +673,7 @@ class QpAllocator(Allocator):
     name = "qp"
 
     def __init__(self, geometry: AssemblyGeometry, limits: AllocationLimits) -> None:
-        if limits.solver != "osqp":
+        if limits.solver not in ("osqp", "daqp"):
             _check_solver(limits.solver)
         super().__init__(geometry, limits)
         m = self._model
@@ -655,9 +692,14 @@ class QpAllocator(Allocator):
         self._u = np.concatenate([np.zeros(6 + n4), m.box_bound])
         self._bound_tol = BOUND_TOL * (limits.thrust_max - limits.thrust_min)
         self._health_changed()
-        self._hard: _PersistentOsqp | None = None
-        self._soft: list[_PersistentOsqp] = []
-        if limits.solver == "osqp":
+        self._hard: _PersistentOsqp | _DirectDaqp | None = None
+        self._soft: list[_PersistentOsqp | _DirectDaqp] = []
+        if limits.solver == "daqp":
+            _check_solver("daqp")
+            p_diag = m.p_diag()
+            self._hard = _DirectDaqp(p_diag[: 6 * m.n], m.constraint_matrix(False))
+            self._soft = [_DirectDaqp(p_diag, m.constraint_matrix(True))]
+        elif limits.solver == "osqp":
             self._update_bounds(np.zeros(6), np.array([0.0, 0.0, 1.0]))
             p_diag = m.p_diag()
             self._hard = _PersistentOsqp(
@@ -683,11 +725,12 @@ class QpAllocator(Allocator):
         wrench_body: FloatArray,
         up_body: FloatArray,
         with_slack: bool,
-        persistent: _PersistentOsqp | None,
+        persistent: _PersistentOsqp | _DirectDaqp | None,
     ) -> tuple[FloatArray | None, str]:
         """Solve one of the two QPs; return ``(x, solver_status)``, x None on failure.
 
-        ``persistent`` is the OSQP solver to use, or None for a fresh qpsolvers problem.
+        ``persistent`` is the prepared OSQP or daqp solver to use, or None for a fresh
+        qpsolvers problem.
         """
         try:
             if persistent is not None:
@@ -750,7 +793,7 @@ class QpAllocator(Allocator):
         details = [f"hard equality: {detail}"]
 
         # persistent OSQP: unscaled first (better on these saturated problems), then Ruiz-scaled
-        candidates: list[_PersistentOsqp | None] = [*self._soft] or [None]
+        candidates: list[_PersistentOsqp | _DirectDaqp | None] = [*self._soft] or [None]
         for soft in candidates:
             x, detail = self._solve(wrench_body, up_body, with_slack=True, persistent=soft)
             details.append(f"with slack: {detail}")

@@ -188,3 +188,142 @@ def drone_step(
                 t = min(t, tmax)
             thrust_out[i, k] = t
         sat_out[i] = sat
+
+
+@njit(cache=True, fastmath=False)
+def sensor_wrenches(
+    inertia: np.ndarray,  # (n, 6, 6) drone spatial inertia at B's origin, B axes
+    gravity: np.ndarray,  # (n, 6, 3) weight wrench at B's origin per unit "down" vector
+    rotor: np.ndarray,  # (n, 6, 4) rotor wrench at B's origin per unit thrust
+    p_mount: np.ndarray,  # (n, 3) mount points in B
+    R: np.ndarray,  # (3, 3) attitude
+    v: np.ndarray,  # (6,) B's spatial velocity, local
+    a: np.ndarray,  # (6,) B's spatial acceleration, local
+    thrusts: np.ndarray,  # (n, 4)
+    out_body: np.ndarray,  # (n, 6) F_i at mount i, B axes
+    out_world: np.ndarray,  # (n, 6) the same in world axes
+) -> None:
+    """Every drone's contact wrench, ``rotors + weight - (I a + v x* I v)`` moved to its mount."""
+    n = inertia.shape[0]
+    down0, down1, down2 = -R[2, 0], -R[2, 1], -R[2, 2]
+    vl0, vl1, vl2, w0, w1, w2 = v[0], v[1], v[2], v[3], v[4], v[5]
+    h = np.empty(6)
+    f = np.empty(6)
+    for i in range(n):
+        for r in range(6):
+            hi = 0.0
+            ia = 0.0
+            for c in range(6):
+                hi += inertia[i, r, c] * v[c]
+                ia += inertia[i, r, c] * a[c]
+            h[r] = hi
+            g = gravity[i, r, 0] * down0 + gravity[i, r, 1] * down1 + gravity[i, r, 2] * down2
+            t = 0.0
+            for k in range(4):
+                t += rotor[i, r, k] * thrusts[i, k]
+            f[r] = t + g - ia
+        # v x* h = [w x h_lin; w x h_ang + v_lin x h_lin]
+        f[0] -= w1 * h[2] - w2 * h[1]
+        f[1] -= w2 * h[0] - w0 * h[2]
+        f[2] -= w0 * h[1] - w1 * h[0]
+        f[3] -= w1 * h[5] - w2 * h[4] + vl1 * h[2] - vl2 * h[1]
+        f[4] -= w2 * h[3] - w0 * h[5] + vl2 * h[0] - vl0 * h[2]
+        f[5] -= w0 * h[4] - w1 * h[3] + vl0 * h[1] - vl1 * h[0]
+        # to the mount: tau -= p x f
+        p0, p1, p2 = p_mount[i, 0], p_mount[i, 1], p_mount[i, 2]
+        f[3] -= p1 * f[2] - p2 * f[1]
+        f[4] -= p2 * f[0] - p0 * f[2]
+        f[5] -= p0 * f[1] - p1 * f[0]
+        for r in range(6):
+            out_body[i, r] = f[r]
+        for r in range(3):
+            out_world[i, r] = R[r, 0] * f[0] + R[r, 1] * f[1] + R[r, 2] * f[2]
+            out_world[i, 3 + r] = R[r, 0] * f[3] + R[r, 1] * f[4] + R[r, 2] * f[5]
+
+
+@njit(cache=True, fastmath=False)
+def reference_step(
+    state_eta: np.ndarray,  # (3,) [phi, theta, psi]
+    R: np.ndarray,  # (3, 3)
+    r_o: np.ndarray,  # (3,)
+    rdot_o: np.ndarray,  # (3,)
+    omega: np.ndarray,  # (3,)
+    r_goal: np.ndarray,  # (3,)
+    rdot_goal: np.ndarray,  # (3,)
+    psi_goal: float,
+    dt: float,
+    params: np.ndarray,  # (16,) kp(3) kd(3) kp_eta(3) kd_eta(3) lam(3) g
+    inertia_inv_body: np.ndarray,  # (3, 3)
+    integral: bool,
+    rdot_or: np.ndarray,  # (3,) the integrator state, updated in place when integral
+    out: np.ndarray,  # (24,) rddot(3) rdot_or(3) eta_or(3) alpha(3) s_o(6) e_o(3) pad(3)
+) -> None:
+    """Eq. 14-19 in one call (see :meth:`ct_pin.reference.ReferenceModel.update_reference`)."""
+    g = params[15]
+    for k in range(3):
+        e = r_goal[k] - r_o[k]
+        acc = params[k] * e + params[3 + k] * (rdot_goal[k] - rdot_o[k])
+        out[k] = acc
+        out[21 + k] = e
+        if integral:
+            rdot_or[k] += acc * dt
+            out[3 + k] = rdot_or[k]
+        else:
+            out[3 + k] = params[12 + k] * e
+    s, c = math.sin(psi_goal), math.cos(psi_goal)
+    out[6] = (out[0] * s - out[1] * c) / g
+    out[7] = (out[0] * c + out[1] * s) / g
+    out[8] = psi_goal
+    d_eta = np.empty(3)
+    for k in range(3):
+        d_eta[k] = out[6 + k] - state_eta[k]
+    d_eta[2] = (d_eta[2] + math.pi) % (2.0 * math.pi) - math.pi
+    torque = np.empty(3)
+    for k in range(3):
+        torque[k] = params[6 + k] * d_eta[k] - params[9 + k] * omega[k]
+    # alpha = R I_body^-1 R^T torque
+    tb = np.empty(3)
+    for k in range(3):
+        tb[k] = R[0, k] * torque[0] + R[1, k] * torque[1] + R[2, k] * torque[2]
+    ab = np.empty(3)
+    for k in range(3):
+        ab[k] = (
+            inertia_inv_body[k, 0] * tb[0]
+            + inertia_inv_body[k, 1] * tb[1]
+            + inertia_inv_body[k, 2] * tb[2]
+        )
+    for k in range(3):
+        out[9 + k] = R[k, 0] * ab[0] + R[k, 1] * ab[1] + R[k, 2] * ab[2]
+        out[12 + k] = rdot_o[k] - out[3 + k]
+        out[15 + k] = omega[k]
+
+
+@njit(cache=True, fastmath=False)
+def object_state_arrays(q: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+    """R (9, row-major), eta [phi theta psi], world velocity and angular velocity (21 values)."""
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    r00 = 1 - 2 * (y * y + z * z)
+    r01 = 2 * (x * y - z * w)
+    r02 = 2 * (x * z + y * w)
+    r10 = 2 * (x * y + z * w)
+    r11 = 1 - 2 * (x * x + z * z)
+    r12 = 2 * (y * z - x * w)
+    r20 = 2 * (x * z - y * w)
+    r21 = 2 * (y * z + x * w)
+    r22 = 1 - 2 * (x * x + y * y)
+    out[0], out[1], out[2] = r00, r01, r02
+    out[3], out[4], out[5] = r10, r11, r12
+    out[6], out[7], out[8] = r20, r21, r22
+    s = r21
+    if s > 1.0:
+        s = 1.0
+    elif s < -1.0:
+        s = -1.0
+    out[9] = math.asin(s)
+    out[10] = math.atan2(-r20, r22)
+    out[11] = math.atan2(-r01, r11)
+    for k in range(2):
+        a0, a1, a2 = v[3 * k], v[3 * k + 1], v[3 * k + 2]
+        out[12 + 3 * k] = r00 * a0 + r01 * a1 + r02 * a2
+        out[13 + 3 * k] = r10 * a0 + r11 * a1 + r12 * a2
+        out[14 + 3 * k] = r20 * a0 + r21 * a1 + r22 * a2

@@ -42,11 +42,11 @@ class ObjectWrench:
             ref: the reference model's output this step.
         """
         R = state.R_world_body
-        v_ref = np.concatenate([R.T @ ref.rdot_or, R.T @ ref.omega_or])
-        a_ref = np.concatenate([R.T @ ref.rddot_or, R.T @ ref.alpha_or])
+        # [x; y] @ R = [R^T x; R^T y] for both halves at once
+        v_ref = (np.stack((ref.rdot_or, ref.omega_or)) @ R).ravel()
+        a_ref = (np.stack((ref.rddot_or, ref.alpha_or)) @ R).ravel()
         tau = pin.rnea(self.model, self.data, q, v_ref, a_ref)  # wrench at B origin, B axes
-        f_w = R @ tau[:3]
-        m_w = R @ tau[3:]
-        # Moment about the CG: m_cg = m_o - (p_cg - p_o) x f.
-        m_cg = m_w - cross(R @ self.p_body_cg, f_w)
-        return np.concatenate([f_w, m_cg])
+        # In B, the moment about the CG is m_o - r_G x f; then rotate both halves to world.
+        f_b = tau[:3]
+        m_cg_b = tau[3:] - cross(self.p_body_cg, f_b)
+        return (np.stack((f_b, m_cg_b)) @ R.T).ravel()

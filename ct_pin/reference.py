@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ct_pin import kernels
 from ct_pin.sensors import ObjectState
 from ct_pin.spatial import FloatArray
 
@@ -73,12 +74,16 @@ class ReferenceModel:
         self.mode = reference_velocity
         self.lam = np.zeros(3) if lam is None else np.asarray(lam, float)
         self.g = gravity
-        self._inertia_inv_body = np.linalg.inv(self.inertia_cg_body)
+        self._inertia_inv_body = np.ascontiguousarray(np.linalg.inv(self.inertia_cg_body))
         self.rdot_or = np.zeros(3)
+        self._zero3 = np.zeros(3)
+        self._params = np.concatenate(
+            [self.kp, self.kd, self.kp_eta, self.kd_eta, self.lam, [gravity]]
+        )
 
     def reset(self) -> None:
         """Restart the reference-velocity integrator at zero."""
-        self.rdot_or = np.zeros(3)
+        self.rdot_or[:] = 0.0
 
     def update(
         self,
@@ -88,12 +93,38 @@ class ReferenceModel:
         dt: float,
         rdot_goal: FloatArray | None = None,
     ) -> Reference:
-        """Advance the reference model one control step of ``dt`` seconds."""
+        """Advance the reference model one control step of ``dt`` seconds.
+
+        Runs the compiled kernel when available, else :meth:`update_reference` (same result to
+        round-off; ``tests/test_object_wrench.py`` compares them).
+        """
+        if not kernels.AVAILABLE:
+            return self.update_reference(state, r_goal, psi_goal, dt, rdot_goal)
+        out = np.empty(24)
+        kernels.reference_step(
+            state.eta, state.R_world_body, state.r_o, state.rdot_o, state.omega,
+            np.asarray(r_goal, dtype=np.float64), self._zero3 if rdot_goal is None else rdot_goal,
+            float(psi_goal), float(dt), self._params, self._inertia_inv_body,
+            self.mode == "integral", self.rdot_or, out,
+        )  # fmt: skip
+        return Reference(
+            out[0:3], out[3:6], out[6:9], out[9:12], self._zero3.copy(), out[12:18], out[21:24]
+        )
+
+    def update_reference(
+        self,
+        state: ObjectState,
+        r_goal: FloatArray,
+        psi_goal: float,
+        dt: float,
+        rdot_goal: FloatArray | None = None,
+    ) -> Reference:
+        """The numpy implementation of :meth:`update` (the reference path)."""
         rdot_d = np.zeros(3) if rdot_goal is None else rdot_goal
         e_o = r_goal - state.r_o
         rddot = self.kp * e_o + self.kd * (rdot_d - state.rdot_o)  # eq. 14
         if self.mode == "integral":
-            self.rdot_or = self.rdot_or + rddot * dt
+            self.rdot_or += rddot * dt
             rdot_or = self.rdot_or
         else:
             rdot_or = self.lam * e_o

@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from ct_pin import kernels
 from ct_pin.mixer import rotor_wrench_matrix
 from ct_pin.model import AssemblyModel
 from ct_pin.spatial import FloatArray, euler_zxy, skew
@@ -46,6 +47,13 @@ class ObjectState:
 
 def object_state(q: FloatArray, v: FloatArray, t: float) -> ObjectState:
     """Object state from the Pinocchio free-flyer state (q (7,), local v (6,))."""
+    if kernels.AVAILABLE:
+        out = np.empty(21)
+        kernels.object_state_arrays(q, v, out)
+        return ObjectState(
+            t=t, r_o=q[:3].copy(), eta=out[9:12], R_world_body=out[:9].reshape(3, 3),
+            rdot_o=out[12:15], omega=out[15:18],
+        )  # fmt: skip
     R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
     return ObjectState(
         t=t,
@@ -121,6 +129,12 @@ class FtSensors:
             T[3:, :3] = -skew(fr.jMs.translation)
             to_mount.append(T)
         self.inertia_stack = np.vstack(inertia_b)  # (6n, 6)
+        # the same, per drone, for the compiled kernel
+        self._inertia_n = np.ascontiguousarray(np.stack(inertia_b))
+        self._gravity_n = np.ascontiguousarray(np.stack(gravity_b))
+        self._p_mount = np.ascontiguousarray(
+            np.stack([fr.jMs.translation for fr in am.drone_frames])
+        )
         self.gravity_stack = np.vstack(gravity_b)  # (6n, 3)
         self.rotor_stack = np.stack(rotor_b)  # (n, 6, 4), wrench at B origin
         self.to_mount = np.stack(to_mount)  # (n, 6, 6)
@@ -180,6 +194,29 @@ class FtSensors:
         grav = (self.gravity_stack @ (-R_world_body[2])).reshape(n6)
         return np.einsum("nij,nj->ni", self.to_mount, rotor + grav - ne)
 
+    def true_wrenches_both(
+        self,
+        R_world_body: FloatArray,
+        v_body: FloatArray,
+        a_body: FloatArray,
+        thrusts: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`true_wrenches` and its :meth:`to_world`, in one compiled call when available.
+
+        Returns:
+            (F_i at the mounts in B axes, the same in world axes), each (n, 6).
+        """
+        if not kernels.AVAILABLE:
+            body = self.true_wrenches(R_world_body, v_body, a_body, thrusts)
+            return body, self.to_world(R_world_body, body)
+        body = np.empty(self._n6)
+        world = np.empty(self._n6)
+        kernels.sensor_wrenches(
+            self._inertia_n, self._gravity_n, self.rotor_stack, self._p_mount, R_world_body,
+            v_body, a_body, thrusts, body, world,
+        )  # fmt: skip
+        return body, world
+
     def to_world(self, R_world_body: FloatArray, wrench_body: FloatArray) -> FloatArray:
         """Rotate B-axes wrenches (n, 6) into world axes (same points)."""
         return (wrench_body.reshape(-1, 3) @ R_world_body.T).reshape(wrench_body.shape)
@@ -191,11 +228,17 @@ class FtSensors:
         t = np.einsum("nij,nj->ni", self.R_body_sensor, w_sensor[:, 3:])
         return np.concatenate([f, t], axis=1)
 
-    def measure_from_true(self, R_world_body: FloatArray, true_body: FloatArray) -> FloatArray:
+    def measure_from_true(
+        self,
+        R_world_body: FloatArray,
+        true_body: FloatArray,
+        true_world: FloatArray | None = None,
+    ) -> FloatArray:
         """What the sensors report given the true wrenches at the mounts in B axes (n, 6).
 
         True wrench + bias + Gaussian noise (both in each sensor's own axes), optionally one
-        sample late, rotated into world axes at each mount; shape (n, 6).
+        sample late, rotated into world axes at each mount; shape (n, 6). ``true_world`` (the
+        same wrenches in world axes), when given, saves the rotation of a perfect reading.
         """
         reading = true_body
         if self._std.any() or self._bias.any():
@@ -210,7 +253,10 @@ class FtSensors:
             reading = reading + self._sensor_to_body(err)
         if self._dropout is not None:
             reading = np.where(self._dropout[:, None], np.nan, reading)
-        world = self.to_world(R_world_body, reading)
+        if reading is true_body and true_world is not None:
+            world = true_world
+        else:
+            world = self.to_world(R_world_body, reading)
         if self.noise.delay_steps:
             previous, self._previous = self._previous, world
             if previous is not None:

@@ -255,6 +255,7 @@ class Simulation:
         self.goal = np.array(sc.goal.position)
         self.control_dt = 1.0 / sc.rates.control_hz
         self._max_tilt = math.radians(sc.limits.max_tilt_deg)
+        self.stage_times: dict[str, float] | None = None
         self.faults = FaultInjector(
             sc.faults, sc.fault_detection, self.plant, self.sensors, self.allocator, sc.source
         )
@@ -265,7 +266,14 @@ class Simulation:
         return np.full((self.am.n, 4), w)
 
     def control_step(self) -> StepRecord:
-        """Sense, control and integrate one control period."""
+        """Sense, control and integrate one control period.
+
+        With ``self.stage_times`` set to a dict, the wall time of each stage (``sensors``,
+        ``reference``, ``allocation``, ``drones``, ``plant``) is added to it (benchmarks).
+        """
+        timing = self.stage_times
+        if timing is not None:
+            t0 = time.perf_counter()
         p = self.plant
         q, v, t = p.q, p.v, p.t
         self.faults.update(t)
@@ -273,15 +281,32 @@ class Simulation:
         R = state.R_world_body
         thrusts_now = p.actual_thrusts
         a = p.acceleration(q, v, p.body_wrench(thrusts_now))
-        F_true_s = self.sensors.true_wrenches(R, v, a, thrusts_now)
-        F_true = self.sensors.to_world(R, F_true_s)
-        F_meas = self.sensors.measure_from_true(R, F_true_s)
+        F_true_s, F_true = self.sensors.true_wrenches_both(R, v, a, thrusts_now)
+        F_meas = self.sensors.measure_from_true(R, F_true_s, F_true)
+        if timing is not None:
+            t1 = time.perf_counter()
         ref = self.reference.update(state, self.goal, self.sc.goal.yaw, self.control_dt)
         F_o_d = self.object_wrench.desired(q, state, ref)
+        if timing is not None:
+            t2 = time.perf_counter()
         res = self.allocator.allocate(R, F_o_d)
+        if timing is not None:
+            t3 = time.perf_counter()
         out = self.controllers.step(state, ref, res.wrenches_world, F_meas, self.control_dt)
+        if timing is not None:
+            t4 = time.perf_counter()
         for _ in range(self.sc.substeps):
             p.step(out.thrust_cmd)
+        if timing is not None:
+            t5 = time.perf_counter()
+            for key, dt in (
+                ("sensors", t1 - t0),
+                ("reference", t2 - t1),
+                ("allocation", t3 - t2),
+                ("drones", t4 - t3),
+                ("plant", t5 - t4),
+            ):
+                timing[key] = timing.get(key, 0.0) + dt
         return StepRecord(
             t=t,
             q=q,

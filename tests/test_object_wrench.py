@@ -51,3 +51,32 @@ def test_reference_velocity_integral_and_lambda() -> None:
     np.testing.assert_allclose(lam.update(st, goal, 0.0, 0.01).rdot_or, 0.3 * goal)
     # eq. 15-16 at zero yaw: phi_or = -a_y / g, theta_or = a_x / g
     np.testing.assert_allclose(ref.eta_or[:2], [-ref.rddot_or[1] / 9.81, ref.rddot_or[0] / 9.81])
+
+
+def test_compiled_reference_matches_numpy_path() -> None:
+    from ct_pin import kernels
+
+    if not kernels.AVAILABLE:
+        import pytest
+
+        pytest.skip("numba is not installed")
+    rng = np.random.default_rng(3)
+    for mode in ("integral", "lambda"):
+        args = (
+            rng.uniform(0.1, 1, 3),
+            rng.uniform(0.1, 2, 3),
+            rng.uniform(0, 1, 3),
+            rng.uniform(0, 1, 3),
+        )
+        I = np.diag(rng.uniform(0.01, 0.1, 3))
+        a = ReferenceModel(*args, I, mode, rng.uniform(0, 1, 3))
+        b = ReferenceModel(*args, I, mode, a.lam.copy())
+        for _ in range(30):
+            R = pin.rpy.rpyToMatrix(*rng.normal(scale=0.3, size=3))
+            q = pin.SE3ToXYZQUAT(pin.SE3(R, rng.normal(size=3)))
+            st = object_state(q, rng.normal(size=6), 0.0)
+            goal, psi = rng.normal(size=3), float(rng.normal())
+            ra = a.update(st, goal, psi, 1e-3)
+            rb = b.update_reference(st, goal, psi, 1e-3)
+            for f in ("rddot_or", "rdot_or", "eta_or", "alpha_or", "omega_or", "s_o", "e_o"):
+                np.testing.assert_allclose(getattr(ra, f), getattr(rb, f), rtol=1e-12, atol=1e-12)

@@ -92,3 +92,36 @@ def test_object_state_from_pinocchio_state() -> None:
     np.testing.assert_allclose(st.R_world_body, R, atol=1e-12)
     np.testing.assert_allclose(st.rdot_o, R @ v[:3])
     np.testing.assert_allclose(st.omega, R @ v[3:])
+
+
+def test_compiled_sensor_kernel_matches_numpy_path(paper_model: AssemblyModel) -> None:
+    from ct_pin import kernels
+
+    if not kernels.AVAILABLE:
+        import pytest
+
+        pytest.skip("numba is not installed")
+    s = FtSensors(paper_model, 0.016)
+    rng = np.random.default_rng(12)
+    for _ in range(50):
+        R = pin.rpy.rpyToMatrix(*rng.normal(size=3))
+        v, a, t = rng.normal(size=6), rng.normal(size=6), rng.uniform(0, 6, (3, 4))
+        body, world = s.true_wrenches_both(R, v, a, t)
+        ref_body = s.true_wrenches(R, v, a, t)
+        np.testing.assert_allclose(body, ref_body, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(world, s.to_world(R, ref_body), rtol=0, atol=1e-12)
+
+
+def test_compiled_object_state_matches_pinocchio() -> None:
+    from ct_pin.spatial import euler_zxy
+
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        R = pin.rpy.rpyToMatrix(*rng.uniform(-1.2, 1.2, 3))
+        q = pin.SE3ToXYZQUAT(pin.SE3(R, rng.normal(size=3)))
+        v = rng.normal(size=6)
+        st = object_state(q, v, 0.0)
+        np.testing.assert_allclose(st.R_world_body, R, atol=1e-12)
+        np.testing.assert_allclose(st.eta, euler_zxy(R), atol=1e-12)
+        np.testing.assert_allclose(st.rdot_o, R @ v[:3], atol=1e-12)
+        np.testing.assert_allclose(st.omega, R @ v[3:], atol=1e-12)

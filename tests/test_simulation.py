@@ -103,8 +103,8 @@ def test_nan_sensor_reading_is_held(tmp_path: Path) -> None:
     original = FtSensors.measure_from_true
     count = {"k": 0}
 
-    def flaky(self: FtSensors, R: np.ndarray, true: np.ndarray) -> np.ndarray:
-        out = original(self, R, true)
+    def flaky(self: FtSensors, R: np.ndarray, *true: np.ndarray) -> np.ndarray:
+        out = original(self, R, *true)
         count["k"] += 1
         if count["k"] % 10 == 0:
             out = out.copy()

@@ -1,0 +1,354 @@
+"""ct-pin's benchmark: everything as ratios to the bare plant loop, measured in one process.
+
+    python benchmarks/bench.py [--quick] [--sizes 3,6,12,24,48,96] [--out DIR] [--no-long]
+    ct-pin bench [same options]
+
+Measures, for each number of drones n:
+
+- **floor**: a bare loop of the same Pinocchio plant (RKMK4 with ``aba``, constant thrusts);
+- **full**: the closed loop as ``ct-pin run`` runs it (sensors, reference, object wrench,
+  allocation, n drone controllers with the FL as used in runs, plant, logging), with ``pinv``,
+  ``qp`` (OSQP and daqp) with no bound active, and ``qp`` on a heavy payload whose thrust bounds
+  are active;
+- a per-stage breakdown and the FL evaluation paths;
+- peak memory (tracemalloc of a short run; resident set of the 600 s paper run in a subprocess);
+- the live meshcat viewer's cost at its default rate (if ``viz.live`` is available).
+
+Writes ``bench.json`` and ``bench.md`` (default ``benchmarks/results/``). No timing is asserted
+anywhere; this script is how we know.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from ct_pin.config import Scenario, load_scenario, replace_field  # noqa: E402
+from ct_pin.simulation import RunLog, Simulation, run  # noqa: E402
+from ct_pin.urdf_gen import regular_polygon_vertices, write_shape  # noqa: E402
+
+TUNED = ROOT / "configs" / "paper_triangle_tuned.yaml"
+PAPER = ROOT / "configs" / "paper_triangle.yaml"
+
+
+def polygon_assembly(n: int, heavy: bool, folder: Path) -> Path:
+    """A regular n-gon plate with a drone at each vertex (n >= 3), written as a URDF.
+
+    Light: 0.07 kg of payload per drone, CG 10 % of the radius off centre. Heavy: 0.6 kg per
+    drone, CG 60 % of the way to drone 1 (rotor bounds become active under the QP).
+    """
+    radius = max(0.3, 0.45 * n / (2 * math.pi))
+    v = regular_polygon_vertices(n, radius)
+    cg = (0.6 if heavy else 0.1) * v[0]
+    shape = {
+        "name": f"bench_{n}_{'heavy' if heavy else 'light'}",
+        "vertices": v.tolist(),
+        "thickness": 0.01,
+        "mass": (0.6 if heavy else 0.07) * n,
+        "cg": [float(cg[0]), float(cg[1]), 0.0],
+        "mounts": "vertices",
+    }
+    return write_shape(shape, folder / f"{shape['name']}.urdf")
+
+
+def scenario(urdf: Path, allocator: str, solver: str, seconds: float, heavy: bool) -> Scenario:
+    sc = load_scenario(TUNED)
+    sc = replace_field(sc, "urdf", str(urdf))
+    sc = replace_field(sc, "duration", seconds)
+    sc = replace_field(sc, "controller.thrust_law", "feedforward")
+    sc = replace_field(sc, "allocator.type", allocator)
+    sc = replace_field(sc, "allocator.solver", solver)
+    if heavy:
+        # A tight thrust box so the QP's bounds are active from the first step.
+        sc = replace_field(sc, "rotors.thrust_max", 7.0)
+        sc = replace_field(sc, "allocator.margin", 1.0)
+    return sc
+
+
+def floor_us(sim: Simulation, steps: int) -> float:
+    """Median-of-3 time per step (us) of the bare plant loop."""
+    p = sim.plant
+    q, v = p.q.copy(), p.v.copy()
+    th = sim.hover_thrusts()
+    out = []
+    for _ in range(3):
+        p.set_state(q, v)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            p.step(th)
+        out.append((time.perf_counter() - t0) / steps * 1e6)
+    p.set_state(q, v)
+    return float(np.median(out))
+
+
+def full_us(sc: Scenario) -> tuple[float, dict[str, Any]]:
+    """Time per control step (us) of ``run`` (loop only, setup excluded), and its summary."""
+    res = run(sc)
+    s = res.summary
+    steps = max(1, round(s["duration_s"] * sc.rates.control_hz))
+    return s["wall_time_s"] / steps * 1e6, s
+
+
+def stages_us(sc: Scenario, steps: int) -> dict[str, float]:
+    """Per-stage time per control step (us), logging included."""
+    sim = Simulation(sc)
+    sim.stage_times = {}
+    log = RunLog(sim.am.n, steps + 1)
+    t_log = 0.0
+    for _ in range(steps):
+        rec = sim.control_step()
+        t0 = time.perf_counter()
+        log.append(rec)
+        t_log += time.perf_counter() - t0
+    out = {k: v / steps * 1e6 for k, v in sim.stage_times.items()}
+    out["logging (every step)"] = t_log / steps * 1e6
+    return out
+
+
+def fl_paths_us(n: int) -> dict[str, float]:
+    """Time (us) to evaluate the FL for n drones (2n input pairs) on each path."""
+    from ct_pin.drone_controller import fuzzy_surface
+    from ct_pin.fuzzy import mamdani_exact, paper_rule_base
+
+    rb = paper_rule_base()
+    surf = fuzzy_surface(rb, 401)
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(-1, 1, 2 * n), rng.uniform(-1, 1, 2 * n)
+    reps = 2000
+
+    def timeit(f: Any, k: int) -> float:
+        t0 = time.perf_counter()
+        for _ in range(k):
+            f()
+        return (time.perf_counter() - t0) / k * 1e6
+
+    return {
+        "surface (numpy, vectorised)": timeit(lambda: surf(x, y), reps),
+        "exact Mamdani": timeit(lambda: mamdani_exact(rb, x, y), 50),
+    }
+
+
+def peak_memory_short(sc: Scenario) -> float:
+    """tracemalloc peak (MB) of a run (Python allocations, numpy arrays included)."""
+    tracemalloc.start()
+    run(sc)
+    peak = tracemalloc.get_traced_memory()[1] / 1e6
+    tracemalloc.stop()
+    return peak
+
+
+def paper_run_rss() -> dict[str, float]:
+    """Peak resident set (MB) and wall time of the full 600 s paper run, in a fresh process."""
+    code = (
+        "import resource, time, sys\n"
+        f"sys.path.insert(0, {str(ROOT)!r})\n"
+        "from ct_pin.config import load_scenario\n"
+        "from ct_pin.simulation import run\n"
+        f"sc = load_scenario({str(PAPER)!r})\n"
+        "t = time.perf_counter(); s = run(sc).summary\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "
+        "time.perf_counter() - t, s['real_time_factor'], s['final_position_error_m'])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    rss, wall, rtf, err = (float(x) for x in out.stdout.split()[-4:])
+    return {"peak_rss_MB": rss, "wall_s": wall, "real_time_factor": rtf, "final_error_m": err}
+
+
+def meshcat_ratio(sc: Scenario) -> dict[str, float] | None:
+    """Wall time of a run with the live viewer at its default rate over the same run without."""
+    try:
+        from viz.live import LiveViewer
+    except Exception:
+        return None
+    base, _ = full_us(sc)
+    viewer = LiveViewer()
+    try:
+        t0 = time.perf_counter()
+        res = run(sc, on_step=viewer)
+        with_viewer = res.summary["wall_time_s"] / round(sc.duration * sc.rates.control_hz) * 1e6
+    finally:
+        viewer.close()
+    _ = t0
+    return {"without_us": base, "with_us": with_viewer, "ratio": with_viewer / base}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and write bench.json / bench.md."""
+    ap = argparse.ArgumentParser(description="ct-pin benchmark (ratios to the bare plant loop)")
+    ap.add_argument("--sizes", default="3,6,12,24,48,96", help="numbers of drones")
+    ap.add_argument("--quick", action="store_true", help="short runs (noisier)")
+    ap.add_argument("--no-long", action="store_true", help="skip the 600 s paper run (memory)")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
+    args = ap.parse_args(argv)
+    sizes = [int(s) for s in args.sizes.split(",")]
+    seconds = 1.0 if args.quick else 3.0
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results: dict[str, Any] = {
+        "machine": {
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+        },
+        "simulated_seconds_per_measure": seconds,
+        "sizes": {},
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        # Warm-up: numba kernels and the FL surface are built once per process.
+        run(replace_field(load_scenario(TUNED), "duration", 0.2))
+        for n in sizes:
+            print(f"n = {n} ...", flush=True)
+            light = (
+                polygon_assembly(n, False, folder)
+                if n != 3
+                else ROOT / "urdf" / "paper_triangle.urdf"
+            )
+            heavy = polygon_assembly(n, True, folder)
+            row: dict[str, Any] = {}
+            sc_pinv = scenario(light, "pinv", "osqp", seconds, False)
+            sim = Simulation(sc_pinv)
+            row["floor_us"] = floor_us(sim, int(seconds * 1000))
+            cases = {
+                "pinv": sc_pinv,
+                "qp osqp": scenario(light, "qp", "osqp", seconds, False),
+                "qp daqp": scenario(light, "qp", "daqp", seconds, False),
+                "pinv (heavy)": scenario(heavy, "pinv", "osqp", seconds, True),
+                "qp osqp, bounds active": scenario(heavy, "qp", "osqp", seconds, True),
+                "qp daqp, bounds active": scenario(heavy, "qp", "daqp", seconds, True),
+            }
+            for name, sc in cases.items():
+                us, summary = full_us(sc)
+                row[name] = {
+                    "us_per_step": us,
+                    "ratio_to_floor": us / row["floor_us"],
+                    "real_time_factor": 1e6 / us / sc.rates.control_hz,
+                    "exit_status": summary["exit_status"],
+                    "saturated_fraction": summary["saturated_fraction"],
+                    "allocation_us_mean": summary["allocation_time_s"]["mean"] * 1e6,
+                }
+            row["active_bounds_fraction_qp"] = _active_fraction(cases["qp daqp, bounds active"])
+            row["stages_us"] = stages_us(sc_pinv, int(seconds * 500))
+            row["fl_us"] = fl_paths_us(n)
+            results["sizes"][str(n)] = row
+            print(
+                json.dumps(
+                    {
+                        k: (v["us_per_step"] if isinstance(v, dict) and "us_per_step" in v else v)
+                        for k, v in row.items()
+                        if k not in ("stages_us", "fl_us")
+                    }
+                ),
+                flush=True,
+            )
+        results["tracemalloc_peak_MB_tuned_30s"] = peak_memory_short(
+            replace_field(load_scenario(TUNED), "duration", 30.0)
+        )
+        results["meshcat"] = meshcat_ratio(replace_field(load_scenario(TUNED), "duration", seconds))
+    if not args.no_long:
+        print("600 s paper run (peak memory) ...", flush=True)
+        results["paper_600s"] = paper_run_rss()
+    (out_dir / "bench.json").write_text(json.dumps(results, indent=2))
+    (out_dir / "bench.md").write_text(markdown(results))
+    print(markdown(results))
+    print(f"written: {out_dir / 'bench.json'}, {out_dir / 'bench.md'}")
+    _ = resource
+    return 0
+
+
+def _active_fraction(sc: Scenario) -> float:
+    """Share of control steps in which the QP reports an active rotor bound."""
+    sim = Simulation(sc)
+    steps = 300
+    active = 0
+    for _ in range(steps):
+        rec = sim.control_step()
+        res = sim.allocator.allocate(sim.plant.R_world_body, rec.wrench_des_obj)
+        active += bool(np.abs(res.active_bounds).any())
+    return active / steps
+
+
+def markdown(r: dict[str, Any]) -> str:
+    """The results as Markdown tables."""
+    sizes = r["sizes"]
+    cols = [
+        "pinv",
+        "qp osqp",
+        "qp daqp",
+        "pinv (heavy)",
+        "qp osqp, bounds active",
+        "qp daqp, bounds active",
+    ]
+    lines = [
+        "# ct-pin benchmark",
+        "",
+        f"Python {r['machine']['python']}, {r['machine']['cpus']} CPUs; {r['simulated_seconds_per_measure']} s simulated per figure.",
+        "Each cell: microseconds per 1 kHz control step / ratio to the bare plant loop (floor) / real-time factor.",
+        "",
+        "| n | floor [us] | " + " | ".join(cols) + " | QP steps with an active bound |",
+        "|---" * (len(cols) + 3) + "|",
+    ]
+    for n, row in sizes.items():
+        cells = []
+        for c in cols:
+            x = row[c]
+            cells.append(
+                f"{x['us_per_step']:.0f} / {x['ratio_to_floor']:.2f}x / {x['real_time_factor']:.1f}x"
+            )
+        lines.append(
+            f"| {n} | {row['floor_us']:.1f} | "
+            + " | ".join(cells)
+            + f" | {row['active_bounds_fraction_qp']:.0%} |"
+        )
+    lines += ["", "Per-stage time per step with pinv [us]:", ""]
+    stage_names = list(next(iter(sizes.values()))["stages_us"])
+    lines += ["| n | " + " | ".join(stage_names) + " |", "|---" * (len(stage_names) + 1) + "|"]
+    for n, row in sizes.items():
+        lines.append(
+            f"| {n} | " + " | ".join(f"{row['stages_us'][s]:.1f}" for s in stage_names) + " |"
+        )
+    lines += [
+        "",
+        "FL evaluation for all drones (2n input pairs) [us] (the runs use the compiled kernel's lookup, inside 'drones'):",
+        "",
+    ]
+    lines += ["| n | surface (numpy) | exact Mamdani |", "|---|---|---|"]
+    for n, row in sizes.items():
+        f = row["fl_us"]
+        lines.append(f"| {n} | {f['surface (numpy, vectorised)']:.1f} | {f['exact Mamdani']:.0f} |")
+    lines += [
+        "",
+        f"tracemalloc peak of a 30 s tuned run: {r['tracemalloc_peak_MB_tuned_30s']:.1f} MB",
+    ]
+    if r.get("paper_600s"):
+        p = r["paper_600s"]
+        lines.append(
+            f"600 s paper run: peak RSS {p['peak_rss_MB']:.0f} MB, {p['wall_s']:.0f} s wall "
+            f"({p['real_time_factor']:.1f}x real time), final error {p['final_error_m']:.4f} m"
+        )
+    if r.get("meshcat"):
+        m = r["meshcat"]
+        lines.append(
+            f"live meshcat at the default rate: {m['with_us']:.0f} us vs {m['without_us']:.0f} us per step, ratio {m['ratio']:.2f}"
+        )
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
