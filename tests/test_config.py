@@ -79,4 +79,5 @@ def test_docs_config_md_is_current() -> None:
     from ct_pin.config import config_reference_markdown
 
     doc = (CONFIGS.parent / "docs" / "config.md").read_text()
-    assert doc == config_reference_markdown(), "regenerate: python -m ct_pin.config > docs/config.md"
+    hint = "regenerate: python -m ct_pin.config > docs/config.md"
+    assert doc == config_reference_markdown(), hint

@@ -210,8 +210,8 @@ def test_ctrl_c_on_the_command_line(tmp_path: Path) -> None:
     out = tmp_path / "int"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "ct_pin.cli", "run", str(TUNED), "--out", str(out)]
-        + ["--set", "duration=600"],
+        [sys.executable, "-m", "ct_pin.cli", "run", str(TUNED), "--out", str(out), "--set",
+         "duration=600"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True,
     )  # fmt: skip
     deadline = time.time() + 120
