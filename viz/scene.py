@@ -1,0 +1,635 @@
+"""The meshcat scene of a ct-pin assembly, shared by the live viewer and the replay.
+
+One assembly lives under one meshcat path, its *run root* (``/meshcat/ct_pin/live`` for the live
+view, ``/meshcat/ct_pin/run_<k>`` in a replay)::
+
+    <root>/assembly                      moves with the payload frame B (T_world_payload)
+    <root>/assembly/urdf/visuals/...     URDF visuals (payload mesh, hector quadrotors), loaded
+                                         by Pinocchio's MeshcatVisualizer, fixed in B
+    <root>/assembly/cg                   payload CG marker (black sphere at r_G in B)
+    <root>/assembly/rotors/drone_<i>/rotor_<k>
+                                         a disc per rotor, coloured by closeness to its bounds
+                                         (replay: one child bin_<b> per colour, one visible)
+    <root>/forces/...                    contact-force arrows at the mount points, world axes:
+                                         desired F_i^d wide translucent blue, measured F_i thin
+                                         magenta (live: one mesh per kind, forces/desired and
+                                         forces/measured; replay: forces/drone_<i>/<kind>)
+    <root>/goal                          goal marker (translucent green sphere)
+    <root>/trail                         payload-origin trail (replay: segments trail/seg_<j>)
+    <root>/world                         the run's world frame (small triad)
+    <root>/label                         allocator and scenario, as a text panel
+
+Every per-frame quantity is computed here, vectorised over time, as plain arrays
+(:class:`FrameData`); :mod:`viz.live` streams them and :mod:`viz.replay` writes them into a
+``meshcat.animation.Animation``.
+
+Arrow length is ``force_scale * |F|`` (m per N); by default the payload's weight share per drone,
+``m_payload g / n``, is drawn 0.15 m long. A rotor's *closeness* to its thrust bounds is
+``1 - min(T - T_min, T_max - T) / ((T_max - T_min) / 2)``, clipped to [0, 1]: 0 at mid-range, 1
+at a bound; its colour runs green (0) - yellow (0.5) - red (1), in :data:`ROTOR_BINS` steps.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import meshcat
+import meshcat.geometry as mg
+import meshcat.transformations as mtf
+import numpy as np
+import pinocchio as pin
+
+from ct_pin.model import AssemblyModel, package_dirs
+from ct_pin.spatial import FloatArray
+
+#: Scene root of everything ct-pin draws (below meshcat's own ``/meshcat``).
+ROOT = "ct_pin"
+#: Background colour, RGB 0..255 (solid: meshcat's gradient with equal ends).
+BACKGROUND_RGB = (244, 245, 247)
+#: Number of colour steps of the rotor closeness colour map.
+ROTOR_BINS = 8
+#: Length (m) of a force arrow for the payload's weight share per drone (default scale).
+ARROW_REFERENCE_LENGTH = 0.15
+
+DESIRED_FORCE_COLOUR = 0x2F6FDF
+MEASURED_FORCE_COLOUR = 0xD63AD6
+CG_COLOUR = 0x111111
+GOAL_COLOUR = 0x22AA44
+TRAIL_COLOUR = 0x303030
+
+_ROTOR_RADIUS = 0.045  # m
+_ROTOR_THICKNESS = 0.006  # m
+_ROTOR_LIFT = 0.012  # m above the rotor frame origin, along its +z, so the disc shows
+_CG_RADIUS = 0.016  # m
+_GOAL_RADIUS = 0.035  # m
+_LABEL_HEIGHT = 0.14  # m
+_MIN_ARROW = 1e-6  # m; a zero-length arrow would make a singular transform
+
+# Three.js cylinders and cones are built along their local +y; this turns +y into +z.
+_Y_TO_Z = mtf.rotation_matrix(np.pi / 2, [1, 0, 0])
+
+
+class _Plane(mg.Geometry):
+    """A flat rectangle in its local xy plane, facing +z (three.js ``PlaneGeometry``)."""
+
+    def __init__(self, width: float, height: float) -> None:
+        super().__init__()
+        self.width = width
+        self.height = height
+
+    def lower(self, object_data: Any) -> dict[str, Any]:
+        return {
+            "uuid": self.uuid,
+            "type": "PlaneGeometry",
+            "width": self.width,
+            "height": self.height,
+            "widthSegments": 1,
+            "heightSegments": 1,
+        }
+
+
+class _PlacedCylinder(mg.Cylinder):
+    """A cylinder with a fixed placement baked into its object (kept across ``set_object``).
+
+    Args:
+        height: along the cylinder axis (m).
+        radius_top: radius at the +axis end (m).
+        radius_bottom: radius at the -axis end (m).
+        placement: 4x4 transform applied to three.js's y-axis cylinder.
+    """
+
+    def __init__(
+        self, height: float, radius_top: float, radius_bottom: float, placement: FloatArray
+    ) -> None:
+        super().__init__(height, radiusTop=radius_top, radiusBottom=radius_bottom)
+        self.radialSegments = 24
+        self._placement = np.asarray(placement, dtype=float)
+
+    def intrinsic_transform(self) -> FloatArray:
+        # meshcat flattens this row by row; three.js reads the array column by column.
+        return self._placement.T
+
+
+def _triad(scale: float) -> mg.LineSegments:
+    """World-frame axes x, y, z in plain red, green, blue (m)."""
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 1, 0], [0, 0, 0], [0, 0, 1]]) * scale
+    col = np.array([[1, 0, 0], [1, 0, 0], [0, 0.7, 0], [0, 0.7, 0], [0, 0, 1], [0, 0, 1]])
+    return mg.LineSegments(
+        mg.PointsGeometry(pts.astype(np.float32).T, color=col.astype(np.float32).T),
+        mg.LineBasicMaterial(vertexColors=True),
+    )
+
+
+def _translation(p: Sequence[float] | FloatArray) -> FloatArray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    return T
+
+
+def closeness(thrust: FloatArray, thrust_min: float, thrust_max: float) -> FloatArray:
+    """Closeness of rotor thrusts to their bounds: 0 at mid-range, 1 at (or beyond) a bound.
+
+    Args:
+        thrust: rotor thrusts (N), any shape.
+        thrust_min: lower thrust bound (N).
+        thrust_max: upper thrust bound (N), greater than ``thrust_min``.
+
+    Returns:
+        Same shape as ``thrust``, in [0, 1].
+    """
+    half = 0.5 * (thrust_max - thrust_min)
+    margin = np.minimum(thrust - thrust_min, thrust_max - thrust)
+    return np.asarray(np.clip(1.0 - margin / half, 0.0, 1.0))
+
+
+def closeness_bin(c: FloatArray, bins: int = ROTOR_BINS) -> np.ndarray:
+    """The colour step (0 .. bins-1) of closeness values in [0, 1]."""
+    return np.minimum((np.asarray(c) * bins).astype(int), bins - 1)
+
+
+def bin_colour(b: int, bins: int = ROTOR_BINS) -> int:
+    """Hex RGB colour of closeness step ``b``: green, through yellow, to red."""
+    c = (b + 0.5) / bins
+    green, yellow, red = (
+        np.array([0.15, 0.75, 0.25]),
+        np.array([0.95, 0.80, 0.10]),
+        np.array([0.90, 0.12, 0.10]),
+    )
+    rgb = (
+        green + (yellow - green) * (c / 0.5)
+        if c < 0.5
+        else yellow + (red - yellow) * ((c - 0.5) / 0.5)
+    )
+    r, g, bl = (round(255 * float(x)) for x in rgb)
+    return (r << 16) | (g << 8) | bl
+
+
+def quat_z_to(d: FloatArray) -> FloatArray:
+    """Unit quaternions ``[x, y, z, w]`` rotating +z onto each direction ``d`` (..., 3).
+
+    ``d`` need not be normalised; zero vectors give the identity, directions along -z a half
+    turn about x.
+    """
+    d = np.asarray(d, dtype=float)
+    n = np.linalg.norm(d, axis=-1, keepdims=True)
+    u = np.divide(d, n, out=np.zeros_like(d), where=n > 0)
+    u[..., 2] = np.where(n[..., 0] > 0, u[..., 2], 1.0)
+    q = np.stack([-u[..., 1], u[..., 0], np.zeros_like(u[..., 0]), 1.0 + u[..., 2]], axis=-1)
+    qn = np.linalg.norm(q, axis=-1, keepdims=True)
+    flip = qn[..., 0] < 1e-9
+    q = np.where(flip[..., None], np.array([1.0, 0.0, 0.0, 0.0]), q / np.maximum(qn, 1e-300))
+    return q
+
+
+def quat_to_matrix(q: FloatArray) -> FloatArray:
+    """Rotation matrices (..., 3, 3) of unit quaternions ``[x, y, z, w]`` (..., 4)."""
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    R = np.empty((*q.shape[:-1], 3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 0, 1] = 2 * (x * y - z * w)
+    R[..., 0, 2] = 2 * (x * z + y * w)
+    R[..., 1, 0] = 2 * (x * y + z * w)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 1, 2] = 2 * (y * z - x * w)
+    R[..., 2, 0] = 2 * (x * z - y * w)
+    R[..., 2, 1] = 2 * (y * z + x * w)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+@dataclass(frozen=True)
+class FrameData:
+    """Per-frame placements of the moving parts, for T frames and n drones.
+
+    Attributes:
+        position: payload-frame origin in the world (m), (T, 3).
+        quaternion: payload orientation ``[x, y, z, w]`` (world <- B), (T, 4).
+        mount: mount points in the world (m), (T, n, 3).
+        desired_quat, measured_quat: arrow orientations (+z along the force), (T, n, 4).
+        desired_length, measured_length: arrow lengths (m), (T, n).
+        rotor_bin: colour step of each rotor, (T, n, 4) int.
+    """
+
+    position: FloatArray
+    quaternion: FloatArray
+    mount: FloatArray
+    desired_quat: FloatArray
+    measured_quat: FloatArray
+    desired_length: FloatArray
+    measured_length: FloatArray
+    rotor_bin: np.ndarray
+
+
+_ARROW_SIDES = 10
+_ARROW_SHAFT = 0.8  # fraction of the length
+_ARROW_HEAD_RADIUS = 2.2  # times the shaft radius
+
+
+def _unit_arrow() -> tuple[FloatArray, np.ndarray]:
+    """Vertices and faces of an arrow from 0 to +z 1, shaft radius 1, as a faceted prism."""
+    a = 2 * np.pi * np.arange(_ARROW_SIDES) / _ARROW_SIDES
+    ring = np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
+    h = _ARROW_SHAFT
+    verts = np.vstack(
+        [
+            ring,  # 0: shaft bottom
+            ring + np.array([0.0, 0.0, h]),  # 1: shaft top
+            ring * _ARROW_HEAD_RADIUS + np.array([0.0, 0.0, h]),  # 2: head base
+            [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, h]],  # tip, bottom centre, base centre
+        ]
+    )
+    m = _ARROW_SIDES
+    tip, bottom, base = 3 * m, 3 * m + 1, 3 * m + 2
+    faces = []
+    for j in range(m):
+        k = (j + 1) % m
+        faces += [[j, k, m + k], [j, m + k, m + j]]  # shaft side
+        faces += [[2 * m + j, 2 * m + k, tip]]  # head cone
+        faces += [[2 * m + k, 2 * m + j, base]]  # head base (facing -z)
+        faces += [[k, j, bottom]]  # bottom cap
+    return verts, np.array(faces, dtype=np.uint32)
+
+
+_UNIT_ARROW = _unit_arrow()
+
+
+def arrow_mesh(
+    origins: FloatArray, quats: FloatArray, lengths: FloatArray, radius: float
+) -> tuple[FloatArray, np.ndarray]:
+    """Triangles of m arrows, each along its quaternion's +z from its origin.
+
+    Args:
+        origins: arrow tails (m), (m, 3).
+        quats: orientations ``[x, y, z, w]`` (+z along the arrow), (m, 4).
+        lengths: arrow lengths (m), (m,).
+        radius: shaft radius (m); the head is :data:`_ARROW_HEAD_RADIUS` times wider.
+
+    Returns:
+        Vertices (m V, 3) float32 and faces (m F, 3) uint32.
+    """
+    v0, f0 = _UNIT_ARROW
+    R = quat_to_matrix(np.asarray(quats, dtype=float))  # (m, 3, 3)
+    local = (
+        v0[None, :, :]
+        * np.stack(
+            [np.full_like(lengths, radius), np.full_like(lengths, radius), lengths], axis=-1
+        )[:, None, :]
+    )
+    verts = np.einsum("mij,mvj->mvi", R, local) + np.asarray(origins)[:, None, :]
+    m = verts.shape[0]
+    faces = f0[None, :, :] + (np.arange(m, dtype=np.uint32) * v0.shape[0])[:, None, None]
+    return verts.reshape(-1, 3).astype(np.float32), faces.reshape(-1, 3)
+
+
+def arrow_material(kind: Literal["desired", "measured"]) -> mg.MeshPhongMaterial:
+    """Material of the desired (translucent blue) or measured (solid magenta) force arrows."""
+    if kind == "desired":
+        return mg.MeshPhongMaterial(color=DESIRED_FORCE_COLOUR, opacity=0.45, flatShading=True)
+    return mg.MeshPhongMaterial(color=MEASURED_FORCE_COLOUR, flatShading=True)
+
+
+#: Shaft radius (m) of the desired and the measured force arrows.
+ARROW_RADIUS: dict[str, float] = {"desired": 0.011, "measured": 0.005}
+
+
+def label_png(text: str, px_height: int = 96) -> tuple[bytes, float]:
+    """Render ``text`` as a PNG panel: dark text on a light, rounded, translucent box.
+
+    Uses Pillow (a meshcat dependency) and its bundled font, so it is quick and offline.
+
+    Returns:
+        The PNG bytes and the panel's width / height ratio.
+    """
+    from PIL import Image, ImageDraw, ImageFont
+
+    size = int(px_height * 0.5)
+    try:
+        font: Any = ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: a small bitmap font only
+        font = ImageFont.load_default()
+    pad = int(px_height * 0.25)
+    x0, y0, x1, y1 = ImageDraw.Draw(Image.new("L", (1, 1))).textbbox((0, 0), text, font=font)
+    w = int(x1 - x0) + 2 * pad
+    img = Image.new("RGBA", (w, px_height), (0, 0, 0, 0))
+    draw = ImageDraw.Draw(img)
+    draw.rounded_rectangle(
+        (1, 1, w - 2, px_height - 2),
+        radius=px_height // 5,
+        fill=(255, 255, 255, 235),
+        outline=(136, 136, 136, 255),
+        width=2,
+    )
+    draw.text((pad - x0, (px_height - (y1 - y0)) / 2 - y0), text, font=font, fill=(26, 26, 26, 255))
+    buf = io.BytesIO()
+    img.save(buf, format="PNG")
+    return buf.getvalue(), w / px_height
+
+
+def ground_grid(lo: FloatArray, hi: FloatArray, step: float = 0.25) -> mg.LineSegments:
+    """A square grid on the ground plane z = 0 covering the box ``lo``..``hi`` in x and y (m)."""
+    x0, y0 = (np.floor(np.asarray(lo[:2]) / step) - 1) * step
+    x1, y1 = (np.ceil(np.asarray(hi[:2]) / step) + 1) * step
+    xs = np.arange(x0, x1 + 0.5 * step, step)
+    ys = np.arange(y0, y1 + 0.5 * step, step)
+    seg = [([x, y0, 0.0], [x, y1, 0.0]) for x in xs] + [([x0, y, 0.0], [x1, y, 0.0]) for y in ys]
+    pts = np.array(seg, dtype=np.float32).reshape(-1, 3)
+    return mg.LineSegments(mg.PointsGeometry(pts.T), mg.LineBasicMaterial(color=0xB8BCC4))
+
+
+def frame_view(
+    vis: meshcat.Visualizer,
+    lo: FloatArray,
+    hi: FloatArray,
+    direction: Sequence[float] = (1.0, -1.35, 0.75),
+) -> None:
+    """Centre the view on a world box: shift ct-pin's root, draw a ground grid, place the camera.
+
+    meshcat 0.3.2's orbit controls always look at the world origin, so the scene is shifted
+    instead: everything under :data:`ROOT` moves by minus the box centre. meshcat's own 20 m grid
+    and axes are hidden; ct-pin draws a grid on the ground plane z = 0 under the box (and each
+    run its own world triad). (Lines that pass behind the camera are dropped by some software
+    renderers, which would leave meshcat's big grid half drawn.)
+
+    Args:
+        vis: the visualizer (its root path).
+        lo: lower corner of the box to show (m, world).
+        hi: upper corner (m, world).
+        direction: from the box centre towards the camera (world axes; normalised here).
+    """
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    c = 0.5 * (lo + hi)
+    extent = float(max(np.max(hi - lo), 0.8))
+    vis[ROOT].set_transform(_translation(-c))
+    vis[ROOT]["ground"].set_object(ground_grid(lo, hi))
+    vis["/Grid"].set_property("visible", False)
+    vis["/Axes"].set_property("visible", False)
+    d = np.asarray(direction, dtype=float)
+    eye = d / np.linalg.norm(d) * (0.3 + 0.75 * extent)
+    # The camera sits in meshcat's y-up "rotated" frame: world (x, y, z) is (x, z, -y) there.
+    vis["/Cameras/default/rotated/<object>"].set_property(
+        "position", [float(eye[0]), float(eye[2]), float(-eye[1])]
+    )
+
+
+def set_background(vis: meshcat.Visualizer, rgb: Sequence[int] = BACKGROUND_RGB) -> None:
+    """A solid background: meshcat's gradient with both ends ``rgb`` (0..255).
+
+    meshcat's JavaScript takes the colour as three numbers in [0, 1].
+    """
+    c = [x / 255.0 for x in rgb]
+    vis["/Background"].set_property("top_color", c)
+    vis["/Background"].set_property("bottom_color", c)
+
+
+class AssemblyScene:
+    """The drawing of one assembly: static objects, and the moving parts' placements.
+
+    Args:
+        model: the assembly.
+        thrust_min: lower rotor thrust bound (N).
+        thrust_max: upper rotor thrust bound (N).
+        goal: goal position of the payload-frame origin (m, world), (3,).
+        label: text of the label panel (None: no label).
+        force_scale: arrow length per newton (m/N); None: the payload's weight share per drone
+            is drawn :data:`ARROW_REFERENCE_LENGTH` long.
+    """
+
+    def __init__(
+        self,
+        model: AssemblyModel,
+        thrust_min: float,
+        thrust_max: float,
+        goal: FloatArray,
+        *,
+        label: str | None = None,
+        force_scale: float | None = None,
+    ) -> None:
+        if not thrust_max > thrust_min:
+            raise ValueError(f"thrust_max ({thrust_max}) must exceed thrust_min ({thrust_min})")
+        self.am = model
+        self.n = model.n
+        self.thrust_min = float(thrust_min)
+        self.thrust_max = float(thrust_max)
+        self.goal = np.asarray(goal, dtype=float).reshape(3)
+        self.label = label
+        if force_scale is None:
+            geo = model.geometry
+            share = geo.payload_mass * geo.gravity / self.n
+            force_scale = ARROW_REFERENCE_LENGTH / share
+        self.force_scale = float(force_scale)
+        self.p_body_mounts = np.array([d.p_body_sensor for d in model.geometry.drones])
+        self.B_M_rotors = [
+            [model.model.frames[fid].placement.homogeneous for fid in fr.rotor_frame_ids]
+            for fr in model.drone_frames
+        ]
+        # m, radius of a sphere about B's origin holding the drones and their rotors
+        self.radius = float(np.max(np.linalg.norm(self.p_body_mounts, axis=1)) + 0.2)
+
+    def margins(self) -> tuple[FloatArray, FloatArray]:
+        """Room (m) to leave around the payload-origin path: below, and above (arrows)."""
+        r = self.radius
+        return np.array([r, r, 0.1]), np.array([r, r, 0.1 + 1.5 * ARROW_REFERENCE_LENGTH])
+
+    # ------------------------------------------------------------------ static objects
+    def build(
+        self,
+        vis: meshcat.Visualizer,
+        mode: Literal["live", "replay"] = "live",
+        label_facing: Sequence[float] = (1.0, -1.35, 0.0),
+    ) -> None:
+        """Send the static objects under ``vis`` (the run root).
+
+        Args:
+            vis: the run root node.
+            mode: ``"live"``: one disc per rotor, recoloured with :meth:`rotor_disc`, and the
+                force arrows of each kind as one mesh ``forces/<kind>``, re-sent every frame
+                (:func:`arrow_mesh`); ``"replay"``: :data:`ROTOR_BINS` discs per rotor, one per
+                colour step, shown one at a time through their ``visible`` property, and one
+                unit arrow per drone and kind, ``forces/drone_<i>/<kind>``, placed and stretched
+                by the animation.
+            label_facing: horizontal direction the label faces (world).
+        """
+        from pinocchio.visualize import MeshcatVisualizer
+
+        am = self.am
+        urdf_dir = str(am.urdf_path.resolve().parent)
+        geom = pin.buildGeomFromUrdf(
+            am.model,
+            str(am.urdf_path),
+            pin.GeometryType.VISUAL,
+            package_dirs=[*package_dirs(), urdf_dir],
+        )
+        asm = vis["assembly"]
+        mv = MeshcatVisualizer(am.model, None, geom)
+        mv.initViewer(viewer=asm)
+        mv.loadViewerModel(rootNodeName="urdf")
+        mv.display(pin.neutral(am.model))  # root at identity: visuals at their placement in B
+
+        cg = asm["cg"]
+        cg.set_object(mg.Sphere(_CG_RADIUS), mg.MeshLambertMaterial(color=CG_COLOUR))
+        cg.set_transform(_translation(am.geometry.p_body_cg))
+
+        for i, Ms in enumerate(self.B_M_rotors):
+            for k, M in enumerate(Ms):
+                node = asm[f"rotors/drone_{i + 1}/rotor_{k + 1}"]
+                node.set_transform(M @ _translation([0.0, 0.0, _ROTOR_LIFT]))
+                if mode == "replay":  # live: the first frame draws the discs
+                    for b in range(ROTOR_BINS):
+                        self.rotor_disc(node[f"bin_{b}"], b)
+
+        kinds: tuple[Literal["desired", "measured"], ...] = ("desired", "measured")
+        for kind in kinds:
+            if mode == "live":
+                continue  # drawn by the live viewer, frame by frame
+            one = np.zeros((1, 3))
+            v, f = arrow_mesh(one, np.array([[0.0, 0, 0, 1]]), np.ones(1), ARROW_RADIUS[kind])
+            for i in range(self.n):
+                vis[f"forces/drone_{i + 1}/{kind}"].set_object(
+                    mg.TriangularMeshGeometry(v, f), arrow_material(kind)
+                )
+
+        goal = vis["goal"]
+        goal.set_object(
+            mg.Sphere(_GOAL_RADIUS),
+            mg.MeshLambertMaterial(color=GOAL_COLOUR, opacity=0.55),
+        )
+        goal.set_transform(_translation(self.goal))
+        vis["world"].set_object(_triad(0.2))
+
+        if self.label:
+            png, aspect = label_png(self.label)
+            tex = mg.ImageTexture(image=mg.PngImage(png))
+            mat = mg.MeshBasicMaterial(map=tex, transparent=True)
+            node = vis["label"]
+            node.set_object(mg.Mesh(_Plane(_LABEL_HEIGHT * aspect, _LABEL_HEIGHT), mat))
+            f = np.array([label_facing[0], label_facing[1], 0.0], dtype=float)
+            z = f / np.linalg.norm(f)
+            y = np.array([0.0, 0.0, 1.0])
+            T = np.eye(4)
+            T[:3, :3] = np.column_stack([np.cross(y, z), y, z])
+            node.set_transform(T)  # placed by the caller through place_label()
+            self._label_R = T[:3, :3]
+
+    def place_label(self, vis: meshcat.Visualizer, position: FloatArray) -> None:
+        """Put the label panel's centre at ``position`` (m, world of the run)."""
+        if not self.label:
+            return
+        T = np.eye(4)
+        T[:3, :3] = self._label_R
+        T[:3, 3] = position
+        vis["label"].set_transform(T)
+
+    @staticmethod
+    def rotor_disc(node: meshcat.Visualizer, b: int) -> None:
+        """(Re)draw a rotor disc at ``node`` (a rotor frame) in the colour of step ``b``."""
+        disc = _PlacedCylinder(_ROTOR_THICKNESS, _ROTOR_RADIUS, _ROTOR_RADIUS, _Y_TO_Z)
+        node.set_object(disc, mg.MeshLambertMaterial(color=bin_colour(b), opacity=0.85))
+
+    # ------------------------------------------------------------------ moving parts
+    def frames(
+        self,
+        q: FloatArray,
+        F_des: FloatArray,
+        F_meas: FloatArray,
+        thrust: FloatArray,
+    ) -> FrameData:
+        """Placements of the moving parts for T frames.
+
+        Args:
+            q: free-flyer poses ``[x y z qx qy qz qw]`` (m, unit quaternion), (T, 7).
+            F_des: desired contact wrenches at the mounts, world axes ``[force; torque]``
+                (N, N m), (T, n, 6).
+            F_meas: measured contact wrenches, same layout, (T, n, 6).
+            thrust: rotor thrusts (N), (T, n, 4).
+
+        Returns:
+            The frame data.
+        """
+        q = np.asarray(q, dtype=float)
+        pos = q[:, :3]
+        quat = q[:, 3:7] / np.linalg.norm(q[:, 3:7], axis=1, keepdims=True)
+        R = quat_to_matrix(quat)
+        mount = pos[:, None, :] + np.einsum("tij,nj->tni", R, self.p_body_mounts)
+        fd = np.asarray(F_des, dtype=float)[..., :3]
+        fm = np.asarray(F_meas, dtype=float)[..., :3]
+        return FrameData(
+            position=pos,
+            quaternion=quat,
+            mount=mount,
+            desired_quat=quat_z_to(fd),
+            measured_quat=quat_z_to(fm),
+            desired_length=np.maximum(self.force_scale * np.linalg.norm(fd, axis=-1), _MIN_ARROW),
+            measured_length=np.maximum(self.force_scale * np.linalg.norm(fm, axis=-1), _MIN_ARROW),
+            rotor_bin=closeness_bin(
+                closeness(np.asarray(thrust), self.thrust_min, self.thrust_max)
+            ),
+        )
+
+
+def start_server() -> meshcat.Visualizer:
+    """Start meshcat's own server (a subprocess on 127.0.0.1) and connect to it.
+
+    Like ``meshcat.Visualizer()``, without its printed banner (callers print the URL their
+    own way); safe to call from a worker thread, since nothing touches ``sys.stdout``.
+    """
+    from meshcat.servers.zmqserver import start_zmq_server_as_subprocess
+    from meshcat.visualizer import ViewerWindow
+
+    win = ViewerWindow.__new__(ViewerWindow)
+    win.server_proc, win.zmq_url, win.web_url = start_zmq_server_as_subprocess()
+    win.connect_zmq()
+    return meshcat.Visualizer(window=win)
+
+
+def stop_server(vis: meshcat.Visualizer) -> None:
+    """Close the connection of ``vis`` and stop its server if it started one (idempotent)."""
+    win = vis.window
+    sock = getattr(win, "zmq_socket", None)
+    if sock is not None:
+        sock.close(linger=0)
+    proc = getattr(win, "server_proc", None)
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
+def trail_line(points: FloatArray, colour: int = TRAIL_COLOUR) -> mg.Line:
+    """A polyline through ``points`` (m, world), (N, 3)."""
+    return mg.Line(
+        mg.PointsGeometry(np.asarray(points, dtype=np.float32).T),
+        mg.LineBasicMaterial(color=colour),
+    )
+
+
+def run_label(summary: dict[str, Any], config: dict[str, Any], fallback: str) -> str:
+    """``"<allocator> | <scenario>"`` from a run's summary (or config)."""
+    alloc = summary.get("allocator") or (config.get("allocator") or {}).get("type") or "?"
+    name = summary.get("scenario") or config.get("name") or fallback
+    return f"{alloc} | {name}"
+
+
+__all__ = [
+    "BACKGROUND_RGB",
+    "ROOT",
+    "ROTOR_BINS",
+    "AssemblyScene",
+    "FrameData",
+    "arrow_material",
+    "arrow_mesh",
+    "bin_colour",
+    "closeness",
+    "closeness_bin",
+    "frame_view",
+    "label_png",
+    "quat_to_matrix",
+    "quat_z_to",
+    "run_label",
+    "set_background",
+    "start_server",
+    "stop_server",
+    "trail_line",
+]
