@@ -1,0 +1,426 @@
+"""Stream a running simulation to a meshcat viewer in the browser (``ct-pin run --meshcat``).
+
+:class:`LiveViewer` is the ``on_step`` callback of :func:`ct_pin.simulation.run`. It starts
+meshcat's own server on 127.0.0.1 and prints its URL once. The simulation calls it after every
+control step (1 kHz in the paper's scenario); it draws at most ``rate_hz`` frames per simulated
+second and returns at once otherwise (one float comparison), so streaming costs little. A draw
+sends three commands: the assembly's ``set_transform``, and one mesh for all desired and one for
+all measured force arrows; plus, now and then, the trail (every ``trail_every`` draws) and the
+rotor discs whose colour step changed (see :mod:`viz.scene`). The commands are pipelined
+(:class:`PipelinedWindow`) and packed without meshcat's pure-Python packer where it matters
+(:meth:`PipelinedWindow.set_transform`, :class:`MeshStream`): the simulation never waits for
+the server.
+
+With ``realtime=True`` it also paces the simulation to the wall clock: at each draw it sleeps
+until the wall time elapsed since the first step catches up with the simulated time (a run that
+is slower than real time is not slowed further).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from typing import TYPE_CHECKING, Literal
+
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+import umsgpack
+import zmq
+from meshcat.commands import SetObject
+
+from viz.scene import (
+    ARROW_RADIUS,
+    ROOT,
+    AssemblyScene,
+    arrow_material,
+    arrow_mesh,
+    frame_view,
+    quat_to_matrix,
+    set_background,
+    start_server,
+    stop_server,
+    trail_line,
+)
+
+if TYPE_CHECKING:
+    from ct_pin.simulation import Simulation, StepRecord
+
+
+_F64_ITEM = np.dtype([("tag", "u1"), ("value", ">f8")])
+_KINDS: tuple[Literal["desired", "measured"], ...] = ("desired", "measured")
+
+
+class PipelinedWindow:
+    """A meshcat "window" that sends commands without waiting for each reply.
+
+    meshcat's own window talks to its server over a ZMQ REQ socket: every command waits for the
+    server's "ok", a round trip between two processes that, on a busy machine, costs far more
+    than the command. This one uses a DEALER socket to the same REP server: commands are queued
+    and the replies are collected later (:meth:`drain`), so the simulation never waits for the
+    viewer. ZMQ keeps the commands of one connection in order.
+
+    Args:
+        zmq_url: the meshcat server's ZMQ address.
+    """
+
+    def __init__(self, zmq_url: str) -> None:
+        self.zmq_url = zmq_url
+        self.socket: zmq.Socket[bytes] = zmq.Context.instance().socket(zmq.DEALER)
+        self.socket.setsockopt(zmq.LINGER, 0)
+        self.socket.connect(zmq_url)
+        self.pending = 0
+        self._heads: dict[str, bytes] = {}
+
+    def send(self, command: object) -> None:
+        """Queue one meshcat command (``SetTransform``, ``SetObject``, ...)."""
+        data = command.lower()  # type: ignore[attr-defined]
+        self.socket.send_multipart(
+            [
+                b"",  # REQ-style envelope delimiter, so the REP server accepts it
+                data["type"].encode("utf-8"),
+                data["path"].encode("utf-8"),
+                umsgpack.packb(data),
+            ]
+        )
+        self.pending += 1
+        self.drain()
+
+    def set_transform(self, path: str, matrix: np.ndarray) -> None:
+        """Queue a ``set_transform`` of ``path`` (``/meshcat/...``) to the 4x4 ``matrix``.
+
+        The same bytes as ``meshcat.commands.SetTransform(matrix, path)`` packed by umsgpack
+        (a three-entry map; the matrix as 16 float64 in column-major order), written directly:
+        the pure-Python packer would cost more than the rest of a frame.
+        """
+        head = self._heads.get(path)
+        if head is None:
+            head = (
+                b"\x83"
+                + umsgpack.packb("type")
+                + umsgpack.packb("set_transform")
+                + umsgpack.packb("path")
+                + umsgpack.packb(path)
+                + umsgpack.packb("matrix")
+                + b"\xdc\x00\x10"  # array of 16
+            )
+            self._heads[path] = head
+        body = np.empty(16, dtype=_F64_ITEM)
+        body["tag"] = 0xCB  # msgpack float64
+        body["value"] = np.asarray(matrix, dtype=float).T.ravel()
+        self.socket.send_multipart(
+            [b"", b"set_transform", path.encode("utf-8"), head + body.tobytes()]
+        )
+        self.pending += 1
+        self.drain()
+
+    def send_packed(self, kind: str, path: str, packed: bytes) -> None:
+        """Queue a command already packed (``kind`` is its ``type``, e.g. ``set_object``)."""
+        self.socket.send_multipart([b"", kind.encode("utf-8"), path.encode("utf-8"), packed])
+        self.pending += 1
+        self.drain()
+
+    def drain(self, timeout_s: float = 0.0) -> bool:
+        """Collect the server's replies; wait up to ``timeout_s`` for all of them.
+
+        Returns:
+            True when no reply is outstanding.
+        """
+        deadline = time.perf_counter() + timeout_s
+        while self.pending > 0:
+            wait_ms = max(0.0, deadline - time.perf_counter()) * 1e3
+            if not self.socket.poll(int(wait_ms) if wait_ms >= 1 else 0):
+                return False
+            self.socket.recv_multipart()
+            self.pending -= 1
+        return True
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        """Wait (briefly) until the server has taken every command, then close the socket."""
+        self.drain(timeout_s)
+        self.socket.close(linger=0)
+
+
+class MeshStream:
+    """A triangle mesh re-sent with new vertex positions, packing only the positions.
+
+    The ``set_object`` command is packed once by meshcat with placeholder positions; each frame
+    splices the new float32 positions into those bytes (same faces, material and ids).
+
+    Args:
+        node: where the mesh goes.
+        faces: triangles, (F, 3) indices.
+        material: its material.
+        n_vertices: number of vertices (fixed).
+    """
+
+    def __init__(
+        self, node: meshcat.Visualizer, faces: np.ndarray, material: mg.Material, n_vertices: int
+    ) -> None:
+        # Positions no real frame would produce: their bytes occur once in the packed command.
+        marker = (np.arange(3 * n_vertices, dtype=np.float32).reshape(-1, 3) + 0.25) * 1e-30
+        cmd = SetObject(mg.TriangularMeshGeometry(marker, faces), material, node.path).lower()
+        packed = umsgpack.packb(cmd)
+        key = marker.tobytes()
+        at = packed.find(key)
+        if at < 0 or packed.find(key, at + 1) >= 0:
+            raise RuntimeError("cannot locate the vertex positions in the packed mesh")
+        self.path = node.path.lower()
+        self.n_vertices = n_vertices
+        self._head = packed[:at]
+        self._tail = packed[at + len(key) :]
+
+    def packed(self, vertices: np.ndarray) -> bytes:
+        """The ``set_object`` command with these positions (m), (n_vertices, 3)."""
+        v = np.ascontiguousarray(vertices, dtype=np.float32)
+        if v.shape != (self.n_vertices, 3):
+            raise ValueError(f"expected ({self.n_vertices}, 3) vertices, got {v.shape}")
+        return self._head + v.tobytes() + self._tail
+
+
+class LiveViewer:
+    """A rate-limited meshcat view of a running simulation (an ``on_step`` callback).
+
+    Args:
+        rate_hz: at most this many frames per simulated second (Hz, > 0).
+        realtime: pace the simulation to the wall clock.
+        trail_every: redraw the payload trail every this many frames.
+        trail_points: the trail keeps this many most recent frames.
+        vis: draw into this visualizer instead of starting a server (it is not closed).
+        quiet: do not print the viewer's URL.
+
+    Attributes:
+        draws: number of frames drawn so far.
+
+    The server starts in a background thread, so that it comes up while the simulation builds
+    itself; the URL is printed when the first frame is drawn. Until the server is up, due frames
+    are skipped rather than waited for (with ``realtime``, the first frame waits for it).
+    """
+
+    def __init__(
+        self,
+        rate_hz: float = 30.0,
+        realtime: bool = False,
+        *,
+        trail_every: int = 5,
+        trail_points: int = 600,
+        vis: meshcat.Visualizer | None = None,
+        quiet: bool = False,
+    ) -> None:
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise ValueError(
+                f"rate_hz must be a positive number of frames per second, got {rate_hz}"
+            )
+        if trail_every < 1 or trail_points < 2:
+            raise ValueError("trail_every must be >= 1 and trail_points >= 2")
+        self.rate_hz = float(rate_hz)
+        self.realtime = bool(realtime)
+        self.trail_every = int(trail_every)
+        self.draws = 0
+        self._period = 1.0 / self.rate_hz
+        self._t_next = -math.inf
+        self._quiet = quiet
+        self._own_server = vis is None
+        self._vis = vis
+        self._server_error: BaseException | None = None
+        self._server_thread: threading.Thread | None = None
+        if vis is None:
+            # Start the server while the simulation sets itself up; joined at the first draw.
+            self._server_thread = threading.Thread(
+                target=self._start_server, name="ct-pin-meshcat-start", daemon=True
+            )
+            self._server_thread.start()
+        self._pipe: PipelinedWindow | None = None
+        self._fast: meshcat.Visualizer | None = None
+        self._root: meshcat.Visualizer | None = None
+        self._scene: AssemblyScene | None = None
+        self._arrows: dict[str, MeshStream] = {}
+        self._bins: np.ndarray | None = None
+        self._trail = np.zeros((trail_points, 3))
+        self._trail_n = 0
+        self._last: StepRecord | None = None
+        self._sim: Simulation | None = None
+        self._drawn_t = math.nan
+        self._t0 = 0.0
+        self._wall0 = 0.0
+        self._closed = False
+
+    # ------------------------------------------------------------------ connection
+    def _start_server(self) -> None:
+        try:
+            self._vis = start_server()
+        except BaseException as exc:  # re-raised in the main thread by _connect
+            self._server_error = exc
+
+    def _connect(self) -> meshcat.Visualizer:
+        """The visualizer, once its server is up (prints the URL the first time)."""
+        if self._root is not None:
+            assert self._vis is not None
+            return self._vis
+        if self._server_thread is not None:
+            self._server_thread.join()
+            self._server_thread = None
+        if self._server_error is not None:
+            raise RuntimeError(f"could not start the meshcat server: {self._server_error}")
+        vis = self._vis
+        assert vis is not None
+        if not self._quiet:
+            print(f"meshcat: live view at {vis.url()}", flush=True)
+        zmq_url = getattr(vis.window, "zmq_url", None)
+        self._pipe = PipelinedWindow(zmq_url) if zmq_url else None
+        # Everything, the static scene included, goes through one pipelined connection, in
+        # order; the simulation waits neither for the server nor for the browser.
+        fast = meshcat.Visualizer(window=self._pipe) if self._pipe is not None else vis
+        self._fast = fast
+        self._root = fast[ROOT]["live"]
+        return vis
+
+    def _server_starting(self) -> bool:
+        return self._server_thread is not None and self._server_thread.is_alive()
+
+    @property
+    def vis(self) -> meshcat.Visualizer:
+        """The meshcat visualizer (waits for the server to be up)."""
+        return self._connect()
+
+    @property
+    def url(self) -> str:
+        """The viewer's web address (waits for the server to be up)."""
+        return str(self._connect().url())
+
+    # ------------------------------------------------------------------ callback
+    def __call__(self, sim: Simulation, rec: StepRecord) -> None:
+        """Draw a frame if one is due at ``rec.t`` (else return at once)."""
+        self._last = rec
+        t = rec.t
+        if t < self._t_next:
+            return
+        if self._scene is None:
+            self._sim = sim
+            if self._server_starting() and not self.realtime:
+                return  # not up yet: keep simulating, draw once it is (checked at each frame)
+            self._build(sim, rec)
+        self._draw(rec)
+        # Next frame at the next multiple of the period (frames are never bunched up).
+        self._t_next = (math.floor(t * self.rate_hz + 1e-9) + 1) * self._period
+        if self.realtime:
+            ahead = (t - self._t0) - (time.perf_counter() - self._wall0)
+            if ahead > 0:
+                time.sleep(ahead)
+
+    def close(self) -> None:
+        """Draw the last step if it was not drawn, and stop the server this viewer started.
+
+        A run that ended before the server came up gets its scene and last step drawn here
+        (and its URL printed).
+        """
+        if self._closed:
+            return
+        self._closed = True
+        if self._server_thread is not None:
+            self._server_thread.join()
+            self._server_thread = None
+        last, self._last = self._last, None
+        if last is not None and last.t != self._drawn_t:
+            with contextlib.suppress(zmq.ZMQError, OSError):  # the server may be gone already
+                if self._scene is None and self._sim is not None:
+                    self._build(self._sim, last)  # a run shorter than the server's start
+                if self._scene is not None:
+                    self._draw(last)
+        self._sim = None
+        if self._pipe is not None:
+            self._pipe.close()
+        if self._own_server and self._vis is not None:
+            stop_server(self._vis)
+
+    def __enter__(self) -> LiveViewer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ drawing
+    def _build(self, sim: Simulation, rec: StepRecord) -> None:
+        rot = sim.sc.rotors
+        scene = AssemblyScene(
+            sim.am,
+            rot.thrust_min,
+            rot.thrust_max,
+            sim.goal,
+            label=f"{sim.sc.allocator.type} | {sim.sc.name}",
+        )
+        self._connect()
+        vis, root = self._fast, self._root
+        assert vis is not None and root is not None
+        set_background(vis)
+        start = np.asarray(rec.q[:3], dtype=float)
+        m_lo, m_hi = scene.margins()
+        lo = np.minimum(start, scene.goal) - m_lo
+        hi = np.maximum(start, scene.goal) + m_hi
+        frame_view(vis, lo, hi)
+        scene.build(root, mode="live")
+        scene.place_label(
+            root, np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), hi[2] + 0.05])
+        )
+        self._scene = scene
+        self._bins = np.full((scene.n, 4), -1)
+        zeros = np.zeros((scene.n, 3))
+        identity = np.tile([0.0, 0.0, 0.0, 1.0], (scene.n, 1))
+        self._arrows = {}
+        for kind in _KINDS:
+            v, f = arrow_mesh(zeros, identity, np.ones(scene.n), ARROW_RADIUS[kind])
+            node = root["forces"][kind]
+            self._arrows[kind] = MeshStream(node, f, arrow_material(kind), v.shape[0])
+        self._t0 = rec.t
+        self._wall0 = time.perf_counter()
+
+    def _set_transform(self, node: meshcat.Visualizer, matrix: np.ndarray) -> None:
+        if self._pipe is not None:
+            self._pipe.set_transform(node.path.lower(), matrix)
+        else:
+            node.set_transform(matrix)
+
+    def _draw(self, rec: StepRecord) -> None:
+        scene = self._scene
+        assert scene is not None and self._bins is not None
+        root = self._root
+        assert root is not None
+        fd = scene.frames(rec.q[None, :], rec.F_des[None], rec.F_meas[None], rec.thrusts[None])
+        T = np.eye(4)
+        T[:3, :3] = quat_to_matrix(fd.quaternion[0])
+        T[:3, 3] = fd.position[0]
+        self._set_transform(root["assembly"], T)
+        for kind in _KINDS:
+            quat = fd.desired_quat if kind == "desired" else fd.measured_quat
+            length = fd.desired_length if kind == "desired" else fd.measured_length
+            v, faces = arrow_mesh(fd.mount[0], quat[0], length[0], ARROW_RADIUS[kind])
+            stream = self._arrows[kind]
+            if self._pipe is not None:
+                self._pipe.send_packed("set_object", stream.path, stream.packed(v))
+            else:
+                root["forces"][kind].set_object(
+                    mg.TriangularMeshGeometry(v, faces), arrow_material(kind)
+                )
+        bins = fd.rotor_bin[0]
+        for i, k in np.argwhere(bins != self._bins):
+            node = root["assembly"][f"rotors/drone_{i + 1}/rotor_{k + 1}"]
+            AssemblyScene.rotor_disc(node, int(bins[i, k]))
+        self._bins = bins.copy()
+        # Trail: a ring of recent positions, redrawn every few frames.
+        n = self._trail.shape[0]
+        self._trail[self._trail_n % n] = fd.position[0]
+        self._trail_n += 1
+        if self._trail_n >= 2 and (self.draws % self.trail_every == 0):
+            if self._trail_n <= n:
+                pts = self._trail[: self._trail_n]
+            else:
+                j = self._trail_n % n
+                pts = np.vstack([self._trail[j:], self._trail[:j]])
+            root["trail"].set_object(trail_line(pts))
+        self.draws += 1
+        self._drawn_t = rec.t
+
+
+__all__ = ["LiveViewer"]
