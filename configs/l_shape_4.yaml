@@ -20,7 +20,7 @@ controller:
   type: fuzzy
   reference_velocity: integral
   # feedforward, not paper: this payload's CG moment is carried by force differences between
-  # drones, which eq. 26 as written amplifies by k_pz (m_i + m_o/n) ~ 4.6x; with the qp
+  # drones, which eq. 26 as written amplifies by k_pz (m_i + m_o/n) = 4.3x; with the qp
   # allocator the paper law then drifts away (docs/shapes.md). Both allocators fly with this.
   thrust_law: feedforward
   gains:
