@@ -144,12 +144,31 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def _extra_commands() -> list[Any]:
     """``register(subparsers)`` functions of the subcommands that live in their own modules."""
-    from ct_pin import compare
+    from ct_pin import compare, make_urdf
 
-    return [compare.register]
+    commands = [compare.register, make_urdf.register]
+    try:
+        from ct_pin import sweep
+    except ImportError:  # the sweep module needs dask (an optional extra)
+        return commands
+    return [*commands, sweep.register]
 
 
 _EXTRA_COMMANDS: list[Any] = []
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Run ``benchmarks/bench.py`` of the source checkout with the remaining arguments."""
+    import importlib.util
+
+    script = Path(__file__).resolve().parent.parent / "benchmarks" / "bench.py"
+    if not script.is_file():
+        raise CtPinError(f"{script}: not found (the benchmark ships with the source checkout)")
+    spec = importlib.util.spec_from_file_location("ct_pin_bench", script)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return int(module.main(args.bench_args))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -198,6 +217,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-wait", action="store_true", help="do not wait for Enter after opening the viewer"
     )
     rp.set_defaults(func=cmd_replay)
+
+    b = sub.add_parser(
+        "bench", help="run the benchmark (benchmarks/bench.py; --help for its options)"
+    )
+    b.add_argument("bench_args", nargs=argparse.REMAINDER, help="options of benchmarks/bench.py")
+    b.set_defaults(func=cmd_bench)
 
     for register in _EXTRA_COMMANDS:
         register(sub)
