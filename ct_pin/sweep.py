@@ -1128,6 +1128,8 @@ def _start_client(workers: int | None, scheduler: str | None) -> tuple[Any, Any,
         processes=True,
         host="127.0.0.1",
         dashboard_address=None,
+        # no dashboard; the scheduler's small HTTP server (health, metrics) on a free port
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
         silence_logs=logging.ERROR,
     )
     client = Client(cluster)
