@@ -168,7 +168,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    return int(module.main(args.bench_args))
+    return int(module.main([a for a in args.bench_args if a != "--"]))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -221,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser(
         "bench", help="run the benchmark (benchmarks/bench.py; --help for its options)"
     )
-    b.add_argument("bench_args", nargs=argparse.REMAINDER, help="options of benchmarks/bench.py")
+    b.add_argument("bench_args", nargs="*", help="options of benchmarks/bench.py (e.g. --quick)")
     b.set_defaults(func=cmd_bench)
 
     for register in _EXTRA_COMMANDS:
@@ -233,6 +233,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     if not _EXTRA_COMMANDS:
         _EXTRA_COMMANDS.extend(_extra_commands())
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["bench"]:  # the benchmark parses its own options
+        argv = ["bench", "--", *argv[1:]]
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
