@@ -1,5 +1,6 @@
-# The paper's scenario (section 6) with exactly the paper's gains.
-# k_p = 0.05 in x gives a 120 s time constant: reaching (1, 1, 1) takes minutes of simulated time.
+# The paper's system (section 6) with a faster, documented gain set (docs/controller.md):
+# k_p = 0.6, k_d = 1.6 on every axis (poles at -0.6 and -1.0 1/s) instead of the paper's
+# k_p/k_d = 0.05/6 in x (a 120 s time constant). Settles in about 13 s.
 name: paper_triangle_tuned
 urdf: ../urdf/paper_triangle.urdf
 duration: 30.0
@@ -20,6 +21,9 @@ controller:
   type: fuzzy
   reference_velocity: integral
   thrust_law: paper
+  # Each drone low-pass filters its own F/T reading (not in the paper): with 0.1 N / 0.01 N m
+  # sensor noise it keeps the contact-wrench error under 0.01 N / 0.001 N m (docs/controller.md).
+  ft_filter_time_constant: 0.05
   gains:
     kp: [0.6, 0.6, 0.6]
     kd: [1.6, 1.6, 1.6]

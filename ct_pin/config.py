@@ -242,6 +242,8 @@ class ControllerConfig:
         fuzzy: FL scaling and evaluation.
         implementation: ``compiled`` (the numba kernel, when available) or ``numpy`` (the
             reference path); both give the same result to round-off.
+        ft_filter_time_constant: each drone low-pass filters its own F/T reading (first
+            order, s); 0 means no filter (the paper's controller).
     """
 
     type: Literal["fuzzy", "linear"] = "fuzzy"
@@ -251,6 +253,10 @@ class ControllerConfig:
     attitude: AttitudeConfig = field(default_factory=AttitudeConfig)
     fuzzy: FuzzyConfig = field(default_factory=FuzzyConfig)
     implementation: Literal["compiled", "numpy"] = "compiled"
+    ft_filter_time_constant: float = 0.0
+
+    def __post_init__(self) -> None:
+        _non_negative(self, "ft_filter_time_constant")
 
 
 @dataclass(frozen=True)

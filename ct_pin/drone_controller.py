@@ -149,6 +149,8 @@ class DroneControllers:
         self._z_offset = self.m_o * self.g / self.n
         self._sensor_aligned = bool(np.allclose(self.R_body_sensor, np.eye(3)))
         self._no_fault = np.zeros(self.n, dtype=bool)
+        self._ft_alpha = 0.0  # set by set_control_period when a filter is configured
+        self._ft_filtered: FloatArray | None = None
         self._wrench_cmd = np.zeros((self.n, 4))
         self._err = np.zeros((self.n, 3))
         self._thrust_mid = 0.5 * (thrust_min + thrust_max)
@@ -179,10 +181,16 @@ class DroneControllers:
             ]
         )
 
+    def set_control_period(self, dt: float) -> None:
+        """Fix the control period (s), which sets the F/T filter's gain."""
+        tau = self.cfg.ft_filter_time_constant
+        self._ft_alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 0.0
+
     def reset(self) -> None:
         """Zero the contact-error integrals and forget the last valid readings."""
         self.eta_F[:] = 0.0
         self.last_ft[:] = np.nan
+        self._ft_filtered = None
 
     def fl(self, x_force: FloatArray, x_torque: FloatArray) -> FloatArray:
         """The FL FT-FC (or the linear baseline) on normalised inputs; output in [-1, 1]."""
@@ -230,15 +238,26 @@ class DroneControllers:
     def _filter_readings(
         self, F_des_world: FloatArray, F_meas_world: FloatArray
     ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-        """Hold a drone's last valid reading when the new one is not finite (row-wise)."""
+        """Each drone's own processing of its reading (row-wise).
+
+        A non-finite reading is replaced by the drone's last valid one; then the optional
+        first-order low-pass filter (``ft_filter_time_constant``).
+        """
         if math.isfinite(float(F_meas_world.sum())):
             self.last_ft = F_meas_world
-            return F_meas_world, self._no_fault
-        bad = np.asarray(~np.isfinite(F_meas_world).all(axis=1))
-        F_meas = np.where(bad[:, None], self.last_ft, F_meas_world)
-        # Before any valid reading exists, trust the desired wrench (zero error).
-        F_meas = np.where(np.isfinite(F_meas), F_meas, F_des_world)
-        self.last_ft = np.where(bad[:, None], self.last_ft, F_meas_world)
+            F_meas, bad = F_meas_world, self._no_fault
+        else:
+            bad = np.asarray(~np.isfinite(F_meas_world).all(axis=1))
+            F_meas = np.where(bad[:, None], self.last_ft, F_meas_world)
+            # Before any valid reading exists, trust the desired wrench (zero error).
+            F_meas = np.where(np.isfinite(F_meas), F_meas, F_des_world)
+            self.last_ft = np.where(bad[:, None], self.last_ft, F_meas_world)
+        if self._ft_alpha:
+            if self._ft_filtered is None:
+                self._ft_filtered = F_meas.copy()
+            else:
+                self._ft_filtered += self._ft_alpha * (F_meas - self._ft_filtered)
+            return self._ft_filtered, bad
         return F_meas, bad
 
     def step_reference(

@@ -254,6 +254,7 @@ class Simulation:
         self.plant.apply_command(self.hover_thrusts())
         self.goal = np.array(sc.goal.position)
         self.control_dt = 1.0 / sc.rates.control_hz
+        self.controllers.set_control_period(self.control_dt)
         self._max_tilt = math.radians(sc.limits.max_tilt_deg)
         self.stage_times: dict[str, float] | None = None
         self.faults = FaultInjector(

@@ -116,3 +116,16 @@ def test_mixer_inverts_the_rotor_map(paper_model: AssemblyModel) -> None:
     t = np.array([1.0, 2.0, 3.0, 4.0])
     w = A @ t
     np.testing.assert_allclose(w, [10.0, 0.12 * (2 - 4), 0.12 * (3 - 1), 0.016 * (1 - 2 + 3 - 4)])
+
+
+def test_ft_filter_is_first_order_and_per_drone(paper_model: AssemblyModel) -> None:
+    bank = _bank(paper_model, ft_filter_time_constant=0.05)
+    bank.set_control_period(1e-3)
+    zeros = np.zeros((3, 6))
+    filtered, _ = bank._filter_readings(zeros, zeros)  # first reading initialises the state
+    step = np.zeros((3, 6))
+    step[1, 2] = 1.0  # only drone 2's sensor steps
+    for _ in range(50):  # one time constant
+        filtered, _ = bank._filter_readings(zeros, step)
+    np.testing.assert_allclose(filtered[1, 2], 1 - np.exp(-1.0), rtol=1e-9)
+    assert np.count_nonzero(filtered) == 1
