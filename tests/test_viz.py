@@ -19,7 +19,7 @@ from ct_pin.simulation import Simulation, StepRecord, run
 from tests.browser import chromatic, colour_mask, differs_from, find_chromium, screenshot
 from tests.conftest import CONFIGS
 from viz import scene as vs
-from viz.live import LiveViewer, MeshStream, PipelinedWindow
+from viz.live import LiveViewer, ObjectStream, PipelinedWindow
 from viz.replay import SEEK_SCRIPT, load_replay_run, replay, sample_times
 
 PAYLOAD_RGB = (0.85, 0.55, 0.2)  # the payload's URDF colour
@@ -96,13 +96,18 @@ def test_quat_z_to_turns_z_onto_each_direction() -> None:
         np.einsum("nij,nkj->nik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-9
     )
     np.testing.assert_allclose(vs.quat_z_to(np.zeros((1, 3))), [[0, 0, 0, 1.0]])
+    # The closed-form matrices are the same rotations.
+    np.testing.assert_allclose(vs.rotation_z_to(d), R, atol=1e-9)
+    np.testing.assert_allclose(
+        vs.rotation_z_to(np.zeros((2, 3))), np.broadcast_to(np.eye(3), (2, 3, 3))
+    )
 
 
 def test_arrow_mesh_tip_is_origin_plus_length_along_the_force() -> None:
     o = np.array([[0.1, -0.2, 0.3], [1.0, 1.0, 1.0]])
     f = np.array([[0.0, 0.0, 1.0], [1.0, -1.0, 0.0]])
     L = np.array([0.2, 0.5])
-    v, faces = vs.arrow_mesh(o, vs.quat_z_to(f), L, 0.01)
+    v, faces = vs.arrow_mesh(o, vs.rotation_z_to(f), L, np.array([0.01, 0.02]))
     nv = v.shape[0] // 2
     tip = 3 * vs._ARROW_SIDES  # vertex index of the tip in one arrow
     for i in range(2):
@@ -145,8 +150,14 @@ class _CapturingWindow(PipelinedWindow):
         outer = self
 
         class _Socket:
-            def send_multipart(self, frames: list[bytes]) -> None:
-                outer.sent.append(frames)
+            def __init__(self) -> None:
+                self.parts: list[bytes] = []
+
+            def send(self, data: bytes, flags: int = 0, copy: bool = True) -> None:
+                self.parts.append(data)
+                if not flags:  # the last frame of a message
+                    outer.sent.append(self.parts)
+                    self.parts = []
 
             def poll(self, timeout: int) -> int:
                 return 0
@@ -166,23 +177,21 @@ def test_fast_set_transform_packs_the_bytes_meshcat_would() -> None:
     assert w.sent[0][3] == umsgpack.packb(ref)
 
 
-def test_mesh_stream_packs_what_meshcat_would_up_to_ids() -> None:
+def test_object_stream_packs_what_meshcat_would_up_to_ids() -> None:
     import meshcat
     import meshcat.geometry as mg
     from meshcat.commands import SetObject
 
     node = meshcat.Visualizer(window=_CapturingWindow())["ct_pin"]["live"]["forces"]["desired"]
-    v, f = vs.arrow_mesh(np.zeros((3, 3)), np.tile([0.0, 0, 0, 1], (3, 1)), np.ones(3), 0.01)
-    stream = MeshStream(node, f, vs.arrow_material("desired"), v.shape[0])
+    v, f = vs.arrow_mesh(np.zeros((3, 3)), np.tile(np.eye(3), (3, 1, 1)), np.ones(3), 0.01)
+
+    def make(vertices: np.ndarray) -> mg.Object:
+        return mg.Mesh(mg.TriangularMeshGeometry(vertices, f), vs.arrow_material("desired"))
+
+    stream = ObjectStream(node, make, v.shape[0])
     v2 = v + np.float32(0.5)
     ours = umsgpack.unpackb(stream.packed(v2))
-    ref = umsgpack.unpackb(
-        umsgpack.packb(
-            SetObject(
-                mg.TriangularMeshGeometry(v2, f), vs.arrow_material("desired"), node.path
-            ).lower()
-        )
-    )
+    ref = umsgpack.unpackb(umsgpack.packb(SetObject(make(v2), path=node.path).lower()))
 
     def strip(x: Any) -> Any:
         if isinstance(x, dict):
@@ -194,8 +203,16 @@ def test_mesh_stream_packs_what_meshcat_would_up_to_ids() -> None:
         return x
 
     assert strip(ours) == strip(ref)
+    assert (
+        ours["object"]["geometries"][0]["data"]["attributes"]["position"]["array"].data
+        == v2.tobytes()
+    )
     with pytest.raises(ValueError, match="vertices"):
         stream.packed(v[:-1])
+    trail = ObjectStream(node, vs.trail_line, 5)  # a line works the same way
+    pts = np.arange(15, dtype=np.float32).reshape(5, 3)
+    got = umsgpack.unpackb(trail.packed(pts))["object"]["geometries"][0]
+    assert got["data"]["attributes"]["position"]["array"].data == pts.tobytes()
 
 
 # ---------------------------------------------------------------------------- live viewer

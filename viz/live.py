@@ -22,6 +22,7 @@ import contextlib
 import math
 import threading
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Literal
 
 import meshcat
@@ -37,8 +38,11 @@ from viz.scene import (
     AssemblyScene,
     arrow_material,
     arrow_mesh,
+    closeness,
+    closeness_bin,
     frame_view,
     quat_to_matrix,
+    rotation_z_to,
     set_background,
     start_server,
     stop_server,
@@ -50,6 +54,7 @@ if TYPE_CHECKING:
 
 
 _F64_ITEM = np.dtype([("tag", "u1"), ("value", ">f8")])
+_SNDMORE = int(zmq.SNDMORE)
 _KINDS: tuple[Literal["desired", "measured"], ...] = ("desired", "measured")
 
 
@@ -110,17 +115,20 @@ class PipelinedWindow:
         body = np.empty(16, dtype=_F64_ITEM)
         body["tag"] = 0xCB  # msgpack float64
         body["value"] = np.asarray(matrix, dtype=float).T.ravel()
-        self.socket.send_multipart(
-            [b"", b"set_transform", path.encode("utf-8"), head + body.tobytes()]
-        )
-        self.pending += 1
-        self.drain()
+        self._send_frames(b"set_transform", path.encode("utf-8"), head + body.tobytes())
 
     def send_packed(self, kind: str, path: str, packed: bytes) -> None:
         """Queue a command already packed (``kind`` is its ``type``, e.g. ``set_object``)."""
-        self.socket.send_multipart([b"", kind.encode("utf-8"), path.encode("utf-8"), packed])
+        self._send_frames(kind.encode("utf-8"), path.encode("utf-8"), packed)
+
+    def _send_frames(self, kind: bytes, path: bytes, packed: bytes) -> None:
+        # send_multipart, without its per-frame flag arithmetic
+        sock = self.socket
+        sock.send(b"", _SNDMORE)  # REQ-style envelope delimiter, so the REP server accepts it
+        sock.send(kind, _SNDMORE)
+        sock.send(path, _SNDMORE)
+        sock.send(packed, 0, copy=len(packed) < 65536)
         self.pending += 1
-        self.drain()
 
     def drain(self, timeout_s: float = 0.0) -> bool:
         """Collect the server's replies; wait up to ``timeout_s`` for all of them.
@@ -143,30 +151,34 @@ class PipelinedWindow:
         self.socket.close(linger=0)
 
 
-class MeshStream:
-    """A triangle mesh re-sent with new vertex positions, packing only the positions.
+class ObjectStream:
+    """An object re-sent with new vertex positions, packing only the positions.
 
-    The ``set_object`` command is packed once by meshcat with placeholder positions; each frame
-    splices the new float32 positions into those bytes (same faces, material and ids).
+    The ``set_object`` command is packed once by meshcat, from an object made with placeholder
+    positions; each frame splices the new float32 positions into those bytes (same topology,
+    material and ids), so no pure-Python packing happens per frame.
 
     Args:
-        node: where the mesh goes.
-        faces: triangles, (F, 3) indices.
-        material: its material.
+        node: where the object goes.
+        make: builds the object from vertex positions (m), (n_vertices, 3).
         n_vertices: number of vertices (fixed).
     """
 
     def __init__(
-        self, node: meshcat.Visualizer, faces: np.ndarray, material: mg.Material, n_vertices: int
+        self,
+        node: meshcat.Visualizer,
+        make: Callable[[np.ndarray], mg.Object],
+        n_vertices: int,
     ) -> None:
         # Positions no real frame would produce: their bytes occur once in the packed command.
         marker = (np.arange(3 * n_vertices, dtype=np.float32).reshape(-1, 3) + 0.25) * 1e-30
-        cmd = SetObject(mg.TriangularMeshGeometry(marker, faces), material, node.path).lower()
-        packed = umsgpack.packb(cmd)
+        packed = umsgpack.packb(SetObject(make(marker), path=node.path).lower())
         key = marker.tobytes()
         at = packed.find(key)
         if at < 0 or packed.find(key, at + 1) >= 0:
-            raise RuntimeError("cannot locate the vertex positions in the packed mesh")
+            raise RuntimeError("cannot locate the vertex positions in the packed object")
+        self.node = node
+        self.make = make
         self.path = node.path.lower()
         self.n_vertices = n_vertices
         self._head = packed[:at]
@@ -178,6 +190,17 @@ class MeshStream:
         if v.shape != (self.n_vertices, 3):
             raise ValueError(f"expected ({self.n_vertices}, 3) vertices, got {v.shape}")
         return self._head + v.tobytes() + self._tail
+
+
+def _arrow_maker(
+    faces: np.ndarray, kind: Literal["desired", "measured"]
+) -> Callable[[np.ndarray], mg.Object]:
+    """Builds the arrow mesh of one kind from its vertex positions."""
+
+    def make(vertices: np.ndarray) -> mg.Object:
+        return mg.Mesh(mg.TriangularMeshGeometry(vertices, faces), arrow_material(kind))
+
+    return make
 
 
 class LiveViewer:
@@ -236,7 +259,10 @@ class LiveViewer:
         self._fast: meshcat.Visualizer | None = None
         self._root: meshcat.Visualizer | None = None
         self._scene: AssemblyScene | None = None
-        self._arrows: dict[str, MeshStream] = {}
+        self._arrows: dict[str, ObjectStream] = {}
+        self._trail_stream: ObjectStream | None = None
+        self._radii = np.zeros(0)
+        self._assembly_path = ""
         self._bins: np.ndarray | None = None
         self._trail = np.zeros((trail_points, 3))
         self._trail_n = 0
@@ -366,59 +392,66 @@ class LiveViewer:
         )
         self._scene = scene
         self._bins = np.full((scene.n, 4), -1)
-        zeros = np.zeros((scene.n, 3))
-        identity = np.tile([0.0, 0.0, 0.0, 1.0], (scene.n, 1))
-        self._arrows = {}
-        for kind in _KINDS:
-            v, f = arrow_mesh(zeros, identity, np.ones(scene.n), ARROW_RADIUS[kind])
-            node = root["forces"][kind]
-            self._arrows[kind] = MeshStream(node, f, arrow_material(kind), v.shape[0])
+        n = scene.n
+        _, faces = arrow_mesh(np.zeros((n, 3)), np.tile(np.eye(3), (n, 1, 1)), np.ones(n), 0.01)
+        self._arrows = {
+            kind: ObjectStream(root["forces"][kind], _arrow_maker(faces, kind), faces.max() + 1)
+            for kind in _KINDS
+        }
+        self._radii = np.repeat([ARROW_RADIUS["desired"], ARROW_RADIUS["measured"]], n)
+        self._trail_stream = ObjectStream(root["trail"], trail_line, self._trail.shape[0])
+        self._assembly_path = root["assembly"].path.lower()
         self._t0 = rec.t
         self._wall0 = time.perf_counter()
 
-    def _set_transform(self, node: meshcat.Visualizer, matrix: np.ndarray) -> None:
+    def _send(self, stream: ObjectStream, vertices: np.ndarray) -> None:
         if self._pipe is not None:
-            self._pipe.set_transform(node.path.lower(), matrix)
+            self._pipe.send_packed("set_object", stream.path, stream.packed(vertices))
         else:
-            node.set_transform(matrix)
+            stream.node.set_object(stream.make(vertices))
 
     def _draw(self, rec: StepRecord) -> None:
         scene = self._scene
-        assert scene is not None and self._bins is not None
         root = self._root
-        assert root is not None
-        fd = scene.frames(rec.q[None, :], rec.F_des[None], rec.F_meas[None], rec.thrusts[None])
+        assert scene is not None and self._bins is not None and root is not None
+        q = np.asarray(rec.q, dtype=float)
+        R = quat_to_matrix(q[3:7] / np.linalg.norm(q[3:7]))
         T = np.eye(4)
-        T[:3, :3] = quat_to_matrix(fd.quaternion[0])
-        T[:3, 3] = fd.position[0]
-        self._set_transform(root["assembly"], T)
-        for kind in _KINDS:
-            quat = fd.desired_quat if kind == "desired" else fd.measured_quat
-            length = fd.desired_length if kind == "desired" else fd.measured_length
-            v, faces = arrow_mesh(fd.mount[0], quat[0], length[0], ARROW_RADIUS[kind])
-            stream = self._arrows[kind]
-            if self._pipe is not None:
-                self._pipe.send_packed("set_object", stream.path, stream.packed(v))
-            else:
-                root["forces"][kind].set_object(
-                    mg.TriangularMeshGeometry(v, faces), arrow_material(kind)
-                )
-        bins = fd.rotor_bin[0]
+        T[:3, :3] = R
+        T[:3, 3] = q[:3]
+        if self._pipe is not None:
+            self._pipe.set_transform(self._assembly_path, T)
+        else:
+            root["assembly"].set_transform(T)
+        # Force arrows at the mounts, world axes: desired then measured, one mesh per kind.
+        mount = q[:3] + scene.p_body_mounts @ R.T
+        f = np.concatenate((rec.F_des[:, :3], rec.F_meas[:, :3]))
+        length = np.maximum(scene.force_scale * np.linalg.norm(f, axis=1), 1e-6)
+        v, _ = arrow_mesh(np.concatenate((mount, mount)), rotation_z_to(f), length, self._radii)
+        half = v.shape[0] // 2
+        self._send(self._arrows["desired"], v[:half])
+        self._send(self._arrows["measured"], v[half:])
+        # Rotor discs, re-coloured when their colour step changes.
+        bins = closeness_bin(closeness(rec.thrusts, scene.thrust_min, scene.thrust_max))
         for i, k in np.argwhere(bins != self._bins):
             node = root["assembly"][f"rotors/drone_{i + 1}/rotor_{k + 1}"]
             AssemblyScene.rotor_disc(node, int(bins[i, k]))
-        self._bins = bins.copy()
-        # Trail: a ring of recent positions, redrawn every few frames.
-        n = self._trail.shape[0]
-        self._trail[self._trail_n % n] = fd.position[0]
+        self._bins = bins
+        # Trail: a ring of recent positions, re-sent every few frames (padded to full length
+        # with its oldest point, so that its packed form keeps one size).
+        ring = self._trail
+        m = ring.shape[0]
+        ring[self._trail_n % m] = q[:3]
         self._trail_n += 1
-        if self._trail_n >= 2 and (self.draws % self.trail_every == 0):
-            if self._trail_n <= n:
-                pts = self._trail[: self._trail_n]
+        if self.draws % self.trail_every == 0 and self._trail_stream is not None:
+            j = self._trail_n % m
+            if self._trail_n < m:
+                pts = np.vstack([np.repeat(ring[:1], m - self._trail_n, axis=0), ring[:j]])
             else:
-                j = self._trail_n % n
-                pts = np.vstack([self._trail[j:], self._trail[:j]])
-            root["trail"].set_object(trail_line(pts))
+                pts = np.vstack([ring[j:], ring[:j]])
+            self._send(self._trail_stream, pts)
+        if self._pipe is not None:
+            self._pipe.drain()
         self.draws += 1
         self._drawn_t = rec.t
 

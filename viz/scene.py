@@ -31,7 +31,12 @@ at a bound; its colour runs green (0) - yellow (0.5) - red (1), in :data:`ROTOR_
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import io
+import os
+import subprocess
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -184,6 +189,34 @@ def quat_z_to(d: FloatArray) -> FloatArray:
     return q
 
 
+def rotation_z_to(d: FloatArray) -> FloatArray:
+    """Rotation matrices (..., 3, 3) turning +z onto each direction ``d`` (..., 3).
+
+    The same rotations as ``quat_to_matrix(quat_z_to(d))`` (the smallest turn; zero vectors
+    give the identity, directions along -z a half turn about x), in closed form.
+    """
+    d = np.asarray(d, dtype=float)
+    n = np.linalg.norm(d, axis=-1)
+    ok = n > 0
+    u = np.where(ok[..., None], d / np.where(ok, n, 1.0)[..., None], [0.0, 0.0, 1.0])
+    x, y, c = u[..., 0], u[..., 1], u[..., 2]
+    flip = c < -1.0 + 1e-12
+    k = 1.0 / np.where(flip, 1.0, 1.0 + c)
+    R = np.empty((*d.shape[:-1], 3, 3))
+    R[..., 0, 0] = 1.0 - x * x * k
+    R[..., 0, 1] = -x * y * k
+    R[..., 0, 2] = x
+    R[..., 1, 0] = -x * y * k
+    R[..., 1, 1] = 1.0 - y * y * k
+    R[..., 1, 2] = y
+    R[..., 2, 0] = -x
+    R[..., 2, 1] = -y
+    R[..., 2, 2] = c
+    if flip.any():
+        R[flip] = np.diag([1.0, -1.0, -1.0])
+    return R
+
+
 def quat_to_matrix(q: FloatArray) -> FloatArray:
     """Rotation matrices (..., 3, 3) of unit quaternions ``[x, y, z, w]`` (..., 4)."""
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
@@ -257,29 +290,27 @@ _UNIT_ARROW = _unit_arrow()
 
 
 def arrow_mesh(
-    origins: FloatArray, quats: FloatArray, lengths: FloatArray, radius: float
+    origins: FloatArray, rotations: FloatArray, lengths: FloatArray, radius: float | FloatArray
 ) -> tuple[FloatArray, np.ndarray]:
-    """Triangles of m arrows, each along its quaternion's +z from its origin.
+    """Triangles of m arrows, each along its rotation's +z from its origin.
 
     Args:
         origins: arrow tails (m), (m, 3).
-        quats: orientations ``[x, y, z, w]`` (+z along the arrow), (m, 4).
+        rotations: orientations (+z along the arrow), (m, 3, 3); see :func:`rotation_z_to`.
         lengths: arrow lengths (m), (m,).
-        radius: shaft radius (m); the head is :data:`_ARROW_HEAD_RADIUS` times wider.
+        radius: shaft radius (m), one for all or (m,); the head is 2.2 times wider.
 
     Returns:
         Vertices (m V, 3) float32 and faces (m F, 3) uint32.
     """
     v0, f0 = _UNIT_ARROW
-    R = quat_to_matrix(np.asarray(quats, dtype=float))  # (m, 3, 3)
-    local = (
-        v0[None, :, :]
-        * np.stack(
-            [np.full_like(lengths, radius), np.full_like(lengths, radius), lengths], axis=-1
-        )[:, None, :]
-    )
-    verts = np.einsum("mij,mvj->mvi", R, local) + np.asarray(origins)[:, None, :]
-    m = verts.shape[0]
+    m = len(lengths)
+    scale = np.empty((m, 1, 3))
+    scale[:, 0, 0] = scale[:, 0, 1] = radius
+    scale[:, 0, 2] = lengths
+    local = v0[None, :, :] * scale  # (m, V, 3)
+    verts = local @ np.swapaxes(np.asarray(rotations, dtype=float), 1, 2)
+    verts += np.asarray(origins, dtype=float)[:, None, :]
     faces = f0[None, :, :] + (np.arange(m, dtype=np.uint32) * v0.shape[0])[:, None, None]
     return verts.reshape(-1, 3).astype(np.float32), faces.reshape(-1, 3)
 
@@ -486,7 +517,7 @@ class AssemblyScene:
             if mode == "live":
                 continue  # drawn by the live viewer, frame by frame
             one = np.zeros((1, 3))
-            v, f = arrow_mesh(one, np.array([[0.0, 0, 0, 1]]), np.ones(1), ARROW_RADIUS[kind])
+            v, f = arrow_mesh(one, np.eye(3)[None], np.ones(1), ARROW_RADIUS[kind])
             for i in range(self.n):
                 vis[f"forces/drone_{i + 1}/{kind}"].set_object(
                     mg.TriangularMeshGeometry(v, f), arrow_material(kind)
@@ -570,17 +601,71 @@ class AssemblyScene:
         )
 
 
+# Runs meshcat's own server (meshcat.servers.zmqserver) without executing meshcat/__init__.py,
+# which imports the client side (numpy, Pillow, IPython): the server needs none of it, and
+# skipping it halves the server's start-up CPU, which a short run would otherwise pay for.
+_SERVER_LAUNCHER = """
+import importlib.util, sys, types
+spec = importlib.util.find_spec("meshcat")
+pkg = types.ModuleType("meshcat")
+pkg.__path__ = list(spec.submodule_search_locations)
+sys.modules["meshcat"] = pkg
+from meshcat.servers.zmqserver import main
+sys.argv = ["meshcat-server"]
+main()
+"""
+
+#: Niceness added to the server process: the viewer must not slow the simulation down.
+SERVER_NICENESS = 5
+
+
+def _launch_server() -> tuple[subprocess.Popen[bytes], str, str]:
+    """Start the server process; returns it, its ZMQ address and its web address."""
+    proc = subprocess.Popen(
+        [sys.executable, "-u", "-c", _SERVER_LAUNCHER],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    with contextlib.suppress(OSError, AttributeError):
+        os.setpriority(os.PRIO_PROCESS, proc.pid, SERVER_NICENESS)
+    assert proc.stdout is not None
+    urls: dict[str, str] = {}
+    while len(urls) < 2:
+        line = proc.stdout.readline().decode("utf-8", "replace").strip()
+        if not line and proc.poll() is not None:
+            raise RuntimeError(f"the meshcat server exited at start (status {proc.returncode})")
+        key, _, value = line.partition("=")
+        if key in ("zmq_url", "web_url"):
+            urls[key] = value
+    atexit.register(_kill, proc)
+    return proc, urls["zmq_url"], urls["web_url"]
+
+
+def _kill(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
 def start_server() -> meshcat.Visualizer:
     """Start meshcat's own server (a subprocess on 127.0.0.1) and connect to it.
 
-    Like ``meshcat.Visualizer()``, without its printed banner (callers print the URL their
-    own way); safe to call from a worker thread, since nothing touches ``sys.stdout``.
+    Like ``meshcat.Visualizer()``, but without its printed banner (callers print the URL their
+    own way, and nothing touches ``sys.stdout``, so this may run in a worker thread), with a
+    lighter server start (:data:`_SERVER_LAUNCHER`) and the server at a lower priority. Falls
+    back to meshcat's own launcher if that fails.
     """
-    from meshcat.servers.zmqserver import start_zmq_server_as_subprocess
     from meshcat.visualizer import ViewerWindow
 
     win = ViewerWindow.__new__(ViewerWindow)
-    win.server_proc, win.zmq_url, win.web_url = start_zmq_server_as_subprocess()
+    try:
+        win.server_proc, win.zmq_url, win.web_url = _launch_server()
+    except (RuntimeError, OSError):
+        from meshcat.servers.zmqserver import start_zmq_server_as_subprocess
+
+        win.server_proc, win.zmq_url, win.web_url = start_zmq_server_as_subprocess()
     win.connect_zmq()
     return meshcat.Visualizer(window=win)
 
@@ -627,6 +712,7 @@ __all__ = [
     "label_png",
     "quat_to_matrix",
     "quat_z_to",
+    "rotation_z_to",
     "run_label",
     "set_background",
     "start_server",
