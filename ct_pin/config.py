@@ -15,8 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
-import yaml
-
 from ct_pin.errors import ConfigError
 
 Vec3 = tuple[float, float, float]
@@ -591,19 +589,9 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
 
 
 def _read_yaml(p: Path) -> dict[str, Any]:
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise ConfigError("file not found", str(p)) from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read: {exc.strerror}", str(p)) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f"line {mark.line + 1}: " if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(f"{line}YAML syntax error: {problem}", str(p)) from None
+    from ct_pin.io import read_yaml
+
+    data = read_yaml(p)
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -24,7 +24,6 @@ from typing import Any, Literal, cast
 
 import numpy as np
 import numpy.typing as npt
-import yaml
 
 from ct_pin.errors import ConfigError
 
@@ -492,22 +491,9 @@ def load_rule_base(path: str | Path) -> FuzzyRuleBase:
         ConfigError: the file cannot be read, is not valid YAML, or does not describe a valid
             rule base (see :func:`rule_base_from_dict`). The message names the file.
     """
-    name = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        reason = getattr(err, "strerror", None) or str(err)
-        raise ConfigError(f"cannot read rule-base file: {reason}", path=name) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        where = ""
-        mark = getattr(err, "problem_mark", None)
-        if mark is not None:
-            where = f" at line {mark.line + 1}, column {mark.column + 1}"
-        problem = getattr(err, "problem", None) or str(err)
-        raise ConfigError(f"not valid YAML{where}: {problem}", path=name) from None
-    return rule_base_from_dict(data, path=name)
+    from ct_pin.io import read_yaml
+
+    return rule_base_from_dict(read_yaml(path), path=str(path))
 
 
 # ----------------------------------------------------------------------------------------

@@ -1,4 +1,8 @@
-"""Atomic file writes: a crash or Ctrl-C never leaves a half-written result file."""
+"""File I/O shared by every module.
+
+Atomic writes (a crash or Ctrl-C never leaves a half-written result file) and YAML reading
+whose errors name the file and the line.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +14,34 @@ from typing import Any
 
 import numpy as np
 import yaml
+
+from ct_pin.errors import ConfigError
+
+
+def read_yaml(path: str | Path, error: type[ConfigError] = ConfigError) -> Any:
+    """Parse a YAML file; any problem is an ``error`` naming the file (and the line).
+
+    Args:
+        path: the file.
+        error: the :class:`ConfigError` subclass to raise.
+
+    Returns:
+        The parsed document (None for an empty file).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error("file not found", str(p)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"cannot read: {getattr(exc, 'strerror', None) or exc}", str(p)) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise error(f"{line}YAML syntax error: {problem}", str(p)) from None
 
 
 def _atomic(path: Path, write: Any, mode: str = "w") -> None:

@@ -23,8 +23,6 @@ mid-depth of the prism); x and y span the outline's plane, z is its normal (the 
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +32,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from ct_pin.errors import ConfigError
+from ct_pin.io import read_yaml, write_text
 from ct_pin.spatial import FloatArray
 
 HECTOR_MESH = (
@@ -462,11 +461,7 @@ def _ear_clip(vertices: FloatArray) -> list[tuple[int, int, int]]:
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    write_text(path, text)
 
 
 def _per_drone(spec: AssemblySpec) -> tuple[tuple[DroneSpec, ...], list[str]]:
@@ -1206,20 +1201,6 @@ def load_shape(path: str | Path) -> ShapeSpec:
     Raises:
         ShapeError: missing/unreadable file, YAML syntax (with its line), or invalid content.
     """
-    import yaml
-
     p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise ShapeError("file not found", str(p)) from None
-    except OSError as exc:
-        raise ShapeError(f"cannot read: {exc.strerror}", str(p)) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f"line {mark.line + 1}: " if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ShapeError(f"{line}YAML syntax error: {problem}", str(p)) from None
+    data = read_yaml(p, ShapeError)
     return shape_from_dict(data if data is not None else {}, str(p), default_name=p.stem)

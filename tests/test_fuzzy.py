@@ -439,12 +439,12 @@ def test_malformed_yaml(tmp_path: Path) -> None:
     path = tmp_path / "broken.yaml"
     path.write_text("rules: [[NL, NM\ninput_mfs: {NL: ]\n", encoding="utf-8")
     msg = load_error(path)
-    assert "not valid YAML" in msg and "line" in msg
+    assert "YAML syntax error" in msg and "line" in msg and "broken.yaml" in msg
 
 
 def test_missing_file(tmp_path: Path) -> None:
     msg = load_error(tmp_path / "no_such_table.yaml")
-    assert "cannot read" in msg
+    assert "file not found" in msg and "no_such_table.yaml" in msg
 
 
 def test_top_level_must_be_a_mapping(tmp_path: Path) -> None:
