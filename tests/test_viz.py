@@ -239,7 +239,7 @@ def test_live_viewer_rate_limits_to_about_rate_per_simulated_second(
 
 
 def test_live_viewer_other_rates_and_bad_rate(
-    sim_and_record: tuple[Simulation, StepRecord],
+    sim_and_record: tuple[Simulation, StepRecord], tmp_path: Path
 ) -> None:
     sim, rec = sim_and_record
     with LiveViewer(rate_hz=10.0, quiet=True) as viewer:
@@ -250,6 +250,10 @@ def test_live_viewer_other_rates_and_bad_rate(
     for bad in (0.0, -1.0, float("inf"), float("nan")):
         with pytest.raises(ValueError, match="rate_hz"):
             LiveViewer(rate_hz=bad, quiet=True)
+    from ct_pin.cli import main
+
+    args = ["run", str(TUNED), "--out", str(tmp_path / "r"), "--meshcat", "--meshcat-rate", "0"]
+    assert main(args) == 2
 
 
 def test_live_viewer_realtime_paces_to_the_wall_clock(

@@ -32,6 +32,7 @@ import umsgpack
 import zmq
 from meshcat.commands import SetObject
 
+from ct_pin.errors import ConfigError, CtPinError
 from viz.scene import (
     ARROW_RADIUS,
     ROOT,
@@ -217,6 +218,9 @@ class LiveViewer:
     Attributes:
         draws: number of frames drawn so far.
 
+    Raises:
+        ConfigError: a rate or trail setting out of range (also a ``ValueError``).
+
     The server starts in a background thread, so that it comes up while the simulation builds
     itself; the URL is printed when the first frame is drawn. Until the server is up, due frames
     are skipped rather than waited for (with ``realtime``, the first frame waits for it).
@@ -233,11 +237,15 @@ class LiveViewer:
         quiet: bool = False,
     ) -> None:
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
-            raise ValueError(
-                f"rate_hz must be a positive number of frames per second, got {rate_hz}"
+            raise ConfigError(
+                f"must be a positive number of frames per simulated second, got {rate_hz}",
+                field="meshcat rate (rate_hz)",
             )
         if trail_every < 1 or trail_points < 2:
-            raise ValueError("trail_every must be >= 1 and trail_points >= 2")
+            raise ConfigError(
+                f"need trail_every >= 1 and trail_points >= 2, got {trail_every}, {trail_points}",
+                field="trail",
+            )
         self.rate_hz = float(rate_hz)
         self.realtime = bool(realtime)
         self.trail_every = int(trail_every)
@@ -289,7 +297,7 @@ class LiveViewer:
             self._server_thread.join()
             self._server_thread = None
         if self._server_error is not None:
-            raise RuntimeError(f"could not start the meshcat server: {self._server_error}")
+            raise CtPinError(f"could not start the meshcat server: {self._server_error}")
         vis = self._vis
         assert vis is not None
         if not self._quiet:
