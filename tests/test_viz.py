@@ -146,6 +146,7 @@ class _CapturingWindow(PipelinedWindow):
     def __init__(self) -> None:
         self._heads = {}
         self.pending = 0
+        self.dropped = 0
         self.sent: list[list[bytes]] = []
         outer = self
 
@@ -213,6 +214,21 @@ def test_object_stream_packs_what_meshcat_would_up_to_ids() -> None:
     pts = np.arange(15, dtype=np.float32).reshape(5, 3)
     got = umsgpack.unpackb(trail.packed(pts))["object"]["geometries"][0]
     assert got["data"]["attributes"]["position"]["array"].data == pts.tobytes()
+
+
+def test_pipelined_window_drops_instead_of_blocking_when_nobody_reads() -> None:
+    import socket
+
+    with socket.socket() as s:  # a free port, with no server behind it
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    w = PipelinedWindow(f"tcp://127.0.0.1:{port}")
+    t0 = time.perf_counter()
+    for _ in range(1500):
+        w.set_transform("/meshcat/x", np.eye(4))
+    assert time.perf_counter() - t0 < 5.0
+    assert w.dropped >= 400 and w.pending + w.dropped == 1500
+    w.close(timeout_s=0.1)
 
 
 # ---------------------------------------------------------------------------- live viewer

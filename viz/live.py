@@ -56,6 +56,7 @@ if TYPE_CHECKING:
 
 _F64_ITEM = np.dtype([("tag", "u1"), ("value", ">f8")])
 _SNDMORE = int(zmq.SNDMORE)
+_SNDMORE_NOBLOCK = int(zmq.SNDMORE | zmq.NOBLOCK)
 _KINDS: tuple[Literal["desired", "measured"], ...] = ("desired", "measured")
 
 
@@ -66,10 +67,16 @@ class PipelinedWindow:
     server's "ok", a round trip between two processes that, on a busy machine, costs far more
     than the command. This one uses a DEALER socket to the same REP server: commands are queued
     and the replies are collected later (:meth:`drain`), so the simulation never waits for the
-    viewer. ZMQ keeps the commands of one connection in order.
+    viewer. ZMQ keeps the commands of one connection in order. If the server stops taking
+    commands (it was killed), they are dropped once ZMQ's queue (1000 commands) is full, rather
+    than blocking the simulation.
 
     Args:
         zmq_url: the meshcat server's ZMQ address.
+
+    Attributes:
+        pending: commands sent whose reply has not been collected.
+        dropped: commands dropped because the queue was full.
     """
 
     def __init__(self, zmq_url: str) -> None:
@@ -78,20 +85,15 @@ class PipelinedWindow:
         self.socket.setsockopt(zmq.LINGER, 0)
         self.socket.connect(zmq_url)
         self.pending = 0
+        self.dropped = 0
         self._heads: dict[str, bytes] = {}
 
     def send(self, command: object) -> None:
         """Queue one meshcat command (``SetTransform``, ``SetObject``, ...)."""
         data = command.lower()  # type: ignore[attr-defined]
-        self.socket.send_multipart(
-            [
-                b"",  # REQ-style envelope delimiter, so the REP server accepts it
-                data["type"].encode("utf-8"),
-                data["path"].encode("utf-8"),
-                umsgpack.packb(data),
-            ]
+        self._send_frames(
+            data["type"].encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)
         )
-        self.pending += 1
         self.drain()
 
     def set_transform(self, path: str, matrix: np.ndarray) -> None:
@@ -123,9 +125,15 @@ class PipelinedWindow:
         self._send_frames(kind.encode("utf-8"), path.encode("utf-8"), packed)
 
     def _send_frames(self, kind: bytes, path: bytes, packed: bytes) -> None:
-        # send_multipart, without its per-frame flag arithmetic
+        # send_multipart, without its per-frame flag arithmetic. A full queue (a server that
+        # stopped reading) drops the command instead of blocking the simulation; the rest of
+        # a message whose first frame was taken cannot fail.
         sock = self.socket
-        sock.send(b"", _SNDMORE)  # REQ-style envelope delimiter, so the REP server accepts it
+        try:
+            sock.send(b"", _SNDMORE_NOBLOCK)  # REQ-style envelope delimiter, for the REP server
+        except zmq.Again:
+            self.dropped += 1
+            return
         sock.send(kind, _SNDMORE)
         sock.send(path, _SNDMORE)
         sock.send(packed, 0, copy=len(packed) < 65536)
