@@ -255,8 +255,8 @@ def _number(v: Any, source: str, where: str) -> float:
 
 
 def _clean_float(x: float) -> float:
-    """Round away the last-bit noise of ``linspace`` (0.30000000000000004 -> 0.3)."""
-    return float(f"{x:.12g}")
+    """Round away the last-bit noise of ``linspace`` (0.30000000000000004 -> 0.3, 1e-17 -> 0)."""
+    return float(f"{round(x, 12):.12g}") + 0.0  # + 0.0 turns -0.0 into 0.0
 
 
 def _grid_values(value: Any, source: str, where: str) -> list[Any]:
@@ -791,6 +791,25 @@ def _bundle(sc: Scenario, cache: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def make_task(
+    point: Point, logs: bool = False, cache: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The Dask task of a point: plain data that :func:`run_point` runs anywhere.
+
+    Args:
+        point: the point.
+        logs: ask for the full log back.
+        cache: file bundles already read (shared across the tasks of a sweep).
+    """
+    return {
+        "id": point.id,
+        "scenario": scenario_to_dict(point.scenario),
+        "source": point.scenario.source,
+        "files": _bundle(point.scenario, {} if cache is None else cache),
+        "logs": logs,
+    }
+
+
 def _local_file(entry: Mapping[str, Any]) -> str:
     """Where a bundled file is on this worker: its own path if identical, else a local copy."""
     p = Path(entry["path"])
@@ -1300,13 +1319,7 @@ def _execute(
     cache: dict[str, Any] = {}
 
     def task(p: Point) -> dict[str, Any]:
-        return {
-            "id": p.id,
-            "scenario": scenario_to_dict(p.scenario),
-            "source": p.scenario.source,
-            "files": _bundle(p.scenario, cache),
-            "logs": logs,
-        }
+        return make_task(p, logs, cache)
 
     t_start = time.perf_counter()
     client, cluster, where = _start_client(workers, scheduler)
@@ -1329,7 +1342,7 @@ def _execute(
                         pure=False,
                         key=f"ct-pin-warm-up-{k}-{token}",
                     )
-                    for k, addr in enumerate(client.scheduler_info()["workers"])
+                    for k, addr in enumerate(client.nthreads())
                 ]
             )
             sess["warm_up_s"] = round(time.perf_counter() - t0, 3)
@@ -1694,7 +1707,9 @@ def _success_map(
     cx = np.array([ax_x.coord(k) for k in kx])
     cy = np.array([ax_y.coord(k) for k in ky])
     ng = len(groups)
-    fig, axs = plt.subplots(1, ng, figsize=(4.6 * ng + 0.8, 4.4), squeeze=False)
+    fig, axs = plt.subplots(
+        1, ng, figsize=(4.6 * ng + 0.8, 4.4), squeeze=False, layout="constrained"
+    )
     outline = (
         _shape_outline(spec)
         if {ax_x.column, ax_y.column} == {"shape.cg[0]", "shape.cg[1]"}
@@ -1702,6 +1717,7 @@ def _success_map(
     )
     me = spec.max_final_error_m
     im = None
+    pooled = any(len(rows) > len(kx) * len(ky) for rows in groups.values())
     for a, (g, rows) in zip(axs[0], groups.items(), strict=True):
         rate = np.full((len(ky), len(kx)), np.nan)
         text: dict[tuple[int, int], str] = {}
@@ -1731,16 +1747,25 @@ def _success_map(
             a.plot([0], [0], "k+", ms=9, label="geometric centre")
             a.set_aspect("equal")
         n_ok = int(np.nansum(rate == 1.0))
-        a.set_title(f"{g}: {n_ok}/{int(np.sum(~np.isnan(rate)))} cells all succeed")
-        a.set_xlabel(ax_x.name)
-        a.set_ylabel(ax_y.name)
+        cells = int(np.sum(~np.isnan(rate)))
+        a.set_title(f"{g}: {n_ok} of {cells} cells " + ("all succeed" if pooled else "succeed"))
+        a.set_xlabel(_axis_label(ax_x))
+        if a is axs[0][0]:
+            a.set_ylabel(_axis_label(ax_y))
     if im is not None:
-        fig.colorbar(im, ax=list(axs[0]), label="success rate", shrink=0.85)
+        fig.colorbar(im, ax=list(axs[0]), label="success rate", shrink=0.9)
     fig.suptitle(f"{spec.name}: success map (cell text: median settle time [s], x: failed)")
     f = pdir / "success_map.png"
     fig.savefig(f, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return f
+
+
+def _axis_label(ax: _Axis) -> str:
+    m = re.fullmatch(r"shape\.cg\[([012])\]", ax.column)
+    if m:
+        return f"CG offset {'xyz'[int(m.group(1))]} from the geometric centre [m] ({ax.column})"
+    return ax.name
 
 
 def _shape_outline(spec: SweepSpec) -> tuple[np.ndarray, np.ndarray] | None:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -22,11 +24,14 @@ from ct_pin.sweep import (
     ResultsTable,
     expand,
     load_sweep,
+    make_task,
     read_results,
     register,
+    run_point,
     run_sweep,
     sweep_from_dict,
     table_columns,
+    task_scenario,
 )
 from tests.conftest import CONFIGS, PAPER_URDF, ROOT
 
@@ -278,6 +283,27 @@ def test_vector_element_and_dotted_fields(tmp_path: Path) -> None:
     pts = expand(s, tmp_path, write_urdfs=False)
     assert [p.scenario.controller.gains.kp for p in pts] == [(0.6, 0.6, 0.3), (0.6, 0.6, 0.9)]
     assert all(p.scenario.controller.fuzzy.theta_max_deg == 10 for p in pts)
+
+
+def test_a_worker_without_the_sweep_files_gets_them_from_the_task(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "worker-tmp"))
+    spec = load_sweep(ROOT / "configs" / "sweeps" / "cg_offset_map.yaml")
+    p = expand(spec, tmp_path / "client")[0]
+    assert p.urdf is not None
+    text = p.urdf.read_text()
+    task = make_task(p)
+    task["scenario"]["duration"] = 0.05
+    shutil.rmtree(tmp_path / "client")  # e.g. a worker on another machine
+    sc = task_scenario(task)
+    assert sc.urdf_path.read_text() == text
+    assert str(sc.urdf_path).startswith(str(tmp_path / "worker-tmp"))
+    assert (sc.urdf_path.parent / "meshes" / f"{p.urdf.stem}_payload.obj").is_file()
+    out = run_point(task)
+    assert out["summary"]["exit_status"] == "completed", out
+    assert out["summary"]["duration_s"] == pytest.approx(0.05)
+    assert "log" not in out
 
 
 # ---------------------------------------------------------------------------- the table

@@ -2,7 +2,7 @@
 # drones at its vertices) with its CG moved over a 7 x 7 grid in the payload plane, flown once
 # with the pseudo-inverse (pinv, eq. 21-22) and once with the QP allocator.
 #
-#   ct-pin sweep configs/sweeps/cg_offset_map.yaml            # 98 runs of 20 s
+#   ct-pin sweep configs/sweeps/cg_offset_map.yaml            # 98 runs of 30 s
 #
 # About 6 minutes on this 2-core machine with 2 workers (QP runs cost ~3x a pinv run; pinv runs
 # that diverge stop early). Output: runs/sweeps/cg_offset_map/ (report.md, plots/success_map.png).
@@ -10,11 +10,11 @@
 name: cg_offset_map
 description: >
   Heavy payload (1.5 kg), CG offset varied over the payload plane (x from -0.3 to 0.3 m, y from
-  -0.1 to 0.2 m, relative to the geometric centre), pinv versus qp allocation, 20 s flights to
+  -0.1 to 0.2 m, relative to the geometric centre), pinv versus qp allocation, 30 s flights to
   (1, 1, 1) with the heavy_offset scenario's gains.
 base: ../heavy_offset.yaml
 set:
-  duration: 20.0
+  duration: 30.0   # as heavy_offset.yaml; at 20 s some runs that do converge are still > 5 cm away
 shape:
   name: heavy_offset
   preset: triangle
