@@ -238,7 +238,7 @@ def test_live_viewer_rate_limits_to_about_rate_per_simulated_second(
     sim, rec = sim_and_record
     viewer = LiveViewer(rate_hz=30.0, quiet=True)
     try:
-        assert viewer.url.startswith("http://127.0.0.1:")  # waits for the server
+        assert viewer.url.startswith("http://127.0.0.1:")
         for k in range(2000):  # 2 s of 1 kHz control steps
             viewer(sim, dataclasses.replace(rec, t=k * 1e-3))
         assert viewer.draws == 60
@@ -259,7 +259,6 @@ def test_live_viewer_other_rates_and_bad_rate(
 ) -> None:
     sim, rec = sim_and_record
     with LiveViewer(rate_hz=10.0, quiet=True) as viewer:
-        viewer.vis  # noqa: B018 -- wait for the server, so that no frame is skipped
         for k in range(1000):
             viewer(sim, dataclasses.replace(rec, t=k * 1e-3))
         assert viewer.draws == 10
@@ -452,7 +451,6 @@ def test_browser_replay_seek_shows_two_places(replay_html: Path, tmp_path: Path)
 def test_browser_live_server_page_shows_the_run(tmp_path: Path) -> None:
     viewer = LiveViewer(quiet=True)
     try:
-        viewer.vis  # noqa: B018 -- wait for the server, so that no frame is skipped
         run(_scenario(0.5), None, on_step=viewer)
         assert viewer.draws == 15
         shot = screenshot(viewer.url, tmp_path / "live.png", budget_ms=3000)
@@ -475,28 +473,18 @@ def test_browser_net_log_sees_a_page_fetch(tmp_path: Path) -> None:
     assert shot.page_requests == ["http://example.invalid/x.png"]
 
 
-def test_live_viewer_skips_frames_until_its_server_is_up(
-    sim_and_record: tuple[Simulation, StepRecord],
-) -> None:
-    sim, rec = sim_and_record
-    with LiveViewer(quiet=True) as viewer:
-        viewer(sim, dataclasses.replace(rec, t=0.0))  # the server takes ~0.3 s to come up
-        assert viewer.draws == 0
-        viewer.vis  # noqa: B018 -- now it is up
-        viewer(sim, dataclasses.replace(rec, t=0.001))
-        assert viewer.draws == 1
-
-
-def test_live_viewer_draws_a_short_run_at_close(
+def test_live_viewer_draws_the_last_step_at_close(
     sim_and_record: tuple[Simulation, StepRecord], capsys: pytest.CaptureFixture[str]
 ) -> None:
     sim, rec = sim_and_record
     viewer = LiveViewer()
-    viewer(sim, dataclasses.replace(rec, t=0.0))  # over before the server is up
-    assert viewer.draws == 0
-    viewer.close()
-    assert viewer.draws == 1
     assert capsys.readouterr().out.count("meshcat: live view at http://127.0.0.1:") == 1
+    viewer(sim, dataclasses.replace(rec, t=0.0))
+    viewer(sim, dataclasses.replace(rec, t=0.001))  # not due
+    assert viewer.draws == 1
+    viewer.close()
+    assert viewer.draws == 2
+    assert viewer.vis.window.server_proc.poll() is not None  # its server is stopped
 
 
 def test_replay_serves_and_waits_for_enter(

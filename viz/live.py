@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import threading
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Literal
@@ -48,6 +47,7 @@ from viz.scene import (
     start_server,
     stop_server,
     trail_line,
+    warm_up,
 )
 
 if TYPE_CHECKING:
@@ -229,9 +229,8 @@ class LiveViewer:
     Raises:
         ConfigError: a rate or trail setting out of range (also a ``ValueError``).
 
-    The server starts in a background thread, so that it comes up while the simulation builds
-    itself; the URL is printed when the first frame is drawn. Until the server is up, due frames
-    are skipped rather than waited for (with ``realtime``, the first frame waits for it).
+    Creating the viewer starts the server and waits for it (about 0.2 s), so that none of its
+    start-up falls inside the simulation loop and every frame, from the first step, is drawn.
     """
 
     def __init__(
@@ -260,20 +259,22 @@ class LiveViewer:
         self.draws = 0
         self._period = 1.0 / self.rate_hz
         self._t_next = -math.inf
-        self._quiet = quiet
         self._own_server = vis is None
-        self._vis = vis
-        self._server_error: BaseException | None = None
-        self._server_thread: threading.Thread | None = None
+        warm_up()  # imports and fonts now, not at the first frame inside the loop
         if vis is None:
-            # Start the server while the simulation sets itself up; joined at the first draw.
-            self._server_thread = threading.Thread(
-                target=self._start_server, name="ct-pin-meshcat-start", daemon=True
-            )
-            self._server_thread.start()
-        self._pipe: PipelinedWindow | None = None
-        self._fast: meshcat.Visualizer | None = None
-        self._root: meshcat.Visualizer | None = None
+            try:
+                vis = start_server()
+            except (RuntimeError, OSError) as exc:
+                raise CtPinError(f"could not start the meshcat server: {exc}") from exc
+        self._vis = vis
+        if not quiet:
+            print(f"meshcat: live view at {vis.url()}", flush=True)
+        zmq_url = getattr(vis.window, "zmq_url", None)
+        self._pipe = PipelinedWindow(zmq_url) if zmq_url else None
+        # Everything, the static scene included, goes through one pipelined connection, in
+        # order; the simulation waits neither for the server nor for the browser.
+        self._fast = meshcat.Visualizer(window=self._pipe) if self._pipe is not None else vis
+        self._root = self._fast[ROOT]["live"]
         self._scene: AssemblyScene | None = None
         self._arrows: dict[str, ObjectStream] = {}
         self._trail_stream: ObjectStream | None = None
@@ -283,54 +284,20 @@ class LiveViewer:
         self._trail = np.zeros((trail_points, 3))
         self._trail_n = 0
         self._last: StepRecord | None = None
-        self._sim: Simulation | None = None
         self._drawn_t = math.nan
         self._t0 = 0.0
         self._wall0 = 0.0
         self._closed = False
 
-    # ------------------------------------------------------------------ connection
-    def _start_server(self) -> None:
-        try:
-            self._vis = start_server()
-        except BaseException as exc:  # re-raised in the main thread by _connect
-            self._server_error = exc
-
-    def _connect(self) -> meshcat.Visualizer:
-        """The visualizer, once its server is up (prints the URL the first time)."""
-        if self._root is not None:
-            assert self._vis is not None
-            return self._vis
-        if self._server_thread is not None:
-            self._server_thread.join()
-            self._server_thread = None
-        if self._server_error is not None:
-            raise CtPinError(f"could not start the meshcat server: {self._server_error}")
-        vis = self._vis
-        assert vis is not None
-        if not self._quiet:
-            print(f"meshcat: live view at {vis.url()}", flush=True)
-        zmq_url = getattr(vis.window, "zmq_url", None)
-        self._pipe = PipelinedWindow(zmq_url) if zmq_url else None
-        # Everything, the static scene included, goes through one pipelined connection, in
-        # order; the simulation waits neither for the server nor for the browser.
-        fast = meshcat.Visualizer(window=self._pipe) if self._pipe is not None else vis
-        self._fast = fast
-        self._root = fast[ROOT]["live"]
-        return vis
-
-    def _server_starting(self) -> bool:
-        return self._server_thread is not None and self._server_thread.is_alive()
-
     @property
     def vis(self) -> meshcat.Visualizer:
-        """The meshcat visualizer (waits for the server to be up)."""
-        return self._connect()
+        """The meshcat visualizer."""
+        return self._vis
 
     @property
     def url(self) -> str:
-        """The viewer's web address (waits for the server to be up)."""
-        return str(self._connect().url())
+        """The viewer's web address."""
+        return str(self._vis.url())
 
     # ------------------------------------------------------------------ callback
     def __call__(self, sim: Simulation, rec: StepRecord) -> None:
@@ -340,9 +307,6 @@ class LiveViewer:
         if t < self._t_next:
             return
         if self._scene is None:
-            self._sim = sim
-            if self._server_starting() and not self.realtime:
-                return  # not up yet: keep simulating, draw once it is (checked at each frame)
             self._build(sim, rec)
         self._draw(rec)
         # Next frame at the next multiple of the period (frames are never bunched up).
@@ -353,28 +317,17 @@ class LiveViewer:
                 time.sleep(ahead)
 
     def close(self) -> None:
-        """Draw the last step if it was not drawn, and stop the server this viewer started.
-
-        A run that ended before the server came up gets its scene and last step drawn here
-        (and its URL printed).
-        """
+        """Draw the last step if it was not drawn, and stop the server this viewer started."""
         if self._closed:
             return
         self._closed = True
-        if self._server_thread is not None:
-            self._server_thread.join()
-            self._server_thread = None
         last, self._last = self._last, None
-        if last is not None and last.t != self._drawn_t:
+        if last is not None and self._scene is not None and last.t != self._drawn_t:
             with contextlib.suppress(zmq.ZMQError, OSError):  # the server may be gone already
-                if self._scene is None and self._sim is not None:
-                    self._build(self._sim, last)  # a run shorter than the server's start
-                if self._scene is not None:
-                    self._draw(last)
-        self._sim = None
+                self._draw(last)
         if self._pipe is not None:
             self._pipe.close()
-        if self._own_server and self._vis is not None:
+        if self._own_server:
             stop_server(self._vis)
 
     def __enter__(self) -> LiveViewer:
@@ -393,9 +346,7 @@ class LiveViewer:
             sim.goal,
             label=f"{sim.sc.allocator.type} | {sim.sc.name}",
         )
-        self._connect()
         vis, root = self._fast, self._root
-        assert vis is not None and root is not None
         set_background(vis)
         start = np.asarray(rec.q[:3], dtype=float)
         m_lo, m_hi = scene.margins()
@@ -429,7 +380,7 @@ class LiveViewer:
     def _draw(self, rec: StepRecord) -> None:
         scene = self._scene
         root = self._root
-        assert scene is not None and self._bins is not None and root is not None
+        assert scene is not None and self._bins is not None
         q = np.asarray(rec.q, dtype=float)
         R = quat_to_matrix(q[3:7] / np.linalg.norm(q[3:7]))
         T = np.eye(4)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import functools
 import io
 import os
 import subprocess
@@ -326,6 +327,30 @@ def arrow_material(kind: Literal["desired", "measured"]) -> mg.MeshPhongMaterial
 ARROW_RADIUS: dict[str, float] = {"desired": 0.011, "measured": 0.005}
 
 
+@functools.lru_cache(maxsize=4)
+def _label_font(size: int) -> Any:
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: a small bitmap font only
+        return ImageFont.load_default()
+
+
+def warm_up() -> None:
+    """Import and load, ahead of time, what :meth:`AssemblyScene.build` needs.
+
+    The live viewer calls this when it is created, so that the first frame, inside the
+    simulation loop, does not pay for imports (Pinocchio's visualizer, Pillow's PNG writer)
+    or for loading the label font.
+    """
+    import pinocchio.visualize  # noqa: F401
+    from PIL import Image
+
+    Image.preinit()
+    _label_font(48)
+
+
 def label_png(text: str, px_height: int = 96) -> tuple[bytes, float]:
     """Render ``text`` as a PNG panel: dark text on a light, rounded, translucent box.
 
@@ -334,13 +359,9 @@ def label_png(text: str, px_height: int = 96) -> tuple[bytes, float]:
     Returns:
         The PNG bytes and the panel's width / height ratio.
     """
-    from PIL import Image, ImageDraw, ImageFont
+    from PIL import Image, ImageDraw
 
-    size = int(px_height * 0.5)
-    try:
-        font: Any = ImageFont.load_default(size=size)
-    except TypeError:  # Pillow < 10.1: a small bitmap font only
-        font = ImageFont.load_default()
+    font = _label_font(int(px_height * 0.5))
     pad = int(px_height * 0.25)
     x0, y0, x1, y1 = ImageDraw.Draw(Image.new("L", (1, 1))).textbbox((0, 0), text, font=font)
     w = int(x1 - x0) + 2 * pad
@@ -718,4 +739,5 @@ __all__ = [
     "start_server",
     "stop_server",
     "trail_line",
+    "warm_up",
 ]
