@@ -8,7 +8,7 @@ sends three commands: the assembly's ``set_transform``, and one mesh for all des
 all measured force arrows; plus, now and then, the trail (every ``trail_every`` draws) and the
 rotor discs whose colour step changed (see :mod:`viz.scene`). The commands are pipelined
 (:class:`PipelinedWindow`) and packed without meshcat's pure-Python packer where it matters
-(:meth:`PipelinedWindow.set_transform`, :class:`MeshStream`): the simulation never waits for
+(:meth:`PipelinedWindow.set_transform`, :class:`ObjectStream`): the simulation never waits for
 the server.
 
 With ``realtime=True`` it also paces the simulation to the wall clock: at each draw it sleeps
