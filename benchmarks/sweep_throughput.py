@@ -11,6 +11,9 @@ each into a fresh folder, plus a serial in-process baseline (``run()`` in a loop
 and warmed up: the steady rate a long sweep sees); "incl. start" adds the cluster start and the
 per-worker warm-up (imports, FL surface, numba kernels), which a long sweep pays once. The load
 average is printed because the machine may be shared: other work on the cores lowers the rates.
+"simulate" is the mean wall time of one run inside its worker (``wall_time_s`` of the table);
+"per-run overhead" is workers x sweep time / runs minus that: what scheduling, transfer and
+idle tails cost per run.
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ def main() -> int:
     p.add_argument("--json", help="also write the results here")
     args = p.parse_args()
 
-    from ct_pin.sweep import run_sweep, sweep_from_dict
+    from ct_pin.sweep import read_results, run_sweep, sweep_from_dict
 
     spec = sweep_from_dict(
         {
@@ -76,6 +79,8 @@ def main() -> int:
             run_sweep(spec, out, workers=w, progress=False, report=False, warm=not args.no_warm)
             total = time.perf_counter() - t0
             sess = json.loads((out / "sweep.json").read_text())["sessions"][-1]
+            walls = [r["wall_time_s"] for r in read_results(out / "results.csv")]
+            per_run = sess["sweep_s"] * w / sess["ran"]
             rows.append(
                 {
                     "workers": w,
@@ -85,6 +90,8 @@ def main() -> int:
                     "sweep_s": sess["sweep_s"],
                     "runs_per_minute": 60.0 * sess["ran"] / sess["sweep_s"],
                     "runs_per_minute_incl_start": 60.0 * sess["ran"] / total,
+                    "sim_s_per_run": sum(walls) / len(walls),
+                    "overhead_s_per_run": per_run - sum(walls) / len(walls),
                     "load_after": os.getloadavg()[0],
                 }
             )
@@ -93,15 +100,16 @@ def main() -> int:
     print()
     print(
         "| workers | runs | cluster start [s] | warm-up [s] | sweep [s] | runs/min "
-        "| runs/min incl. start | speed-up | load avg after |"
+        "| runs/min incl. start | speed-up | simulate [s/run] | per-run overhead [s] "
+        "| load avg after |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['workers']} | {r['runs']} | {r['startup_s']:.1f} | {r['warm_up_s']:.1f} "
             f"| {r['sweep_s']:.1f} | {r['runs_per_minute']:.1f} "
             f"| {r['runs_per_minute_incl_start']:.1f} | {r['runs_per_minute'] / base:.2f}x "
-            f"| {r['load_after']:.2f} |"
+            f"| {r['sim_s_per_run']:.2f} | {r['overhead_s_per_run']:.2f} | {r['load_after']:.2f} |"
         )
     if args.json:
         Path(args.json).write_text(json.dumps({"serial": serial, "rows": rows}, indent=2))

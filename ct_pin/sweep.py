@@ -378,7 +378,8 @@ def _load_yaml(path: Path, source: str, fieldname: str | None) -> Any:
     try:
         text = path.read_text()
     except FileNotFoundError:
-        raise _err(f"file not found: {path}", source, fieldname) from None
+        what = "file not found" if str(path) == source else f"file not found: {path}"
+        raise _err(what, source, fieldname) from None
     except OSError as exc:
         raise _err(f"cannot read {path}: {exc.strerror}", source, fieldname) from None
     try:
@@ -1141,16 +1142,22 @@ def _start_client(workers: int | None, scheduler: str | None) -> tuple[Any, Any,
     n = workers or available_cores()
     import logging
 
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        # no dashboard; the scheduler's small HTTP server (health, metrics) on a free port
-        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-        silence_logs=logging.ERROR,
-    )
+    import dask
+
+    # The workers' background wake-ups (statistical profiler every 10 ms, monitors every
+    # 0.5 s) take the GIL from the simulation thread: ~10 % per run, measured. Without a
+    # dashboard nobody reads them. The nanny hands this config to the worker processes.
+    with dask.config.set(LOCAL_WORKER_CONFIG):
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            # no dashboard; the scheduler's small HTTP server (health, metrics) on a free port
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+            silence_logs=logging.ERROR,
+        )
     client = Client(cluster)
     # Ctrl-C reaches the whole process group: let the client stop the workers cleanly instead.
     with contextlib.suppress(Exception):
@@ -1164,6 +1171,14 @@ def _ignore_sigint() -> None:
 
     with contextlib.suppress(ValueError):  # not the main thread: nothing to do
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+LOCAL_WORKER_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "5s",
+}
+"""Dask settings of the local cluster's workers (see :func:`_start_client`)."""
 
 
 def available_cores() -> int:
@@ -1445,6 +1460,7 @@ class _Axis:
     binned: bool
     edges: np.ndarray | None = None
     members: tuple[str, ...] = ()
+    grid: bool = True
 
     def value(self, values: Mapping[str, Any]) -> Any:
         """A point's value on this axis (a list for a linked group)."""
@@ -1493,13 +1509,14 @@ def _report_axes(spec: SweepSpec, points: list[Point]) -> list[_Axis]:
     alias = {"allocator": "allocator.type", "controller": "controller.type"}
     skip = set(spec.group_by) | {alias[g] for g in spec.group_by if g in alias}
     axes: list[_Axis] = []
+    grid_names = {ax.name for ax in spec.grid}
     cols: list[tuple[str, tuple[str, ...]]] = [
         (ax.name, tuple(v.name for v in ax.variables)) for ax in spec.grid
     ]
     cols += [(r.variable.name, (r.variable.name,)) for r in spec.random]
     for name, members in cols:
         col = members[0]
-        if col in skip or name in skip:
+        if col in skip or name in skip or col == "seed":  # seeds are replicates, not an axis
             continue
         firsts = [p.values[col] for p in points]
         vals = [[p.values[c] for c in members] if len(members) > 1 else p.values[col]
@@ -1517,7 +1534,9 @@ def _report_axes(spec: SweepSpec, points: list[Point]) -> list[_Axis]:
         elif len(distinct) > 12:
             continue
         label = name if name == col else f"{name} ({', '.join(members)})"
-        axes.append(_Axis(label, col, vals, numeric, binned, edges, members))
+        axes.append(
+            _Axis(label, col, vals, numeric, binned, edges, members, grid=name in grid_names)
+        )
     return axes
 
 
@@ -1672,7 +1691,7 @@ def _plots(
         fig.savefig(f, dpi=110)
         plt.close(fig)
         files.append(f)
-    num = [a for a in axes if a.numeric and not a.binned]
+    num = [a for a in axes if a.numeric and not a.binned and a.grid]
     if len(num) >= 2:
         files.append(_success_map(spec, pdir, by_id, groups, num[0], num[1]))
     return files
