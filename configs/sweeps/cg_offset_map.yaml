@@ -4,7 +4,7 @@
 #
 #   ct-pin sweep configs/sweeps/cg_offset_map.yaml            # 98 runs of 30 s
 #
-# About 6 minutes on this 2-core machine with 2 workers (QP runs cost ~3x a pinv run; pinv runs
+# About 7 minutes on this 2-core machine with 2 workers (QP runs cost ~3x a pinv run; pinv runs
 # that diverge stop early). Output: runs/sweeps/cg_offset_map/ (report.md, plots/success_map.png).
 # The base shape reproduces urdf/heavy_offset.urdf exactly; the grid contains its CG (0.2, -0.05).
 name: cg_offset_map
@@ -14,7 +14,7 @@ description: >
   (1, 1, 1) with the heavy_offset scenario's gains.
 base: ../heavy_offset.yaml
 set:
-  duration: 30.0   # as heavy_offset.yaml; at 20 s some runs that do converge are still > 5 cm away
+  duration: 30.0   # as heavy_offset.yaml; some cells settle late, e.g. (0.2, 0.1) at 24 s
 shape:
   name: heavy_offset
   preset: triangle
