@@ -11,7 +11,7 @@ goal:
 rates:
   sim_hz: 1000
   control_hz: 1000
-  log_hz: 50
+  log_hz: 20   # 600 s of flight: 12000 samples are plenty for the plots and keep memory low
 rotors:
   thrust_min: 0.0
   thrust_max: 8.0

@@ -31,17 +31,19 @@ import abc
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-import qpsolvers
-import scipy.sparse as spa
 
 from ct_pin.errors import AllocationError
 from ct_pin.geometry import AssemblyGeometry
 from ct_pin.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
 from ct_pin.mixer import rotor_wrench_matrix
 from ct_pin.spatial import FloatArray, skew
+
+if TYPE_CHECKING:  # imported where used: they cost ~30 MB and pinv runs never need them
+    import qpsolvers
+    import scipy.sparse as spa
 
 __all__ = [
     "ALLOCATORS",
@@ -201,6 +203,8 @@ class AllocationResult:
 
 def available_qp_solvers() -> list[str]:
     """Names of the installed qpsolvers backends (``qpsolvers.available_solvers``)."""
+    import qpsolvers
+
     return list(qpsolvers.available_solvers)
 
 
@@ -320,6 +324,8 @@ class _AllocationModel:
         With the slack: variables ``[F^B; e]``, ``W_B F + e = F_o^B``; without it: variables
         ``F^B``, ``W_B F = F_o^B`` (infeasible when the bounds cannot meet the demand).
         """
+        import qpsolvers
+
         n6 = 6 * self.n
         nv = n6 + 6 if with_slack else n6
         offset = self.C @ up_body
@@ -340,6 +346,8 @@ class _AllocationModel:
 
     def constraint_matrix(self, with_slack: bool) -> spa.csc_matrix:
         """OSQP's constant ``A``: rows ``[equality (6); thrusts (4n); boxes]``."""
+        import scipy.sparse as spa
+
         n6 = 6 * self.n
         nv = n6 + 6 if with_slack else n6
         nb = self.box_index.size
@@ -573,6 +581,7 @@ class _PersistentOsqp:
         settings: dict[str, Any],
     ) -> None:
         import osqp
+        import scipy.sparse as spa
 
         self._solver = osqp.OSQP()
         self._solver.setup(
@@ -735,6 +744,8 @@ class QpAllocator(Allocator):
         try:
             if persistent is not None:
                 return persistent.solve(self._l, self._u)
+            import qpsolvers
+
             problem = self._model.problem(wrench_body, up_body, self._lo, self._hi, with_slack)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
