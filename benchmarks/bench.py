@@ -8,8 +8,8 @@ Measures, for each number of drones n:
 - **floor**: a bare loop of the same Pinocchio plant (RKMK4 with ``aba``, constant thrusts);
 - **full**: the closed loop as ``ct-pin run`` runs it (sensors, reference, object wrench,
   allocation, n drone controllers with the FL as used in runs, plant, logging), with ``pinv``,
-  ``qp`` (OSQP and daqp) with no bound active, and ``qp`` on a heavy payload whose thrust bounds
-  are active;
+  ``qp`` (OSQP and daqp) with no bound active, and ``qp`` on a heavy payload in a narrow thrust
+  box, whose bounds are active (the share of steps is reported);
 - a per-stage breakdown and the FL evaluation paths;
 - peak memory (tracemalloc of a short run; resident set of the 600 s paper run in a subprocess);
 - the live meshcat viewer's cost at its default rate (if ``viz.live`` is available).
@@ -75,9 +75,11 @@ def scenario(urdf: Path, allocator: str, solver: str, seconds: float, heavy: boo
     sc = replace_field(sc, "allocator.type", allocator)
     sc = replace_field(sc, "allocator.solver", solver)
     if heavy:
-        # A tight thrust box so the QP's bounds are active from the first step.
-        sc = replace_field(sc, "rotors.thrust_max", 7.0)
-        sc = replace_field(sc, "allocator.margin", 1.0)
+        # A thrust box narrowed from both sides around hover (~3.9 N per rotor) so that the QP's
+        # bounds are active in every step, at every n (checked: active_bounds_fraction_qp).
+        sc = replace_field(sc, "rotors.thrust_min", 2.5)
+        sc = replace_field(sc, "rotors.thrust_max", 6.5)
+        sc = replace_field(sc, "allocator.margin", 0.5)
     return sc
 
 
@@ -229,7 +231,6 @@ def main(argv: list[str] | None = None) -> int:
                 "pinv": sc_pinv,
                 "qp osqp": scenario(light, "qp", "osqp", seconds, False),
                 "qp daqp": scenario(light, "qp", "daqp", seconds, False),
-                "pinv (heavy)": scenario(heavy, "pinv", "osqp", seconds, True),
                 "qp osqp, bounds active": scenario(heavy, "qp", "osqp", seconds, True),
                 "qp daqp, bounds active": scenario(heavy, "qp", "daqp", seconds, True),
             }
@@ -316,6 +317,9 @@ def markdown(r: dict[str, Any]) -> str:
             + " | ".join(cells)
             + f" | {row['active_bounds_fraction_qp']:.0%} |"
         )
+    lines += ["", "Exit status of each measured run:", ""]
+    for n, row in sizes.items():
+        lines.append(f"- n = {n}: " + ", ".join(f"{c}: {row[c]['exit_status']}" for c in cols))
     lines += ["", "Per-stage time per step with pinv [us]:", ""]
     stage_names = list(next(iter(sizes.values()))["stages_us"])
     lines += ["| n | " + " | ".join(stage_names) + " |", "|---" * (len(stage_names) + 1) + "|"]
