@@ -75,10 +75,10 @@ def scenario(urdf: Path, allocator: str, solver: str, seconds: float, heavy: boo
     sc = replace_field(sc, "allocator.type", allocator)
     sc = replace_field(sc, "allocator.solver", solver)
     if heavy:
-        # A thrust box narrowed from both sides around hover (~3.9 N per rotor) so that the QP's
-        # bounds are active in every step, at every n (checked: active_bounds_fraction_qp).
-        sc = replace_field(sc, "rotors.thrust_min", 2.5)
-        sc = replace_field(sc, "rotors.thrust_max", 6.5)
+        # A low thrust ceiling (hover is ~3.9 N per rotor): the QP's upper bounds are active in
+        # every step at every n while the demand stays feasible (status ok; checked for n = 3,
+        # 12, 48, 96; the share of steps is reported as active_bounds_fraction_qp).
+        sc = replace_field(sc, "rotors.thrust_max", 6.0)
         sc = replace_field(sc, "allocator.margin", 0.5)
     return sc
 

@@ -116,6 +116,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     )
     results = compare(args.config, names, out, args.set, not args.quiet, not args.no_plots)
     print(comparison_table(results))
+    if args.replay:
+        from viz.replay import replay
+
+        html = out / "replay.html"
+        replay([out / name for name in results], html=html, wait=False)
+        print(f"side-by-side replay: {html}")
     print(
         f"results: {out}/ (comparison.json, comparison.md, plots/, one run directory per allocator)"
     )
@@ -135,4 +141,9 @@ def register(sub: Any) -> None:
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--no-plots", action="store_true", help="do not write plots")
+    p.add_argument(
+        "--replay",
+        action="store_true",
+        help="also write OUT/replay.html: every allocator's run side by side, offline",
+    )
     p.set_defaults(func=cmd_compare)

@@ -41,6 +41,8 @@ def test_compare_writes_table_json_and_plots(
     table = (out / "comparison.md").read_text()
     assert "| exit status |" in table and "`qp`" in table and "| exit status |" in printed
     assert (out / "plots" / "comparison.png").stat().st_size > 10_000
+    page = (out / "replay.html").read_text()
+    assert "qp" in page and "pinv" in page and len(page) > 100_000
 
 
 def test_compare_rejects_an_unknown_allocator(capsys: pytest.CaptureFixture[str]) -> None:
