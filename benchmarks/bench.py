@@ -292,7 +292,6 @@ def markdown(r: dict[str, Any]) -> str:
         "pinv",
         "qp osqp",
         "qp daqp",
-        "pinv (heavy)",
         "qp osqp, bounds active",
         "qp daqp, bounds active",
     ]

@@ -24,6 +24,7 @@ def test_compare_writes_table_json_and_plots(
             "--quiet",
             "--set",
             "duration=1.5",
+            "--replay",
         ]
     )
     assert code == 0
