@@ -42,8 +42,12 @@ def test_compare_writes_table_json_and_plots(
     table = (out / "comparison.md").read_text()
     assert "| exit status |" in table and "`qp`" in table and "| exit status |" in printed
     assert (out / "plots" / "comparison.png").stat().st_size > 10_000
-    page = (out / "replay.html").read_text()
-    assert "qp" in page and "pinv" in page and len(page) > 100_000
+    # one offline page with every allocator's run: larger than the replay of one run alone
+    from viz.replay import replay
+
+    single = tmp_path / "single.html"
+    replay([out / "qp"], html=single, wait=False)
+    assert (out / "replay.html").stat().st_size > 1.5 * single.stat().st_size
 
 
 def test_compare_rejects_an_unknown_allocator(capsys: pytest.CaptureFixture[str]) -> None:
