@@ -71,6 +71,22 @@ def euler_zxy(R_world_body: FloatArray) -> FloatArray:
     return np.array([phi, theta, psi])
 
 
+def rotation_from_quat_xyzw(q: FloatArray) -> FloatArray:
+    """Rotation matrices (..., 3, 3) of unit quaternions ``[x, y, z, w]`` (..., 4), vectorised."""
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    R = np.empty((*q.shape[:-1], 3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 0, 1] = 2 * (x * y - z * w)
+    R[..., 0, 2] = 2 * (x * z + y * w)
+    R[..., 1, 0] = 2 * (x * y + z * w)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 1, 2] = 2 * (y * z - x * w)
+    R[..., 2, 0] = 2 * (x * z - y * w)
+    R[..., 2, 1] = 2 * (y * z + x * w)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
 def tilt_angle(R_world_body: FloatArray) -> float:
     """Angle (rad) between the body z axis and the world z axis."""
     return float(np.arccos(np.clip(R_world_body[2, 2], -1.0, 1.0)))

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ct_pin.errors import CtPinError
+from ct_pin.spatial import rotation_from_quat_xyzw
 
 
 def _plt() -> Any:
@@ -49,18 +50,8 @@ def _mount_offsets(config: dict[str, Any]) -> np.ndarray | None:
 
 
 def _quat_to_R(q: np.ndarray) -> np.ndarray:
-    x, y, z, w = q[..., 3], q[..., 4], q[..., 5], q[..., 6]
-    R = np.empty((*q.shape[:-1], 3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - z * w)
-    R[..., 0, 2] = 2 * (x * z + y * w)
-    R[..., 1, 0] = 2 * (x * y + z * w)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - x * w)
-    R[..., 2, 0] = 2 * (x * z - y * w)
-    R[..., 2, 1] = 2 * (y * z + x * w)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    """Rotations (T, 3, 3) of free-flyer poses ``[x y z qx qy qz qw]`` (T, 7)."""
+    return rotation_from_quat_xyzw(q[..., 3:7])
 
 
 def fig4_pose(

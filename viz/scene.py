@@ -49,7 +49,7 @@ import numpy as np
 import pinocchio as pin
 
 from ct_pin.model import AssemblyModel, package_dirs
-from ct_pin.spatial import FloatArray
+from ct_pin.spatial import FloatArray, rotation_from_quat_xyzw
 
 #: Scene root of everything ct-pin draws (below meshcat's own ``/meshcat``).
 ROOT = "ct_pin"
@@ -220,18 +220,7 @@ def rotation_z_to(d: FloatArray) -> FloatArray:
 
 def quat_to_matrix(q: FloatArray) -> FloatArray:
     """Rotation matrices (..., 3, 3) of unit quaternions ``[x, y, z, w]`` (..., 4)."""
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty((*q.shape[:-1], 3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - z * w)
-    R[..., 0, 2] = 2 * (x * z + y * w)
-    R[..., 1, 0] = 2 * (x * y + z * w)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - x * w)
-    R[..., 2, 0] = 2 * (x * z - y * w)
-    R[..., 2, 1] = 2 * (y * z + x * w)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    return rotation_from_quat_xyzw(q)
 
 
 @dataclass(frozen=True)
