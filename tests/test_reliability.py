@@ -5,9 +5,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -212,14 +214,20 @@ def test_ctrl_c_on_the_command_line(tmp_path: Path) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "ct_pin.cli", "run", str(TUNED), "--out", str(out), "--set",
          "duration=600"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True,
     )  # fmt: skip
+    # Wait until the progress bar on stderr shows flown steps (not merely a started process).
+    assert proc.stderr is not None
+    seen: list[str] = []
+    reader = threading.Thread(target=lambda: seen.extend(iter(lambda: proc.stderr.read(64), "")))
+    reader.start()
     deadline = time.time() + 120
-    while not (out / "config.yaml").exists() and time.time() < deadline:
-        time.sleep(0.2)
-    time.sleep(1.5)  # let it fly a little
+    while time.time() < deadline and not re.search(r"[1-9]\d*000/600000", "".join(seen)):
+        time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=120)
+    proc.wait(timeout=120)
+    reader.join(timeout=30)
+    stderr = "".join(seen)
     assert proc.returncode == 0, stderr
     summary = _check_run_dir(out)
     assert summary["exit_status"] == "interrupted"
