@@ -45,7 +45,6 @@ from typing import Any, Literal
 from xml.etree import ElementTree
 
 import numpy as np
-import yaml
 
 from ct_pin.config import (
     Scenario,
@@ -375,20 +374,15 @@ def _parse_random(data: Any, source: str) -> tuple[int, int, tuple[RandomVar, ..
 
 
 def _load_yaml(path: Path, source: str, fieldname: str | None) -> Any:
+    """Read a YAML file; an error is attributed to ``source`` (and ``fieldname``) when given."""
+    from ct_pin.io import read_yaml
+
+    if source == str(path):
+        return read_yaml(path)
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        what = "file not found" if str(path) == source else f"file not found: {path}"
-        raise _err(what, source, fieldname) from None
-    except OSError as exc:
-        raise _err(f"cannot read {path}: {exc.strerror}", source, fieldname) from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f"line {mark.line + 1}: " if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise _err(f"{line}YAML syntax error: {problem}", str(path)) from None
+        return read_yaml(path)
+    except ConfigError as exc:
+        raise _err(f"{path}: {exc.detail}", source, fieldname) from None
 
 
 def _parse_shape(data: Any, source: str, base_dir: Path) -> dict[str, Any] | None:
