@@ -7,7 +7,6 @@ Built as ``main(argv=None)`` over one argument parser so tests call it directly.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -251,4 +250,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 if __name__ == "__main__":
     sys.exit(main())
 
-__all__ = ["json", "main"]
+__all__ = ["main"]

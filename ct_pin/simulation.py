@@ -29,7 +29,7 @@ import pinocchio as pin
 from ct_pin.allocation import AllocationLimits, Allocator, make_allocator
 from ct_pin.config import Scenario, scenario_to_dict
 from ct_pin.drone_controller import DroneControllers, DroneOutputs
-from ct_pin.errors import CtPinError, SimulationError
+from ct_pin.errors import SimulationError
 from ct_pin.faults import FaultInjector
 from ct_pin.fuzzy import FuzzyRuleBase, load_rule_base, paper_rule_base
 from ct_pin.geometry import AssemblyGeometry
@@ -539,13 +539,11 @@ def run(
 
 
 __all__ = [
-    "CtPinError",
     "ExitStatus",
     "RunLog",
     "RunResult",
     "Simulation",
     "SimulationError",
-    "dataclasses",
     "run",
     "summarize",
 ]
