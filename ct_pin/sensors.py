@@ -128,14 +128,14 @@ class FtSensors:
             T = np.eye(6)  # force transport from B origin to the mount, B axes
             T[3:, :3] = -skew(fr.jMs.translation)
             to_mount.append(T)
-        self.inertia_stack = np.vstack(inertia_b)  # (6n, 6)
-        # the same, per drone, for the compiled kernel
-        self._inertia_n = np.ascontiguousarray(np.stack(inertia_b))
-        self._gravity_n = np.ascontiguousarray(np.stack(gravity_b))
+        # Per drone for the compiled kernel; the numpy path uses (6n, .) views of the same data.
+        self._inertia_n = np.ascontiguousarray(np.stack(inertia_b))  # (n, 6, 6)
+        self._gravity_n = np.ascontiguousarray(np.stack(gravity_b))  # (n, 6, 3)
+        self.inertia_stack = self._inertia_n.reshape(6 * n, 6)
+        self.gravity_stack = self._gravity_n.reshape(6 * n, 3)
         self._p_mount = np.ascontiguousarray(
             np.stack([fr.jMs.translation for fr in am.drone_frames])
         )
-        self.gravity_stack = np.vstack(gravity_b)  # (6n, 3)
         self.rotor_stack = np.stack(rotor_b)  # (n, 6, 4), wrench at B origin
         self.to_mount = np.stack(to_mount)  # (n, 6, 6)
         self.R_body_sensor = np.stack([fr.jMs.rotation for fr in am.drone_frames])
