@@ -417,6 +417,11 @@ class Scenario:
         urdf: the assembly URDF (relative paths are resolved against the scenario file).
         duration: simulated time (s).
         integrator: ``rk4`` or ``euler`` (semi-implicit).
+        loop: ``fused`` (default): each control step runs as one compiled call around the
+            Pinocchio calls when it applies (no faults, compiled controllers; see
+            docs/performance.md), else the staged loop; ``staged``: one Python call per
+            pipeline stage (the reference path; measures allocation times). Same results to
+            round-off.
         seed: seed of every random number in the run.
         initial_state: initial payload state.
         goal: goal position and yaw.
@@ -435,6 +440,7 @@ class Scenario:
     urdf: str = "../urdf/paper_triangle.urdf"
     duration: float = 30.0
     integrator: Literal["rk4", "euler"] = "rk4"
+    loop: Literal["fused", "staged"] = "fused"
     seed: int = 0
     initial_state: InitialState = field(default_factory=InitialState)
     goal: Goal = field(default_factory=Goal)

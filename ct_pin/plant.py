@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ct_pin import kernels
 from ct_pin.model import AssemblyModel
 from ct_pin.spatial import FloatArray
 
@@ -60,13 +61,25 @@ class Plant:
         rotors: rotor limits and dynamics.
         dt: integration step (s).
         integrator: ``"rk4"`` or ``"euler"`` (semi-implicit).
+        implementation: ``"compiled"``: the RK4 stage arithmetic runs in a numba kernel
+            between the Pinocchio calls (when numba is available); ``"numpy"``: the reference
+            path :meth:`step_reference`. Both give the same result to round-off.
     """
 
     def __init__(
-        self, am: AssemblyModel, rotors: RotorParams, dt: float, integrator: str = "rk4"
+        self,
+        am: AssemblyModel,
+        rotors: RotorParams,
+        dt: float,
+        integrator: str = "rk4",
+        implementation: str = "compiled",
     ) -> None:
         if integrator not in ("rk4", "euler"):
             raise ValueError(f"integrator must be 'rk4' or 'euler', got {integrator!r}")
+        if implementation not in ("compiled", "numpy"):
+            raise ValueError(
+                f"implementation must be 'compiled' or 'numpy', got {implementation!r}"
+            )
         self.am = am
         self.model = am.model
         self.data = am.data
@@ -87,9 +100,20 @@ class Plant:
         self._fext = pin.StdVec_Force()
         self._fext.append(pin.Force.Zero())
         self._fext.append(pin.Force.Zero())
+        # A view of the root joint's external force inside Pinocchio's vector: writing it
+        # changes what aba sees without building a pin.Force per step.
+        self.fext_vector: FloatArray = self._fext[1].vector
+        self._compiled = (
+            kernels.AVAILABLE and implementation == "compiled" and integrator == "rk4"
+        )
+        self._ws = np.zeros((9, 6))  # RKMK4 stage workspace (kernels.rkmk_stage)
+        self._th, self._vs = self._ws[0], self._ws[1]
+        self._actual = np.zeros((self.n, 4))
+        self._limits = np.array([rotors.thrust_min, rotors.thrust_max, 0.0])
         self._lag = (
             0.0 if rotors.time_constant <= 0 else 1.0 - np.exp(-self.dt / rotors.time_constant)
         )
+        self._limits[2] = self._lag
 
     # ------------------------------------------------------------------ state
     def set_state(self, q: FloatArray, v: FloatArray, t: float = 0.0) -> None:
@@ -115,6 +139,16 @@ class Plant:
 
     def apply_command(self, thrust_cmd: FloatArray) -> None:
         """Update the actual thrusts from a command (n, 4): lag, faults, clipping."""
+        if self._compiled:
+            kernels.apply_thrusts(
+                thrust_cmd, self._limits, self.thrusts, self.effectiveness, self._actual,
+                self.B_joint, self.fext_vector,
+            )  # fmt: skip
+            if self.stuck:
+                for (i, k), value in self.stuck.items():
+                    self._actual[i, k] = value
+                self.fext_vector[:] = self.B_joint @ self._actual.reshape(-1)
+            return
         cmd = np.minimum(np.maximum(thrust_cmd, self.rotors.thrust_min), self.rotors.thrust_max)
         if self._lag:
             self.thrusts = self.thrusts + self._lag * (cmd - self.thrusts)
@@ -128,10 +162,39 @@ class Plant:
     @property
     def actual_thrusts(self) -> FloatArray:
         """Thrusts the rotors produce this step (after faults), shape (n, 4)."""
-        return getattr(self, "_actual", self.thrusts)
+        return self._actual
 
     def step(self, thrust_cmd: FloatArray | None = None) -> None:
         """Advance one step ``dt`` with the given thrust command (or the last one)."""
+        if not self._compiled:
+            self.step_reference(thrust_cmd)
+            return
+        if thrust_cmd is not None:
+            self.apply_command(thrust_cmd)  # also writes fext_vector
+        else:
+            self.fext_vector[:] = self.B_joint @ self._actual.reshape(-1)
+        self.integrate_held()
+
+    def integrate_held(self) -> None:
+        """One RKMK4 step of ``dt`` under the force already in :attr:`fext_vector`.
+
+        The compiled path of :meth:`step`; the fused loop (``ct_pin.fused``) writes the rotor
+        wrench itself and calls this. Four ``pin.aba`` and four ``pin.integrate`` calls, the
+        stage arithmetic in :func:`ct_pin.kernels.rkmk_stage`.
+        """
+        model, data, q, v, h = self.model, self.data, self.q, self.v, self.dt
+        fext, tau0, ws, th, vs = self._fext, self._tau0, self._ws, self._th, self._vs
+        aba, integrate, stage = pin.aba, pin.integrate, kernels.rkmk_stage
+        stage(1, h, v, aba(model, data, q, v, tau0, fext), ws)
+        stage(2, h, v, aba(model, data, integrate(model, q, th), vs, tau0, fext), ws)
+        stage(3, h, v, aba(model, data, integrate(model, q, th), vs, tau0, fext), ws)
+        stage(4, h, v, aba(model, data, integrate(model, q, th), vs, tau0, fext), ws)
+        self.q = integrate(model, q, ws[7])
+        self.v = ws[8].copy()
+        self.t += h
+
+    def step_reference(self, thrust_cmd: FloatArray | None = None) -> None:
+        """:meth:`step` in numpy (the reference path; also the semi-implicit Euler path)."""
         if thrust_cmd is not None:
             self.apply_command(thrust_cmd)
         wrench = self.body_wrench(self.actual_thrusts)

@@ -30,7 +30,9 @@ from ct_pin.allocation import AllocationLimits, Allocator, make_allocator
 from ct_pin.config import Scenario, scenario_to_dict
 from ct_pin.drone_controller import DroneControllers, DroneOutputs
 from ct_pin.errors import SimulationError
+from ct_pin import kernels
 from ct_pin.faults import FaultInjector
+from ct_pin.fused import FusedLoop, fused_applies
 from ct_pin.fuzzy import FuzzyRuleBase, load_rule_base, paper_rule_base
 from ct_pin.geometry import AssemblyGeometry
 from ct_pin.io import write_json, write_npz, write_yaml
@@ -216,6 +218,7 @@ class Simulation:
             RotorParams(r.thrust_min, r.thrust_max, r.drag_coefficient, r.time_constant),
             sc.sim_dt,
             sc.integrator,
+            sc.controller.implementation,
         )
         s = sc.sensors
         self.rng = np.random.default_rng(sc.seed)
@@ -414,6 +417,36 @@ def summarize(
     }
 
 
+_EXIT_BY_CODE = {
+    1: ExitStatus.NON_FINITE,
+    2: ExitStatus.TILT_LIMIT,
+    3: ExitStatus.BELOW_GROUND,
+}
+
+
+def _run_fused(
+    fused: FusedLoop,
+    steps: int,
+    decim: int,
+    log: RunLog,
+    on_step: Callable[[Simulation, StepRecord], None] | None,
+    bar: Any,
+) -> ExitStatus:
+    """The step loop of :func:`run` on the fused path; statistics stay in ``fused.stats``."""
+    step, record, sim = fused.step, fused.record, fused.sim
+    for k in range(steps):
+        code = step()
+        if k % decim == 0:
+            log.append(record())
+        if on_step is not None:
+            on_step(sim, record(copy=True))
+        if bar is not None and k % 1000 == 0:
+            bar.update(min(1000, steps - bar.n))
+        if code:
+            return _EXIT_BY_CODE[code]
+    return ExitStatus.COMPLETED
+
+
 def default_out_dir(sc: Scenario, root: str | Path = "runs") -> Path:
     """``runs/<scenario>-<YYYYmmdd-HHMMSS>/`` (with a suffix if it exists)."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -476,43 +509,62 @@ def run(
     crash: Exception | None = None
     wall0 = time.perf_counter()
     rec: StepRecord | None = None
+    fused = FusedLoop(sim) if fused_applies(sim)[0] else None
     try:
-        for k in range(steps):
-            rec = sim.control_step()
-            bad, tilt = sim.check()
-            stats["steps"] += 1
-            if rec.out.saturated.any():
-                stats["saturated_steps"] += 1
-            psi = abs(float(rec.eta[2]))
-            if psi > stats["max_abs_yaw"]:
-                stats["max_abs_yaw"] = psi
-            if tilt > stats["max_tilt"]:
-                stats["max_tilt"] = tilt
-            peak = float(rec.thrusts.max())
-            if peak > stats["peak_thrust"]:
-                stats["peak_thrust"] = peak
-            stats["alloc_time_sum"] += rec.alloc_time
-            if rec.alloc_time > stats["alloc_time_max"]:
-                stats["alloc_time_max"] = rec.alloc_time
-            if rec.out.ft_held.any():
-                stats["ft_held"] += int(rec.out.ft_held.sum())
-            if k % decim == 0:
-                log.append(rec)
-            if on_step is not None:
-                on_step(sim, rec)
-            if bar is not None and k % 1000 == 0:
-                bar.update(min(1000, steps - bar.n))
-            if bad is not None:
-                status = bad
-                break
+        if fused is not None:
+            status = _run_fused(fused, steps, decim, log, on_step, bar)
+            rec = fused.record() if fused.stats[kernels.ST_STEPS] > 0 else None
+        else:
+            for k in range(steps):
+                rec = sim.control_step()
+                bad, tilt = sim.check()
+                stats["steps"] += 1
+                if rec.out.saturated.any():
+                    stats["saturated_steps"] += 1
+                psi = abs(float(rec.eta[2]))
+                if psi > stats["max_abs_yaw"]:
+                    stats["max_abs_yaw"] = psi
+                if tilt > stats["max_tilt"]:
+                    stats["max_tilt"] = tilt
+                peak = float(rec.thrusts.max())
+                if peak > stats["peak_thrust"]:
+                    stats["peak_thrust"] = peak
+                stats["alloc_time_sum"] += rec.alloc_time
+                if rec.alloc_time > stats["alloc_time_max"]:
+                    stats["alloc_time_max"] = rec.alloc_time
+                if rec.out.ft_held.any():
+                    stats["ft_held"] += int(rec.out.ft_held.sum())
+                if k % decim == 0:
+                    log.append(rec)
+                if on_step is not None:
+                    on_step(sim, rec)
+                if bar is not None and k % 1000 == 0:
+                    bar.update(min(1000, steps - bar.n))
+                if bad is not None:
+                    status = bad
+                    break
     except KeyboardInterrupt:
         status = ExitStatus.INTERRUPTED
+        if fused is not None and fused.stats[kernels.ST_STEPS] > 0:
+            rec = fused.record()
     except Exception as exc:  # a bug or a numerical failure: save what we have, then re-raise
         status = ExitStatus.ERROR
         crash = exc
     finally:
         if bar is not None:
             bar.close()
+    if fused is not None:
+        fs = fused.stats
+        stats.update(
+            steps=int(fs[kernels.ST_STEPS]),
+            saturated_steps=int(fs[kernels.ST_SAT_STEPS]),
+            max_abs_yaw=float(fs[kernels.ST_MAX_YAW]),
+            peak_thrust=float(fs[kernels.ST_PEAK]),
+            ft_held=int(fs[kernels.ST_HELD]),
+            max_tilt=float(fs[kernels.ST_TILT]),
+            alloc_time_sum=fused.alloc_time_sum,
+            alloc_time_max=fused.alloc_time_max,
+        )
     wall = time.perf_counter() - wall0
     if rec is not None and (log.i == 0 or log.a["t"][log.i - 1] != rec.t):
         log.append(rec)  # always keep the last step

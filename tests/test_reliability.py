@@ -201,7 +201,8 @@ def test_crash_keeps_the_run_and_says_why(tmp_path: Path, monkeypatch: pytest.Mo
         return original(self, R, w)
 
     monkeypatch.setattr(allocation.PinvAllocator, "allocate", flaky)
-    sc = replace_field(load_scenario(TUNED), "duration", 1.0)
+    # the staged loop calls the allocator from Python (the fused one: tests/test_fused.py)
+    sc = replace_field(replace_field(load_scenario(TUNED), "duration", 1.0), "loop", "staged")
     with pytest.raises(SimulationError, match="solver exploded"):
         run(sc, tmp_path)
     summary = _check_run_dir(tmp_path)

@@ -100,6 +100,7 @@ def test_nan_sensor_reading_is_held(tmp_path: Path) -> None:
     from ct_pin.sensors import FtSensors
 
     sc = replace_field(load_scenario(CONFIGS / "paper_triangle_tuned.yaml"), "duration", 1.0)
+    sc = replace_field(sc, "loop", "staged")  # the fused loop: tests/test_fused.py
     original = FtSensors.measure_from_true
     count = {"k": 0}
 
