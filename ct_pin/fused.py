@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ct_pin import kernels as K
+from ct_pin import kernels as K  # noqa: N812 - the segment constants read as K.P_*, K.O_*
 from ct_pin.allocation import PinvAllocator, WeightedPinvAllocator
 from ct_pin.spatial import FloatArray
 
@@ -86,7 +86,13 @@ class FusedLoop:
         self.sim = sim
         sc = sim.sc
         n = self.n = sim.am.n
-        s, c, r, ow, al = sim.sensors, sim.controllers, sim.reference, sim.object_wrench, sim.allocator
+        s, c, r, ow, al = (
+            sim.sensors,
+            sim.controllers,
+            sim.reference,
+            sim.object_wrench,
+            sim.allocator,
+        )
         self.off = np.zeros(K.N_SEGMENTS, dtype=np.int64)
         par = _Packer(self.off)
         par.add(K.P_INERTIA, s._inertia_n)
@@ -116,7 +122,14 @@ class FusedLoop:
         rot = sim.plant.rotors
         par.add(
             K.P_SCAL,
-            [sc.goal.yaw, sim.control_dt, rot.thrust_min, rot.thrust_max, sim.plant._lag, c._ft_alpha],
+            [
+                sc.goal.yaw,
+                sim.control_dt,
+                rot.thrust_min,
+                rot.thrust_max,
+                sim.plant._lag,
+                c._ft_alpha,
+            ],
         )
         par.add(K.P_EFF, sim.plant.effectiveness)
         par.add(K.P_GVEC, ow.model.gravity.linear)
@@ -211,7 +224,9 @@ class FusedLoop:
         if self._noisy:
             s = self.sim.sensors
             self._err = s.rng.standard_normal(self._n6) * s._std + s._bias
-        K.fused_sense(q, v, a, self._err, self.par, self.st, self.out, self.off, self.flags, self._fext)
+        K.fused_sense(
+            q, v, a, self._err, self.par, self.st, self.out, self.off, self.flags, self._fext
+        )
         if self.flags[K.F_MODE]:
             self._allocate()
             K.fused_act(self.par, self.st, self.out, self.off, self.flags, self._fext)
@@ -247,7 +262,9 @@ class FusedLoop:
             v_world=st[12:15],
             omega_world=st[15:18],
             eta=st[9:12],
-            ref=Reference(ref[0:3], ref[3:6], ref[6:9], ref[9:12], np.zeros(3), ref[12:18], ref[21:24]),
+            ref=Reference(
+                ref[0:3], ref[3:6], ref[6:9], ref[9:12], np.zeros(3), ref[12:18], ref[21:24]
+            ),
             wrench_des_obj=w["F_o_d"],
             unallocated=self._unallocated,
             F_des=w["F_des"],

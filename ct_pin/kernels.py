@@ -442,8 +442,10 @@ def fused_sense(
     flags: np.ndarray,
     fext: np.ndarray,  # (6,) Pinocchio's root-joint force, written by the act part
 ) -> None:
-    """Object state, F/T readings, reference, F_o^d; with ``flags[F_MODE] == 0`` also the
-    precomputed (weighted) pseudo-inverse allocation and :func:`fused_act`.
+    """Object state, F/T readings, reference and F_o^d (then allocation and drones).
+
+    With ``flags[F_MODE] == 0`` it goes on with the precomputed (weighted) pseudo-inverse
+    allocation and :func:`fused_act`.
 
     The same arithmetic as the staged loop (``Simulation.control_step``); see ct_pin/fused.py.
     """
@@ -510,13 +512,25 @@ def fused_sense(
     if flags[F_MODE] != 0:
         return
     # --- allocation: F_i^B = K [R^T f; R^T tau], rotated back to world
-    fod = out[off[O_FOD] : off[O_FOD] + 6]
+    pinv_allocate(
+        R, out[off[O_FOD] : off[O_FOD] + 6], par[off[P_K] : off[P_K] + 36 * n].reshape((6 * n, 6)),
+        out[off[O_FDES] : off[O_FDES] + 6 * n].reshape((n, 6)),
+    )  # fmt: skip
+    fused_act(par, st, out, off, flags, fext)
+
+
+@njit(cache=True, fastmath=False)
+def pinv_allocate(R: np.ndarray, fod: np.ndarray, K: np.ndarray, fdes: np.ndarray) -> None:
+    """The pinv allocation: ``F^d`` (n, 6) world from F_o^d (6,) world.
+
+    ``F_i^B = K_i [R^T f; R^T tau]`` with the body-frame (weighted) pseudo-inverse ``K``
+    (6n, 6), rotated back to world.
+    """
+    n = fdes.shape[0]
     z = np.empty(6)
     for c in range(3):
         z[c] = R[0, c] * fod[0] + R[1, c] * fod[1] + R[2, c] * fod[2]
         z[3 + c] = R[0, c] * fod[3] + R[1, c] * fod[4] + R[2, c] * fod[5]
-    K = par[off[P_K] : off[P_K] + 36 * n].reshape((6 * n, 6))
-    fdes = out[off[O_FDES] : off[O_FDES] + 6 * n].reshape((n, 6))
     yb = np.empty(6)
     for i in range(n):
         for r in range(6):
@@ -527,7 +541,6 @@ def fused_sense(
         for r in range(3):
             fdes[i, r] = R[r, 0] * yb[0] + R[r, 1] * yb[1] + R[r, 2] * yb[2]
             fdes[i, 3 + r] = R[r, 0] * yb[3] + R[r, 1] * yb[4] + R[r, 2] * yb[5]
-    fused_act(par, st, out, off, flags, fext)
 
 
 @njit(cache=True, fastmath=False)
@@ -539,8 +552,10 @@ def _object_wrench(
     gvec: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """Eq. 20 as Pinocchio's RNEA computes it on the payload-only free-flyer, then moved to the
-    CG and rotated to world: ``tau = I (a_ref - g_local) + v_ref x* I v_ref`` in B."""
+    """Eq. 20 as Pinocchio's RNEA computes it on the payload-only free-flyer.
+
+    ``tau = I (a_ref - g_local) + v_ref x* I v_ref`` in B, moved to the CG, rotated to world.
+    """
     vb = np.empty(6)
     ab = np.empty(6)
     for k in range(3):
@@ -584,8 +599,11 @@ def fused_act(
     flags: np.ndarray,
     fext: np.ndarray,
 ) -> None:
-    """Each drone's reading processing, eq. 23-26 + FL + attitude + mixer, the rotor command
-    applied to the motors and the root-joint wrench written to ``fext``; step statistics."""
+    """The drones' part of a step, the motors and the step statistics.
+
+    Each drone's reading processing, eq. 23-26 + FL + attitude + mixer; the rotor command
+    applied to the motors and the root-joint wrench written to ``fext``.
+    """
     n = flags[F_N]
     m = flags[F_M]
     sc = par[off[P_SCAL] : off[P_SCAL] + 6]
@@ -635,7 +653,8 @@ def fused_act(
         par[off[P_RBS] : off[P_RBS] + 9 * n].reshape((n, 3, 3)),
         par[off[P_MIXERS] : off[P_MIXERS] + 16 * n].reshape((n, 4, 4)),
         par[off[P_MI] : off[P_MI] + n], par[off[P_MSHARE] : off[P_MSHARE] + n],
-        par[off[P_GAINS] : off[P_GAINS] + 34], par[off[P_SURF] : off[P_SURF] + m * m].reshape((m, m)),
+        par[off[P_GAINS] : off[P_GAINS] + 34],
+        par[off[P_SURF] : off[P_SURF] + m * m].reshape((m, m)),
         par[off[P_SRANGE] : off[P_SRANGE] + 3], flags[F_LINEAR] != 0, flags[F_FF] != 0,
         cmd, out[off[O_U] : off[O_U] + 6 * n].reshape((n, 6)),
         out[off[O_FLIN] : off[O_FLIN] + 4 * n].reshape((n, 4)),

@@ -103,9 +103,7 @@ class Plant:
         # A view of the root joint's external force inside Pinocchio's vector: writing it
         # changes what aba sees without building a pin.Force per step.
         self.fext_vector: FloatArray = self._fext[1].vector
-        self._compiled = (
-            kernels.AVAILABLE and implementation == "compiled" and integrator == "rk4"
-        )
+        self._compiled = kernels.AVAILABLE and implementation == "compiled" and integrator == "rk4"
         self._ws = np.zeros((9, 6))  # RKMK4 stage workspace (kernels.rkmk_stage)
         self._th, self._vs = self._ws[0], self._ws[1]
         self._actual = np.zeros((self.n, 4))

@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ct_pin import kernels
 from ct_pin.allocation import AllocationLimits, Allocator, make_allocator
 from ct_pin.config import Scenario, scenario_to_dict
 from ct_pin.drone_controller import DroneControllers, DroneOutputs
 from ct_pin.errors import SimulationError
-from ct_pin import kernels
 from ct_pin.faults import FaultInjector
 from ct_pin.fused import FusedLoop, fused_applies
 from ct_pin.fuzzy import FuzzyRuleBase, load_rule_base, paper_rule_base
