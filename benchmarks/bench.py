@@ -5,12 +5,14 @@
 
 Measures, for each number of drones n:
 
-- **floor**: a bare loop of the same Pinocchio plant (RKMK4 with ``aba``, constant thrusts);
-- **full**: the closed loop as ``ct-pin run`` runs it (sensors, reference, object wrench,
-  allocation, n drone controllers with the FL as used in runs, plant, logging), with ``pinv``,
-  ``qp`` (OSQP and daqp) with no bound active, and ``qp`` on a heavy payload in a narrow thrust
-  box, whose bounds are active (the share of steps is reported);
-- a per-stage breakdown and the FL evaluation paths;
+- **floor**: a bare loop of the same Pinocchio plant (``Plant.step``: RKMK4 with ``aba``,
+  constant thrust command);
+- **full**: the closed loop as ``ct-pin run`` runs it (the fused loop: sensors, reference,
+  object wrench, allocation, n drone controllers with the FL as used in runs, plant, logging),
+  with ``pinv`` (also on the staged loop, for comparison), ``qp`` (each QP solver) with no
+  bound active, and ``qp`` on a heavy payload in a narrow thrust box, whose bounds are active
+  (the share of steps is reported);
+- a per-stage breakdown (of the fused loop, and of the staged loop) and the FL paths;
 - peak memory (tracemalloc of a short run; resident set of the 600 s paper run in a subprocess);
 - the live meshcat viewer's cost at its default rate (if ``viz.live`` is available).
 
@@ -44,6 +46,8 @@ from ct_pin.simulation import RunLog, Simulation, run  # noqa: E402
 from ct_pin.urdf_gen import regular_polygon_vertices, write_shape  # noqa: E402
 
 TUNED = ROOT / "configs" / "paper_triangle_tuned.yaml"
+#: The QP solvers measured (ct-pin's own first, then the qpsolvers backends it drives directly).
+QP_SOLVERS = ("structured", "daqp", "osqp")
 PAPER = ROOT / "configs" / "paper_triangle.yaml"
 
 
@@ -97,6 +101,83 @@ def floor_us(sim: Simulation, steps: int) -> float:
         out.append((time.perf_counter() - t0) / steps * 1e6)
     p.set_state(q, v)
     return float(np.median(out))
+
+
+def floor_numpy_us(sim: Simulation, steps: int) -> float:
+    """Time per step (us) of the numpy reference plant (``Plant.step_reference``)."""
+    p = sim.plant
+    q, v = p.q.copy(), p.v.copy()
+    th = sim.hover_thrusts()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        p.step_reference(th)
+    p.set_state(q, v)
+    return (time.perf_counter() - t0) / steps * 1e6
+
+
+def _per_call_us(f: Any, reps: int) -> float:
+    """Best of 3 of the mean time per call (us)."""
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            f()
+        best = min(best, (time.perf_counter() - t0) / reps * 1e6)
+    return best
+
+
+def fused_breakdown_us(sc: Scenario, reps: int) -> dict[str, dict[str, float]]:
+    """Cost of each piece of a fused-loop step (us).
+
+    ``python``: the per-step calls from Python, each timed on the loop's own buffers;
+    ``compiled``: each stage inside the fused kernel, timed in a compiled loop
+    (:func:`ct_pin.kernels.fused_stage_repeat`, without the call's dispatch).
+    """
+    import pinocchio as pin
+
+    from ct_pin import kernels as K  # noqa: N812
+    from ct_pin.fused import FusedLoop
+
+    sim = Simulation(sc)
+    loop = FusedLoop(sim)
+    for _ in range(50):
+        loop.step()
+    p = sim.plant
+    log = RunLog(sim.am.n, 2)
+    rec = loop.record()
+
+    def log_one() -> None:
+        log.i = 0
+        log.append(loop.record())
+
+    a = pin.aba(p.model, p.data, p.q, p.v, p._tau0, p._fext)
+    args = (loop._err, loop.par, loop.st, loop.out, loop.off, loop.flags, loop._fext)
+    decim = max(1, round(sc.rates.control_hz / sc.rates.log_hz))
+    python = {
+        "plant (4 aba + 4 integrate + stage kernels)": _per_call_us(p.integrate_held, reps),
+        "sensor acceleration (aba)": _per_call_us(
+            lambda: pin.aba(p.model, p.data, p.q, p.v, p._tau0, p._fext), reps
+        ),
+        "fused kernel (one call)": _per_call_us(lambda: K.fused_sense(p.q, p.v, a, *args), reps),
+        "divergence check": _per_call_us(
+            lambda: K.state_check(p.q, p.v, loop._limits, loop.stats), reps
+        ),
+        f"logging per logged step (1 in {decim})": _per_call_us(log_one, reps),
+        "whole step (loop.step)": _per_call_us(loop.step, reps),
+    }
+    _ = rec
+    compiled = {}
+    kargs = (p.q, p.v, a, loop.par, loop.st, loop.out, loop.off, loop.flags, loop._fext)
+    for k, name in enumerate(K.FUSED_STAGES):
+        big = 20000
+        K.fused_stage_repeat(k, 10, *kargs)
+        t0 = time.perf_counter()
+        K.fused_stage_repeat(k, big, *kargs)
+        t1 = time.perf_counter()
+        K.fused_stage_repeat(k, 0, *kargs)
+        t2 = time.perf_counter()
+        compiled[name] = max(0.0, ((t1 - t0) - (t2 - t1)) / big * 1e6)
+    return {"python": python, "compiled": compiled}
 
 
 def full_us(sc: Scenario) -> tuple[float, dict[str, Any]]:
@@ -178,15 +259,17 @@ def meshcat_ratio(sc: Scenario) -> dict[str, float] | None:
         from viz.live import LiveViewer
     except Exception:
         return None
-    base, _ = full_us(sc)
-    viewer = LiveViewer()
-    try:
-        t0 = time.perf_counter()
-        res = run(sc, on_step=viewer)
-        with_viewer = res.summary["wall_time_s"] / round(sc.duration * sc.rates.control_hz) * 1e6
-    finally:
-        viewer.close()
-    _ = t0
+    run(replace_field(sc, "duration", 0.2))  # loads every compiled kernel
+    steps = round(sc.duration * sc.rates.control_hz)
+    without, with_ = [], []
+    for _ in range(3):  # alternated, medians: the machine's noise hits both alike
+        without.append(full_us(sc)[0])
+        viewer = LiveViewer(quiet=True)
+        try:  # a fresh viewer each time: its scene start-up is part of the cost
+            with_.append(run(sc, on_step=viewer).summary["wall_time_s"] / steps * 1e6)
+        finally:
+            viewer.close()
+    base, with_viewer = float(np.median(without)), float(np.median(with_))
     return {"without_us": base, "with_us": with_viewer, "ratio": with_viewer / base}
 
 
@@ -211,10 +294,13 @@ def main(argv: list[str] | None = None) -> int:
         "simulated_seconds_per_measure": seconds,
         "sizes": {},
     }
+    solvers = _qp_solvers()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         # Warm-up: numba kernels and the FL surface are built once per process.
-        run(replace_field(load_scenario(TUNED), "duration", 0.2))
+        warm = replace_field(load_scenario(TUNED), "duration", 0.2)
+        run(warm)
+        run(replace_field(warm, "loop", "staged"))
         for n in sizes:
             print(f"n = {n} ...", flush=True)
             light = (
@@ -227,13 +313,15 @@ def main(argv: list[str] | None = None) -> int:
             sc_pinv = scenario(light, "pinv", "osqp", seconds, False)
             sim = Simulation(sc_pinv)
             row["floor_us"] = floor_us(sim, int(seconds * 1000))
+            row["floor_numpy_plant_us"] = floor_numpy_us(sim, int(seconds * 500))
             cases = {
                 "pinv": sc_pinv,
-                "qp osqp": scenario(light, "qp", "osqp", seconds, False),
-                "qp daqp": scenario(light, "qp", "daqp", seconds, False),
-                "qp osqp, bounds active": scenario(heavy, "qp", "osqp", seconds, True),
-                "qp daqp, bounds active": scenario(heavy, "qp", "daqp", seconds, True),
+                "pinv, staged loop": replace_field(sc_pinv, "loop", "staged"),
             }
+            for solver in solvers:
+                cases[f"qp {solver}"] = scenario(light, "qp", solver, seconds, False)
+            for solver in solvers:
+                cases[f"qp {solver}, bounds active"] = scenario(heavy, "qp", solver, seconds, True)
             for name, sc in cases.items():
                 us, summary = full_us(sc)
                 row[name] = {
@@ -245,7 +333,10 @@ def main(argv: list[str] | None = None) -> int:
                     "allocation_us_mean": summary["allocation_time_s"]["mean"] * 1e6,
                 }
             row["active_bounds_fraction_qp"] = _active_fraction(cases["qp daqp, bounds active"])
-            row["stages_us"] = stages_us(sc_pinv, int(seconds * 500))
+            row["fused_us"] = fused_breakdown_us(sc_pinv, int(seconds * 500))
+            row["stages_us"] = stages_us(
+                replace_field(sc_pinv, "loop", "staged"), int(seconds * 500)
+            )
             row["fl_us"] = fl_paths_us(n)
             results["sizes"][str(n)] = row
             print(
@@ -253,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
                     {
                         k: (v["us_per_step"] if isinstance(v, dict) and "us_per_step" in v else v)
                         for k, v in row.items()
-                        if k not in ("stages_us", "fl_us")
+                        if k not in ("stages_us", "fl_us", "fused_us")
                     }
                 ),
                 flush=True,
@@ -261,7 +352,8 @@ def main(argv: list[str] | None = None) -> int:
         results["tracemalloc_peak_MB_tuned_30s"] = peak_memory_short(
             replace_field(load_scenario(TUNED), "duration", 30.0)
         )
-        results["meshcat"] = meshcat_ratio(replace_field(load_scenario(TUNED), "duration", seconds))
+        # the tuned scenario's own 30 s: scene start-up (~0.05 s) is part of the cost
+        results["meshcat"] = meshcat_ratio(load_scenario(TUNED))
     if not args.no_long:
         print("600 s paper run (peak memory) ...", flush=True)
         results["paper_600s"] = paper_run_rss()
@@ -271,6 +363,22 @@ def main(argv: list[str] | None = None) -> int:
     print(f"written: {out_dir / 'bench.json'}, {out_dir / 'bench.md'}")
     _ = resource
     return 0
+
+
+def _qp_solvers() -> list[str]:
+    """The solvers of QP_SOLVERS that this installation accepts."""
+    from ct_pin.errors import ConfigError
+
+    out = []
+    for solver in QP_SOLVERS:
+        try:
+            sc = replace_field(load_scenario(TUNED), "allocator.type", "qp")
+            replace_field(sc, "allocator.solver", solver)
+        except ConfigError:
+            print(f"(qp solver {solver!r} not available: skipped)", flush=True)
+            continue
+        out.append(solver)
+    return out
 
 
 def _active_fraction(sc: Scenario) -> float:
@@ -288,21 +396,19 @@ def _active_fraction(sc: Scenario) -> float:
 def markdown(r: dict[str, Any]) -> str:
     """The results as Markdown tables."""
     sizes = r["sizes"]
-    cols = [
-        "pinv",
-        "qp osqp",
-        "qp daqp",
-        "qp osqp, bounds active",
-        "qp daqp, bounds active",
-    ]
+    first = next(iter(sizes.values()))
+    cols = [c for c, x in first.items() if isinstance(x, dict) and "us_per_step" in x]
     lines = [
         "# ct-pin benchmark",
         "",
         f"Python {r['machine']['python']}, {r['machine']['cpus']} CPUs; {r['simulated_seconds_per_measure']} s simulated per figure.",
         "Each cell: microseconds per 1 kHz control step / ratio to the bare plant loop (floor) / real-time factor.",
+        "Floor: `Plant.step` (compiled stage arithmetic); the numpy reference plant is listed for comparison.",
         "",
-        "| n | floor [us] | " + " | ".join(cols) + " | QP steps with an active bound |",
-        "|---" * (len(cols) + 3) + "|",
+        "| n | floor [us] | numpy plant [us] | "
+        + " | ".join(cols)
+        + " | QP steps with an active bound |",
+        "|---" * (len(cols) + 4) + "|",
     ]
     for n, row in sizes.items():
         cells = []
@@ -312,14 +418,26 @@ def markdown(r: dict[str, Any]) -> str:
                 f"{x['us_per_step']:.0f} / {x['ratio_to_floor']:.2f}x / {x['real_time_factor']:.1f}x"
             )
         lines.append(
-            f"| {n} | {row['floor_us']:.1f} | "
+            f"| {n} | {row['floor_us']:.1f} | {row['floor_numpy_plant_us']:.1f} | "
             + " | ".join(cells)
             + f" | {row['active_bounds_fraction_qp']:.0%} |"
         )
     lines += ["", "Exit status of each measured run:", ""]
     for n, row in sizes.items():
         lines.append(f"- n = {n}: " + ", ".join(f"{c}: {row[c]['exit_status']}" for c in cols))
-    lines += ["", "Per-stage time per step with pinv [us]:", ""]
+    lines += ["", "Fused loop with pinv, per-step calls from Python [us]:", ""]
+    py_names = list(next(iter(sizes.values()))["fused_us"]["python"])
+    lines += ["| n | " + " | ".join(py_names) + " |", "|---" * (len(py_names) + 1) + "|"]
+    for n, row in sizes.items():
+        f = row["fused_us"]["python"]
+        lines.append(f"| {n} | " + " | ".join(f"{f[s]:.2f}" for s in py_names) + " |")
+    lines += ["", "Fused loop with pinv, stages inside the compiled kernel [us]:", ""]
+    c_names = list(next(iter(sizes.values()))["fused_us"]["compiled"])
+    lines += ["| n | " + " | ".join(c_names) + " |", "|---" * (len(c_names) + 1) + "|"]
+    for n, row in sizes.items():
+        f = row["fused_us"]["compiled"]
+        lines.append(f"| {n} | " + " | ".join(f"{f[s]:.3f}" for s in c_names) + " |")
+    lines += ["", "Staged loop (`loop: staged`) with pinv, per stage [us]:", ""]
     stage_names = list(next(iter(sizes.values()))["stages_us"])
     lines += ["| n | " + " | ".join(stage_names) + " |", "|---" * (len(stage_names) + 1) + "|"]
     for n, row in sizes.items():

@@ -90,7 +90,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.meshcat:
         from viz.live import LiveViewer
 
-        viewer = LiveViewer(rate_hz=args.meshcat_rate, realtime=args.realtime)
+        viewer = LiveViewer(
+            rate_hz=args.meshcat_rate, realtime=args.realtime, max_fps=args.meshcat_max_fps
+        )
         on_step = viewer
     try:
         result = run(sc, out, progress=not args.quiet, on_step=on_step)
@@ -199,6 +201,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--meshcat", action="store_true", help="stream the run to a meshcat viewer")
     r.add_argument(
         "--meshcat-rate", type=float, default=30.0, help="frames per simulated second (default 30)"
+    )
+    r.add_argument(
+        "--meshcat-max-fps",
+        type=float,
+        default=60.0,
+        help="and at most this many frames per wall-clock second (default 60; 0: no cap)",
     )
     r.add_argument(
         "--realtime", action="store_true", help="with --meshcat, pace the simulation to real time"

@@ -714,3 +714,116 @@ def state_check(q: np.ndarray, v: np.ndarray, limits: np.ndarray, stats: np.ndar
     if q[2] < limits[1]:
         return 3
     return 0
+
+
+@njit(cache=True, fastmath=False)
+def fused_stage_repeat(
+    stage: int,
+    reps: int,
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    par: np.ndarray,
+    st: np.ndarray,
+    out: np.ndarray,
+    off: np.ndarray,
+    flags: np.ndarray,
+    fext: np.ndarray,
+) -> float:
+    """Run one stage of the fused step ``reps`` times on the loop's buffers (benchmarks).
+
+    Stages: 0 object state + true F/T wrenches, 1 reference model, 2 object wrench, 3 pinv
+    allocation, 4 drone controllers (FL lookup included), 5 the FL lookups alone (2n), 6
+    motors + root-joint wrench. Timing ``reps`` against ``0`` repetitions from Python gives the
+    cost inside compiled code, without the dispatch. Returns a checksum (keeps the work).
+    """
+    n = flags[F_N]
+    m = flags[F_M]
+    ost = out[off[O_STATE] : off[O_STATE] + 21]
+    R = ost[0:9].reshape((3, 3))
+    ref = out[off[O_REF] : off[O_REF] + 24]
+    sc = par[off[P_SCAL] : off[P_SCAL] + 6]
+    fdes = out[off[O_FDES] : off[O_FDES] + 6 * n].reshape((n, 6))
+    cmd = out[off[O_CMD] : off[O_CMD] + 4 * n].reshape((n, 4))
+    surf = par[off[P_SURF] : off[P_SURF] + m * m].reshape((m, m))
+    srange = par[off[P_SRANGE] : off[P_SRANGE] + 3]
+    fl_in = out[off[O_FLIN] : off[O_FLIN] + 4 * n].reshape((n, 4))
+    acc = 0.0
+    rdot_or = np.zeros(3)
+    eta_f = np.zeros((n, 6))
+    thr = np.zeros((n, 4))
+    actual = np.zeros((n, 4))
+    sat = np.empty(n, dtype=np.bool_)
+    lim = np.empty(3)
+    lim[0], lim[1], lim[2] = sc[SC_TMIN], sc[SC_TMAX], sc[SC_LAG]
+    for _ in range(reps):
+        if stage == 0:
+            object_state_arrays(q, v, ost)
+            sensor_wrenches(
+                par[off[P_INERTIA] : off[P_INERTIA] + 36 * n].reshape((n, 6, 6)),
+                par[off[P_GRAVITY] : off[P_GRAVITY] + 18 * n].reshape((n, 6, 3)),
+                par[off[P_ROTOR] : off[P_ROTOR] + 24 * n].reshape((n, 6, 4)),
+                par[off[P_PMOUNT] : off[P_PMOUNT] + 3 * n].reshape((n, 3)),
+                R, v, a, st[off[S_ACTUAL] : off[S_ACTUAL] + 4 * n].reshape((n, 4)),
+                out[off[O_FBODY] : off[O_FBODY] + 6 * n].reshape((n, 6)),
+                out[off[O_FTRUE] : off[O_FTRUE] + 6 * n].reshape((n, 6)),
+            )  # fmt: skip
+            acc += out[off[O_FTRUE]]
+        elif stage == 1:
+            reference_step(
+                ost[9:12], R, q[0:3], ost[12:15], ost[15:18], par[off[P_GOAL] : off[P_GOAL] + 3],
+                np.zeros(3), sc[SC_PSI_GOAL], sc[SC_DT], par[off[P_REFPAR] : off[P_REFPAR] + 16],
+                par[off[P_IINV] : off[P_IINV] + 9].reshape((3, 3)), flags[F_INTEGRAL] != 0,
+                rdot_or, ref,
+            )  # fmt: skip
+            acc += ref[0]
+        elif stage == 2:
+            _object_wrench(
+                R, ref, par[off[P_OBJI] : off[P_OBJI] + 36].reshape((6, 6)),
+                par[off[P_OBJC] : off[P_OBJC] + 3], par[off[P_GVEC] : off[P_GVEC] + 3],
+                out[off[O_FOD] : off[O_FOD] + 6],
+            )  # fmt: skip
+            acc += out[off[O_FOD]]
+        elif stage == 3:
+            pinv_allocate(
+                R, out[off[O_FOD] : off[O_FOD] + 6],
+                par[off[P_K] : off[P_K] + 36 * n].reshape((6 * n, 6)), fdes,
+            )  # fmt: skip
+            acc += fdes[0, 0]
+        elif stage == 4:
+            drone_step(
+                fdes, out[off[O_FUSE] : off[O_FUSE] + 6 * n].reshape((n, 6)), eta_f, ref[12:18],
+                R, ost[9:12], ost[15:18], ref[2], sc[SC_DT],
+                par[off[P_DBODY] : off[P_DBODY] + 3 * n].reshape((n, 3)),
+                par[off[P_RBS] : off[P_RBS] + 9 * n].reshape((n, 3, 3)),
+                par[off[P_MIXERS] : off[P_MIXERS] + 16 * n].reshape((n, 4, 4)),
+                par[off[P_MI] : off[P_MI] + n], par[off[P_MSHARE] : off[P_MSHARE] + n],
+                par[off[P_GAINS] : off[P_GAINS] + 34], surf, srange, flags[F_LINEAR] != 0,
+                flags[F_FF] != 0, cmd, out[off[O_U] : off[O_U] + 6 * n].reshape((n, 6)), fl_in,
+                out[off[O_ATT] : off[O_ATT] + 2 * n].reshape((n, 2)),
+                out[off[O_RZ] : off[O_RZ] + n], out[off[O_COLL] : off[O_COLL] + n], sat,
+            )  # fmt: skip
+            acc += cmd[0, 0]
+        elif stage == 5:
+            for i in range(n):
+                acc += _surface(surf, srange[0], srange[1], srange[2], fl_in[i, 0], fl_in[i, 2])
+                acc += _surface(surf, srange[0], srange[1], srange[2], fl_in[i, 1], fl_in[i, 3])
+        else:
+            apply_thrusts(
+                cmd, lim, thr, par[off[P_EFF] : off[P_EFF] + 4 * n].reshape((n, 4)), actual,
+                par[off[P_BJOINT] : off[P_BJOINT] + 24 * n].reshape((6, 4 * n)), fext,
+            )  # fmt: skip
+            acc += fext[0]
+    return acc
+
+
+#: Names of the stages of :func:`fused_stage_repeat`, in order.
+FUSED_STAGES = (
+    "sensors (object state + F/T)",
+    "reference",
+    "object wrench",
+    "allocation (pinv)",
+    "drone controllers (FL incl.)",
+    "FL lookups",
+    "motors",
+)

@@ -434,17 +434,29 @@ def _run_fused(
 ) -> ExitStatus:
     """The step loop of :func:`run` on the fused path; statistics stay in ``fused.stats``."""
     step, record, sim = fused.step, fused.record, fused.sim
-    for k in range(steps):
-        code = step()
-        if k % decim == 0:
-            log.append(record())
-        if on_step is not None:
+    # A callback with a ``wants(t)`` method (the live viewer) gets a record only when it would
+    # use one, and the run's last step in any case; building one costs more than a step.
+    wants = getattr(on_step, "wants", None)
+    passed = -1
+    status = ExitStatus.COMPLETED
+    try:
+        for k in range(steps):
+            code = step()
+            if k % decim == 0:
+                log.append(record())
+            if on_step is not None and (wants is None or wants(fused.t)):
+                on_step(sim, record(copy=True))
+                passed = k
+            if bar is not None and k % 1000 == 0:
+                bar.update(min(1000, steps - bar.n))
+            if code:
+                status = _EXIT_BY_CODE[code]
+                break
+    finally:
+        last = int(fused.stats[kernels.ST_STEPS]) - 1
+        if on_step is not None and wants is not None and last >= 0 and passed != last:
             on_step(sim, record(copy=True))
-        if bar is not None and k % 1000 == 0:
-            bar.update(min(1000, steps - bar.n))
-        if code:
-            return _EXIT_BY_CODE[code]
-    return ExitStatus.COMPLETED
+    return status
 
 
 def default_out_dir(sc: Scenario, root: str | Path = "runs") -> Path:

@@ -236,7 +236,7 @@ def test_live_viewer_rate_limits_to_about_rate_per_simulated_second(
     sim_and_record: tuple[Simulation, StepRecord],
 ) -> None:
     sim, rec = sim_and_record
-    viewer = LiveViewer(rate_hz=30.0, quiet=True)
+    viewer = LiveViewer(rate_hz=30.0, quiet=True, max_fps=0)  # no wall-clock cap here
     try:
         assert viewer.url.startswith("http://127.0.0.1:")
         for k in range(2000):  # 2 s of 1 kHz control steps
@@ -254,11 +254,46 @@ def test_live_viewer_rate_limits_to_about_rate_per_simulated_second(
     viewer.close()  # idempotent
 
 
+def test_live_viewer_caps_frames_per_wall_second(
+    sim_and_record: tuple[Simulation, StepRecord],
+) -> None:
+    """Faster than real time, frames beyond max_fps per wall second are skipped, not queued."""
+    sim, rec = sim_and_record
+    with LiveViewer(rate_hz=30.0, quiet=True, max_fps=20.0) as viewer:
+        t0 = time.perf_counter()
+        for k in range(2000):  # 2 s simulated, in far less than 2 s of wall time
+            viewer(sim, dataclasses.replace(rec, t=k * 1e-3))
+        wall = time.perf_counter() - t0
+        assert viewer.draws + viewer.skipped == 60
+        assert 1 <= viewer.draws <= 20.0 * wall + 2
+    with pytest.raises(ValueError, match="max_fps"):
+        LiveViewer(quiet=True, max_fps=-1.0)
+
+
+def test_fused_run_passes_the_viewer_only_due_steps_and_the_last(
+    sim_and_record: tuple[Simulation, StepRecord],
+) -> None:
+    class Probe:
+        def __init__(self) -> None:
+            self.times: list[float] = []
+
+        def wants(self, t: float) -> bool:
+            return round(t * 1000) % 100 == 0
+
+        def __call__(self, sim: Simulation, rec: StepRecord) -> None:
+            self.times.append(rec.t)
+
+    probe = Probe()
+    res = run(_scenario(0.35), None, on_step=probe)
+    assert res.summary["exit_status"] == "completed"
+    assert [round(t * 1000) for t in probe.times] == [0, 100, 200, 300, 349]
+
+
 def test_live_viewer_other_rates_and_bad_rate(
     sim_and_record: tuple[Simulation, StepRecord], tmp_path: Path
 ) -> None:
     sim, rec = sim_and_record
-    with LiveViewer(rate_hz=10.0, quiet=True) as viewer:
+    with LiveViewer(rate_hz=10.0, quiet=True, max_fps=0) as viewer:
         for k in range(1000):
             viewer(sim, dataclasses.replace(rec, t=k * 1e-3))
         assert viewer.draws == 10
@@ -449,7 +484,7 @@ def test_browser_replay_seek_shows_two_places(replay_html: Path, tmp_path: Path)
 @pytest.mark.browser
 @needs_chromium
 def test_browser_live_server_page_shows_the_run(tmp_path: Path) -> None:
-    viewer = LiveViewer(quiet=True)
+    viewer = LiveViewer(quiet=True, max_fps=0)
     try:
         run(_scenario(0.5), None, on_step=viewer)
         assert viewer.draws == 15

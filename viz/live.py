@@ -218,6 +218,9 @@ class LiveViewer:
     Args:
         rate_hz: at most this many frames per simulated second (Hz, > 0).
         realtime: pace the simulation to the wall clock.
+        max_fps: and at most this many frames per wall-clock second (0: no cap; ignored with
+            ``realtime``): a run faster than real time skips the frames a browser could not
+            show anyway, so streaming stays cheap however fast the simulation is.
         trail_every: redraw the payload trail every this many frames.
         trail_points: the trail keeps this many most recent frames.
         vis: draw into this visualizer instead of starting a server (it is not closed).
@@ -225,6 +228,7 @@ class LiveViewer:
 
     Attributes:
         draws: number of frames drawn so far.
+        skipped: frames due by simulated time but skipped by the wall-clock cap.
 
     Raises:
         ConfigError: a rate or trail setting out of range (also a ``ValueError``).
@@ -238,6 +242,7 @@ class LiveViewer:
         rate_hz: float = 30.0,
         realtime: bool = False,
         *,
+        max_fps: float = 60.0,
         trail_every: int = 5,
         trail_points: int = 600,
         vis: meshcat.Visualizer | None = None,
@@ -247,6 +252,11 @@ class LiveViewer:
             raise ConfigError(
                 f"must be a positive number of frames per simulated second, got {rate_hz}",
                 field="meshcat rate (rate_hz)",
+            )
+        if not (max_fps >= 0 and math.isfinite(max_fps)):
+            raise ConfigError(
+                f"must be a number of frames per wall-clock second >= 0 (0: no cap), got {max_fps}",
+                field="meshcat frame cap (max_fps)",
             )
         if trail_every < 1 or trail_points < 2:
             raise ConfigError(
@@ -259,6 +269,10 @@ class LiveViewer:
         self.draws = 0
         self._period = 1.0 / self.rate_hz
         self._t_next = -math.inf
+        self.max_fps = float(max_fps)
+        self._wall_period = 1.0 / self.max_fps if self.max_fps > 0 else 0.0
+        self._wall_next = -math.inf
+        self.skipped = 0
         self._own_server = vis is None
         warm_up()  # imports and fonts now, not at the first frame inside the loop
         if vis is None:
@@ -300,17 +314,33 @@ class LiveViewer:
         return str(self._vis.url())
 
     # ------------------------------------------------------------------ callback
+    def wants(self, t: float) -> bool:
+        """Whether a call at simulated time ``t`` (s) could draw.
+
+        The fused loop builds a step record for the viewer only then (and for the run's last
+        step in any case).
+        """
+        return t >= self._t_next
+
     def __call__(self, sim: Simulation, rec: StepRecord) -> None:
         """Draw a frame if one is due at ``rec.t`` (else return at once)."""
         self._last = rec
         t = rec.t
         if t < self._t_next:
             return
+        # Next frame at the next multiple of the period (frames are never bunched up).
+        self._t_next = (math.floor(t * self.rate_hz + 1e-9) + 1) * self._period
+        if self._wall_period and not self.realtime:
+            # A simulation faster than real time would ask for more frames per wall second
+            # than a browser shows: those are skipped (the run's last step is still drawn).
+            now = time.perf_counter()
+            if now < self._wall_next and self._scene is not None:
+                self.skipped += 1
+                return
+            self._wall_next = now + self._wall_period
         if self._scene is None:
             self._build(sim, rec)
         self._draw(rec)
-        # Next frame at the next multiple of the period (frames are never bunched up).
-        self._t_next = (math.floor(t * self.rate_hz + 1e-9) + 1) * self._period
         if self.realtime:
             ahead = (t - self._t0) - (time.perf_counter() - self._wall0)
             if ahead > 0:
