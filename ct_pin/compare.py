@@ -40,8 +40,11 @@ def _cell(key: str, s: dict[str, Any]) -> str:
         f, t = (v or {}).get("force_N"), (v or {}).get("torque_Nm")
         return "-" if f is None else f"{f:.3g}, {t:.3g}"
     if key == "allocation_time_s":
-        times = v or {"mean": float("nan"), "max": float("nan")}
-        return f"{times['mean'] * 1e6:.1f} / {times['max'] * 1e6:.1f}"
+        times = v or {}
+        mean, peak = times.get("mean"), times.get("max")
+        if mean is None or peak is None or mean != mean:  # None or NaN: not measured
+            return "- (inside the compiled step)"
+        return f"{mean * 1e6:.1f} / {peak * 1e6:.1f}"
     if v is None:
         return "-"
     if isinstance(v, float):
