@@ -135,7 +135,7 @@ def fused_breakdown_us(sc: Scenario, reps: int) -> dict[str, dict[str, float]]:
     """
     import pinocchio as pin
 
-    from ct_pin import kernels as K  # noqa: N812
+    from ct_pin import fused_kernels as K  # noqa: N812
     from ct_pin.fused import FusedLoop
 
     sim = Simulation(sc)

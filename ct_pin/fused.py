@@ -5,12 +5,12 @@ from Python: about ten Pinocchio calls, half a dozen kernels and as many result 
 step, and that glue costs several times the arithmetic. The fused loop runs the same arithmetic
 with the per-step Python reduced to
 
-    pin.aba (the acceleration the F/T sensors feel)  ->  kernels.fused_sense (object state,
+    pin.aba (the acceleration the F/T sensors feel)  ->  fused_kernels.fused_sense (object state,
     F/T readings, reference, F_o^d, allocation, drones, motors, root-joint wrench, statistics)
-    ->  Plant.integrate_held (4 pin.aba + 4 pin.integrate)  ->  kernels.state_check
+    ->  Plant.integrate_held (4 pin.aba + 4 pin.integrate)  ->  fused_kernels.state_check
 
 With the QP allocator the allocation stays in Python between ``fused_sense`` and
-``kernels.fused_act``. Pinocchio keeps the dynamics (``aba``) and the Lie-group integration;
+``fused_kernels.fused_act``. Pinocchio keeps the dynamics (``aba``) and the Lie-group integration;
 the object wrench is Pinocchio's RNEA for a free-flyer written out (``tests/test_fused.py``
 checks it against ``pin.rnea``, and whole runs against the staged loop, to round-off).
 
@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ct_pin import kernels as K  # noqa: N812 - the segment constants read as K.P_*, K.O_*
+from ct_pin import fused_kernels as K  # noqa: N812 - the segment constants read as K.P_*, K.O_*
 from ct_pin.allocation import PinvAllocator, WeightedPinvAllocator
 from ct_pin.spatial import FloatArray
 

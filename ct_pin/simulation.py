@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ct_pin import kernels
+from ct_pin import fused_kernels
 from ct_pin.allocation import AllocationLimits, Allocator, make_allocator
 from ct_pin.config import Scenario, scenario_to_dict
 from ct_pin.drone_controller import DroneControllers, DroneOutputs
@@ -453,7 +453,7 @@ def _run_fused(
                 status = _EXIT_BY_CODE[code]
                 break
     finally:
-        last = int(fused.stats[kernels.ST_STEPS]) - 1
+        last = int(fused.stats[fused_kernels.ST_STEPS]) - 1
         if on_step is not None and wants is not None and last >= 0 and passed != last:
             on_step(sim, record(copy=True))
     return status
@@ -525,7 +525,7 @@ def run(
     try:
         if fused is not None:
             status = _run_fused(fused, steps, decim, log, on_step, bar)
-            rec = fused.record() if fused.stats[kernels.ST_STEPS] > 0 else None
+            rec = fused.record() if fused.stats[fused_kernels.ST_STEPS] > 0 else None
         else:
             for k in range(steps):
                 rec = sim.control_step()
@@ -557,7 +557,7 @@ def run(
                     break
     except KeyboardInterrupt:
         status = ExitStatus.INTERRUPTED
-        if fused is not None and fused.stats[kernels.ST_STEPS] > 0:
+        if fused is not None and fused.stats[fused_kernels.ST_STEPS] > 0:
             rec = fused.record()
     except Exception as exc:  # a bug or a numerical failure: save what we have, then re-raise
         status = ExitStatus.ERROR
@@ -568,12 +568,12 @@ def run(
     if fused is not None:
         fs = fused.stats
         stats.update(
-            steps=int(fs[kernels.ST_STEPS]),
-            saturated_steps=int(fs[kernels.ST_SAT_STEPS]),
-            max_abs_yaw=float(fs[kernels.ST_MAX_YAW]),
-            peak_thrust=float(fs[kernels.ST_PEAK]),
-            ft_held=int(fs[kernels.ST_HELD]),
-            max_tilt=float(fs[kernels.ST_TILT]),
+            steps=int(fs[fused_kernels.ST_STEPS]),
+            saturated_steps=int(fs[fused_kernels.ST_SAT_STEPS]),
+            max_abs_yaw=float(fs[fused_kernels.ST_MAX_YAW]),
+            peak_thrust=float(fs[fused_kernels.ST_PEAK]),
+            ft_held=int(fs[fused_kernels.ST_HELD]),
+            max_tilt=float(fs[fused_kernels.ST_TILT]),
             alloc_time_sum=fused.alloc_time_sum,
             alloc_time_max=fused.alloc_time_max,
         )

@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ct_pin import kernels
+from ct_pin import fused_kernels as kernels
 from ct_pin.config import Scenario, load_scenario, replace_field
 from ct_pin.errors import SimulationError
 from ct_pin.fused import FusedLoop, fused_applies
