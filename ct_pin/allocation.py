@@ -45,9 +45,12 @@ if TYPE_CHECKING:  # imported where used: they cost ~30 MB and pinv runs never n
     import qpsolvers
     import scipy.sparse as spa
 
+    from ct_pin.qp_kernel import KernelData
+
 __all__ = [
     "ALLOCATORS",
     "STATUSES",
+    "STRUCTURED",
     "AllocationLimits",
     "AllocationResult",
     "Allocator",
@@ -68,6 +71,9 @@ __all__ = [
 #: finite); the wrenches are the weighted pseudo-inverse fallback.
 STATUSES: tuple[str, ...] = ("ok", "saturated", "best_effort", "solver_failed")
 
+#: ``AllocationLimits.solver`` value of ct-pin's own compiled solver (:mod:`ct_pin.qp_kernel`).
+STRUCTURED = "structured"
+
 #: Relative tolerance on the unallocated wrench: ``best_effort`` when
 #: ``||F_o^d - W F|| > WRENCH_TOL * max(1, ||F_o^d||)`` (N and N m mixed, Euclidean norm).
 WRENCH_TOL = 1e-6
@@ -77,6 +83,9 @@ WRENCH_TOL = 1e-6
 #: Polished OSQP and daqp solutions meet the bounds to ~1e-12 N; OSQP's unpolished best-effort
 #: solutions (polishing fails on some saturated problems) only to ~1e-4 N.
 BOUND_TOL = 1e-4
+
+# qp_kernel.STATUS_OK, STATUS_BEST_EFFORT, STATUS_SOLVER_FAILED
+_KERNEL_STATUSES = ("ok", "best_effort", "solver_failed")
 
 _OSQP_SETTINGS: dict[str, Any] = {
     "eps_abs": 1e-7,
@@ -127,7 +136,9 @@ class AllocationLimits:
             weakest direction of the weighted grasp (> 0): ``P_e = slack_weight /
             lambda_min(W M^-1 W^T)``. Used only when the demand is not reachable; larger
             values give a closer wrench at the price of harder (slower) solves.
-        solver: a qpsolvers backend name; ``osqp`` uses persistent solvers set up once.
+        solver: ``structured`` (ct-pin's compiled solver for this QP's structure,
+            :mod:`ct_pin.qp_kernel`; needs numba) or a qpsolvers backend name; ``osqp`` and
+            ``daqp`` use solvers set up once.
 
     """
 
@@ -167,8 +178,8 @@ class AllocationLimits:
             _check_finite(name, getattr(self, name), 0.0)
         if not isinstance(self.solver, str) or not self.solver:
             raise AllocationError(
-                f"AllocationLimits.solver must be a qpsolvers backend name, one of "
-                f"{available_qp_solvers()}, got {self.solver!r}"
+                f"AllocationLimits.solver must be {STRUCTURED!r} or a qpsolvers backend name, "
+                f"one of {available_qp_solvers()}, got {self.solver!r}"
             )
 
 
@@ -212,9 +223,9 @@ def _check_solver(name: str) -> None:
     available = available_qp_solvers()
     if name not in available:
         raise AllocationError(
-            f"QP solver {name!r} is unknown or not installed; installed qpsolvers backends: "
-            f"{available}. Install more with 'pip install ct-pin[solvers]' or "
-            f"'pip install qpsolvers[{name}]'."
+            f"QP solver {name!r} is unknown or not installed; valid: {STRUCTURED!r} (ct-pin's "
+            f"compiled solver) or an installed qpsolvers backend: {available}. Install more "
+            f"with 'pip install ct-pin[solvers]' or 'pip install qpsolvers[{name}]'."
         )
 
 
@@ -667,23 +678,30 @@ class QpAllocator(Allocator):
     ``(I + s G_active)^-1 F_o``, up to 1e-3 of ``F_o`` when bounds are active (see
     ``docs/allocation.md``).
 
-    For ``limits.solver == "osqp"`` both problems live in persistent OSQP solvers set up here
-    (constant P and A; each call updates l and u only and warm-starts); for ``"daqp"`` the
-    arrays are prepared once and daqp is called directly, warm-started. Any other installed
-    qpsolvers backend solves freshly built problems each call. ``allocate`` never raises on
-    numerical trouble: it returns ``status="solver_failed"`` with the weighted pseudo-inverse.
+    For ``limits.solver == "structured"`` the whole call (both stages, the checks, the
+    fallback, the world-axes outputs) is one compiled call of
+    :func:`ct_pin.qp_kernel.allocate_world`: a dual active-set solver that uses the QP's
+    structure (O(n) per active-set change, warm-started from the previous call's active sets;
+    same solution as daqp to round-off). For ``"osqp"`` both problems live in persistent
+    OSQP solvers set up here (constant P and A; each call updates l and u only and
+    warm-starts); for ``"daqp"`` the arrays are prepared once and daqp is called directly,
+    warm-started. Any other installed qpsolvers backend solves freshly built problems each
+    call. ``allocate`` never raises on numerical trouble: it returns
+    ``status="solver_failed"`` with the weighted pseudo-inverse.
 
     Raises:
-        AllocationError: unknown or uninstalled solver; ``torque_max == 0`` with all mounts on
-            one line (the force-only grasp has rank < 6); see also :class:`Allocator`.
+        AllocationError: unknown or uninstalled solver (``structured`` without numba);
+            ``torque_max == 0`` with all mounts on one line (the force-only grasp has rank
+            < 6); see also :class:`Allocator`.
 
     """
 
     name = "qp"
 
     def __init__(self, geometry: AssemblyGeometry, limits: AllocationLimits) -> None:
-        if limits.solver not in ("osqp", "daqp"):
+        if limits.solver not in ("osqp", "daqp", STRUCTURED):
             _check_solver(limits.solver)
+        self._kernel: KernelData | None = None
         super().__init__(geometry, limits)
         m = self._model
         if limits.torque_max == 0.0:
@@ -700,9 +718,31 @@ class QpAllocator(Allocator):
         self._l = np.concatenate([np.zeros(6 + n4), -m.box_bound])
         self._u = np.concatenate([np.zeros(6 + n4), m.box_bound])
         self._bound_tol = BOUND_TOL * (limits.thrust_max - limits.thrust_min)
-        self._health_changed()
         self._hard: _PersistentOsqp | _DirectDaqp | None = None
         self._soft: list[_PersistentOsqp | _DirectDaqp] = []
+        if limits.solver == STRUCTURED:
+            from ct_pin import qp_kernel
+
+            if not qp_kernel.AVAILABLE:  # pragma: no cover - numba is a dependency
+                raise AllocationError(
+                    f"QP solver {STRUCTURED!r} needs numba, which is not installed"
+                )
+            self._kernel = qp_kernel.make_kernel_data(
+                m.A3,
+                m.C,
+                geometry.d_body_cg_mounts,
+                m.weights,
+                m.box_index,
+                m.box_bound,
+                m.slack_penalty,
+                self._bound_tol,
+                WRENCH_TOL,
+            )
+            self._kernel_info = np.zeros(4, dtype=np.int64)
+            self._kernel_call = qp_kernel.allocate_world
+            self._kernel_detail = qp_kernel.stage_detail
+            self._kernel_non_finite = qp_kernel.STATUS_NON_FINITE
+        self._health_changed()
         if limits.solver == "daqp":
             _check_solver("daqp")
             p_diag = m.p_diag()
@@ -721,6 +761,8 @@ class QpAllocator(Allocator):
 
     def _health_changed(self) -> None:
         self._lo, self._hi = self._model.thrust_box(self._effectiveness, self.limits.margin)
+        if self._kernel is not None:
+            self._kernel.set_thrust_box(self._lo, self._hi)
 
     def _update_bounds(self, wrench_body: FloatArray, up_body: FloatArray) -> None:
         offset = self._model.C @ up_body
@@ -783,6 +825,8 @@ class QpAllocator(Allocator):
         gave a finite solution within the bounds (or the input was not finite).
         """
         t0 = time.perf_counter()
+        if self._kernel is not None:
+            return self._allocate_structured(R_world_body, wrench_world_at_cg, t0)
         m = self._model
         n6 = 6 * m.n
         R = np.asarray(R_world_body, dtype=np.float64)
@@ -821,6 +865,43 @@ class QpAllocator(Allocator):
             status = "best_effort" if np.linalg.norm(residual) > tol else "ok"
             return self._result(R, F_body, residual, thrusts, status, t0, "; ".join(details))
         return self._failure(R, wrench_body, up_body, t0, "; ".join(details))
+
+    def _allocate_structured(
+        self, R_world_body: FloatArray, wrench_world_at_cg: FloatArray, t0: float
+    ) -> AllocationResult:
+        """``allocate`` on the compiled two-stage kernel (:func:`qp_kernel.allocate_world`)."""
+        k = self._kernel
+        assert k is not None
+        R = np.ascontiguousarray(R_world_body, dtype=np.float64)
+        wrench = np.ascontiguousarray(wrench_world_at_cg, dtype=np.float64)
+        if R.shape != (3, 3) or wrench.shape != (6,):  # the kernel does not check indices
+            raise ValueError(
+                f"allocate needs R_world_body (3, 3) and wrench_world_at_cg (6,), got "
+                f"{R.shape} and {wrench.shape}"
+            )
+        n = k.n
+        F_world = np.empty((n, 6))
+        res_world = np.empty(6)
+        thrusts = np.empty((n, 4))
+        active = np.empty((n, 4), dtype=np.int8)
+        info = self._kernel_info
+        status = self._kernel_call(
+            k.rows, k.limits, k.drone, k.params, k.ws_f, k.ws_i, k.ws_b, k.scratch,
+            R, wrench, F_world, res_world, thrusts, active, info,
+        )  # fmt: skip
+        if status == self._kernel_non_finite:
+            return self._failure(R, np.zeros(6), np.array([0.0, 0.0, 1.0]), t0, "non-finite input")
+        name = _KERNEL_STATUSES[status]
+        return AllocationResult(
+            wrenches_world=F_world,
+            unallocated_world=res_world,
+            rotor_thrusts=thrusts,
+            active_bounds=active,
+            status=name,
+            feasible=status == 0,
+            solve_time_s=time.perf_counter() - t0,
+            detail="" if status == 0 else self._kernel_detail(info),
+        )
 
     def _result(
         self,

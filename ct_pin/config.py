@@ -271,7 +271,9 @@ class AllocatorConfig:
         torque_max: bound on each contact-torque component (N m); 0 means auto (the FL
             torque universe).
         lateral_force_max: bound on body-x/y contact forces (N); 0 means none.
-        solver: qpsolvers backend for ``qp``.
+        solver: QP solver for ``qp``: ``structured`` (ct-pin's compiled solver for this
+            QP, ``ct_pin/qp_kernel.py``; same solutions as daqp, much faster) or an installed
+            qpsolvers backend (``osqp``, ``daqp``, ...).
         slack_weight: weight of the unallocated wrench in the QP.
     """
 
@@ -287,7 +289,7 @@ class AllocatorConfig:
     def __post_init__(self) -> None:
         _positive(self, "force_weight", "torque_weight", "slack_weight")
         _non_negative(self, "margin", "torque_max", "lateral_force_max")
-        if self.type == "qp":
+        if self.type == "qp" and self.solver != "structured":
             import qpsolvers
 
             installed = list(qpsolvers.available_solvers)
@@ -295,7 +297,8 @@ class AllocatorConfig:
                 raise _InvalidError(
                     "solver",
                     f"QP solver {self.solver!r} is not installed; installed: "
-                    f"{', '.join(installed)} (more: pip install 'qpsolvers[{self.solver}]')",
+                    f"{', '.join(installed)}; also valid: structured (ct-pin's compiled "
+                    f"solver) (more: pip install 'qpsolvers[{self.solver}]')",
                 )
 
 

@@ -9,10 +9,12 @@ with the per-step Python reduced to
     F/T readings, reference, F_o^d, allocation, drones, motors, root-joint wrench, statistics)
     ->  Plant.integrate_held (4 pin.aba + 4 pin.integrate)  ->  fused_kernels.state_check
 
-With the QP allocator the allocation stays in Python between ``fused_sense`` and
-``fused_kernels.fused_act``. Pinocchio keeps the dynamics (``aba``) and the Lie-group integration;
-the object wrench is Pinocchio's RNEA for a free-flyer written out (``tests/test_fused.py``
-checks it against ``pin.rnea``, and whole runs against the staged loop, to round-off).
+With ``qp`` and ``allocator.solver: structured`` the QP is compiled into the same call
+(``fused_sense_qp``, :mod:`ct_pin.qp_kernel`); with any other QP solver the allocation runs in
+Python between ``fused_sense`` and ``fused_act``. Pinocchio keeps the dynamics (``aba``) and
+the Lie-group integration; the object wrench is Pinocchio's RNEA for a free-flyer written
+out (``tests/test_fused.py`` checks it against ``pin.rnea``, and whole runs against the
+staged loop, to round-off).
 
 It applies when numba is available, the controllers are compiled (``controller.implementation:
 compiled``, FL surface or linear) and the scenario has no faults; otherwise ``run`` uses the
@@ -26,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ct_pin import fused_kernels as K  # noqa: N812 - the segment constants read as K.P_*, K.O_*
-from ct_pin.allocation import PinvAllocator, WeightedPinvAllocator
+from ct_pin.allocation import PinvAllocator, QpAllocator, WeightedPinvAllocator
 from ct_pin.spatial import FloatArray
 
 if TYPE_CHECKING:
@@ -104,9 +106,22 @@ class FusedLoop:
         par.add(K.P_IINV, r._inertia_inv_body)
         par.add(K.P_OBJI, ow.model.inertias[1].matrix())
         par.add(K.P_OBJC, ow.p_body_cg)
+        self._qp: tuple[np.ndarray, ...] | None = None
         if isinstance(al, PinvAllocator | WeightedPinvAllocator):
             par.add(K.P_K, al._M[: 6 * n, :6])
             mode = 0
+        elif isinstance(al, QpAllocator) and al._kernel is not None:
+            # the compiled QP in the same call; its fallback is the weighted pseudo-inverse
+            par.add(K.P_K, al._model.wpinv)
+            k = al._kernel
+            self.qp_thrusts = np.zeros((n, 4))
+            self.qp_active = np.zeros((n, 4), dtype=np.int8)
+            self.qp_info = np.zeros(4, dtype=np.int64)
+            self._qp = (
+                k.rows, k.limits, k.drone, k.params, k.ws_f, k.ws_i, k.ws_b, k.scratch,
+                self.qp_thrusts, self.qp_active, self.qp_info,
+            )  # fmt: skip
+            mode = 2
         else:
             par.add(K.P_K, np.zeros(36 * n))
             mode = 1
@@ -149,6 +164,7 @@ class FusedLoop:
             K.O_STATE: 21, K.O_REF: 24, K.O_FOD: 6, K.O_FDES: 6 * n, K.O_FMEAS: 6 * n,
             K.O_FTRUE: 6 * n, K.O_CMD: 4 * n, K.O_U: 6 * n, K.O_FLIN: 4 * n, K.O_ATT: 2 * n,
             K.O_RZ: n, K.O_COLL: n, K.O_SAT: n, K.O_HELD: n, K.O_FBODY: 6 * n, K.O_FUSE: 6 * n,
+            K.O_UNALLOC: 6,
         }  # fmt: skip
         for seg, size in sizes.items():
             out.add(seg, np.zeros(size))
@@ -182,11 +198,12 @@ class FusedLoop:
                 ("collective", K.O_COLL, n, (n,)),
                 ("saturated", K.O_SAT, n, (n,)),
                 ("ft_held", K.O_HELD, n, (n,)),
+                ("unallocated", K.O_UNALLOC, 6, (6,)),
             )
         }
-        self._unallocated = np.zeros(6)
-        # Allocation times exist only when the allocator runs from Python (QP).
-        self._alloc_time = float("nan") if mode == 0 else 0.0
+        self.qp_status = 0
+        # Allocation times exist only when the allocator runs from Python.
+        self._alloc_time = 0.0 if mode == 1 else float("nan")
         self.alloc_time_sum = self._alloc_time
         self.alloc_time_max = self._alloc_time
         self.t = sim.plant.t  # time at the start of the last step
@@ -224,12 +241,18 @@ class FusedLoop:
         if self._noisy:
             s = self.sim.sensors
             self._err = s.rng.standard_normal(self._n6) * s._std + s._bias
-        K.fused_sense(
-            q, v, a, self._err, self.par, self.st, self.out, self.off, self.flags, self._fext
-        )
-        if self.flags[K.F_MODE]:
-            self._allocate()
-            K.fused_act(self.par, self.st, self.out, self.off, self.flags, self._fext)
+        if self._qp is not None:
+            self.qp_status = K.fused_sense_qp(
+                q, v, a, self._err, self.par, self.st, self.out, self.off, self.flags,
+                self._fext, *self._qp,
+            )  # fmt: skip
+        else:
+            K.fused_sense(
+                q, v, a, self._err, self.par, self.st, self.out, self.off, self.flags, self._fext
+            )
+            if self.flags[K.F_MODE] == 1:
+                self._allocate()
+                K.fused_act(self.par, self.st, self.out, self.off, self.flags, self._fext)
         p.integrate_held()
         for _ in range(self._extra_substeps):
             p.apply_command(self.views["thrust_cmd"])
@@ -240,7 +263,7 @@ class FusedLoop:
         R = self.views["state"][:9].reshape(3, 3)
         res = self.sim.allocator.allocate(R, self.views["F_o_d"])
         self.views["F_des"][:] = res.wrenches_world
-        self._unallocated = res.unallocated_world
+        self.views["unallocated"][:] = res.unallocated_world
         self._alloc_time = res.solve_time_s
         self.alloc_time_sum += res.solve_time_s
         self.alloc_time_max = max(self.alloc_time_max, res.solve_time_s)
@@ -266,7 +289,7 @@ class FusedLoop:
                 ref[0:3], ref[3:6], ref[6:9], ref[9:12], np.zeros(3), ref[12:18], ref[21:24]
             ),
             wrench_des_obj=w["F_o_d"],
-            unallocated=self._unallocated,
+            unallocated=w["unallocated"],
             F_des=w["F_des"],
             F_meas=w["F_meas"],
             F_true=w["F_true"],

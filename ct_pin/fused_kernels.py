@@ -22,6 +22,7 @@ from ct_pin.kernels import (
     reference_step,
     sensor_wrenches,
 )
+from ct_pin.qp_kernel import STATUS_NON_FINITE, allocate_world
 
 __all__ = ["AVAILABLE"]
 
@@ -39,8 +40,8 @@ S_THRUST, S_ACTUAL, S_ETAF, S_RDOTOR, S_LASTFT, S_FILT, S_PREV, S_STATS = (
 O_STATE, O_REF, O_FOD, O_FDES, O_FMEAS, O_FTRUE, O_CMD, O_U, O_FLIN = (
     30, 31, 32, 33, 34, 35, 36, 37, 38,
 )  # fmt: skip
-O_ATT, O_RZ, O_COLL, O_SAT, O_HELD, O_FBODY, O_FUSE = 39, 40, 41, 42, 43, 44, 45
-N_SEGMENTS = 46
+O_ATT, O_RZ, O_COLL, O_SAT, O_HELD, O_FBODY, O_FUSE, O_UNALLOC = 39, 40, 41, 42, 43, 44, 45, 46
+N_SEGMENTS = 47
 # flags
 F_N, F_M, F_MODE, F_NOISE, F_DELAY, F_INTEGRAL, F_LINEAR, F_FF = 0, 1, 2, 3, 4, 5, 6, 7
 # par[P_SCAL + k]
@@ -68,10 +69,84 @@ def fused_sense(
     """Object state, F/T readings, reference and F_o^d (then allocation and drones).
 
     With ``flags[F_MODE] == 0`` it goes on with the precomputed (weighted) pseudo-inverse
-    allocation and :func:`fused_act`.
-
-    The same arithmetic as the staged loop (``Simulation.control_step``); see ct_pin/fused.py.
+    allocation and :func:`fused_act`; with 1 the caller allocates (Python) and calls
+    :func:`fused_act`. The same arithmetic as the staged loop (``Simulation.control_step``).
     """
+    _sense(q, v, a, err, par, st, out, off, flags)
+    if flags[F_MODE] != 0:
+        return
+    n = flags[F_N]
+    ost = out[off[O_STATE] : off[O_STATE] + 21]
+    pinv_allocate(
+        ost[0:9].reshape((3, 3)), out[off[O_FOD] : off[O_FOD] + 6],
+        par[off[P_K] : off[P_K] + 36 * n].reshape((6 * n, 6)),
+        out[off[O_FDES] : off[O_FDES] + 6 * n].reshape((n, 6)),
+    )  # fmt: skip
+    fused_act(par, st, out, off, flags, fext)
+
+
+@njit(cache=True, fastmath=False)
+def fused_sense_qp(
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    err: np.ndarray,
+    par: np.ndarray,
+    st: np.ndarray,
+    out: np.ndarray,
+    off: np.ndarray,
+    flags: np.ndarray,
+    fext: np.ndarray,
+    rows: np.ndarray,  # the compiled QP's model and workspace (ct_pin.qp_kernel.KernelData)
+    limits: np.ndarray,
+    drone: np.ndarray,
+    params: np.ndarray,
+    ws_f: np.ndarray,
+    ws_i: np.ndarray,
+    ws_b: np.ndarray,
+    scratch: np.ndarray,
+    thrusts: np.ndarray,  # (n, 4) out: the QP's implied rotor thrusts
+    active: np.ndarray,  # (n, 4) int8 out: active rotor bounds
+    info: np.ndarray,  # (4,) int64 out: stage steps and codes
+) -> int:
+    """:func:`fused_sense` with the thrust-bounded QP allocation compiled in the same call.
+
+    The allocation is :func:`ct_pin.qp_kernel.allocate_world`, the kernel behind
+    ``QpAllocator(solver="structured")``; a non-finite demand falls back to the weighted
+    pseudo-inverse (packed as ``P_K``), as ``QpAllocator`` does. Returns the QP's status
+    (``qp_kernel.STATUS_*``).
+    """
+    _sense(q, v, a, err, par, st, out, off, flags)
+    n = flags[F_N]
+    ost = out[off[O_STATE] : off[O_STATE] + 21]
+    R = ost[0:9].reshape((3, 3))
+    fod = out[off[O_FOD] : off[O_FOD] + 6]
+    fdes = out[off[O_FDES] : off[O_FDES] + 6 * n].reshape((n, 6))
+    unalloc = out[off[O_UNALLOC] : off[O_UNALLOC] + 6]
+    status = allocate_world(
+        rows, limits, drone, params, ws_f, ws_i, ws_b, scratch, R, fod, fdes, unalloc,
+        thrusts, active, info,
+    )  # fmt: skip
+    if status == STATUS_NON_FINITE:
+        pinv_allocate(R, fod, par[off[P_K] : off[P_K] + 36 * n].reshape((6 * n, 6)), fdes)
+        unalloc[:] = 0.0
+    fused_act(par, st, out, off, flags, fext)
+    return status
+
+
+@njit(cache=True, fastmath=False)
+def _sense(
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    err: np.ndarray,
+    par: np.ndarray,
+    st: np.ndarray,
+    out: np.ndarray,
+    off: np.ndarray,
+    flags: np.ndarray,
+) -> None:
+    """Object state, true and measured F/T wrenches, reference model, F_o^d."""
     n = flags[F_N]
     ost = out[off[O_STATE] : off[O_STATE] + 21]
     object_state_arrays(q, v, ost)
@@ -132,14 +207,6 @@ def fused_sense(
         par[off[P_OBJC] : off[P_OBJC] + 3], par[off[P_GVEC] : off[P_GVEC] + 3],
         out[off[O_FOD] : off[O_FOD] + 6],
     )  # fmt: skip
-    if flags[F_MODE] != 0:
-        return
-    # --- allocation: F_i^B = K [R^T f; R^T tau], rotated back to world
-    pinv_allocate(
-        R, out[off[O_FOD] : off[O_FOD] + 6], par[off[P_K] : off[P_K] + 36 * n].reshape((6 * n, 6)),
-        out[off[O_FDES] : off[O_FDES] + 6 * n].reshape((n, 6)),
-    )  # fmt: skip
-    fused_act(par, st, out, off, flags, fext)
 
 
 @njit(cache=True, fastmath=False)

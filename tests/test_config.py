@@ -40,6 +40,11 @@ def test_paper_config_has_exactly_the_papers_gains() -> None:
         ({"controller": {"type": "pid"}}, "controller.type", "'fuzzy'"),
         ({"controller": {"gains": {"kp": [0.1, -1, 0.1]}}}, "controller.gains.kp", "> 0"),
         ({"sensors": {"delay_steps": 3}}, "sensors.delay_steps", "0 or 1"),
+        (
+            {"allocator": {"type": "qp", "solver": "no_such_solver"}},
+            "allocator.solver",
+            "also valid: structured",
+        ),
     ],
 )
 def test_bad_values_name_file_and_field(data: dict, field: str, words: str) -> None:
@@ -50,6 +55,11 @@ def test_bad_values_name_file_and_field(data: dict, field: str, words: str) -> N
     assert field in msg
     assert words in msg
     assert isinstance(e.value, ValueError) and isinstance(e.value, CtPinError)
+
+
+def test_structured_qp_solver_is_accepted() -> None:
+    sc = scenario_from_dict({"allocator": {"type": "qp", "solver": "structured"}}, "s.yaml")
+    assert sc.allocator.solver == "structured"
 
 
 def test_yaml_syntax_error_gives_line(tmp_path: Path) -> None:

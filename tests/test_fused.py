@@ -80,6 +80,10 @@ CASES: dict[str, dict[str, Any]] = {
         "allocator__type": "qp",
         "allocator__solver": "daqp",
     },
+    "qp (structured) compiled in the step": {
+        "allocator__type": "qp",
+        "allocator__solver": "structured",
+    },
     "believed payload differs from the URDF": {
         "belief__payload_mass": 1.2,
         "belief__cg_error": (0.02, -0.01, 0.0),
@@ -99,6 +103,30 @@ def test_fused_run_equals_staged_and_numpy_paths(case: str) -> None:
     _assert_same_runs(fused.log, numpy_path.log)
     _assert_same_summaries(fused.summary, staged.summary)
     _assert_same_summaries(fused.summary, numpy_path.summary)
+
+
+def test_fused_structured_qp_with_active_bounds_equals_daqp() -> None:
+    """The heavy payload with rotor bounds active in most steps: the compiled QP inside the
+    fused step flies the same run as daqp on the staged loop (an independent solver)."""
+    sc = replace_field(load_scenario(CONFIGS / "heavy_offset.yaml"), "duration", 1.5)
+    sc = replace_field(replace_field(sc, "allocator.type", "qp"), "rotors.thrust_max", 5.5)
+    fused = run(replace_field(sc, "allocator.solver", "structured"))
+    daqp = run(replace_field(replace_field(sc, "allocator.solver", "daqp"), "loop", "staged"))
+    sim = Simulation(replace_field(sc, "allocator.solver", "structured"))
+    loop = FusedLoop(sim)
+    active = 0
+    for _ in range(300):
+        loop.step()
+        active += bool(loop.qp_active.any())
+    assert active == 300  # a rotor bound is active in every step
+    _assert_same_runs(fused.log, daqp.log, atol=1e-8)
+    _assert_same_summaries(fused.summary, daqp.summary)
+    # and a demand out of reach (best effort), where the slack stage decides
+    sc = replace_field(sc, "rotors.thrust_max", 5.0)
+    fused = run(replace_field(sc, "allocator.solver", "structured"))
+    daqp = run(replace_field(replace_field(sc, "allocator.solver", "daqp"), "loop", "staged"))
+    _assert_same_runs(fused.log, daqp.log, atol=1e-7)
+    assert np.abs(fused.log["unallocated"]).max() > 1e-3
 
 
 def test_fused_divergence_stops_like_the_staged_loop() -> None:

@@ -1,0 +1,1441 @@
+"""Compiled structured solver of the allocation QP (numba): ``allocator.solver: structured``.
+
+The QP of :class:`ct_pin.allocation.QpAllocator` (``docs/allocation.md``), for n drones with
+contact wrenches ``F_i`` (payload axes B, at mount i, N and N m)::
+
+    minimise    1/2 sum_i F_i^T H_i F_i  (+ s/2 |e|^2)      H_i = diag(w_f x3, w_t x3)
+    subject to  sum_i W_i F_i (+ e) = b                     (6 coupling equalities)
+                lo_ik <= c_ik^T F_i <= hi_ik                (per drone: 4 thrust rows, boxes)
+
+couples the drones only through the 6 equalities. The solver is the Goldfarb-Idnani dual
+active-set method (the family daqp belongs to) with linear algebra that uses this structure:
+
+- the working set is the coupling plus each drone's own active rows ``N_i`` (at most 6);
+  each drone keeps the Cholesky factor ``L_i`` of ``N_i H_i^-1 N_i^T``, ``V_i = L_i^-1 N_i
+  H_i^-1`` and its share ``P_i = (W_i V_i^T)(W_i V_i^T)^T`` of the Schur complement;
+- the coupling multipliers ``nu`` (6) solve ``(M (+ I/s)) nu = b - sum_i W_i V_i^T L_i^-1
+  beta_i`` with ``M = G - sum_i P_i = sum_i W_i J_i W_i^T``, ``G = W H^-1 W^T`` constant and
+  ``J_i = H_i^-1 - V_i^T V_i``: one 6x6 Cholesky factor;
+- every GI step (add the most violated row, or drop a row whose multiplier reaches 0) updates
+  one drone's factor and M, and moves all drones' primal and multipliers: O(n) work.
+
+So the cost is O(n) per working-set change, and the warm start (every drone's working set
+from the previous call, after dropping rows whose multipliers turn negative) makes a
+typical control step a single solve of the previous working set's KKT system plus a check.
+The result is the QP's exact solution (round-off aside), not a tolerance-limited iterate. The
+hard stage (no slack) is infeasible iff GI meets a row that depends on the working set with
+no multiplier to decrease; with the slack the Schur complement ``M + I/s`` is positive
+definite and only a drone's contradictory own rows make the problem infeasible.
+
+Layout of the arrays (built by :func:`make_kernel_data`; n drones, m rows per drone):
+
+- ``rows`` (n, m, 11): per row ``[c (6) | offset per unit up vector (3) | 1/|c| | box index]``:
+  rows 0-3 are the rotor thrusts (``c = A_i[k]``, offset ``C_i[k]`` in N), the rest unit rows
+  of the simple boxes (offset 0; box index = the bounded component 0-5 of ``F_i``, -1 for
+  thrust rows).
+- ``limits`` (n, m, 2): ``[lo, hi]`` before the weight offset (N for thrust rows, N or N m for
+  boxes); thrust rows hold the health-scaled margin box.
+- ``drone`` (n, 15): ``[d_i (3, m, CG to mount, B axes) | h_i (6) | 1 / h_i (6)]``.
+- ``params`` (13, 6): row 0 slack penalty, bound tolerance (N), wrench tolerance, pivot
+  floor, ``max diag G`` (the ``P_*`` columns); rows 1-6 ``G = W H^-1 W^T``, rows 7-12 its
+  Cholesky factor.
+- ``ws_f`` (n, 23, 6): per drone ``F_i``, multipliers, ``L_i``, ``V_i``, ``P_i``,
+  ``L_i^-1 beta_i`` and the step directions (the ``_F`` ... ``_Z`` rows).
+- ``ws_i`` (n, 24) int64: per drone the working set ``[k, bit mask, codes (6)]`` of the
+  factors in ws_f (code ``2 row + side``, side 0: lower bound), then each stage's final
+  working set ``[k, flag, codes (6)]`` of the previous call: the warm starts (the soft slot's
+  flag: it is from the previous call).
+- ``ws_b`` (n, 2, m): the row bounds ``[lo; hi]`` of the current call (offsets applied).
+- ``scratch`` (:data:`SCRATCH_ROWS`, 6): scratch vectors and 6x6 matrices.
+
+The entry points take ``model = (rows, limits, drone, params)`` and ``work = (ws_f, ws_i,
+ws_b, scratch)`` tuples and allocate nothing per call (the world-axes wrapper allocates its
+outputs), so a fused per-step kernel can call :func:`allocate_body` directly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ct_pin.kernels import AVAILABLE, njit
+from ct_pin.spatial import FloatArray
+
+__all__ = [
+    "AVAILABLE",
+    "PARAM_ROWS",
+    "STAGE_CODES",
+    "STATUS_BEST_EFFORT",
+    "STATUS_NON_FINITE",
+    "STATUS_OK",
+    "STATUS_SOLVER_FAILED",
+    "KernelData",
+    "StructuredQp",
+    "allocate_body",
+    "allocate_world",
+    "make_kernel_data",
+    "solve_stage",
+    "stage_detail",
+]
+
+# ----------------------------------------------------------------------------- layout
+ROW_COLS = 11  # c (6), offset per unit up vector (3), 1/|c|, box component (-1: thrust row)
+DRONE_COLS = 15  # d (3), h (6), 1/h (6)
+# ws_f rows (each 6 wide) per drone
+_F = 0  # primal F_i
+_U = 1  # multipliers of the working set
+_L = 2  # 2-7: Cholesky factor of N H^-1 N^T
+_V = 8  # 8-13: V = L^-1 N H^-1 (rows)
+_P = 14  # 14-19: P = (W V^T)(W V^T)^T
+_GAM = 20  # L^-1 beta
+_R = 21  # step: multiplier direction
+_Z = 22  # step: primal direction
+WS_F_ROWS = 23
+# ws_i columns: the working set the factors in ws_f belong to (k, mask, codes (6)), then the
+# saved working sets of the hard and the soft stage (k, flag, codes (6)): the warm starts
+_SLOT_HARD = 8
+_SLOT_SOFT = 16
+WS_I_COLS = 24
+SCRATCH_ROWS = 52
+
+# params row 0: scalars; rows 1-6: G = W H^-1 W^T; rows 7-12: its lower Cholesky factor
+P_SLACK = 0  # slack penalty s of the soft stage
+P_BOUND_TOL = 1  # absolute thrust bound tolerance (N): BOUND_TOL * (thrust_max - thrust_min)
+P_WRENCH_TOL = 2  # relative wrench tolerance (WRENCH_TOL)
+P_PIV_TOL = 3  # hard stage: the Schur complement counts as singular below this pivot
+P_G_SCALE = 4  # max diag G
+PARAM_ROWS = 13
+
+#: Return values of :func:`allocate_body` (the :data:`ct_pin.allocation.STATUSES` index).
+STATUS_OK = 0
+STATUS_BEST_EFFORT = 1
+STATUS_SOLVER_FAILED = 2
+STATUS_NON_FINITE = 3  # allocate_world only: R or the wrench is not finite (nothing solved)
+
+# stage codes (info[1], info[3])
+_OK = 0
+_INFEASIBLE = 1
+_MAXITER = 2
+_BOUNDS_VIOLATED = 3
+_RESIDUAL = 4
+_NOT_RUN = 5
+#: Meaning of the stage codes in ``info`` (for messages).
+STAGE_CODES: tuple[str, ...] = (
+    "optimal",
+    "infeasible",
+    "iteration limit",
+    "bounds violated",
+    "wrench residual above tolerance",
+    "not run",
+)
+
+_DEP_TOL = 1e-10  # a row depends on the working set below this pivot ratio
+_PTOL = 1e-12  # relative primal feasibility tolerance
+_INF = math.inf
+
+
+# ----------------------------------------------------------------------------- small algebra
+@njit(cache=True, fastmath=False)
+def _chol_append(
+    L: np.ndarray, N: np.ndarray, k: int, nv: np.ndarray, yv: np.ndarray, lrow: np.ndarray
+) -> tuple[float, float]:
+    """``lrow[:k] = L^-1 N[:k] yv``; return ``(nv . yv - |lrow|^2, nv . yv)``.
+
+    L is the lower Cholesky factor of ``N[:k] diag(hinv) N[:k]^T`` and ``yv = hinv * nv``: the
+    first value is the squared new pivot of the factor with row ``nv`` appended.
+    """
+    ss = 0.0
+    for j in range(k):
+        w = 0.0
+        for c in range(6):
+            w += N[j, c] * yv[c]
+        for q in range(j):
+            w -= L[j, q] * lrow[q]
+        w /= L[j, j]
+        lrow[j] = w
+        ss += w * w
+    nn = 0.0
+    for c in range(6):
+        nn += nv[c] * yv[c]
+    return nn - ss, nn
+
+
+@njit(cache=True, fastmath=False)
+def _back(L: np.ndarray, k: int, v: np.ndarray, out: np.ndarray) -> None:
+    """``out[:k] = L^-T v[:k]`` (out may be v)."""
+    for j in range(k - 1, -1, -1):
+        s = v[j]
+        for q in range(j + 1, k):
+            s -= L[q, j] * out[q]
+        out[j] = s / L[j, j]
+
+
+@njit(cache=True, fastmath=False)
+def _forward(L: np.ndarray, k: int, v: np.ndarray, out: np.ndarray) -> None:
+    """``out[:k] = L^-1 v[:k]`` (out may be v)."""
+    for j in range(k):
+        s = v[j]
+        for q in range(j):
+            s -= L[j, q] * out[q]
+        out[j] = s / L[j, j]
+
+
+@njit(cache=True, fastmath=False)
+def _chol6(M: np.ndarray, Lm: np.ndarray, floor: float) -> bool:
+    """Lower Cholesky factor of the 6x6 M; pivots below ``floor`` are raised to it.
+
+    Returns True if one was (M is singular to that tolerance).
+    """
+    raised = False
+    for j in range(6):
+        s = M[j, j]
+        for q in range(j):
+            s -= Lm[j, q] * Lm[j, q]
+        if not s > floor:
+            s = floor
+            raised = True
+        Lm[j, j] = math.sqrt(s)
+        for r in range(j + 1, 6):
+            t = M[r, j]
+            for q in range(j):
+                t -= Lm[r, q] * Lm[j, q]
+            Lm[r, j] = t / Lm[j, j]
+        for r in range(j):
+            Lm[r, j] = 0.0
+    return raised
+
+
+@njit(cache=True, fastmath=False)
+def _solve6(Lm: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+    """``out = (Lm Lm^T)^-1 v`` (out may be v)."""
+    _forward(Lm, 6, v, out)
+    _back(Lm, 6, out, out)
+
+
+@njit(cache=True, fastmath=False)
+def _norm6(v: np.ndarray) -> float:
+    s = 0.0
+    for c in range(6):
+        s += v[c] * v[c]
+    return math.sqrt(s)
+
+
+@njit(cache=True, fastmath=False)
+def _w_mul(d: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+    """``out = W_i v = [v_f; d x v_f + v_t]``."""
+    out[0] = v[0]
+    out[1] = v[1]
+    out[2] = v[2]
+    out[3] = d[1] * v[2] - d[2] * v[1] + v[3]
+    out[4] = d[2] * v[0] - d[0] * v[2] + v[4]
+    out[5] = d[0] * v[1] - d[1] * v[0] + v[5]
+
+
+@njit(cache=True, fastmath=False)
+def _wt_mul(d: np.ndarray, mu: np.ndarray, out: np.ndarray) -> None:
+    """``out = W_i^T mu = [mu_f + mu_t x d; mu_t]``."""
+    out[0] = mu[0] + mu[4] * d[2] - mu[5] * d[1]
+    out[1] = mu[1] + mu[5] * d[0] - mu[3] * d[2]
+    out[2] = mu[2] + mu[3] * d[1] - mu[4] * d[0]
+    out[3] = mu[3]
+    out[4] = mu[4]
+    out[5] = mu[5]
+
+
+# ----------------------------------------------------------------------------- one drone
+@njit(cache=True, fastmath=False)
+def _rhs(bnd: np.ndarray, code: int) -> float:
+    """Right-hand side beta of the half-space ``n^T F >= beta`` of a code (bnd: (2, m))."""
+    row = code >> 1
+    return bnd[0, row] if (code & 1) == 0 else -bnd[1, row]
+
+
+@njit(cache=True, fastmath=False)
+def _gamma(wf: np.ndarray, codes: np.ndarray, k: int, bnd: np.ndarray) -> None:
+    """``L^-1 beta`` of a drone's working set (after its bounds changed)."""
+    g = wf[_GAM]
+    for j in range(k):
+        g[j] = _rhs(bnd, codes[j])
+    _forward(wf[_L : _L + 6], k, g, g)
+
+
+@njit(cache=True, fastmath=False)
+def _add_share(P: np.ndarray, M: np.ndarray, w: np.ndarray) -> None:
+    """``P += w w^T``, ``M -= w w^T``."""
+    for r in range(6):
+        for c in range(6):
+            x = w[r] * w[c]
+            P[r, c] += x
+            M[r, c] -= x
+
+
+@njit(cache=True, fastmath=False)
+def _rebuild(
+    rows: np.ndarray,
+    dr: np.ndarray,
+    wf: np.ndarray,
+    bnd: np.ndarray,
+    codes: np.ndarray,
+    k_src: int,
+    M: np.ndarray,
+    scr: np.ndarray,
+) -> tuple[int, int]:
+    """Refactor one drone for the working set ``codes[:k_src]`` (dependent rows dropped).
+
+    Updates L, V, P and ``L^-1 beta`` in the drone's workspace ``wf`` (23, 6), and ``M`` (its
+    old share added back, the new one taken off). Returns ``(k, mask)``.
+    """
+    d = dr[0:3]
+    hinv = dr[9:15]
+    L = wf[_L : _L + 6]
+    V = wf[_V : _V + 6]
+    P = wf[_P : _P + 6]
+    N = scr[0:6]
+    Y = scr[6:12]
+    lrow = scr[40]
+    w = scr[46]
+    for r in range(6):
+        for c in range(6):
+            M[r, c] += P[r, c]
+            P[r, c] = 0.0
+    k = 0
+    mask = 0
+    for j in range(k_src):
+        code = codes[j]
+        row = code >> 1
+        sg = 1.0 - 2.0 * (code & 1)
+        for c in range(6):
+            N[k, c] = sg * rows[row, c]
+            Y[k, c] = hinv[c] * N[k, c]
+        dd, nn = _chol_append(L, N, k, N[k], Y[k], lrow)
+        if dd > _DEP_TOL * nn:
+            piv = math.sqrt(dd)
+            for q in range(k):
+                L[k, q] = lrow[q]
+            L[k, k] = piv
+            for c in range(6):
+                s = Y[k, c]
+                for q in range(k):
+                    s -= lrow[q] * V[q, c]
+                V[k, c] = s / piv
+            _w_mul(d, V[k], w)
+            _add_share(P, M, w)
+            codes[k] = code
+            mask |= 1 << code
+            k += 1
+    _gamma(wf, codes, k, bnd)
+    return k, mask
+
+
+@njit(cache=True, fastmath=False)
+def _drop(
+    rows: np.ndarray,
+    dr: np.ndarray,
+    wf: np.ndarray,
+    bnd: np.ndarray,
+    wi: np.ndarray,
+    j: int,
+    M: np.ndarray,
+    scr: np.ndarray,
+) -> None:
+    """Remove entry j of a drone's working set (codes, multipliers) and refactor it."""
+    k = wi[0]
+    codes = wi[2:8]
+    u = wf[_U]
+    for q in range(j, k - 1):
+        codes[q] = codes[q + 1]
+        u[q] = u[q + 1]
+    k2, mask = _rebuild(rows, dr, wf, bnd, codes, k - 1, M, scr)
+    wi[0] = k2
+    wi[1] = mask
+
+
+# ----------------------------------------------------------------------------- all drones
+@njit(cache=True, fastmath=False)
+def _solve_coupling(
+    b: np.ndarray,
+    drone: np.ndarray,
+    ws_f: np.ndarray,
+    ws_i: np.ndarray,
+    LM: np.ndarray,
+    nu: np.ndarray,
+    scr: np.ndarray,
+) -> None:
+    """``nu = (M (+ I/s))^-1 (b - sum_i W_i V_i^T L_i^-1 beta_i)``."""
+    vg = scr[38]
+    w = scr[46]
+    for c in range(6):
+        nu[c] = b[c]
+    for i in range(drone.shape[0]):
+        k = ws_i[i, 0]
+        if k == 0:
+            continue
+        wf = ws_f[i]
+        for c in range(6):
+            s = 0.0
+            for j in range(k):
+                s += wf[_V + j, c] * wf[_GAM, j]
+            vg[c] = s
+        _w_mul(drone[i, 0:3], vg, w)
+        for c in range(6):
+            nu[c] -= w[c]
+    _solve6(LM, nu, nu)
+
+
+@njit(cache=True, fastmath=False)
+def _primal_dual(
+    rows: np.ndarray,
+    drone: np.ndarray,
+    ws_f: np.ndarray,
+    ws_i: np.ndarray,
+    ws_b: np.ndarray,
+    nu: np.ndarray,
+    scr: np.ndarray,
+) -> bool:
+    """Every drone's ``F_i`` and multipliers for the coupling multipliers nu.
+
+    ``q = W_i^T nu``, ``t = L^-1 beta - V q``, ``F = H^-1 q + V^T t``; then one projection
+    onto the active rows, ``delta = L^-1 (beta - N F)``, ``F += V^T delta``, ``t += delta``
+    (F is a difference of terms of size ``|H^-1 q|``, which is huge when the slack stage
+    leaves a large wrench unallocated: this restores ``N F = beta`` to round-off of F and
+    keeps stationarity exact); ``u = L^-T t``. Returns True if a multiplier is negative.
+    """
+    q = scr[45]
+    t = scr[38]
+    r = scr[39]
+    negative = False
+    for i in range(drone.shape[0]):
+        _wt_mul(drone[i, 0:3], nu, q)
+        wf = ws_f[i]
+        F = wf[_F]
+        for c in range(6):
+            F[c] = drone[i, 9 + c] * q[c]
+        k = ws_i[i, 0]
+        if k == 0:
+            continue
+        for j in range(k):
+            s = wf[_GAM, j]
+            for c in range(6):
+                s -= wf[_V + j, c] * q[c]
+            t[j] = s
+        for c in range(6):
+            s = 0.0
+            for j in range(k):
+                s += wf[_V + j, c] * t[j]
+            F[c] += s
+        L = wf[_L : _L + 6]
+        for j in range(k):
+            code = ws_i[i, 2 + j]
+            row = code >> 1
+            sg = 1.0 - 2.0 * (code & 1)
+            s = _rhs(ws_b[i], code)
+            for c in range(6):
+                s -= sg * rows[i, row, c] * F[c]
+            r[j] = s
+        _forward(L, k, r, r)
+        for c in range(6):
+            s = 0.0
+            for j in range(k):
+                s += wf[_V + j, c] * r[j]
+            F[c] += s
+        for j in range(k):
+            t[j] += r[j]
+        u = wf[_U]
+        _back(L, k, t, u)
+        for j in range(k):
+            if u[j] < 0.0:
+                negative = True
+    return negative
+
+
+@njit(cache=True, fastmath=False)
+def _assemble(
+    params: np.ndarray, inv_s: float, ws_f: np.ndarray, ws_i: np.ndarray, M: np.ndarray
+) -> None:
+    """``M = G + I/s - sum_i P_i`` from scratch."""
+    for r in range(6):
+        for c in range(6):
+            M[r, c] = params[1 + r, c]
+        M[r, r] += inv_s
+    for i in range(ws_f.shape[0]):
+        if ws_i[i, 0] == 0:
+            continue
+        for r in range(6):
+            for c in range(6):
+                M[r, c] -= ws_f[i, _P + r, c]
+
+
+@njit(cache=True, fastmath=False)
+def _greedy(
+    rows: np.ndarray,
+    drone: np.ndarray,
+    params: np.ndarray,
+    inv_s: float,
+    ws_f: np.ndarray,
+    ws_i: np.ndarray,
+    ws_b: np.ndarray,
+    M: np.ndarray,
+    LM: np.ndarray,
+    floor: float,
+    scr: np.ndarray,
+) -> None:
+    """Rebuild the working sets row by row, skipping rows that make M singular.
+
+    Used when the warm start's rows, all together, fix a direction of the coupling (the
+    Schur complement ``M (+ I/s)`` is singular to the pivot floor).
+    """
+    n = rows.shape[0]
+    for r in range(6):
+        for c in range(6):
+            M[r, c] = params[1 + r, c]
+        M[r, r] += inv_s
+    _chol6(M, LM, floor)
+    Mt = scr[24:30]
+    LMt = scr[30:36]
+    N = scr[0:6]
+    Y = scr[6:12]
+    lrow = scr[40]
+    w = scr[46]
+    vrow = scr[47]
+    for i in range(n):
+        d = drone[i, 0:3]
+        hinv = drone[i, 9:15]
+        wf = ws_f[i]
+        L = wf[_L : _L + 6]
+        V = wf[_V : _V + 6]
+        P = wf[_P : _P + 6]
+        codes = ws_i[i, 2:8]
+        k_src = ws_i[i, 0]
+        for r in range(6):
+            for c in range(6):
+                P[r, c] = 0.0
+        k = 0
+        mask = 0
+        for j in range(k_src):
+            code = codes[j]
+            row = code >> 1
+            sg = 1.0 - 2.0 * (code & 1)
+            for c in range(6):
+                N[k, c] = sg * rows[i, row, c]
+                Y[k, c] = hinv[c] * N[k, c]
+            dd, nn = _chol_append(L, N, k, N[k], Y[k], lrow)
+            if not dd > _DEP_TOL * nn:
+                continue
+            piv = math.sqrt(dd)
+            for c in range(6):
+                s = Y[k, c]
+                for q in range(k):
+                    s -= lrow[q] * V[q, c]
+                vrow[c] = s / piv
+            _w_mul(d, vrow, w)
+            for r in range(6):
+                for c in range(6):
+                    Mt[r, c] = M[r, c] - w[r] * w[c]
+            if _chol6(Mt, LMt, floor):
+                continue
+            for q in range(k):
+                L[k, q] = lrow[q]
+            L[k, k] = piv
+            for c in range(6):
+                V[k, c] = vrow[c]
+            for r in range(6):
+                for c in range(6):
+                    M[r, c] = Mt[r, c]
+                    LM[r, c] = LMt[r, c]
+                    P[r, c] += w[r] * w[c]
+            codes[k] = code
+            mask |= 1 << code
+            k += 1
+        ws_i[i, 0] = k
+        ws_i[i, 1] = mask
+        _gamma(wf, codes, k, ws_b[i])
+
+
+@njit(cache=True, fastmath=False)
+def _most_violated(
+    rows: np.ndarray, ws_f: np.ndarray, ws_i: np.ndarray, ws_b: np.ndarray, tol: float
+) -> tuple[int, int, int]:
+    """``(drone, row, side)`` of the row furthest outside its bounds, or drone -1.
+
+    Distances are scaled by 1/|c| (so in units of F); rows within ``tol`` do not count.
+    """
+    n, m = rows.shape[0], rows.shape[1]
+    best = tol
+    bi = -1
+    br = 0
+    bs = 0
+    for i in range(n):
+        mask = ws_i[i, 1]
+        F = ws_f[i, _F]
+        f0, f1, f2, f3, f4, f5 = F[0], F[1], F[2], F[3], F[4], F[5]
+        for row in range(m):
+            if (mask >> (2 * row)) & 3:
+                continue
+            c = rows[i, row]
+            a = c[0] * f0 + c[1] * f1 + c[2] * f2 + c[3] * f3 + c[4] * f4 + c[5] * f5
+            v = (ws_b[i, 0, row] - a) * c[9]
+            if v > best:
+                best = v
+                bi = i
+                br = row
+                bs = 0
+            v = (a - ws_b[i, 1, row]) * c[9]
+            if v > best:
+                best = v
+                bi = i
+                br = row
+                bs = 1
+    return bi, br, bs
+
+
+@njit(cache=True, fastmath=False)
+def _kkt(
+    b: np.ndarray,
+    inv_s: float,
+    rows: np.ndarray,
+    drone: np.ndarray,
+    ws_f: np.ndarray,
+    ws_i: np.ndarray,
+    ws_b: np.ndarray,
+    LM: np.ndarray,
+    scr: np.ndarray,
+) -> bool:
+    """Solve the KKT system of the current working sets (factor LM of ``M + I/s`` given).
+
+    ``nu`` (scratch row 36) from the Schur complement, every drone's F and multipliers, then
+    iterative refinement of nu on the coupling residual ``b - W F - nu / s`` computed from F
+    (the slack stage's system has condition ~ s |G|; one or two refinement steps bring F to
+    round-off). Returns True if a multiplier is negative.
+    """
+    nu = scr[36]
+    res = scr[37]
+    w = scr[46]
+    _solve_coupling(b, drone, ws_f, ws_i, LM, nu, scr)
+    negative = _primal_dual(rows, drone, ws_f, ws_i, ws_b, nu, scr)
+    scale = 0.0
+    for c in range(6):
+        scale = max(scale, abs(b[c]), abs(inv_s * nu[c]))
+    previous = _INF
+    for _ in range(3):
+        for c in range(6):
+            res[c] = b[c] - inv_s * nu[c]
+        for i in range(drone.shape[0]):
+            _w_mul(drone[i, 0:3], ws_f[i, _F], w)
+            for c in range(6):
+                res[c] -= w[c]
+        rn = _norm6(res)
+        if rn <= 1e-14 * max(1.0, scale) or rn > 0.25 * previous:  # done, or at round-off
+            break
+        previous = rn
+        _solve6(LM, res, res)
+        for c in range(6):
+            nu[c] += res[c]
+        negative = _primal_dual(rows, drone, ws_f, ws_i, ws_b, nu, scr)
+    return negative
+
+
+@njit(cache=True, fastmath=False)
+def _stage(
+    soft: bool,
+    b: np.ndarray,
+    rows: np.ndarray,
+    drone: np.ndarray,
+    params: np.ndarray,
+    ws_f: np.ndarray,
+    ws_i: np.ndarray,
+    ws_b: np.ndarray,
+    scr: np.ndarray,
+    tol_base: float,
+    slot: int,
+    factored: bool,
+) -> tuple[int, int]:
+    """Solve one stage from the working sets saved at column ``slot`` of ws_i.
+
+    ``factored``: every drone's L, V, P match the working set in ws_i's first columns (only
+    drones whose saved set differs are refactored). On return ws_f holds the solution (code
+    ``_OK``: the final working set's KKT solution, refined) or the last iterate, and the
+    final working set is in ws_i (first columns and the slot). Returns ``(code, steps)``:
+    steps counts rows added to or dropped from the working sets.
+    """
+    n, m = rows.shape[0], rows.shape[1]
+    inv_s = 1.0 / params[0, P_SLACK] if soft else 0.0
+    floor = 0.1 * inv_s if soft else params[0, P_PIV_TOL]
+    M = scr[12:18]
+    LM = scr[18:24]
+    npv = scr[41]
+    a = scr[42]
+    cw = scr[43]
+    rnu = scr[44]
+    q = scr[45]
+    w = scr[46]
+    vw = scr[47]
+    lrow = scr[40]
+    # --- warm start: the previous working sets, refactored if needed, dual feasible
+    for i in range(n):
+        k = ws_i[i, slot]
+        same = factored and k == ws_i[i, 0]
+        for j in range(k):
+            if ws_i[i, slot + 2 + j] != ws_i[i, 2 + j]:
+                same = False
+        if same:
+            if k > 0:
+                _gamma(ws_f[i], ws_i[i, 2:8], k, ws_b[i])
+        else:
+            for j in range(k):
+                ws_i[i, 2 + j] = ws_i[i, slot + 2 + j]
+            k, mask = _rebuild(rows[i], drone[i], ws_f[i], ws_b[i], ws_i[i, 2:8], k, M, scr)
+            ws_i[i, 0] = k
+            ws_i[i, 1] = mask
+    _assemble(params, inv_s, ws_f, ws_i, M)
+    if _chol6(M, LM, floor):
+        _greedy(rows, drone, params, inv_s, ws_f, ws_i, ws_b, M, LM, floor, scr)
+    steps = 0
+    max_steps = 4 * n * m + 50
+    while True:
+        if not _kkt(b, inv_s, rows, drone, ws_f, ws_i, ws_b, LM, scr):
+            break
+        for i in range(n):  # drop every row with a negative multiplier, then solve again
+            k = ws_i[i, 0]
+            u = ws_f[i, _U]
+            codes = ws_i[i, 2:8]
+            kk = 0
+            for j in range(k):
+                if u[j] >= 0.0:
+                    codes[kk] = codes[j]
+                    kk += 1
+            if kk < k:
+                steps += k - kk
+                k2, mask = _rebuild(rows[i], drone[i], ws_f[i], ws_b[i], codes, kk, M, scr)
+                ws_i[i, 0] = k2
+                ws_i[i, 1] = mask
+        _assemble(params, inv_s, ws_f, ws_i, M)
+        _chol6(M, LM, floor)
+    tol = tol_base
+    code = _MAXITER
+    gi_steps = 0
+    # --- Goldfarb-Idnani: add the most violated row; drop rows whose multiplier reaches 0
+    while steps < max_steps:
+        j, p, side = _most_violated(rows, ws_f, ws_i, ws_b, tol)
+        if j < 0 and gi_steps > 0:
+            # the working set's KKT solution afresh (the iterate carries round-off); GI
+            # goes on if it shows a violation
+            _assemble(params, inv_s, ws_f, ws_i, M)
+            _chol6(M, LM, floor)
+            _kkt(b, inv_s, rows, drone, ws_f, ws_i, ws_b, LM, scr)
+            gi_steps = 0
+            j, p, side = _most_violated(rows, ws_f, ws_i, ws_b, tol)
+        if j < 0:
+            code = _OK
+            break
+        sg = 1.0 - 2.0 * side
+        hinv_j = drone[j, 9:15]
+        for c in range(6):
+            npv[c] = sg * rows[j, p, c]
+        bp = ws_b[j, 0, p] if side == 0 else -ws_b[j, 1, p]
+        sp = -bp
+        for c in range(6):
+            sp += npv[c] * ws_f[j, _F, c]
+        up = 0.0
+        added = False
+        infeasible = False
+        while steps < max_steps:
+            steps += 1
+            gi_steps += 1
+            kj = ws_i[j, 0]
+            Vj = ws_f[j, _V : _V + 6]
+            # a = J_j n_p, lrow = V_j n_p, dd = n_p^T J_j n_p (drone j alone)
+            nn = 0.0
+            for c in range(6):
+                nn += npv[c] * hinv_j[c] * npv[c]
+            dd = nn
+            for q2 in range(kj):
+                s = 0.0
+                for c in range(6):
+                    s += Vj[q2, c] * npv[c]
+                lrow[q2] = s
+                dd -= s * s
+            own_dep = kj == 6 or not dd > _DEP_TOL * nn
+            zn = 0.0
+            if own_dep:
+                for c in range(6):
+                    rnu[c] = 0.0
+            else:
+                for c in range(6):
+                    s = hinv_j[c] * npv[c]
+                    for q2 in range(kj):
+                        s -= Vj[q2, c] * lrow[q2]
+                    a[c] = s
+                _w_mul(drone[j, 0:3], a, cw)
+                _solve6(LM, cw, rnu)
+                zn = dd
+                for c in range(6):
+                    zn -= cw[c] * rnu[c]
+            dep = own_dep or not zn > _DEP_TOL * nn
+            # directions: r_i (multipliers, -), z_i (primal) of every drone; dual step bound
+            t1 = _INF
+            bl = -1
+            bj = -1
+            for i in range(n):
+                ki = ws_i[i, 0]
+                wf = ws_f[i]
+                _wt_mul(drone[i, 0:3], rnu, q)
+                for c in range(6):
+                    q[c] = -q[c]
+                if i == j:
+                    for c in range(6):
+                        q[c] += npv[c]
+                for q2 in range(ki):
+                    s = 0.0
+                    for c in range(6):
+                        s += wf[_V + q2, c] * q[c]
+                    vw[q2] = s
+                for c in range(6):
+                    s = drone[i, 9 + c] * q[c]
+                    for q2 in range(ki):
+                        s -= wf[_V + q2, c] * vw[q2]
+                    wf[_Z, c] = s
+                if ki == 0:
+                    continue
+                r = wf[_R]
+                _back(wf[_L : _L + 6], ki, vw, r)
+                for q2 in range(ki):
+                    if r[q2] > 0.0:
+                        tt = wf[_U, q2] / r[q2]
+                        if tt < t1:
+                            t1 = tt
+                            bl = i
+                            bj = q2
+            if dep:
+                if bl < 0:
+                    infeasible = True
+                    break
+                t = t1
+            else:
+                t = min(t1, -sp / zn)
+            for i in range(n):
+                ki = ws_i[i, 0]
+                wf = ws_f[i]
+                for q2 in range(ki):
+                    wf[_U, q2] -= t * wf[_R, q2]
+                if not dep:
+                    for c in range(6):
+                        wf[_F, c] += t * wf[_Z, c]
+            up += t
+            if not dep and t >= -sp / zn:
+                # full step: row p joins drone j's working set
+                piv = math.sqrt(dd)
+                wf = ws_f[j]
+                L = wf[_L : _L + 6]
+                g = wf[_GAM]
+                for q2 in range(kj):
+                    L[kj, q2] = lrow[q2]
+                L[kj, kj] = piv
+                gk = bp
+                for c in range(6):
+                    Vj[kj, c] = a[c] / piv
+                for q2 in range(kj):
+                    gk -= lrow[q2] * g[q2]
+                g[kj] = gk / piv
+                _w_mul(drone[j, 0:3], Vj[kj], w)
+                _add_share(wf[_P : _P + 6], M, w)
+                code_p = 2 * p + side
+                ws_i[j, 2 + kj] = code_p
+                ws_i[j, 0] = kj + 1
+                ws_i[j, 1] |= 1 << code_p
+                wf[_U, kj] = up
+                _chol6(M, LM, floor)
+                added = True
+                break
+            # partial step: the blocking row leaves its drone's working set
+            if not dep:
+                sp += t * zn
+            _drop(rows[bl], drone[bl], ws_f[bl], ws_b[bl], ws_i[bl], bj, M, scr)
+            _chol6(M, LM, floor)
+        if infeasible:
+            code = _INFEASIBLE
+            break
+        if not added:
+            break
+    for i in range(n):
+        k = ws_i[i, 0]
+        ws_i[i, slot] = k
+        for j in range(k):
+            ws_i[i, slot + 2 + j] = ws_i[i, 2 + j]
+    return code, steps
+
+
+# ----------------------------------------------------------------------------- entry points
+@njit(cache=True, fastmath=False)
+def _prepare(rows: np.ndarray, limits: np.ndarray, ws_b: np.ndarray, up_body: np.ndarray) -> float:
+    """Bounds of this call, ``limits - offset . up``, into ws_b.
+
+    Returns the absolute feasibility tolerance of the rows (N, or N m for torque boxes).
+    """
+    n, m = rows.shape[0], rows.shape[1]
+    bscale = 0.0
+    u0, u1, u2 = up_body[0], up_body[1], up_body[2]
+    for i in range(n):
+        for r in range(m):
+            off = rows[i, r, 6] * u0 + rows[i, r, 7] * u1 + rows[i, r, 8] * u2
+            lo = limits[i, r, 0] - off
+            hi = limits[i, r, 1] - off
+            ws_b[i, 0, r] = lo
+            ws_b[i, 1, r] = hi
+            bscale = max(bscale, abs(lo), abs(hi))
+    return _PTOL * (1.0 + bscale)
+
+
+@njit(cache=True, fastmath=False)
+def _thrusts_residual(
+    rows: np.ndarray,
+    limits: np.ndarray,
+    drone: np.ndarray,
+    i: int,
+    up_body: np.ndarray,
+    F_out: np.ndarray,
+    res_out: np.ndarray,
+    thr_out: np.ndarray,
+    bound_tol: float,
+) -> bool:
+    """Drone i's thrusts ``A_i F_i + C_i z_B`` into thr_out; ``W_i F_i`` off res_out.
+
+    Returns True if the thrusts are within the margin box to ``bound_tol`` (N).
+    """
+    within = True
+    for k in range(4):
+        t = rows[i, k, 6] * up_body[0] + rows[i, k, 7] * up_body[1] + rows[i, k, 8] * up_body[2]
+        for c in range(6):
+            t += rows[i, k, c] * F_out[i, c]
+        thr_out[i, k] = t
+        if t < limits[i, k, 0] - bound_tol or t > limits[i, k, 1] + bound_tol:
+            within = False
+    d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]
+    f0, f1, f2 = F_out[i, 0], F_out[i, 1], F_out[i, 2]
+    res_out[0] -= f0
+    res_out[1] -= f1
+    res_out[2] -= f2
+    res_out[3] -= d1 * f2 - d2 * f1 + F_out[i, 3]
+    res_out[4] -= d2 * f0 - d0 * f2 + F_out[i, 4]
+    res_out[5] -= d0 * f1 - d1 * f0 + F_out[i, 5]
+    return within
+
+
+@njit(cache=True, fastmath=False)
+def _collect(
+    rows: np.ndarray,
+    limits: np.ndarray,
+    drone: np.ndarray,
+    ws_f: np.ndarray,
+    b: np.ndarray,
+    up_body: np.ndarray,
+    F_out: np.ndarray,
+    res_out: np.ndarray,
+    thr_out: np.ndarray,
+    bound_tol: float,
+) -> bool:
+    """The solution in ws_f, simple boxes clipped, into F_out; thrusts; ``b - W F``.
+
+    Returns True if every thrust is within its margin box to ``bound_tol``.
+    """
+    n, m = rows.shape[0], rows.shape[1]
+    for c in range(6):
+        res_out[c] = b[c]
+    within = True
+    for i in range(n):
+        for c in range(6):
+            F_out[i, c] = ws_f[i, _F, c]
+        for r in range(4, m):
+            comp = int(rows[i, r, 10])
+            if comp >= 0:
+                F_out[i, comp] = min(max(F_out[i, comp], limits[i, r, 0]), limits[i, r, 1])
+        ok = _thrusts_residual(rows, limits, drone, i, up_body, F_out, res_out, thr_out, bound_tol)
+        within = within and ok
+    return within
+
+
+@njit(cache=True, fastmath=False)
+def allocate_body(
+    model: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    wrench_body: np.ndarray,
+    up_body: np.ndarray,
+    F_out: np.ndarray,
+    res_out: np.ndarray,
+    thr_out: np.ndarray,
+    info: np.ndarray,
+) -> int:
+    """The two-stage allocation of :meth:`ct_pin.allocation.QpAllocator.allocate`, payload axes.
+
+    Hard stage (``W F = b``); if it is solved, within the bounds (``BOUND_TOL``) and exact
+    (``WRENCH_TOL``): ok. Else the soft stage (slack): ok or best_effort by its residual, if
+    within the bounds. Else the weighted pseudo-inverse: solver_failed (and the warm starts
+    are forgotten). The simple boxes are clipped as the Python path does. Each stage starts
+    from its own final working sets of the previous call (the soft stage from the hard
+    stage's if it did not run then), kept in ``work``: in a run of unreachable demands the
+    hard stage meets its infeasibility again in a few steps.
+
+    Args:
+        model: ``(rows, limits, drone, params)``, see the module docstring.
+        work: ``(ws_f, ws_i, ws_b, scratch)``, see the module docstring.
+        wrench_body: desired object wrench ``F_o^B`` about the CG, payload axes (N, N m), (6,).
+        up_body: world up in payload axes ``R^T e_z``, (3,).
+        F_out: contact wrenches ``F_i^B`` at each mount, payload axes (N, N m), (n, 6), written.
+        res_out: unallocated wrench ``F_o^B - W F`` (N, N m), (6,), written.
+        thr_out: implied rotor thrusts (N), (n, 4), written.
+        info: (4,) int64, written: hard-stage steps and code, soft-stage steps and code
+            (:data:`STAGE_CODES`; ``not run`` when skipped); steps count working-set rows
+            added or dropped.
+
+    Returns:
+        ``STATUS_OK``, ``STATUS_BEST_EFFORT`` or ``STATUS_SOLVER_FAILED``.
+
+    """
+    rows, limits, drone, params = model
+    ws_f, ws_i, ws_b, scr = work
+    n = rows.shape[0]
+    b = wrench_body
+    tol_base = _prepare(rows, limits, ws_b, up_body)
+    bound_tol = params[0, P_BOUND_TOL]
+    tol_w = params[0, P_WRENCH_TOL] * max(1.0, _norm6(b))
+    info[0] = 0
+    info[1] = _NOT_RUN
+    info[2] = 0
+    info[3] = _NOT_RUN
+    for stage in range(2):  # 0: hard, 1: soft (one call site each: shorter compile)
+        soft = stage == 1
+        if soft and ws_i[0, _SLOT_SOFT + 1] == 0:  # start from the hard stage's final sets
+            for i in range(n):
+                ws_i[i, _SLOT_SOFT] = ws_i[i, 0]
+                for j in range(6):
+                    ws_i[i, _SLOT_SOFT + 2 + j] = ws_i[i, 2 + j]
+        slot = _SLOT_SOFT if soft else _SLOT_HARD
+        code, steps = _stage(
+            soft, b, rows, drone, params, ws_f, ws_i, ws_b, scr, tol_base, slot, True
+        )
+        if soft:
+            ws_i[0, _SLOT_SOFT + 1] = 1
+        info[2 * stage] = steps
+        info[2 * stage + 1] = code
+        if code != _OK:
+            continue
+        within = _collect(rows, limits, drone, ws_f, b, up_body, F_out, res_out, thr_out, bound_tol)
+        exact = _norm6(res_out) <= tol_w
+        if within and (soft or exact):
+            if not soft:
+                ws_i[0, _SLOT_SOFT + 1] = 0  # the soft stage's working sets are out of date
+            return STATUS_OK if exact else STATUS_BEST_EFFORT
+        info[2 * stage + 1] = _BOUNDS_VIOLATED if not within else _RESIDUAL
+    # weighted pseudo-inverse F_i = H_i^-1 W_i^T G^-1 b; forget the working sets
+    for i in range(n):
+        for j in range(WS_I_COLS):
+            ws_i[i, j] = 0
+        for r in range(6):
+            for c in range(6):
+                ws_f[i, _P + r, c] = 0.0
+    mu = scr[36]
+    q = scr[45]
+    _solve6(params[7:13], b, mu)
+    for c in range(6):
+        res_out[c] = b[c]
+    for i in range(n):
+        _wt_mul(drone[i, 0:3], mu, q)
+        for c in range(6):
+            F_out[i, c] = drone[i, 9 + c] * q[c]
+        _thrusts_residual(rows, limits, drone, i, up_body, F_out, res_out, thr_out, bound_tol)
+    return STATUS_SOLVER_FAILED
+
+
+@njit(cache=True, fastmath=False)
+def allocate_world(
+    rows: np.ndarray,
+    limits: np.ndarray,
+    drone: np.ndarray,
+    params: np.ndarray,
+    ws_f: np.ndarray,
+    ws_i: np.ndarray,
+    ws_b: np.ndarray,
+    scratch: np.ndarray,
+    R: np.ndarray,
+    wrench_world: np.ndarray,
+    F_world: np.ndarray,
+    res_world: np.ndarray,
+    thrusts: np.ndarray,
+    active: np.ndarray,
+    info: np.ndarray,
+) -> int:
+    """:func:`allocate_body` in world axes, into the outputs of ``AllocationResult``.
+
+    Args:
+        rows: constraint rows (n, m, 11), see the module docstring.
+        limits: row bounds before offsets (n, m, 2).
+        drone: mount vectors and weights (n, 15).
+        params: scalars, G and its Cholesky factor (13, 6).
+        ws_f: per-drone solver state (n, 23, 6).
+        ws_i: working sets (n, 8), int64.
+        ws_b: bounds of the call (n, 2, m).
+        scratch: (SCRATCH_ROWS, 6).
+        R: payload attitude ``R_world_body`` (3, 3).
+        wrench_world: desired object wrench ``F_o^d`` about the CG, world axes (N, N m), (6,).
+        F_world: written: contact wrenches ``F_i^d`` at each mount, world axes (n, 6).
+        res_world: written: unallocated wrench ``F_o^d - W F^d``, world axes (6,).
+        thrusts: written: implied rotor thrusts (N), (n, 4).
+        active: written: per rotor -1 at/below its lower margin bound (to ``BOUND_TOL``; also
+            a dead rotor), +1 at/above the upper, else 0; int8 (n, 4).
+        info: written: see :func:`allocate_body`, int64 (4,).
+
+    Returns:
+        The :func:`allocate_body` status, or ``STATUS_NON_FINITE`` (nothing solved, outputs
+        untouched) if R or the wrench is not finite.
+
+    """
+    n = rows.shape[0]
+    for r in range(3):
+        for c in range(3):
+            if not math.isfinite(R[r, c]):
+                return STATUS_NON_FINITE
+    for c in range(6):
+        if not math.isfinite(wrench_world[c]):
+            return STATUS_NON_FINITE
+    wb = scratch[48]
+    up = scratch[49]
+    resb = scratch[50]
+    for c in range(3):
+        wb[c] = R[0, c] * wrench_world[0] + R[1, c] * wrench_world[1] + R[2, c] * wrench_world[2]
+        wb[3 + c] = (
+            R[0, c] * wrench_world[3] + R[1, c] * wrench_world[4] + R[2, c] * wrench_world[5]
+        )
+        up[c] = R[2, c]
+    status = allocate_body(
+        (rows, limits, drone, params),
+        (ws_f, ws_i, ws_b, scratch),
+        wb,
+        up,
+        F_world,
+        resb,
+        thrusts,
+        info,
+    )
+    for r in range(3):
+        res_world[r] = R[r, 0] * resb[0] + R[r, 1] * resb[1] + R[r, 2] * resb[2]
+        res_world[3 + r] = R[r, 0] * resb[3] + R[r, 1] * resb[4] + R[r, 2] * resb[5]
+    tol = params[0, P_BOUND_TOL]
+    for i in range(n):
+        f0, f1, f2 = F_world[i, 0], F_world[i, 1], F_world[i, 2]
+        t0, t1, t2 = F_world[i, 3], F_world[i, 4], F_world[i, 5]
+        for r in range(3):
+            F_world[i, r] = R[r, 0] * f0 + R[r, 1] * f1 + R[r, 2] * f2
+            F_world[i, 3 + r] = R[r, 0] * t0 + R[r, 1] * t1 + R[r, 2] * t2
+        for k in range(4):
+            t = thrusts[i, k]
+            if t <= limits[i, k, 0] + tol:
+                active[i, k] = -1
+            elif t >= limits[i, k, 1] - tol:
+                active[i, k] = 1
+            else:
+                active[i, k] = 0
+    return status
+
+
+@njit(cache=True, fastmath=False)
+def solve_stage(
+    model: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    b: np.ndarray,
+    soft: bool,
+    refactor: bool,
+    F_out: np.ndarray,
+    nu_out: np.ndarray,
+) -> tuple[int, int]:
+    """One stage alone, with the bounds as given in ``model``'s limits (offsets ignored).
+
+    Args:
+        model: ``(rows, limits, drone, params)``.
+        work: ``(ws_f, ws_i, ws_b, scratch)``; the working sets warm-start the solve.
+        b: right-hand side of the coupling equalities (6,).
+        soft: False for the hard stage ``W F = b``, True for ``W F + e = b`` with slack.
+        refactor: True if ws_i's working sets were set from outside (factors stale); the
+            stage starts from its own saved working sets (hard or soft slot).
+        F_out: the drones' solutions ``F_i`` (n, 6), written.
+        nu_out: the coupling multipliers (6,), written (``e = nu / s`` with the slack).
+
+    Returns:
+        ``(code, GI steps)``, code as in :data:`STAGE_CODES`.
+
+    """
+    rows, limits, drone, params = model
+    ws_f, ws_i, ws_b, scr = work
+    n = rows.shape[0]
+    tol_base = _prepare(rows, limits, ws_b, np.zeros(3))
+    slot = _SLOT_SOFT if soft else _SLOT_HARD
+    code, steps = _stage(
+        soft, b, rows, drone, params, ws_f, ws_i, ws_b, scr, tol_base, slot, not refactor
+    )
+    for i in range(n):
+        for c in range(6):
+            F_out[i, c] = ws_f[i, _F, c]
+    for c in range(6):
+        nu_out[c] = scr[36, c]
+    return code, steps
+
+
+# ----------------------------------------------------------------------------- Python side
+@dataclass
+class KernelData:
+    """Model and workspace arrays of the compiled allocation (see the module docstring).
+
+    Attributes:
+        rows: (n, m, 11) constraint rows, thrust offsets, inverse norms, box components.
+        limits: (n, m, 2) row bounds before the weight offset (N; N m for torque boxes).
+        drone: (n, 15) mount vectors (m, B axes), cost weights and their inverses.
+        params: (13, 6) scalars, ``G`` and its Cholesky factor.
+        ws_f: (n, 23, 6) per-drone solver state.
+        ws_i: (n, 8) int64 working sets (the warm start).
+        ws_b: (n, 2, m) bounds of the current call.
+        scratch: (SCRATCH_ROWS, 6) scratch.
+
+    """
+
+    rows: FloatArray
+    limits: FloatArray
+    drone: FloatArray
+    params: FloatArray
+    ws_f: FloatArray
+    ws_i: np.ndarray
+    ws_b: FloatArray
+    scratch: FloatArray
+
+    @property
+    def n(self) -> int:
+        """Number of drones."""
+        return int(self.rows.shape[0])
+
+    @property
+    def model(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(rows, limits, drone, params)``."""
+        return (self.rows, self.limits, self.drone, self.params)
+
+    @property
+    def work(self) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray]:
+        """``(ws_f, ws_i, ws_b, scratch)``."""
+        return (self.ws_f, self.ws_i, self.ws_b, self.scratch)
+
+    def set_thrust_box(self, lo: FloatArray, hi: FloatArray) -> None:
+        """Set the thrust rows' bounds (N), each shape (4n,): the health-scaled margin box."""
+        self.limits[:, :4, 0] = np.reshape(lo, (self.n, 4))
+        self.limits[:, :4, 1] = np.reshape(hi, (self.n, 4))
+
+    def reset_warm_start(self) -> None:
+        """Forget the working sets: the next solve starts from the pseudo-inverse."""
+        self.ws_i[:] = 0
+        self.ws_f[:] = 0.0
+
+
+def _skew(d: FloatArray) -> FloatArray:
+    return np.array([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
+
+
+def make_kernel_data(
+    A3: FloatArray,
+    C: FloatArray,
+    d_body: FloatArray,
+    weights: FloatArray,
+    box_index: np.ndarray,
+    box_bound: FloatArray,
+    slack_penalty: float,
+    bound_tol: float,
+    wrench_tol: float,
+) -> KernelData:
+    """Pack the allocation model for the compiled solver.
+
+    Args:
+        A3: thrusts per unit contact wrench, payload axes (1/m for torques), shape (n, 4, 6).
+        C: thrust offsets per unit "world up in B axes" vector (N), shape (4n, 3).
+        d_body: CG to mount vectors, payload axes (m), shape (n, 3).
+        weights: cost weights of the components of F, shape (6n,) (``[w_f x3, w_t x3]`` per
+            drone, > 0).
+        box_index: indices into F (6n) with a simple symmetric bound, shape (nb,); every drone
+            must have the same number of them.
+        box_bound: their bounds (N or N m, >= 0), shape (nb,).
+        slack_penalty: cost weight s of the soft stage's slack.
+        bound_tol: absolute tolerance on the thrust bounds (N).
+        wrench_tol: relative tolerance on the unallocated wrench.
+
+    Returns:
+        The arrays, with a zero thrust box (set it with :meth:`KernelData.set_thrust_box`).
+
+    Raises:
+        ValueError: if the drones have different numbers of simple bounds or a row is zero.
+
+    """
+    A3 = np.asarray(A3, dtype=np.float64)
+    n = A3.shape[0]
+    box_index = np.asarray(box_index, dtype=np.intp)
+    per_drone: list[list[tuple[int, float]]] = [[] for _ in range(n)]
+    for idx, bound in zip(box_index, np.asarray(box_bound, dtype=np.float64), strict=True):
+        per_drone[int(idx) // 6].append((int(idx) % 6, float(bound)))
+    nbox = {len(p) for p in per_drone}
+    if len(nbox) != 1:
+        raise ValueError(f"every drone needs the same number of simple bounds, got {nbox}")
+    m = 4 + nbox.pop()
+    if 2 * m > 62:
+        raise ValueError(f"at most 31 rows per drone, got {m}")
+    rows = np.zeros((n, m, ROW_COLS))
+    limits = np.zeros((n, m, 2))
+    Cn = np.asarray(C, dtype=np.float64).reshape(n, 4, 3)
+    for i in range(n):
+        rows[i, :4, :6] = A3[i]
+        rows[i, :4, 6:9] = Cn[i]
+        rows[i, :4, 10] = -1.0
+        for j, (comp, bound) in enumerate(per_drone[i]):
+            rows[i, 4 + j, comp] = 1.0
+            rows[i, 4 + j, 10] = comp
+            limits[i, 4 + j] = (-bound, bound)
+    norms = np.linalg.norm(rows[:, :, :6], axis=2)
+    if np.any(norms <= 0):
+        raise ValueError("a constraint row of the allocation QP is zero")
+    rows[:, :, 9] = 1.0 / norms
+    h = np.asarray(weights, dtype=np.float64).reshape(n, 6)
+    d = np.asarray(d_body, dtype=np.float64).reshape(n, 3)
+    drone = np.ascontiguousarray(np.hstack([d, h, 1.0 / h]))
+    G = np.zeros((6, 6))
+    for i in range(n):
+        Wi = np.eye(6)
+        Wi[3:, :3] = _skew(d[i])
+        G += (Wi / h[i]) @ Wi.T
+    params = np.zeros((PARAM_ROWS, 6))
+    params[0, P_SLACK] = slack_penalty
+    params[0, P_BOUND_TOL] = bound_tol
+    params[0, P_WRENCH_TOL] = wrench_tol
+    params[0, P_G_SCALE] = float(np.max(np.diag(G)))
+    params[0, P_PIV_TOL] = 1e-10 * params[0, P_G_SCALE]
+    params[1:7] = G
+    params[7:13] = np.linalg.cholesky(G)
+    return KernelData(
+        rows=rows,
+        limits=limits,
+        drone=drone,
+        params=params,
+        ws_f=np.zeros((n, WS_F_ROWS, 6)),
+        ws_i=np.zeros((n, WS_I_COLS), dtype=np.int64),
+        ws_b=np.zeros((n, 2, m)),
+        scratch=np.zeros((SCRATCH_ROWS, 6)),
+    )
+
+
+def stage_detail(info: np.ndarray) -> str:
+    """``hard equality: ...; with slack: ...`` from :func:`allocate_body`'s info array."""
+    parts = [f"hard equality: structured: {STAGE_CODES[int(info[1])]} ({int(info[0])} steps)"]
+    if int(info[3]) != _NOT_RUN:
+        parts.append(f"with slack: structured: {STAGE_CODES[int(info[3])]} ({int(info[2])} steps)")
+    return "; ".join(parts)
+
+
+class StructuredQp:
+    """One stage of the allocation QP on the compiled solver, interface of ``_DirectDaqp``.
+
+    ``solve(lower, upper)`` takes the row bounds of ``_AllocationModel.constraint_matrix``:
+    ``[equality (6): l = u = b; thrusts (4n, offsets included); boxes (nb, in box_index
+    order)]`` and returns ``x = F`` (6n), or ``[F; e]`` (6n + 6) with the slack, ``e = b - W
+    F``. Each solve is warm-started from the previous one's working sets.
+
+    Args:
+        A3: thrusts per unit contact wrench, payload axes, shape (n, 4, 6).
+        d_body: CG to mount vectors, payload axes (m), shape (n, 3).
+        weights: cost weights of F, shape (6n,).
+        box_index: indices into F with a simple bound, shape (nb,).
+        box_bound: their bounds, shape (nb,) (replaced by the bounds given to ``solve``).
+        slack_penalty: cost weight of the slack.
+        with_slack: solve the soft stage (slack e) instead of the hard one.
+
+    """
+
+    def __init__(
+        self,
+        A3: FloatArray,
+        d_body: FloatArray,
+        weights: FloatArray,
+        box_index: np.ndarray,
+        box_bound: FloatArray,
+        slack_penalty: float,
+        with_slack: bool,
+    ) -> None:
+        n = int(np.shape(A3)[0])
+        self._data = make_kernel_data(
+            A3, np.zeros((4 * n, 3)), d_body, weights, box_index, box_bound, slack_penalty, 0, 0
+        )
+        self._with_slack = with_slack
+        self._n = n
+        self._refactor = False
+        box_index = np.asarray(box_index, dtype=np.intp)
+        m = self._data.rows.shape[1]
+        # row of l/u (after the 6 equalities) -> (drone, row of that drone)
+        self._drone_of = np.zeros(4 * n + box_index.size, dtype=np.intp)
+        self._row_of = np.zeros(4 * n + box_index.size, dtype=np.intp)
+        self._drone_of[: 4 * n] = np.repeat(np.arange(n), 4)
+        self._row_of[: 4 * n] = np.tile(np.arange(4), n)
+        seen = np.zeros(n, dtype=np.intp)
+        for j, idx in enumerate(box_index):
+            i = int(idx) // 6
+            self._drone_of[4 * n + j] = i
+            self._row_of[4 * n + j] = 4 + seen[i]
+            seen[i] += 1
+        if not np.all(seen == m - 4):  # pragma: no cover - make_kernel_data checks this
+            raise ValueError("inconsistent box_index")
+        self._F = np.zeros((n, 6))
+        self._nu = np.zeros(6)
+        #: GI steps of the last solve.
+        self.last_steps = 0
+
+    def solve(self, lower: FloatArray, upper: FloatArray) -> tuple[FloatArray | None, str]:
+        """Return ``(x, status)``; x None unless the stage was solved."""
+        lower = np.asarray(lower, dtype=np.float64)
+        upper = np.asarray(upper, dtype=np.float64)
+        b = np.ascontiguousarray(lower[:6])
+        lim = self._data.limits
+        lim[self._drone_of, self._row_of, 0] = lower[6:]
+        lim[self._drone_of, self._row_of, 1] = upper[6:]
+        code, steps = solve_stage(
+            self._data.model,
+            self._data.work,
+            b,
+            self._with_slack,
+            self._refactor,
+            self._F,
+            self._nu,
+        )
+        self._refactor = False
+        self.last_steps = int(steps)
+        if code != _OK:
+            return None, f"structured: {STAGE_CODES[code]} ({steps} steps)"
+        F = self._F.ravel().copy()
+        if not self._with_slack:
+            return F, f"structured: optimal ({steps} steps)"
+        d = self._data.drone[:, :3]
+        f, tau = self._F[:, :3], self._F[:, 3:]
+        W_F = np.concatenate([f.sum(axis=0), (np.cross(d, f) + tau).sum(axis=0)])
+        return np.concatenate([F, b - W_F]), f"structured: optimal ({steps} steps)"
+
+    def restart_from(self, x: FloatArray) -> None:
+        """Warm-start the next solve at x.
+
+        Each drone's working set becomes the rows that x meets with equality under the last
+        bounds (x: F (6n), or [F; e] with the slack).
+        """
+        F = np.reshape(np.asarray(x, dtype=np.float64)[: 6 * self._n], (self._n, 6))
+        rows, lim, ws_i = self._data.rows, self._data.limits, self._data.ws_i
+        slot = _SLOT_SOFT if self._with_slack else _SLOT_HARD
+        ws_i[:, slot : slot + 8] = 0
+        for i in range(self._n):
+            a = rows[i, :, :6] @ F[i]
+            k = 0
+            for r in range(rows.shape[1]):
+                tol = 1e-9 * (1.0 + abs(a[r]))
+                for side in (0, 1):
+                    if k < 6 and abs(a[r] - lim[i, r, side]) <= tol:
+                        ws_i[i, slot + 2 + k] = 2 * r + side
+                        k += 1
+                        break
+            ws_i[i, slot] = k
+        self._refactor = True
