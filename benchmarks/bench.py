@@ -180,12 +180,21 @@ def fused_breakdown_us(sc: Scenario, reps: int) -> dict[str, dict[str, float]]:
     return {"python": python, "compiled": compiled}
 
 
-def full_us(sc: Scenario) -> tuple[float, dict[str, Any]]:
-    """Time per control step (us) of ``run`` (loop only, setup excluded), and its summary."""
-    res = run(sc)
-    s = res.summary
-    steps = max(1, round(s["duration_s"] * sc.rates.control_hz))
-    return s["wall_time_s"] / steps * 1e6, s
+def full_us(sc: Scenario, repeat_below_s: float = 0.0) -> tuple[float, dict[str, Any]]:
+    """Time per control step (us) of ``run`` (loop only, setup excluded), and its summary.
+
+    A run shorter than ``repeat_below_s`` of wall time is repeated twice more and the median
+    kept (short runs are the noisiest).
+    """
+    times = []
+    for _ in range(3):
+        res = run(sc)
+        s = res.summary
+        steps = max(1, round(s["duration_s"] * sc.rates.control_hz))
+        times.append(s["wall_time_s"] / steps * 1e6)
+        if s["wall_time_s"] >= repeat_below_s:
+            break
+    return float(np.median(times)), s
 
 
 def stages_us(sc: Scenario, steps: int) -> dict[str, float]:
@@ -241,16 +250,28 @@ def paper_run_rss() -> dict[str, float]:
     code = (
         "import resource, time, sys\n"
         f"sys.path.insert(0, {str(ROOT)!r})\n"
+        "from numba.core import event\n"
+        "compiled = []\n"
+        "class Count(event.Listener):\n"
+        "    def on_start(self, e): compiled.append(1)\n"
+        "    def on_end(self, e): pass\n"
+        "event.register('numba:compile', Count())\n"
         "from ct_pin.config import load_scenario\n"
         "from ct_pin.simulation import run\n"
         f"sc = load_scenario({str(PAPER)!r})\n"
         "t = time.perf_counter(); s = run(sc).summary\n"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "
-        "time.perf_counter() - t, s['real_time_factor'], s['final_position_error_m'])\n"
+        "time.perf_counter() - t, s['real_time_factor'], s['final_position_error_m'], "
+        "len(compiled))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    rss, wall, rtf, err = (float(x) for x in out.stdout.split()[-4:])
-    return {"peak_rss_MB": rss, "wall_s": wall, "real_time_factor": rtf, "final_error_m": err}
+    rss, wall, rtf, err, compiled = (float(x) for x in out.stdout.split()[-5:])
+    # A kernel compiled in that process (numba's cache stale, e.g. right after an edit) costs
+    # ~100 MB of LLVM memory that a run from a warm cache does not have: reported, not hidden.
+    return {
+        "peak_rss_MB": rss, "wall_s": wall, "real_time_factor": rtf, "final_error_m": err,
+        "kernels_compiled_in_process": int(compiled),
+    }  # fmt: skip
 
 
 def meshcat_ratio(sc: Scenario) -> dict[str, float] | None:
@@ -301,6 +322,12 @@ def main(argv: list[str] | None = None) -> int:
         warm = replace_field(load_scenario(TUNED), "duration", 0.2)
         run(warm)
         run(replace_field(warm, "loop", "staged"))
+        for solver in solvers:  # each QP path's kernels are loaded once, outside the timings
+            run(
+                replace_field(
+                    replace_field(warm, "allocator.type", "qp"), "allocator.solver", solver
+                )
+            )
         for n in sizes:
             print(f"n = {n} ...", flush=True)
             light = (
@@ -323,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
             for solver in solvers:
                 cases[f"qp {solver}, bounds active"] = scenario(heavy, "qp", solver, seconds, True)
             for name, sc in cases.items():
-                us, summary = full_us(sc)
+                us, summary = full_us(sc, repeat_below_s=2.0)
                 row[name] = {
                     "us_per_step": us,
                     "ratio_to_floor": us / row["floor_us"],
@@ -461,7 +488,8 @@ def markdown(r: dict[str, Any]) -> str:
         p = r["paper_600s"]
         lines.append(
             f"600 s paper run: peak RSS {p['peak_rss_MB']:.0f} MB, {p['wall_s']:.0f} s wall "
-            f"({p['real_time_factor']:.1f}x real time), final error {p['final_error_m']:.4f} m"
+            f"({p['real_time_factor']:.1f}x real time), final error {p['final_error_m']:.4f} m, "
+            f"{p.get('kernels_compiled_in_process', '?')} kernels compiled in that process"
         )
     if r.get("meshcat"):
         m = r["meshcat"]

@@ -151,7 +151,7 @@ class AllocationLimits:
     force_weight: float = 1.0
     torque_weight: float = 1.0
     slack_weight: float = 1e6
-    solver: str = "osqp"
+    solver: str = "structured"
 
     def __post_init__(self) -> None:
         _check_finite("thrust_min", self.thrust_min, None)

@@ -271,9 +271,10 @@ class AllocatorConfig:
         torque_max: bound on each contact-torque component (N m); 0 means auto (the FL
             torque universe).
         lateral_force_max: bound on body-x/y contact forces (N); 0 means none.
-        solver: QP solver for ``qp``: ``structured`` (ct-pin's compiled solver for this
-            QP, ``ct_pin/qp_kernel.py``; same solutions as daqp, much faster) or an installed
-            qpsolvers backend (``osqp``, ``daqp``, ...).
+        solver: QP solver for ``qp``: ``structured`` (default: ct-pin's compiled solver for
+            this QP, ``ct_pin/qp_kernel.py``; same solutions as daqp to round-off, compiled
+            into the fused loop's step) or an installed qpsolvers backend (``osqp``,
+            ``daqp``, ...).
         slack_weight: weight of the unallocated wrench in the QP.
     """
 
@@ -283,7 +284,7 @@ class AllocatorConfig:
     margin: float = 0.5
     torque_max: float = 0.0
     lateral_force_max: float = 0.0
-    solver: str = "osqp"
+    solver: str = "structured"
     slack_weight: float = 1e6
 
     def __post_init__(self) -> None:

@@ -39,18 +39,28 @@ Layout of the arrays (built by :func:`make_kernel_data`; n drones, m rows per dr
 - ``params`` (13, 6): row 0 slack penalty, bound tolerance (N), wrench tolerance, pivot
   floor, ``max diag G`` (the ``P_*`` columns); rows 1-6 ``G = W H^-1 W^T``, rows 7-12 its
   Cholesky factor.
-- ``ws_f`` (n, 23, 6): per drone ``F_i``, multipliers, ``L_i``, ``V_i``, ``P_i``,
-  ``L_i^-1 beta_i`` and the step directions (the ``_F`` ... ``_Z`` rows).
+- ``ws_f`` (n, 24, 6): per drone ``F_i``, multipliers, ``L_i``, ``V_i``, ``P_i``,
+  ``L_i^-1 beta_i``, the step directions and the certificate multipliers (the ``_F`` ...
+  ``_CERT`` rows).
 - ``ws_i`` (n, 24) int64: per drone the working set ``[k, bit mask, codes (6)]`` of the
   factors in ws_f (code ``2 row + side``, side 0: lower bound), then each stage's final
   working set ``[k, flag, codes (6)]`` of the previous call: the warm starts (the soft slot's
   flag: it is from the previous call).
 - ``ws_b`` (n, 2, m): the row bounds ``[lo; hi]`` of the current call (offsets applied).
-- ``scratch`` (:data:`SCRATCH_ROWS`, 6): scratch vectors and 6x6 matrices.
+- ``scratch`` (:data:`SCRATCH_ROWS`, 6): scratch vectors and 6x6 matrices; its last two rows
+  keep the hard stage's infeasibility certificate between calls.
+
+Infeasibility certificate: when GI finds the hard stage infeasible, the row p it could not
+add satisfies ``n_p = sum_i N_i^T r_i + W^T r_nu`` with every ``r_i <= 0`` (Farkas): on the
+feasible set ``n_p^T F <= sum_i r_i^T beta_i + r_nu^T b < beta_p``. The normals are constant,
+so the next call re-evaluates that bound with its own bounds and demand (O(active rows));
+while it still proves infeasibility by a clear margin the hard stage is skipped (a run of
+unreachable demands then costs one slack solve per call), otherwise GI decides as usual.
 
 The entry points take ``model = (rows, limits, drone, params)`` and ``work = (ws_f, ws_i,
-ws_b, scratch)`` tuples and allocate nothing per call (the world-axes wrapper allocates its
-outputs), so a fused per-step kernel can call :func:`allocate_body` directly.
+ws_b, scratch)`` tuples (:func:`allocate_world` takes the arrays one by one: cheaper to call
+from Python) and write into output arrays given to them: nothing is allocated per call, so a
+fused per-step kernel can call :func:`allocate_body` directly.
 """
 
 from __future__ import annotations
@@ -92,13 +102,18 @@ _P = 14  # 14-19: P = (W V^T)(W V^T)^T
 _GAM = 20  # L^-1 beta
 _R = 21  # step: multiplier direction
 _Z = 22  # step: primal direction
-WS_F_ROWS = 23
+_CERT = 23  # the hard stage's infeasibility certificate: multipliers of the hard slot's rows
+WS_F_ROWS = 24
 # ws_i columns: the working set the factors in ws_f belong to (k, mask, codes (6)), then the
 # saved working sets of the hard and the soft stage (k, flag, codes (6)): the warm starts
 _SLOT_HARD = 8
 _SLOT_SOFT = 16
 WS_I_COLS = 24
-SCRATCH_ROWS = 52
+# scratch rows 0-51 are scratch; rows 52-53 persist between calls: the certificate's coupling
+# multipliers and [valid, drone, row, side] of its row
+_CERT_NU = 52
+_CERT_ROW = 53
+SCRATCH_ROWS = 54
 
 # params row 0: scalars; rows 1-6: G = W H^-1 W^T; rows 7-12: its lower Cholesky factor
 P_SLACK = 0  # slack penalty s of the soft stage
@@ -637,6 +652,83 @@ def _kkt(
 
 
 @njit(cache=True, fastmath=False)
+def _store_certificate(
+    rows: np.ndarray,
+    drone: np.ndarray,
+    ws_f: np.ndarray,
+    ws_i: np.ndarray,
+    j: int,
+    p: int,
+    side: int,
+    npv: np.ndarray,
+    rnu: np.ndarray,
+    scr: np.ndarray,
+) -> None:
+    """Keep GI's infeasibility certificate (the module docstring) if its identity holds.
+
+    At detection every drone's ``_R`` row holds its multipliers ``r_i`` (<= 0) for its
+    working set and ``rnu`` the coupling's; checks ``n_p = sum_i N_i^T r_i + W^T r_nu``
+    block by block to round-off before keeping them.
+    """
+    w = scr[46]
+    ok = True
+    for i in range(drone.shape[0]):
+        k = ws_i[i, 0]
+        _wt_mul(drone[i, 0:3], rnu, w)
+        scale = 1.0
+        for c in range(6):
+            scale = max(scale, abs(w[c]))
+        for q in range(k):
+            code = ws_i[i, 2 + q]
+            sg = 1.0 - 2.0 * (code & 1)
+            r = ws_f[i, _R, q]
+            ws_f[i, _CERT, q] = r
+            for c in range(6):
+                x = r * sg * rows[i, code >> 1, c]
+                w[c] += x
+                scale = max(scale, abs(x))
+        for c in range(6):
+            target = npv[c] if i == j else 0.0
+            if abs(w[c] - target) > 1e-9 * scale:
+                ok = False
+    for c in range(6):
+        scr[_CERT_NU, c] = rnu[c]
+    scr[_CERT_ROW, 0] = 1.0 if ok else 0.0
+    scr[_CERT_ROW, 1] = j
+    scr[_CERT_ROW, 2] = p
+    scr[_CERT_ROW, 3] = side
+
+
+@njit(cache=True, fastmath=False)
+def _certified_infeasible(
+    b: np.ndarray, ws_f: np.ndarray, ws_i: np.ndarray, ws_b: np.ndarray, scr: np.ndarray
+) -> bool:
+    """True if the stored certificate proves ``W F = b`` unreachable with this call's bounds.
+
+    ``beta_p - (sum_i r_i^T beta_i + r_nu^T b)`` over the hard slot's working sets (those the
+    certificate was made on) must exceed 1e-7 of the size of its terms.
+    """
+    if scr[_CERT_ROW, 0] == 0.0:
+        return False
+    j = int(scr[_CERT_ROW, 1])
+    p = int(scr[_CERT_ROW, 2])
+    side = int(scr[_CERT_ROW, 3])
+    beta_p = ws_b[j, 0, p] if side == 0 else -ws_b[j, 1, p]
+    bound = 0.0
+    scale = abs(beta_p)
+    for c in range(6):
+        x = scr[_CERT_NU, c] * b[c]
+        bound += x
+        scale += abs(x)
+    for i in range(ws_f.shape[0]):
+        for q in range(ws_i[i, _SLOT_HARD]):
+            x = ws_f[i, _CERT, q] * _rhs(ws_b[i], ws_i[i, _SLOT_HARD + 2 + q])
+            bound += x
+            scale += abs(x)
+    return beta_p - bound > 1e-7 * max(1.0, scale)
+
+
+@njit(cache=True, fastmath=False)
 def _stage(
     soft: bool,
     b: np.ndarray,
@@ -810,6 +902,8 @@ def _stage(
             if dep:
                 if bl < 0:
                     infeasible = True
+                    if not soft:
+                        _store_certificate(rows, drone, ws_f, ws_i, j, p, side, npv, rnu, scr)
                     break
                 t = t1
             else:
@@ -1011,6 +1105,11 @@ def allocate_body(
                 for j in range(6):
                     ws_i[i, _SLOT_SOFT + 2 + j] = ws_i[i, 2 + j]
         slot = _SLOT_SOFT if soft else _SLOT_HARD
+        if not soft and _certified_infeasible(b, ws_f, ws_i, ws_b, scr):
+            info[1] = _INFEASIBLE
+            continue
+        if not soft:
+            scr[_CERT_ROW, 0] = 0.0  # the stage stores a new one if it finds infeasibility
         code, steps = _stage(
             soft, b, rows, drone, params, ws_f, ws_i, ws_b, scr, tol_base, slot, True
         )
@@ -1028,6 +1127,7 @@ def allocate_body(
             return STATUS_OK if exact else STATUS_BEST_EFFORT
         info[2 * stage + 1] = _BOUNDS_VIOLATED if not within else _RESIDUAL
     # weighted pseudo-inverse F_i = H_i^-1 W_i^T G^-1 b; forget the working sets
+    scr[_CERT_ROW, 0] = 0.0
     for i in range(n):
         for j in range(WS_I_COLS):
             ws_i[i, j] = 0
@@ -1227,9 +1327,10 @@ class KernelData:
         self.limits[:, :4, 1] = np.reshape(hi, (self.n, 4))
 
     def reset_warm_start(self) -> None:
-        """Forget the working sets: the next solve starts from the pseudo-inverse."""
+        """Forget the working sets and the certificate: the next solve starts afresh."""
         self.ws_i[:] = 0
         self.ws_f[:] = 0.0
+        self.scratch[:] = 0.0
 
 
 def _skew(d: FloatArray) -> FloatArray:

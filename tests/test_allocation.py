@@ -167,7 +167,11 @@ def assert_bounds(
 
 
 def limits(**kw: object) -> AllocationLimits:
-    base: dict[str, object] = {"thrust_min": 0.0, "thrust_max": 6.0, "drag_coefficient": DRAG}
+    # osqp by default here: these tests reach into its persistent solvers; the structured
+    # solver is checked against daqp in tests/test_qp_kernel.py
+    base: dict[str, object] = {
+        "thrust_min": 0.0, "thrust_max": 6.0, "drag_coefficient": DRAG, "solver": "osqp",
+    }  # fmt: skip
     base.update(kw)
     return AllocationLimits(**base)  # type: ignore[arg-type]
 

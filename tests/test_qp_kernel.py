@@ -388,6 +388,28 @@ def test_allocator_agrees_with_daqp_along_a_rotating_attitude(n: int, folder: Pa
     assert np.median(steps) <= 1  # warm start: most calls re-solve the previous active set
 
 
+def test_sustained_unreachable_demand_reuses_the_infeasibility_certificate(folder: Path) -> None:
+    """While the demand stays out of reach the hard stage is proved infeasible by the previous
+    call's Farkas certificate (0 GI steps); results still equal daqp's, and the first
+    reachable demand is solved (the certificate no longer holds)."""
+    geometry = polygon(12, True, folder)
+    lim = heavy_limits()
+    alloc = QpAllocator(geometry, lim)
+    ref = QpAllocator(geometry, dataclasses.replace(lim, solver="daqp"))
+    hard_steps = []
+    for k in range(30):
+        R = rotation_zxy(0.01 * k, 0.02, -0.01)
+        scale = 1.5 if k < 25 else 1.0
+        res, res_ref = (
+            alloc.allocate(R, hover_wrench(geometry, R, scale)),
+            ref.allocate(R, hover_wrench(geometry, R, scale)),
+        )
+        assert_same_result(res, res_ref)
+        assert res.status == ("best_effort" if k < 25 else "ok")
+        hard_steps.append(int(alloc._kernel_info[0]))
+    assert hard_steps[0] > 0 and hard_steps[1:25] == [0] * 24
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_allocator_agrees_with_daqp_on_random_geometries(seed: int) -> None:
     rng = np.random.default_rng(100 + seed)
