@@ -260,7 +260,13 @@ def paper_run_rss() -> dict[str, float]:
         "from ct_pin.simulation import run\n"
         f"sc = load_scenario({str(PAPER)!r})\n"
         "t = time.perf_counter(); s = run(sc).summary\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "
+        "peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"
+        "try:  # ru_maxrss may carry the forking parent's high-water mark; VmHWM is this one's\n"
+        "    status = open('/proc/self/status').read().split('VmHWM:')[1]\n"
+        "    peak = int(status.split()[0]) / 1024\n"
+        "except (OSError, IndexError, ValueError):\n"
+        "    pass\n"
+        "print(peak, "
         "time.perf_counter() - t, s['real_time_factor'], s['final_position_error_m'], "
         "len(compiled))\n"
     )
@@ -376,6 +382,19 @@ def main(argv: list[str] | None = None) -> int:
                 ),
                 flush=True,
             )
+        # The paper's own scenario (paper gains and thrust law, log_hz 20), pinv, n = 3: the
+        # figure issue 8 asks for, beside the table's tuned/feedforward configuration.
+        sc_paper = replace_field(load_scenario(PAPER), "duration", seconds)
+        sim = Simulation(sc_paper)
+        floor = floor_us(sim, int(seconds * 1000))
+        us, summary = full_us(sc_paper, repeat_below_s=2.0)
+        results["paper_scenario_pinv"] = {
+            "floor_us": floor,
+            "us_per_step": us,
+            "ratio_to_floor": us / floor,
+            "real_time_factor": 1e6 / us / sc_paper.rates.control_hz,
+            "exit_status": summary["exit_status"],
+        }
         results["tracemalloc_peak_MB_tuned_30s"] = peak_memory_short(
             replace_field(load_scenario(TUNED), "duration", 30.0)
         )
@@ -480,8 +499,16 @@ def markdown(r: dict[str, Any]) -> str:
     for n, row in sizes.items():
         f = row["fl_us"]
         lines.append(f"| {n} | {f['surface (numpy, vectorised)']:.1f} | {f['exact Mamdani']:.0f} |")
+    lines += [""]
+    if r.get("paper_scenario_pinv"):
+        p = r["paper_scenario_pinv"]
+        lines.append(
+            f"Paper scenario (`configs/paper_triangle.yaml`, n = 3, pinv, FL surface): "
+            f"{p['us_per_step']:.1f} us per step, floor {p['floor_us']:.1f} us, "
+            f"{p['ratio_to_floor']:.2f}x the floor, {p['real_time_factor']:.1f}x real time"
+        )
+        lines.append("")
     lines += [
-        "",
         f"tracemalloc peak of a 30 s tuned run: {r['tracemalloc_peak_MB_tuned_30s']:.1f} MB",
     ]
     if r.get("paper_600s"):
