@@ -4,7 +4,7 @@
 #
 #   ct-pin sweep configs/sweeps/cg_offset_map.yaml            # 98 runs of 30 s
 #
-# About 7 minutes on this 2-core machine with 2 workers (QP runs cost ~3x a pinv run; pinv runs
+# About 25 s on this 2-core machine with 2 workers (a QP run costs ~0.6 s, a pinv run less: those
 # that diverge stop early). Output: runs/sweeps/cg_offset_map/ (report.md, plots/success_map.png).
 # The base shape reproduces urdf/heavy_offset.urdf exactly; the grid contains its CG (0.2, -0.05).
 name: cg_offset_map

@@ -4,7 +4,7 @@
 #
 #   ct-pin sweep configs/sweeps/noise_robustness.yaml         # 40 runs of 30 s
 #
-# About 3 minutes on this 2-core machine with 2 workers. Output: runs/sweeps/noise_robustness/.
+# About 15 s on this 2-core machine with 2 workers. Output: runs/sweeps/noise_robustness/.
 name: noise_robustness
 description: >
   paper_triangle_tuned with Gaussian F/T noise on every force component (std 0 to 32 N) and every
