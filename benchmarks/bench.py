@@ -43,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 
 from ct_pin.config import Scenario, load_scenario, replace_field  # noqa: E402
 from ct_pin.simulation import RunLog, Simulation, run  # noqa: E402
-from ct_pin.urdf_gen import regular_polygon_vertices, write_shape  # noqa: E402
+from ct_pin.urdf_gen import polygon_plate_shape, write_shape  # noqa: E402
 
 TUNED = ROOT / "configs" / "paper_triangle_tuned.yaml"
 #: The QP solvers measured (ct-pin's own first, then the qpsolvers backends it drives directly).
@@ -52,22 +52,9 @@ PAPER = ROOT / "configs" / "paper_triangle.yaml"
 
 
 def polygon_assembly(n: int, heavy: bool, folder: Path) -> Path:
-    """A regular n-gon plate with a drone at each vertex (n >= 3), written as a URDF.
-
-    Light: 0.07 kg of payload per drone, CG 10 % of the radius off centre. Heavy: 0.6 kg per
-    drone, CG 60 % of the way to drone 1 (rotor bounds become active under the QP).
-    """
-    radius = max(0.3, 0.45 * n / (2 * math.pi))
-    v = regular_polygon_vertices(n, radius)
-    cg = (0.6 if heavy else 0.1) * v[0]
-    shape = {
-        "name": f"bench_{n}_{'heavy' if heavy else 'light'}",
-        "vertices": v.tolist(),
-        "thickness": 0.01,
-        "mass": (0.6 if heavy else 0.07) * n,
-        "cg": [float(cg[0]), float(cg[1]), 0.0],
-        "mounts": "vertices",
-    }
+    """The benchmarks' regular n-gon assembly (:func:`ct_pin.urdf_gen.polygon_plate_shape`),
+    written as a URDF into ``folder``."""
+    shape = polygon_plate_shape(n, heavy)
     return write_shape(shape, folder / f"{shape['name']}.urdf")
 
 

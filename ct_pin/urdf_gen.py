@@ -341,6 +341,29 @@ def regular_polygon_vertices(n_sides: int, radius: float, rotation: float = 0.0)
     return np.stack([radius * np.cos(a), radius * np.sin(a)], axis=1)
 
 
+def polygon_plate_shape(n: int, heavy: bool) -> dict[str, Any]:
+    """A regular n-gon plate with a drone at each vertex (n >= 3): the benchmarks' assembly.
+
+    Radius ``max(0.3, 0.45 n / 2 pi)`` m (0.45 m of rim per drone), 1 cm thick. Light: 0.07 kg
+    of payload per drone, CG 10 % of the radius towards drone 1. Heavy: 0.6 kg per drone, CG
+    60 % of the way to drone 1 (with a 6 N thrust ceiling the QP's rotor bounds are active).
+
+    Returns:
+        A shape mapping for :func:`write_shape`.
+    """
+    radius = max(0.3, 0.45 * n / (2 * math.pi))
+    v = regular_polygon_vertices(n, radius)
+    cg = (0.6 if heavy else 0.1) * v[0]
+    return {
+        "name": f"bench_{n}_{'heavy' if heavy else 'light'}",
+        "vertices": v.tolist(),
+        "thickness": 0.01,
+        "mass": (0.6 if heavy else 0.07) * n,
+        "cg": [float(cg[0]), float(cg[1]), 0.0],
+        "mounts": "vertices",
+    }
+
+
 def l_shape_vertices(size_x: float, size_y: float, width_x: float, width_y: float) -> FloatArray:
     """Counter-clockwise vertices of an L-shaped outline with its outer corner at 0.
 

@@ -33,7 +33,7 @@ from ct_pin.errors import AllocationError
 from ct_pin.geometry import AssemblyGeometry
 from ct_pin.model import AssemblyModel
 from ct_pin.spatial import rotation_zxy
-from ct_pin.urdf_gen import regular_polygon_vertices, write_shape
+from ct_pin.urdf_gen import polygon_plate_shape, write_shape
 from tests.test_allocation import hover_limit, paper_triangle, random_geometry, random_rotation
 
 pytestmark = pytest.mark.skipif(not qp_kernel.AVAILABLE, reason="needs numba")
@@ -48,21 +48,11 @@ _GEOMETRIES: dict[tuple[int, bool], AssemblyGeometry] = {}
 
 
 def polygon(n: int, heavy: bool, folder: Path) -> AssemblyGeometry:
-    """The bench's regular n-gon plate (benchmarks/bench.py polygon_assembly): heavy = 0.6 kg
+    """The benchmarks' regular n-gon plate (``urdf_gen.polygon_plate_shape``): heavy = 0.6 kg
     of payload per drone with the CG 60 % of the way to drone 1."""
     key = (n, heavy)
     if key not in _GEOMETRIES:
-        radius = max(0.3, 0.45 * n / (2 * math.pi))
-        v = regular_polygon_vertices(n, radius)
-        cg = (0.6 if heavy else 0.1) * v[0]
-        shape = {
-            "name": f"poly_{n}_{int(heavy)}",
-            "vertices": v.tolist(),
-            "thickness": 0.01,
-            "mass": (0.6 if heavy else 0.07) * n,
-            "cg": [float(cg[0]), float(cg[1]), 0.0],
-            "mounts": "vertices",
-        }
+        shape = polygon_plate_shape(n, heavy)
         urdf = write_shape(shape, folder / f"{shape['name']}.urdf")
         _GEOMETRIES[key] = AssemblyModel(urdf).geometry
     return _GEOMETRIES[key]
