@@ -352,10 +352,8 @@ def fused_act(
         out[off[O_COLL] : off[O_COLL] + n], sat,
     )  # fmt: skip
     # --- the motors and the root-joint wrench
-    lim = np.empty(3)
-    lim[0], lim[1], lim[2] = sc[SC_TMIN], sc[SC_TMAX], sc[SC_LAG]
-    apply_thrusts(
-        cmd, lim, st[off[S_THRUST] : off[S_THRUST] + 4 * n].reshape((n, 4)),
+    apply_thrusts(  # thrust_min, thrust_max, lag gain: consecutive in P_SCAL
+        cmd, sc[SC_TMIN : SC_TMIN + 3], st[off[S_THRUST] : off[S_THRUST] + 4 * n].reshape((n, 4)),
         par[off[P_EFF] : off[P_EFF] + 4 * n].reshape((n, 4)),
         st[off[S_ACTUAL] : off[S_ACTUAL] + 4 * n].reshape((n, 4)),
         par[off[P_BJOINT] : off[P_BJOINT] + 24 * n].reshape((6, 4 * n)), fext,
@@ -444,8 +442,7 @@ def fused_stage_repeat(
     thr = np.zeros((n, 4))
     actual = np.zeros((n, 4))
     sat = np.empty(n, dtype=np.bool_)
-    lim = np.empty(3)
-    lim[0], lim[1], lim[2] = sc[SC_TMIN], sc[SC_TMAX], sc[SC_LAG]
+    lim = sc[SC_TMIN : SC_TMIN + 3]  # thrust_min, thrust_max, lag gain
     for _ in range(reps):
         if stage == 0:
             object_state_arrays(q, v, ost)
