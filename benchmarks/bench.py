@@ -131,7 +131,6 @@ def fused_breakdown_us(sc: Scenario, reps: int) -> dict[str, dict[str, float]]:
         loop.step()
     p = sim.plant
     log = RunLog(sim.am.n, 2)
-    rec = loop.record()
 
     def log_one() -> None:
         log.i = 0
@@ -152,7 +151,6 @@ def fused_breakdown_us(sc: Scenario, reps: int) -> dict[str, dict[str, float]]:
         f"logging per logged step (1 in {decim})": _per_call_us(log_one, reps),
         "whole step (loop.step)": _per_call_us(loop.step, reps),
     }
-    _ = rec
     compiled = {}
     kargs = (p.q, p.v, a, loop.par, loop.st, loop.out, loop.off, loop.flags, loop._fext)
     for k, name in enumerate(K.FUSED_STAGES):

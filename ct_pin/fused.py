@@ -29,6 +29,8 @@ import numpy as np
 
 from ct_pin import fused_kernels as K  # noqa: N812 - the segment constants read as K.P_*, K.O_*
 from ct_pin.allocation import PinvAllocator, QpAllocator, WeightedPinvAllocator
+from ct_pin.drone_controller import DroneOutputs
+from ct_pin.reference import Reference
 from ct_pin.spatial import FloatArray
 
 if TYPE_CHECKING:
@@ -160,14 +162,28 @@ class FusedLoop:
         st.add(K.S_STATS, np.zeros(K.N_STATS))
         self.st = st.build()
         out = _Packer(self.off)
-        sizes = {
-            K.O_STATE: 21, K.O_REF: 24, K.O_FOD: 6, K.O_FDES: 6 * n, K.O_FMEAS: 6 * n,
-            K.O_FTRUE: 6 * n, K.O_CMD: 4 * n, K.O_U: 6 * n, K.O_FLIN: 4 * n, K.O_ATT: 2 * n,
-            K.O_RZ: n, K.O_COLL: n, K.O_SAT: n, K.O_HELD: n, K.O_FBODY: 6 * n, K.O_FUSE: 6 * n,
-            K.O_UNALLOC: 6,
-        }  # fmt: skip
-        for seg, size in sizes.items():
-            out.add(seg, np.zeros(size))
+        # The outputs' layout, one table: name (None: the kernels' own buffers), segment, shape.
+        layout = (
+            ("state", K.O_STATE, (21,)),
+            ("ref", K.O_REF, (24,)),
+            ("F_o_d", K.O_FOD, (6,)),
+            ("F_des", K.O_FDES, (n, 6)),
+            ("F_meas", K.O_FMEAS, (n, 6)),
+            ("F_true", K.O_FTRUE, (n, 6)),
+            ("thrust_cmd", K.O_CMD, (n, 4)),
+            ("u", K.O_U, (n, 6)),
+            ("fl_inputs", K.O_FLIN, (n, 4)),
+            ("attitude_des", K.O_ATT, (n, 2)),
+            ("rddot_z_des", K.O_RZ, (n,)),
+            ("collective", K.O_COLL, (n,)),
+            ("saturated", K.O_SAT, (n,)),
+            ("ft_held", K.O_HELD, (n,)),
+            ("unallocated", K.O_UNALLOC, (6,)),
+            (None, K.O_FBODY, (n, 6)),
+            (None, K.O_FUSE, (n, 6)),
+        )
+        for _, seg, shape in layout:
+            out.add(seg, np.zeros(shape))
         self.out = out.build()
         noise = s.noise
         self._noisy = bool(s._std.any() or s._bias.any())
@@ -182,24 +198,9 @@ class FusedLoop:
         self._limits = np.array([sim._max_tilt, sc.limits.ground_z])
         self.stats = self._seg(self.st, K.S_STATS, K.N_STATS)
         self.views = {
-            name: self._seg(self.out, seg, size).reshape(shape)
-            for name, seg, size, shape in (
-                ("state", K.O_STATE, 21, (21,)),
-                ("ref", K.O_REF, 24, (24,)),
-                ("F_o_d", K.O_FOD, 6, (6,)),
-                ("F_des", K.O_FDES, 6 * n, (n, 6)),
-                ("F_meas", K.O_FMEAS, 6 * n, (n, 6)),
-                ("F_true", K.O_FTRUE, 6 * n, (n, 6)),
-                ("thrust_cmd", K.O_CMD, 4 * n, (n, 4)),
-                ("u", K.O_U, 6 * n, (n, 6)),
-                ("fl_inputs", K.O_FLIN, 4 * n, (n, 4)),
-                ("attitude_des", K.O_ATT, 2 * n, (n, 2)),
-                ("rddot_z_des", K.O_RZ, n, (n,)),
-                ("collective", K.O_COLL, n, (n,)),
-                ("saturated", K.O_SAT, n, (n,)),
-                ("ft_held", K.O_HELD, n, (n,)),
-                ("unallocated", K.O_UNALLOC, 6, (6,)),
-            )
+            name: self._seg(self.out, seg, int(np.prod(shape))).reshape(shape)
+            for name, seg, shape in layout
+            if name is not None
         }
         self.qp_status = 0
         # Allocation times exist only when the allocator runs from Python.
@@ -273,9 +274,7 @@ class FusedLoop:
 
         Views of the loop's buffers (valid until the next step) unless ``copy``.
         """
-        from ct_pin.drone_controller import DroneOutputs
-        from ct_pin.reference import Reference
-        from ct_pin.simulation import StepRecord
+        from ct_pin.simulation import StepRecord  # ct_pin.simulation imports this module
 
         w = {k: x.copy() for k, x in self.views.items()} if copy else self.views
         st, ref = w["state"], w["ref"]
