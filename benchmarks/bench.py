@@ -41,9 +41,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from ct_pin.config import Scenario, load_scenario, replace_field  # noqa: E402
-from ct_pin.simulation import RunLog, Simulation, run  # noqa: E402
-from ct_pin.urdf_gen import polygon_plate_shape, write_shape  # noqa: E402
+from ct_pin.config.scenario import Scenario, load_scenario, replace_field  # noqa: E402
+from ct_pin.model.shapes import polygon_plate_shape, write_shape  # noqa: E402
+from ct_pin.sim.run import RunLog, Simulation, run  # noqa: E402
 
 TUNED = ROOT / "configs" / "paper_triangle_tuned.yaml"
 #: The QP solvers measured (ct-pin's own first, then the qpsolvers backends it drives directly).
@@ -52,7 +52,7 @@ PAPER = ROOT / "configs" / "paper_triangle.yaml"
 
 
 def polygon_assembly(n: int, heavy: bool, folder: Path) -> Path:
-    """The benchmarks' regular n-gon assembly (:func:`ct_pin.urdf_gen.polygon_plate_shape`),
+    """The benchmarks' regular n-gon assembly (:func:`ct_pin.model.shapes.polygon_plate_shape`),
     written as a URDF into ``folder``."""
     shape = polygon_plate_shape(n, heavy)
     return write_shape(shape, folder / f"{shape['name']}.urdf")
@@ -122,8 +122,8 @@ def fused_breakdown_us(sc: Scenario, reps: int) -> dict[str, dict[str, float]]:
     """
     import pinocchio as pin
 
-    from ct_pin import fused_kernels as K  # noqa: N812
-    from ct_pin.fused import FusedLoop
+    from ct_pin.sim import step as K  # noqa: N812
+    from ct_pin.sim.loop import FusedLoop
 
     sim = Simulation(sc)
     loop = FusedLoop(sim)
@@ -200,8 +200,8 @@ def stages_us(sc: Scenario, steps: int) -> dict[str, float]:
 
 def fl_paths_us(n: int) -> dict[str, float]:
     """Time (us) to evaluate the FL for n drones (2n input pairs) on each path."""
-    from ct_pin.drone_controller import fuzzy_surface
-    from ct_pin.fuzzy import mamdani_exact, paper_rule_base
+    from ct_pin.control.drone import fuzzy_surface
+    from ct_pin.control.fuzzy import mamdani_exact, paper_rule_base
 
     rb = paper_rule_base()
     surf = fuzzy_surface(rb, 401)
@@ -241,8 +241,8 @@ def paper_run_rss() -> dict[str, float]:
         "    def on_start(self, e): compiled.append(1)\n"
         "    def on_end(self, e): pass\n"
         "event.register('numba:compile', Count())\n"
-        "from ct_pin.config import load_scenario\n"
-        "from ct_pin.simulation import run\n"
+        "from ct_pin.config.scenario import load_scenario\n"
+        "from ct_pin.sim.run import run\n"
         f"sc = load_scenario({str(PAPER)!r})\n"
         "t = time.perf_counter(); s = run(sc).summary\n"
         "peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"

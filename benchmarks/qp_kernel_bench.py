@@ -38,10 +38,10 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench import polygon_assembly, scenario  # noqa: E402
 
-from ct_pin.allocation import AllocationLimits, QpAllocator  # noqa: E402
-from ct_pin.geometry import AssemblyGeometry  # noqa: E402
-from ct_pin.model import AssemblyModel  # noqa: E402
-from ct_pin.simulation import Simulation, allocation_limits  # noqa: E402
+from ct_pin.control.allocation import AllocationLimits, QpAllocator  # noqa: E402
+from ct_pin.model.geometry import AssemblyGeometry  # noqa: E402
+from ct_pin.model.urdf import AssemblyModel  # noqa: E402
+from ct_pin.sim.run import Simulation, allocation_limits  # noqa: E402
 
 SOLVERS = ("structured", "daqp", "osqp")
 Calls = list[tuple[np.ndarray, np.ndarray]]

@@ -13,9 +13,9 @@ import sys
 import time
 from pathlib import Path
 
-from ct_pin.config import Scenario, load_scenario, replace_field
+from ct_pin.config.scenario import Scenario, load_scenario, replace_field
 from ct_pin.io import write_text
-from ct_pin.simulation import run
+from ct_pin.sim.run import run
 
 ROOT = Path(__file__).resolve().parent.parent
 REL = ROOT / "configs" / "reliability"

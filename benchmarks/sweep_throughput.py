@@ -32,8 +32,8 @@ sys.path.insert(0, str(ROOT))
 
 def serial_baseline(scenario: str, duration: float, runs: int) -> float:
     """Runs per minute of ``run()`` in this process (after one warm-up run)."""
-    from ct_pin.config import load_scenario, replace_field
-    from ct_pin.simulation import run
+    from ct_pin.config.scenario import load_scenario, replace_field
+    from ct_pin.sim.run import run
 
     sc = replace_field(load_scenario(scenario), "duration", duration)
     run(replace_field(sc, "duration", 0.01))
@@ -54,7 +54,7 @@ def main() -> int:
     p.add_argument("--json", help="also write the results here")
     args = p.parse_args()
 
-    from ct_pin.sweep import read_results, run_sweep, sweep_from_dict
+    from ct_pin.experiments.sweep import read_results, run_sweep, sweep_from_dict
 
     spec = sweep_from_dict(
         {

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from ct_pin.model import AssemblyModel
+from ct_pin.model.urdf import AssemblyModel
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_URDF = ROOT / "urdf" / "paper_triangle.urdf"

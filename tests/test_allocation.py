@@ -1,4 +1,4 @@
-"""Tests of ct_pin.allocation: pseudo-inverse, weighted pseudo-inverse and QP allocation."""
+"""Tests of ct_pin.control.allocation: pseudo-inverse, weighted pseudo-inverse and QP allocation."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import qpsolvers
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ct_pin.allocation import (
+from ct_pin.control.allocation import (
     ALLOCATORS,
     BOUND_TOL,
     STATUSES,
@@ -25,9 +25,9 @@ from ct_pin.allocation import (
     make_allocator,
 )
 from ct_pin.errors import AllocationError
-from ct_pin.geometry import AssemblyGeometry, DroneGeometry
-from ct_pin.grasp import grasp_matrix, weighted_pseudo_inverse
-from ct_pin.mixer import rotor_wrench_matrix
+from ct_pin.model.geometry import AssemblyGeometry, DroneGeometry
+from ct_pin.model.grasp import grasp_matrix, weighted_pseudo_inverse
+from ct_pin.model.mixer import rotor_wrench_matrix
 from ct_pin.spatial import rotation_zxy
 
 G = 9.81

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from ct_pin.cli import main
+from ct_pin.cli.main import main
 from tests.conftest import CONFIGS
 
 

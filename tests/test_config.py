@@ -6,7 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from ct_pin.config import load_scenario, replace_field, scenario_from_dict, scenario_to_dict
+from ct_pin.config.scenario import (
+    load_scenario,
+    replace_field,
+    scenario_from_dict,
+    scenario_to_dict,
+)
 from ct_pin.errors import ConfigError, CtPinError
 from tests.conftest import CONFIGS
 
@@ -86,8 +91,8 @@ def test_round_trip_and_replace() -> None:
 
 
 def test_docs_config_md_is_current() -> None:
-    from ct_pin.config import config_reference_markdown
+    from ct_pin.config.scenario import config_reference_markdown
 
     doc = (CONFIGS.parent / "docs" / "config.md").read_text()
-    hint = "regenerate: python -m ct_pin.config > docs/config.md"
+    hint = "regenerate: python -m ct_pin.config.scenario > docs/config.md"
     assert doc == config_reference_markdown(), hint

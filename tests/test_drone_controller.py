@@ -6,13 +6,13 @@ import dataclasses
 
 import numpy as np
 
-from ct_pin.config import ControllerConfig
-from ct_pin.drone_controller import DroneControllers
-from ct_pin.fuzzy import paper_rule_base
-from ct_pin.mixer import control_wrench_matrix, mixer_matrix
-from ct_pin.model import AssemblyModel
-from ct_pin.reference import Reference
-from ct_pin.sensors import object_state
+from ct_pin.config.scenario import ControllerConfig
+from ct_pin.control.drone import DroneControllers
+from ct_pin.control.fuzzy import paper_rule_base
+from ct_pin.control.reference import Reference
+from ct_pin.model.mixer import control_wrench_matrix, mixer_matrix
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.signals import object_state
 
 
 def _inputs(rng: np.random.Generator, n: int) -> tuple:

@@ -9,16 +9,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ct_pin import fused_kernels as kernels
-from ct_pin.config import Scenario, load_scenario, replace_field
+from ct_pin.config.scenario import Scenario, load_scenario, replace_field
+from ct_pin.control.object_wrench import ObjectWrench
+from ct_pin.control.reference import Reference
 from ct_pin.errors import SimulationError
-from ct_pin.fused import FusedLoop, fused_applies
-from ct_pin.model import AssemblyModel
-from ct_pin.object_wrench import ObjectWrench
-from ct_pin.plant import Plant, RotorParams
-from ct_pin.reference import Reference
-from ct_pin.sensors import object_state
-from ct_pin.simulation import Simulation, run
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.plant.dynamics import Plant, RotorParams
+from ct_pin.signals import object_state
+from ct_pin.sim import step as kernels
+from ct_pin.sim.loop import FusedLoop, fused_applies
+from ct_pin.sim.run import Simulation, run
 from tests.conftest import CONFIGS
 
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
@@ -198,7 +198,7 @@ def test_compiled_plant_equals_numpy_plant(paper_model: AssemblyModel) -> None:
 def test_non_finite_reading_is_held_on_the_fused_path(monkeypatch: pytest.MonkeyPatch) -> None:
     """A NaN F/T reading (every 10th step) is replaced by the drone's last valid one, as in the
     staged loop (``tests/test_simulation.py``): same log, same count of held readings."""
-    from ct_pin.sensors import FtSensors
+    from ct_pin.plant.sensors import FtSensors
 
     sc = _tuned(0.5)
     count = {"staged": 0, "fused": 0}

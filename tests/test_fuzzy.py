@@ -1,4 +1,4 @@
-"""Tests of ct_pin.fuzzy: exact Mamdani inference, the precomputed surface, the YAML rule base."""
+"""Tests of ct_pin.control.fuzzy: exact Mamdani inference, the surface, the YAML rule base."""
 
 from __future__ import annotations
 
@@ -12,8 +12,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ct_pin.errors import ConfigError
-from ct_pin.fuzzy import (
+from ct_pin.control.fuzzy import (
     LABELS,
     FuzzyRuleBase,
     FuzzySurface,
@@ -24,6 +23,7 @@ from ct_pin.fuzzy import (
     rule_base_from_dict,
     rule_base_to_dict,
 )
+from ct_pin.errors import ConfigError
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER_YAML = REPO / "configs" / "fuzzy" / "paper_table1.yaml"

@@ -7,17 +7,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ct_pin import kernels
-from ct_pin.config import ControllerConfig, load_scenario, replace_field
-from ct_pin.drone_controller import DroneControllers
-from ct_pin.fuzzy import paper_rule_base
-from ct_pin.model import AssemblyModel
-from ct_pin.reference import Reference
-from ct_pin.sensors import object_state
-from ct_pin.simulation import run
+from ct_pin.config.scenario import ControllerConfig, load_scenario, replace_field
+from ct_pin.control.drone import DroneControllers
+from ct_pin.control.fuzzy import paper_rule_base
+from ct_pin.control.reference import Reference
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.signals import object_state
+from ct_pin.sim.run import run
 from tests.conftest import CONFIGS
-
-pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 
 FIELDS = ("thrust_cmd", "u", "fl_inputs", "attitude_des", "rddot_z_des", "collective")
 

@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pinocchio as pin
 
-from ct_pin.model import AssemblyModel, package_dirs
+from ct_pin.model.urdf import AssemblyModel, package_dirs
 from tests.conftest import PAPER_URDF
 
 

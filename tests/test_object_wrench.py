@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ct_pin.model import AssemblyModel
-from ct_pin.object_wrench import ObjectWrench
-from ct_pin.reference import Reference, ReferenceModel
-from ct_pin.sensors import object_state
+from ct_pin.control.object_wrench import ObjectWrench
+from ct_pin.control.reference import Reference, ReferenceModel
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.signals import object_state
 
 
 def test_object_wrench_equals_hand_newton_euler(paper_model: AssemblyModel) -> None:
@@ -54,12 +54,6 @@ def test_reference_velocity_integral_and_lambda() -> None:
 
 
 def test_compiled_reference_matches_numpy_path() -> None:
-    from ct_pin import kernels
-
-    if not kernels.AVAILABLE:
-        import pytest
-
-        pytest.skip("numba is not installed")
     rng = np.random.default_rng(3)
     for mode in ("integral", "lambda"):
         args = (

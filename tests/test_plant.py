@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ct_pin.model import AssemblyModel
-from ct_pin.plant import Plant, RotorParams
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.plant.dynamics import Plant, RotorParams
 from tests.conftest import PAPER_URDF
 
 G = 9.81

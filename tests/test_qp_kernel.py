@@ -1,4 +1,4 @@
-"""Tests of ct_pin.qp_kernel: the compiled structured allocation QP solver.
+"""Tests of ct_pin.control.qp_structured: the compiled structured allocation QP solver.
 
 Oracles: daqp (through qpsolvers, tight tolerances) on the QP that build_allocation_qp builds,
 and a KKT certificate computed independently of both solvers (bounded least squares for the
@@ -17,8 +17,8 @@ import pytest
 import qpsolvers
 from scipy.optimize import lsq_linear
 
-from ct_pin import qp_kernel
-from ct_pin.allocation import (
+from ct_pin.control import qp_structured as qp_kernel
+from ct_pin.control.allocation import (
     BOUND_TOL,
     STRUCTURED,
     AllocationLimits,
@@ -30,10 +30,10 @@ from ct_pin.allocation import (
     build_allocation_qp,
 )
 from ct_pin.errors import AllocationError
-from ct_pin.geometry import AssemblyGeometry
-from ct_pin.model import AssemblyModel
+from ct_pin.model.geometry import AssemblyGeometry
+from ct_pin.model.shapes import polygon_plate_shape, write_shape
+from ct_pin.model.urdf import AssemblyModel
 from ct_pin.spatial import rotation_zxy
-from ct_pin.urdf_gen import polygon_plate_shape, write_shape
 from tests.test_allocation import hover_limit, paper_triangle, random_geometry, random_rotation
 
 pytestmark = pytest.mark.skipif(not qp_kernel.AVAILABLE, reason="needs numba")

@@ -19,15 +19,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ct_pin.cli import main
-from ct_pin.config import ControllerConfig, load_scenario, replace_field
-from ct_pin.drone_controller import DroneControllers
+from ct_pin.cli.main import main
+from ct_pin.config.scenario import ControllerConfig, load_scenario, replace_field
+from ct_pin.control.drone import DroneControllers
+from ct_pin.control.fuzzy import paper_rule_base
+from ct_pin.control.reference import Reference
 from ct_pin.errors import SimulationError
-from ct_pin.fuzzy import paper_rule_base
-from ct_pin.model import AssemblyModel
-from ct_pin.reference import Reference
-from ct_pin.sensors import object_state
-from ct_pin.simulation import Simulation, run
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.signals import object_state
+from ct_pin.sim.run import Simulation, run
 from ct_pin.spatial import rotation_zxy
 from tests.conftest import CONFIGS, PAPER_URDF
 
@@ -187,7 +187,7 @@ def test_diverging_run_keeps_log_summary_and_plots(
 
 
 def test_crash_keeps_the_run_and_says_why(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from ct_pin import allocation
+    from ct_pin.control import allocation
 
     calls = {"n": 0}
     original = allocation.PinvAllocator.allocate
@@ -213,7 +213,7 @@ def test_ctrl_c_on_the_command_line(tmp_path: Path) -> None:
     out = tmp_path / "int"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "ct_pin.cli", "run", str(TUNED), "--out", str(out), "--set",
+        [sys.executable, "-m", "ct_pin.cli.main", "run", str(TUNED), "--out", str(out), "--set",
          "duration=600"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True,
     )  # fmt: skip

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ct_pin.grasp import grasp_matrix
-from ct_pin.model import AssemblyModel
-from ct_pin.plant import Plant, RotorParams
-from ct_pin.sensors import FtNoise, FtSensors, object_state
+from ct_pin.model.grasp import grasp_matrix
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.plant.dynamics import Plant, RotorParams
+from ct_pin.plant.sensors import FtNoise, FtSensors
+from ct_pin.signals import object_state
 
 
 def _payload_newton_euler(
@@ -95,12 +96,6 @@ def test_object_state_from_pinocchio_state() -> None:
 
 
 def test_compiled_sensor_kernel_matches_numpy_path(paper_model: AssemblyModel) -> None:
-    from ct_pin import kernels
-
-    if not kernels.AVAILABLE:
-        import pytest
-
-        pytest.skip("numba is not installed")
     s = FtSensors(paper_model, 0.016)
     rng = np.random.default_rng(12)
     for _ in range(50):

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ct_pin.config import load_scenario, replace_field
-from ct_pin.simulation import ExitStatus, run
+from ct_pin.config.scenario import load_scenario, replace_field
+from ct_pin.sim.run import ExitStatus, run
 from tests.conftest import CONFIGS
 
 REQUIRED_KEYS = {
@@ -97,7 +97,7 @@ def test_ctrl_c_keeps_the_run(tmp_path: Path) -> None:
 
 
 def test_nan_sensor_reading_is_held(tmp_path: Path) -> None:
-    from ct_pin.sensors import FtSensors
+    from ct_pin.plant.sensors import FtSensors
 
     sc = replace_field(load_scenario(CONFIGS / "paper_triangle_tuned.yaml"), "duration", 1.0)
     sc = replace_field(sc, "loop", "staged")  # the fused loop: tests/test_fused.py

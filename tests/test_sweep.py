@@ -19,8 +19,7 @@ import pytest
 import yaml
 
 from ct_pin.errors import ConfigError, CtPinError, UrdfError
-from ct_pin.simulation import run
-from ct_pin.sweep import (
+from ct_pin.experiments.sweep import (
     ResultsTable,
     expand,
     load_sweep,
@@ -33,6 +32,7 @@ from ct_pin.sweep import (
     table_columns,
     task_scenario,
 )
+from ct_pin.sim.run import run
 from tests.conftest import CONFIGS, PAPER_URDF, ROOT
 
 TUNED = str(CONFIGS / "paper_triangle_tuned.yaml")

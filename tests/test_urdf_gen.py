@@ -12,10 +12,9 @@ import pytest
 import yaml
 from scipy.spatial import Delaunay
 
-from ct_pin import make_urdf
+from ct_pin.cli import make_urdf
 from ct_pin.errors import ConfigError, CtPinError
-from ct_pin.model import AssemblyModel
-from ct_pin.urdf_gen import (
+from ct_pin.model.shapes import (
     AssemblySpec,
     DroneSpec,
     PlateSpec,
@@ -36,6 +35,7 @@ from ct_pin.urdf_gen import (
     write_assembly,
     write_shape,
 )
+from ct_pin.model.urdf import AssemblyModel
 from tests.conftest import ROOT
 
 SHIPPED = ["rectangle_4", "pentagon_5", "l_shape_4", "box_below_4"]

@@ -1,6 +1,6 @@
 """Loading a hand-written URDF: analytic mass properties, and every refusal of docs/urdf.md.
 
-The URDF here is written out in the test (not by ct_pin.urdf_gen), so the numbers the model
+The URDF here is written out in the test (not by ct_pin.model.shapes), so the numbers the model
 reports are checked against hand formulas, not against the generator that wrote them.
 """
 
@@ -14,7 +14,7 @@ import pinocchio as pin
 import pytest
 
 from ct_pin.errors import UrdfError
-from ct_pin.model import AssemblyModel
+from ct_pin.model.urdf import AssemblyModel
 
 # --------------------------------------------------------------------------- the hand-written URDF
 PAYLOAD_MASS = 2.0

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import umsgpack
 
-from ct_pin.config import load_scenario, replace_field
+from ct_pin.config.scenario import load_scenario, replace_field
 from ct_pin.errors import CtPinError
-from ct_pin.simulation import Simulation, StepRecord, run
+from ct_pin.sim.run import Simulation, StepRecord, run
 from tests.browser import chromatic, colour_mask, differs_from, find_chromium, screenshot
 from tests.conftest import CONFIGS
 from viz import scene as vs
@@ -300,7 +300,7 @@ def test_live_viewer_other_rates_and_bad_rate(
     for bad in (0.0, -1.0, float("inf"), float("nan")):
         with pytest.raises(ValueError, match="rate_hz"):
             LiveViewer(rate_hz=bad, quiet=True)
-    from ct_pin.cli import main
+    from ct_pin.cli.main import main
 
     args = ["run", str(TUNED), "--out", str(tmp_path / "r"), "--meshcat", "--meshcat-rate", "0"]
     assert main(args) == 2
@@ -322,7 +322,7 @@ def test_live_viewer_realtime_paces_to_the_wall_clock(
 def test_run_with_meshcat_prints_the_url_once(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from ct_pin.cli import main
+    from ct_pin.cli.main import main
 
     out = tmp_path / "r"
     code = main(
@@ -427,7 +427,7 @@ def test_replay_errors_name_the_directory(tmp_path: Path, run_dirs: dict[str, Pa
 def test_cli_replay_writes_html_and_rejects_a_non_run(
     run_dirs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from ct_pin.cli import main
+    from ct_pin.cli.main import main
 
     out = tmp_path / "cli.html"
     assert main(["replay", str(run_dirs["pinv"]), "--html", str(out), "--no-wait"]) == 0

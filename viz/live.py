@@ -1,6 +1,6 @@
 """Stream a running simulation to a meshcat viewer in the browser (``ct-pin run --meshcat``).
 
-:class:`LiveViewer` is the ``on_step`` callback of :func:`ct_pin.simulation.run`. It starts
+:class:`LiveViewer` is the ``on_step`` callback of :func:`ct_pin.sim.run`. It starts
 meshcat's own server on 127.0.0.1 and prints its URL once. The simulation calls it after every
 control step (1 kHz in the paper's scenario); it draws at most ``rate_hz`` frames per simulated
 second and returns at once otherwise (one float comparison), so streaming costs little. A draw
@@ -51,7 +51,7 @@ from viz.scene import (
 )
 
 if TYPE_CHECKING:
-    from ct_pin.simulation import Simulation, StepRecord
+    from ct_pin.sim.run import Simulation, StepRecord
 
 
 _F64_ITEM = np.dtype([("tag", "u1"), ("value", ">f8")])

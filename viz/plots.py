@@ -41,7 +41,7 @@ def load_run(run_dir: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]
 
 def _mount_offsets(config: dict[str, Any]) -> np.ndarray | None:
     try:
-        from ct_pin.model import AssemblyModel
+        from ct_pin.model.urdf import AssemblyModel
 
         am = AssemblyModel(config["urdf"])
         return np.array([d.p_body_sensor for d in am.geometry.drones])
@@ -169,7 +169,7 @@ def fig6_contact(log: dict[str, np.ndarray], path: Path, drone: int = 0) -> None
 def fig3_surface(rule_base: Any, path: Path) -> None:
     """Fig. 3: membership functions and the FL control surface (pitch)."""
     plt = _plt()
-    from ct_pin.fuzzy import mamdani_exact
+    from ct_pin.control.fuzzy import mamdani_exact
 
     x = np.linspace(rule_base.input_universe[0], rule_base.input_universe[1], 401)
     y = np.linspace(rule_base.output_universe[0], rule_base.output_universe[1], 401)
@@ -262,7 +262,7 @@ def plot_run(run_dir: str | Path) -> list[Path]:
     fig4_pose(log, mounts, files[1])
     fig5_fl(log, files[2])
     fig6_contact(log, files[3])
-    from ct_pin.fuzzy import load_rule_base, paper_rule_base
+    from ct_pin.control.fuzzy import load_rule_base, paper_rule_base
 
     rules = (config.get("controller", {}).get("fuzzy", {}) or {}).get("rules", "paper")
     rb = (

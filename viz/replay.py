@@ -110,7 +110,7 @@ def load_replay_run(run_dir: str | Path) -> ReplayRun:
     urdf = config.get("urdf")
     if not urdf:
         raise CtPinError(f"{d}: no config.yaml with the assembly's 'urdf' path (needed to draw it)")
-    from ct_pin.model import AssemblyModel
+    from ct_pin.model.urdf import AssemblyModel
 
     am = AssemblyModel(urdf)
     rotors = config.get("rotors") or {}

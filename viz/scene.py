@@ -48,7 +48,7 @@ import meshcat.transformations as mtf
 import numpy as np
 import pinocchio as pin
 
-from ct_pin.model import AssemblyModel, package_dirs
+from ct_pin.model.urdf import AssemblyModel, package_dirs
 from ct_pin.spatial import FloatArray, rotation_from_quat_xyzw
 
 #: Scene root of everything ct-pin draws (below meshcat's own ``/meshcat``).

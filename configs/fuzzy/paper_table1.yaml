@@ -1,6 +1,6 @@
 # FL FT-FC rule base for the pitch axis: Table 1 of the paper (section 5.4), as printed.
-# Format and inference: docs/fuzzy.md. Loaded by ct_pin.fuzzy.load_rule_base; the same data
-# is built in code by ct_pin.fuzzy.paper_rule_base() (a test keeps the two equal).
+# Format and inference: docs/fuzzy.md. Loaded by ct_pin.control.fuzzy.load_rule_base; the same data
+# is built in code by ct_pin.control.fuzzy.paper_rule_base() (a test keeps the two equal).
 #
 # All universes are normalised: the controller divides u_f by a force scale and u_tau by a
 # torque scale, clips both to input_universe, and multiplies the output by theta_max.

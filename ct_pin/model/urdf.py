@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from ct_pin.errors import UrdfError
-from ct_pin.geometry import AssemblyGeometry, DroneGeometry
+from ct_pin.model.geometry import AssemblyGeometry, DroneGeometry
 from ct_pin.spatial import FloatArray
 
 _DRONE_RE = re.compile(r"^drone_(\d+)$")
@@ -414,7 +414,7 @@ class AssemblyModel:
             )
 
     def _check_grasp_rank(self) -> None:
-        from ct_pin.grasp import grasp_matrix
+        from ct_pin.model.grasp import grasp_matrix
 
         W = grasp_matrix(self.geometry.d_body_cg_mounts)
         # Force-only rank: torques can always be produced by each drone, so what matters for the

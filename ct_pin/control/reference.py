@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ct_pin import kernels
-from ct_pin.sensors import ObjectState
+from ct_pin.jit import njit
+from ct_pin.signals import ObjectState
 from ct_pin.spatial import FloatArray
 
 
@@ -98,10 +98,10 @@ class ReferenceModel:
         Runs the compiled kernel when available, else :meth:`update_reference` (same result to
         round-off; ``tests/test_object_wrench.py`` compares them).
         """
-        if not kernels.AVAILABLE:
+        if not True:
             return self.update_reference(state, r_goal, psi_goal, dt, rdot_goal)
         out = np.empty(24)
-        kernels.reference_step(
+        reference_step(
             state.eta, state.R_world_body, state.r_o, state.rdot_o, state.omega,
             np.asarray(r_goal, dtype=np.float64), self._zero3 if rdot_goal is None else rdot_goal,
             float(psi_goal), float(dt), self._params, self._inertia_inv_body,
@@ -141,3 +141,60 @@ class ReferenceModel:
         alpha = R @ (self._inertia_inv_body @ (torque @ R))
         s_o = np.concatenate([state.rdot_o - rdot_or, state.omega - omega_or])  # eq. 19
         return Reference(rddot, rdot_or.copy(), eta_or, alpha, omega_or, s_o, e_o)
+
+
+@njit(cache=True, fastmath=False)
+def reference_step(
+    state_eta: np.ndarray,  # (3,) [phi, theta, psi]
+    R: np.ndarray,  # (3, 3)
+    r_o: np.ndarray,  # (3,)
+    rdot_o: np.ndarray,  # (3,)
+    omega: np.ndarray,  # (3,)
+    r_goal: np.ndarray,  # (3,)
+    rdot_goal: np.ndarray,  # (3,)
+    psi_goal: float,
+    dt: float,
+    params: np.ndarray,  # (16,) kp(3) kd(3) kp_eta(3) kd_eta(3) lam(3) g
+    inertia_inv_body: np.ndarray,  # (3, 3)
+    integral: bool,
+    rdot_or: np.ndarray,  # (3,) the integrator state, updated in place when integral
+    out: np.ndarray,  # (24,) rddot(3) rdot_or(3) eta_or(3) alpha(3) s_o(6) e_o(3) pad(3)
+) -> None:
+    """Eq. 14-19 in one call (see ``ReferenceModel.update_reference``)."""
+    g = params[15]
+    for k in range(3):
+        e = r_goal[k] - r_o[k]
+        acc = params[k] * e + params[3 + k] * (rdot_goal[k] - rdot_o[k])
+        out[k] = acc
+        out[21 + k] = e
+        if integral:
+            rdot_or[k] += acc * dt
+            out[3 + k] = rdot_or[k]
+        else:
+            out[3 + k] = params[12 + k] * e
+    s, c = math.sin(psi_goal), math.cos(psi_goal)
+    out[6] = (out[0] * s - out[1] * c) / g
+    out[7] = (out[0] * c + out[1] * s) / g
+    out[8] = psi_goal
+    d_eta = np.empty(3)
+    for k in range(3):
+        d_eta[k] = out[6 + k] - state_eta[k]
+    d_eta[2] = (d_eta[2] + math.pi) % (2.0 * math.pi) - math.pi
+    torque = np.empty(3)
+    for k in range(3):
+        torque[k] = params[6 + k] * d_eta[k] - params[9 + k] * omega[k]
+    # alpha = R I_body^-1 R^T torque
+    tb = np.empty(3)
+    for k in range(3):
+        tb[k] = R[0, k] * torque[0] + R[1, k] * torque[1] + R[2, k] * torque[2]
+    ab = np.empty(3)
+    for k in range(3):
+        ab[k] = (
+            inertia_inv_body[k, 0] * tb[0]
+            + inertia_inv_body[k, 1] * tb[1]
+            + inertia_inv_body[k, 2] * tb[2]
+        )
+    for k in range(3):
+        out[9 + k] = R[k, 0] * ab[0] + R[k, 1] * ab[1] + R[k, 2] * ab[2]
+        out[12 + k] = rdot_o[k] - out[3 + k]
+        out[15 + k] = omega[k]

@@ -1,8 +1,8 @@
-"""Compiled kernels of the fused loop (:mod:`ct_pin.fused`): one call per control step.
+"""Compiled kernels of the fused loop (:mod:`ct_pin.sim.loop`): one call per control step.
 
 They reuse the per-stage kernels of :mod:`ct_pin.kernels` (sensors, reference model, drones,
 motors) on slices of three packed arrays, and add the object wrench (Pinocchio's free-flyer
-RNEA written out), the pinv allocation, the compiled QP allocation (:mod:`ct_pin.qp_kernel`),
+RNEA written out), the pinv allocation, the compiled QP allocation (:mod:`.qp_structured`),
 the reading processing and the divergence check.
 """
 
@@ -12,22 +12,21 @@ import math
 
 import numpy as np
 
-from ct_pin.kernels import (
-    AVAILABLE,
-    _surface,
-    apply_thrusts,
-    drone_step,
-    njit,
-    object_state_arrays,
-    reference_step,
-    sensor_wrenches,
-)
-from ct_pin.qp_kernel import STATUS_NON_FINITE, allocate_world
+from ct_pin.control.drone import drone_step
+from ct_pin.control.fuzzy import _surface
+from ct_pin.control.qp_structured import STATUS_NON_FINITE, allocate_world
+from ct_pin.control.reference import reference_step
+from ct_pin.jit import njit
+from ct_pin.plant.dynamics import apply_thrusts
+from ct_pin.plant.sensors import sensor_wrenches
+from ct_pin.signals import object_state_arrays
+
+AVAILABLE = True  # numba is a dependency; kept for the callers that still ask
 
 __all__ = ["AVAILABLE"]
 
 
-# Segments of the packed arrays of ct_pin.fused.FusedLoop: ``off[X]`` is the offset of
+# Segments of the packed arrays of ct_pin.sim.loop.FusedLoop: ``off[X]`` is the offset of
 # segment X in its array (par: static parameters, st: loop state, out: this step's outputs).
 # Packing keeps the per-step call to a handful of arguments (numba's dispatch costs ~0.1 us
 # per argument, more than the arithmetic of a whole step for n = 3).
@@ -97,7 +96,7 @@ def fused_sense_qp(
     off: np.ndarray,
     flags: np.ndarray,
     fext: np.ndarray,
-    rows: np.ndarray,  # the compiled QP's model and workspace (ct_pin.qp_kernel.KernelData)
+    rows: np.ndarray,  # the compiled QP (qp_structured.KernelData)
     limits: np.ndarray,
     drone: np.ndarray,
     params: np.ndarray,
@@ -111,7 +110,7 @@ def fused_sense_qp(
 ) -> int:
     """:func:`fused_sense` with the thrust-bounded QP allocation compiled in the same call.
 
-    The allocation is :func:`ct_pin.qp_kernel.allocate_world`, the kernel behind
+    The allocation is :func:`ct_pin.control.qp_structured.allocate_world`, the kernel behind
     ``QpAllocator(solver="structured")``; a non-finite demand falls back to the weighted
     pseudo-inverse (packed as ``P_K``), as ``QpAllocator`` does. Returns the QP's status
     (``qp_kernel.STATUS_*``).
@@ -358,7 +357,7 @@ def fused_act(
         st[off[S_ACTUAL] : off[S_ACTUAL] + 4 * n].reshape((n, 4)),
         par[off[P_BJOINT] : off[P_BJOINT] + 24 * n].reshape((6, 4 * n)), fext,
     )  # fmt: skip
-    # --- statistics of the step (as ct_pin.simulation.run keeps them)
+    # --- statistics of the step (as ct_pin.sim.run keeps them)
     osat = out[off[O_SAT] : off[O_SAT] + n]
     any_sat = False
     peak = cmd[0, 0]

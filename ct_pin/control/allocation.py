@@ -36,16 +36,16 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from ct_pin.errors import AllocationError
-from ct_pin.geometry import AssemblyGeometry
-from ct_pin.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
-from ct_pin.mixer import rotor_wrench_matrix
+from ct_pin.model.geometry import AssemblyGeometry
+from ct_pin.model.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
+from ct_pin.model.mixer import rotor_wrench_matrix
 from ct_pin.spatial import FloatArray, skew
 
 if TYPE_CHECKING:  # imported where used: they cost ~30 MB and pinv runs never need them
     import qpsolvers
     import scipy.sparse as spa
 
-    from ct_pin.qp_kernel import KernelData
+    from ct_pin.control.qp_structured import KernelData
 
 __all__ = [
     "ALLOCATORS",
@@ -71,7 +71,7 @@ __all__ = [
 #: finite); the wrenches are the weighted pseudo-inverse fallback.
 STATUSES: tuple[str, ...] = ("ok", "saturated", "best_effort", "solver_failed")
 
-#: ``AllocationLimits.solver`` value of ct-pin's own compiled solver (:mod:`ct_pin.qp_kernel`).
+#: ``AllocationLimits.solver`` value of ct-pin's own compiled solver (:mod:`.qp_structured`).
 STRUCTURED = "structured"
 
 #: Relative tolerance on the unallocated wrench: ``best_effort`` when
@@ -137,7 +137,7 @@ class AllocationLimits:
             lambda_min(W M^-1 W^T)``. Used only when the demand is not reachable; larger
             values give a closer wrench at the price of harder (slower) solves.
         solver: ``structured`` (ct-pin's compiled solver for this QP's structure,
-            :mod:`ct_pin.qp_kernel`; needs numba) or a qpsolvers backend name; ``osqp`` and
+            :mod:`.qp_structured`; needs numba) or a qpsolvers backend name; ``osqp`` and
             ``daqp`` use solvers set up once.
 
     """
@@ -680,7 +680,7 @@ class QpAllocator(Allocator):
 
     For ``limits.solver == "structured"`` the whole call (both stages, the checks, the
     fallback, the world-axes outputs) is one compiled call of
-    :func:`ct_pin.qp_kernel.allocate_world`: a dual active-set solver that uses the QP's
+    :func:`ct_pin.control.qp_structured.allocate_world`: a dual active-set solver that uses the QP's
     structure (O(n) per active-set change, warm-started from the previous call's active sets;
     same solution as daqp to round-off). For ``"osqp"`` both problems live in persistent
     OSQP solvers set up here (constant P and A; each call updates l and u only and
@@ -721,7 +721,7 @@ class QpAllocator(Allocator):
         self._hard: _PersistentOsqp | _DirectDaqp | None = None
         self._soft: list[_PersistentOsqp | _DirectDaqp] = []
         if limits.solver == STRUCTURED:
-            from ct_pin import qp_kernel
+            from ct_pin.control import qp_structured as qp_kernel
 
             if not qp_kernel.AVAILABLE:  # pragma: no cover - numba is a dependency
                 raise AllocationError(

@@ -1,6 +1,6 @@
 """Compiled structured solver of the allocation QP (numba): ``allocator.solver: structured``.
 
-The QP of :class:`ct_pin.allocation.QpAllocator` (``docs/allocation.md``), for n drones with
+The QP of :class:`ct_pin.control.allocation.QpAllocator` (``docs/allocation.md``), for n drones with
 contact wrenches ``F_i`` (payload axes B, at mount i, N and N m)::
 
     minimise    1/2 sum_i F_i^T H_i F_i  (+ s/2 |e|^2)      H_i = diag(w_f x3, w_t x3)
@@ -70,8 +70,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ct_pin.kernels import AVAILABLE, njit
+from ct_pin.jit import njit
 from ct_pin.spatial import FloatArray
+
+AVAILABLE = True  # numba is a dependency; kept for the callers that still ask
 
 __all__ = [
     "AVAILABLE",
@@ -123,7 +125,7 @@ P_PIV_TOL = 3  # hard stage: the Schur complement counts as singular below this 
 P_G_SCALE = 4  # max diag G
 PARAM_ROWS = 13
 
-#: Return values of :func:`allocate_body` (the :data:`ct_pin.allocation.STATUSES` index).
+#: Return values of :func:`allocate_body` (the :data:`ct_pin.control.allocation.STATUSES` index).
 STATUS_OK = 0
 STATUS_BEST_EFFORT = 1
 STATUS_SOLVER_FAILED = 2
@@ -1060,7 +1062,7 @@ def allocate_body(
     thr_out: np.ndarray,
     info: np.ndarray,
 ) -> int:
-    """The two-stage allocation of :meth:`ct_pin.allocation.QpAllocator.allocate`, payload axes.
+    """The two-stage allocation of ``QpAllocator.allocate``, payload axes.
 
     Hard stage (``W F = b``); if it is solved, within the bounds (``BOUND_TOL``) and exact
     (``WRENCH_TOL``): ok. Else the soft stage (slack): ok or best_effort by its residual, if

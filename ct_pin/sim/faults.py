@@ -1,6 +1,6 @@
 """Fault injection: rotor and drone failures and F/T sensor faults, switched on at given times.
 
-Faults come from the scenario's ``faults`` list (:class:`ct_pin.config.FaultConfig`). Each
+Faults come from the scenario's ``faults`` list (:class:`ct_pin.config.scenario.FaultConfig`). Each
 control step :meth:`FaultInjector.update` sets the plant's rotor effectiveness and stuck rotors
 and the sensors' extra bias, noise and dropout; with ``fault_detection.inform_allocator`` the
 allocator learns the remaining rotor effectiveness ``fault_detection.delay`` seconds after a
@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ct_pin.allocation import Allocator
-from ct_pin.config import FaultConfig, FaultDetection
+from ct_pin.config.scenario import FaultConfig, FaultDetection
+from ct_pin.control.allocation import Allocator
 from ct_pin.errors import ConfigError
-from ct_pin.plant import Plant
-from ct_pin.sensors import FtSensors
+from ct_pin.plant.dynamics import Plant
+from ct_pin.plant.sensors import FtSensors
 from ct_pin.spatial import FloatArray
 
 ROTOR_KINDS = ("rotor_effectiveness", "rotor_stuck", "drone_lost")

@@ -272,7 +272,7 @@ class AllocatorConfig:
             torque universe).
         lateral_force_max: bound on body-x/y contact forces (N); 0 means none.
         solver: QP solver for ``qp``: ``structured`` (default: ct-pin's compiled solver for
-            this QP, ``ct_pin/qp_kernel.py``; same solutions as daqp to round-off, compiled
+            this QP, ``ct_pin/control/qp_structured.py``; same solutions as daqp, compiled
             into the fused loop's step) or an installed qpsolvers backend (``osqp``,
             ``daqp``, ...).
         slack_weight: weight of the unallocated wrench in the QP.
@@ -709,8 +709,9 @@ def config_reference_markdown() -> str:
     lines = [
         "# Scenario configuration reference",
         "",
-        "Generated from `ct_pin/config.py` by `python -m ct_pin.config` (a test keeps it in",
-        "sync). Units are SI; fields ending in `_deg` are degrees. Unknown keys are errors.",
+        "Generated from `ct_pin/config/scenario.py` by `python -m ct_pin.config.scenario`",
+        "(a test keeps it in sync).",
+        "Units are SI; fields ending in `_deg` are degrees. Unknown keys are errors.",
         "",
     ]
 

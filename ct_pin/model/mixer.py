@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ct_pin.geometry import DroneGeometry
+from ct_pin.model.geometry import DroneGeometry
 from ct_pin.spatial import FloatArray
 
 

@@ -26,21 +26,22 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ct_pin import fused_kernels
-from ct_pin.allocation import AllocationLimits, Allocator, make_allocator
-from ct_pin.config import Scenario, scenario_to_dict
-from ct_pin.drone_controller import DroneControllers, DroneOutputs
+from ct_pin.config.scenario import Scenario, scenario_to_dict
+from ct_pin.control.allocation import AllocationLimits, Allocator, make_allocator
+from ct_pin.control.drone import DroneControllers, DroneOutputs
+from ct_pin.control.fuzzy import FuzzyRuleBase, load_rule_base, paper_rule_base
+from ct_pin.control.object_wrench import ObjectWrench
+from ct_pin.control.reference import ReferenceModel
 from ct_pin.errors import SimulationError
-from ct_pin.faults import FaultInjector
-from ct_pin.fused import FusedLoop, fused_applies
-from ct_pin.fuzzy import FuzzyRuleBase, load_rule_base, paper_rule_base
-from ct_pin.geometry import AssemblyGeometry
 from ct_pin.io import write_json, write_npz, write_yaml
-from ct_pin.model import AssemblyModel
-from ct_pin.object_wrench import ObjectWrench
-from ct_pin.plant import Plant, RotorParams
-from ct_pin.reference import ReferenceModel
-from ct_pin.sensors import FtNoise, FtSensors, ObjectState, object_state
+from ct_pin.model.geometry import AssemblyGeometry
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.plant.dynamics import Plant, RotorParams
+from ct_pin.plant.sensors import FtNoise, FtSensors
+from ct_pin.signals import ObjectState, object_state
+from ct_pin.sim import step as fused_kernels
+from ct_pin.sim.faults import FaultInjector
+from ct_pin.sim.loop import FusedLoop, fused_applies
 from ct_pin.spatial import FloatArray, rotation_zxy
 
 

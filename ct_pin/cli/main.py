@@ -62,7 +62,7 @@ def summary_table(summary: dict[str, Any]) -> str:
 def _load(config: str, allocator: str | None, overrides: Sequence[str]) -> Any:
     import yaml
 
-    from ct_pin.config import load_scenario, replace_field
+    from ct_pin.config.scenario import load_scenario, replace_field
 
     sc = load_scenario(config)
     if allocator:
@@ -81,7 +81,7 @@ def _load(config: str, allocator: str | None, overrides: Sequence[str]) -> Any:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario and write its run directory."""
-    from ct_pin.simulation import default_out_dir, run
+    from ct_pin.sim.run import default_out_dir, run
 
     sc = _load(args.config, args.allocator, args.set)
     out = Path(args.out) if args.out else default_out_dir(sc)
@@ -145,11 +145,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def _extra_commands() -> list[Any]:
     """``register(subparsers)`` functions of the subcommands that live in their own modules."""
-    from ct_pin import compare, make_urdf
+    from ct_pin.cli import make_urdf
+    from ct_pin.experiments import compare
 
     commands = [compare.register, make_urdf.register]
     try:
-        from ct_pin import sweep
+        from ct_pin.experiments import sweep
     except ImportError:  # the sweep module needs dask (an optional extra)
         return commands
     return [*commands, sweep.register]

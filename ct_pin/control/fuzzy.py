@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ct_pin.errors import ConfigError
+from ct_pin.jit import njit
 
 __all__ = [
     "LABELS",
@@ -872,3 +873,32 @@ class FuzzySurface:
     def max_abs_error(self) -> float:
         """``measure_error()`` at the build grid's cell centres, computed on first access."""
         return self.measure_error()
+
+
+@njit(cache=True, fastmath=False)
+def _surface(values: np.ndarray, lo: float, hi: float, inv_h: float, x: float, y: float) -> float:
+    """Bilinear lookup of ``values[torque_index, force_index]`` at (force x, torque y)."""
+    last = values.shape[0] - 2
+    if x < lo:
+        x = lo
+    elif x > hi:
+        x = hi
+    if y < lo:
+        y = lo
+    elif y > hi:
+        y = hi
+    s = (x - lo) * inv_h
+    t = (y - lo) * inv_h
+    i = int(s)
+    if i > last:
+        i = last
+    j = int(t)
+    if j > last:
+        j = last
+    s -= i
+    t -= j
+    v00 = values[j, i]
+    v01 = values[j, i + 1]
+    v10 = values[j + 1, i]
+    v11 = values[j + 1, i + 1]
+    return v00 + s * (v01 - v00) + t * ((v10 - v00) + s * (v11 - v10 - v01 + v00))

@@ -74,8 +74,8 @@ def compare(
     Returns:
         Allocator name -> summary.
     """
-    from ct_pin.cli import _load
-    from ct_pin.simulation import run
+    from ct_pin.cli.main import _load
+    from ct_pin.sim.run import run
 
     results: dict[str, dict[str, Any]] = {}
     runs: dict[str, Path] = {}
@@ -103,7 +103,7 @@ def compare(
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """The ``compare`` subcommand."""
-    from ct_pin.allocation import ALLOCATORS
+    from ct_pin.control.allocation import ALLOCATORS
 
     names = [a.strip() for a in args.allocators.split(",") if a.strip()]
     unknown = [a for a in names if a not in ALLOCATORS]

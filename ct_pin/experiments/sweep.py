@@ -3,8 +3,9 @@
 A sweep file (``docs/sweeps.md``) names a base scenario and the fields to vary: a grid over lists
 of values (optionally with linked fields that vary together) and/or random samples drawn from
 distributions with a seed. Scenario fields vary by dotted path through
-:func:`~ct_pin.config.replace_field`, so any field the scenario has (now or later) can be swept.
-Geometry lives in the URDF: a ``shape:`` section (the :mod:`ct_pin.urdf_gen` YAML format) with
+:func:`~ct_pin.config.scenario.replace_field`, so any field the scenario has
+(now or later) can be swept.
+Geometry lives in the URDF: a ``shape:`` section (the :mod:`ct_pin.model.shapes` YAML format) with
 variables ``shape.<key>`` / ``shape.<key>[i]`` generates one URDF per distinct shape into the
 sweep's output folder.
 
@@ -46,7 +47,7 @@ from xml.etree import ElementTree
 
 import numpy as np
 
-from ct_pin.config import (
+from ct_pin.config.scenario import (
     Scenario,
     load_scenario,
     replace_field,
@@ -234,7 +235,7 @@ def _parse_variable(name: Any, source: str, where: str) -> Variable:
     path, index = m.group("path"), m.group("index")
     idx = int(index) if index is not None else None
     if path.startswith("shape."):
-        from ct_pin.urdf_gen import SHAPE_KEYS
+        from ct_pin.model.shapes import SHAPE_KEYS
 
         key = path[len("shape.") :]
         key = SHAPE_ALIASES.get(key, key)
@@ -406,7 +407,7 @@ def _parse_shape(data: Any, source: str, base_dir: Path) -> dict[str, Any] | Non
         shape.update(loaded)
         shape.setdefault("name", p.stem)
     shape.update({k: v for k, v in data.items() if k != "from"})
-    from ct_pin.urdf_gen import ShapeError, shape_from_dict
+    from ct_pin.model.shapes import ShapeError, shape_from_dict
 
     try:
         shape_from_dict(shape, source, default_name="sweep_shape")
@@ -698,7 +699,7 @@ def expand(spec: SweepSpec, out_dir: str | Path, write_urdfs: bool = True) -> li
     Raises:
         ConfigError: a value a field does not accept, naming the sweep file and the variable.
     """
-    from ct_pin.urdf_gen import ShapeError, shape_from_dict, write_shape
+    from ct_pin.model.shapes import ShapeError, shape_from_dict, write_shape
 
     urdf_dir = Path(out_dir) / "urdf"
     base_identity = scenario_identity(spec.base, with_urdf=spec.shape is None)
@@ -854,7 +855,7 @@ def run_point(task: Mapping[str, Any]) -> dict[str, Any]:
     Returns:
         ``id``, ``worker`` and either ``summary`` (plus ``log`` when asked) or ``error``.
     """
-    from ct_pin.simulation import run
+    from ct_pin.sim.run import run
 
     out: dict[str, Any] = {"id": task["id"], "worker": _worker_name()}
     try:
@@ -875,7 +876,7 @@ def warm_up(task: Mapping[str, Any]) -> float:
     Returns:
         The wall time it took (s); errors are ignored (the real run reports them).
     """
-    from ct_pin.simulation import run
+    from ct_pin.sim.run import run
 
     t0 = time.perf_counter()
     with contextlib.suppress(Exception):
@@ -1785,7 +1786,7 @@ def _shape_outline(spec: SweepSpec) -> tuple[np.ndarray, np.ndarray] | None:
     """The base payload's outline and mounts in the payload frame B (xy), for the CG map."""
     if spec.shape is None:
         return None
-    from ct_pin.urdf_gen import build_assembly, polygon_area_centroid, shape_from_dict
+    from ct_pin.model.shapes import build_assembly, polygon_area_centroid, shape_from_dict
 
     try:
         asm = build_assembly(shape_from_dict(spec.shape, spec.source))

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ct_pin import kernels
-from ct_pin.model import AssemblyModel
+from ct_pin.jit import njit
+from ct_pin.model.urdf import AssemblyModel
 from ct_pin.spatial import FloatArray
 
 
@@ -103,8 +103,8 @@ class Plant:
         # A view of the root joint's external force inside Pinocchio's vector: writing it
         # changes what aba sees without building a pin.Force per step.
         self.fext_vector: FloatArray = self._fext[1].vector
-        self._compiled = kernels.AVAILABLE and implementation == "compiled" and integrator == "rk4"
-        self._ws = np.zeros((9, 6))  # RKMK4 stage workspace (kernels.rkmk_stage)
+        self._compiled = True and implementation == "compiled" and integrator == "rk4"
+        self._ws = np.zeros((9, 6))  # RKMK4 stage workspace (rkmk_stage)
         self._th, self._vs = self._ws[0], self._ws[1]
         self._actual = np.zeros((self.n, 4))
         self._limits = np.array([rotors.thrust_min, rotors.thrust_max, 0.0])
@@ -138,7 +138,7 @@ class Plant:
     def apply_command(self, thrust_cmd: FloatArray) -> None:
         """Update the actual thrusts from a command (n, 4): lag, faults, clipping."""
         if self._compiled:
-            kernels.apply_thrusts(
+            apply_thrusts(
                 thrust_cmd, self._limits, self.thrusts, self.effectiveness, self._actual,
                 self.B_joint, self.fext_vector,
             )  # fmt: skip
@@ -176,13 +176,13 @@ class Plant:
     def integrate_held(self) -> None:
         """One RKMK4 step of ``dt`` under the force already in :attr:`fext_vector`.
 
-        The compiled path of :meth:`step`; the fused loop (``ct_pin.fused``) writes the rotor
+        The compiled path of :meth:`step`; the fused loop (``ct_pin.sim.loop``) writes the rotor
         wrench itself and calls this. Four ``pin.aba`` and four ``pin.integrate`` calls, the
-        stage arithmetic in :func:`ct_pin.kernels.rkmk_stage`.
+        stage arithmetic in :func:`ct_pin.rkmk_stage`.
         """
         model, data, q, v, h = self.model, self.data, self.q, self.v, self.dt
         fext, tau0, ws, th, vs = self._fext, self._tau0, self._ws, self._th, self._vs
-        aba, integrate, stage = pin.aba, pin.integrate, kernels.rkmk_stage
+        aba, integrate, stage = pin.aba, pin.integrate, rkmk_stage
         stage(1, h, v, aba(model, data, q, v, tau0, fext), ws)
         stage(2, h, v, aba(model, data, integrate(model, q, th), vs, tau0, fext), ws)
         stage(3, h, v, aba(model, data, integrate(model, q, th), vs, tau0, fext), ws)
@@ -223,3 +223,76 @@ class Plant:
             self.q = pin.integrate(model, q, (h / 6.0) * (v + 2.0 * (d2 + d3) + d4))
             self.v = v + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
         self.t += h
+
+
+@njit(cache=True, fastmath=False)
+def _ad_half(th: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out = x + 0.5 ad_th x`` for motions ``th = [rho; w]``, ``x = [x_l; x_a]`` (6,)."""
+    r0, r1, r2, w0, w1, w2 = th[0], th[1], th[2], th[3], th[4], th[5]
+    l0, l1, l2, a0, a1, a2 = x[0], x[1], x[2], x[3], x[4], x[5]
+    # ad_th x = [w x x_l + rho x x_a; w x x_a]
+    out[0] = l0 + 0.5 * ((w1 * l2 - w2 * l1) + (r1 * a2 - r2 * a1))
+    out[1] = l1 + 0.5 * ((w2 * l0 - w0 * l2) + (r2 * a0 - r0 * a2))
+    out[2] = l2 + 0.5 * ((w0 * l1 - w1 * l0) + (r0 * a1 - r1 * a0))
+    out[3] = a0 + 0.5 * (w1 * a2 - w2 * a1)
+    out[4] = a1 + 0.5 * (w2 * a0 - w0 * a2)
+    out[5] = a2 + 0.5 * (w0 * a1 - w1 * a0)
+
+
+@njit(cache=True, fastmath=False)
+def rkmk_stage(stage: int, h: float, v: np.ndarray, k: np.ndarray, ws: np.ndarray) -> None:
+    """The arithmetic of one Runge-Kutta-Munthe-Kaas stage (see ``Plant.step_reference``).
+
+    ``ws`` (9, 6) rows: 0 theta (tangent vector at q of the next stage), 1 the next stage's
+    velocity, 2 d2, 3 d3, 4 k1, 5 k2, 6 k3, 7 the final tangent increment, 8 the new velocity.
+    ``k`` is the acceleration (``pin.aba``) of the stage just evaluated (1-4).
+    """
+    if stage == 1:
+        c = 0.5 * h
+        for j in range(6):
+            ws[4, j] = k[j]
+            ws[0, j] = c * v[j]
+            ws[1, j] = v[j] + c * k[j]
+    elif stage == 2 or stage == 3:
+        _ad_half(ws[0], ws[1], ws[stage])  # d2 or d3
+        c = 0.5 * h if stage == 2 else h
+        for j in range(6):
+            ws[3 + stage, j] = k[j]
+            ws[0, j] = c * ws[stage, j]
+            ws[1, j] = v[j] + c * k[j]
+    else:
+        d4 = np.empty(6)
+        _ad_half(ws[0], ws[1], d4)
+        c = h / 6.0
+        for j in range(6):
+            ws[7, j] = c * (v[j] + 2.0 * (ws[2, j] + ws[3, j]) + d4[j])
+            ws[8, j] = v[j] + c * (ws[4, j] + 2.0 * (ws[5, j] + ws[6, j]) + k[j])
+
+
+@njit(cache=True, fastmath=False)
+def apply_thrusts(
+    cmd: np.ndarray,  # (n, 4) commanded thrusts (N)
+    limits: np.ndarray,  # (3,) thrust_min, thrust_max, lag gain (0: no lag)
+    thrusts: np.ndarray,  # (n, 4) motor state (after lag, before faults), updated in place
+    effectiveness: np.ndarray,  # (n, 4)
+    actual: np.ndarray,  # (n, 4) out: thrusts produced (after faults)
+    B_joint: np.ndarray,  # (6, 4n) rotor thrusts -> root-joint wrench
+    fext: np.ndarray,  # (6,) out: root-joint wrench (Pinocchio's external force)
+) -> None:
+    """``Plant.apply_command`` (without stuck rotors) and the root-joint wrench, in one call."""
+    n = cmd.shape[0]
+    tmin, tmax, lag = limits[0], limits[1], limits[2]
+    for i in range(n):
+        for k in range(4):
+            c = min(max(cmd[i, k], tmin), tmax)
+            if lag != 0.0:
+                thrusts[i, k] = thrusts[i, k] + lag * (c - thrusts[i, k])
+            else:
+                thrusts[i, k] = c
+            actual[i, k] = thrusts[i, k] * effectiveness[i, k]
+    for r in range(6):
+        s = 0.0
+        for i in range(n):
+            for k in range(4):
+                s += B_joint[r, 4 * i + k] * actual[i, k]
+        fext[r] = s

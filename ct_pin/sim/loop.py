@@ -1,6 +1,6 @@
 """The fused loop: one control step as one compiled call around the Pinocchio calls.
 
-The staged loop (:meth:`ct_pin.simulation.Simulation.control_step`) calls each pipeline stage
+The staged loop (:meth:`ct_pin.sim.run.Simulation.control_step`) calls each pipeline stage
 from Python: about ten Pinocchio calls, half a dozen kernels and as many result dataclasses per
 step, and that glue costs several times the arithmetic. The fused loop runs the same arithmetic
 with the per-step Python reduced to
@@ -10,7 +10,7 @@ with the per-step Python reduced to
     ->  Plant.integrate_held (4 pin.aba + 4 pin.integrate)  ->  fused_kernels.state_check
 
 With ``qp`` and ``allocator.solver: structured`` the QP is compiled into the same call
-(``fused_sense_qp``, :mod:`ct_pin.qp_kernel`); with any other QP solver the allocation runs in
+(``fused_sense_qp``, :mod:`.qp_structured`); with any other QP solver the allocation runs in
 Python between ``fused_sense`` and ``fused_act``. Pinocchio keeps the dynamics (``aba``) and
 the Lie-group integration; the object wrench is Pinocchio's RNEA for a free-flyer written
 out (``tests/test_fused.py`` checks it against ``pin.rnea``, and whole runs against the
@@ -27,14 +27,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ct_pin import fused_kernels as K  # noqa: N812 - the segment constants read as K.P_*, K.O_*
-from ct_pin.allocation import PinvAllocator, QpAllocator, WeightedPinvAllocator
-from ct_pin.drone_controller import DroneOutputs
-from ct_pin.reference import Reference
+from ct_pin.control.allocation import PinvAllocator, QpAllocator, WeightedPinvAllocator
+from ct_pin.control.drone import DroneOutputs
+from ct_pin.control.reference import Reference
+from ct_pin.sim import step as K  # noqa: N812 - the segment constants read as K.P_*, K.O_*
 from ct_pin.spatial import FloatArray
 
 if TYPE_CHECKING:
-    from ct_pin.simulation import Simulation, StepRecord
+    from ct_pin.sim.run import Simulation, StepRecord
 
 EXIT_CODES = ("", "non_finite", "tilt", "below_ground")
 
@@ -74,7 +74,7 @@ class _Packer:
 
 
 class FusedLoop:
-    """The compiled per-step path of one :class:`~ct_pin.simulation.Simulation`.
+    """The compiled per-step path of one :class:`~ct_pin.sim.run.Simulation`.
 
     It takes over the simulation's state (plant pose and velocity, drone integrals, reference
     integrator, motor state) at construction and writes it back with :meth:`sync`.
@@ -270,11 +270,11 @@ class FusedLoop:
         self.alloc_time_max = max(self.alloc_time_max, res.solve_time_s)
 
     def record(self, copy: bool = False) -> StepRecord:
-        """The last step as a :class:`~ct_pin.simulation.StepRecord`.
+        """The last step as a :class:`~ct_pin.sim.run.StepRecord`.
 
         Views of the loop's buffers (valid until the next step) unless ``copy``.
         """
-        from ct_pin.simulation import StepRecord  # ct_pin.simulation imports this module
+        from ct_pin.sim.run import StepRecord  # ct_pin.sim.run imports this module
 
         w = {k: x.copy() for k, x in self.views.items()} if copy else self.views
         st, ref = w["state"], w["ref"]

@@ -1,6 +1,6 @@
 """Static geometry and mass data of an assembly, as plain frozen dataclasses (pure numpy).
 
-Produced from a URDF by :mod:`ct_pin.model`; consumed by allocation, mixers and controllers,
+Produced from a URDF by :mod:`ct_pin.model.urdf`; consumed by allocation, mixers and controllers,
 which therefore never touch Pinocchio state. Frames: B is the payload frame (geometric
 centre), S_i is drone i's F/T sensor frame, whose origin is the mount point.
 """

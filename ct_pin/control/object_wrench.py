@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ct_pin.model import AssemblyModel, payload_only_model
-from ct_pin.reference import Reference
-from ct_pin.sensors import ObjectState
+from ct_pin.control.reference import Reference
+from ct_pin.model.urdf import AssemblyModel, payload_only_model
+from ct_pin.signals import ObjectState
 from ct_pin.spatial import FloatArray, cross
 
 

@@ -14,8 +14,8 @@ Examples::
     ct-pin make-urdf --from-yaml urdf/shapes/rectangle_4.yaml --out urdf/rectangle_4.urdf
 
 The options build the same mapping a shape YAML file holds (``docs/shapes.md``), so both are
-validated by :func:`ct_pin.urdf_gen.shape_from_dict`. After writing, the URDF is loaded with
-:class:`ct_pin.model.AssemblyModel` (unless ``--no-check``) and a one-line summary is printed.
+validated by :func:`ct_pin.model.shapes.shape_from_dict`. After writing, the URDF is loaded with
+:class:`ct_pin.model.urdf.AssemblyModel` (unless ``--no-check``) and a one-line summary is printed.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ct_pin.errors import CtPinError
-from ct_pin.urdf_gen import (
+from ct_pin.model.shapes import (
     DRONE_TYPES,
     PRESETS,
     ShapeError,
@@ -176,7 +176,7 @@ def _pairs(items: Sequence[str], option: str, lengths: tuple[int, ...]) -> list[
 
 
 def shape_dict_from_args(args: argparse.Namespace) -> dict[str, Any]:
-    """The shape mapping (YAML format of :func:`ct_pin.urdf_gen.shape_from_dict`) of options."""
+    """The shape mapping (YAML format of :func:`ct_pin.model.shapes.shape_from_dict`) of options."""
     data: dict[str, Any] = {}
     if args.vertices is not None:
         if args.preset is not None:
@@ -277,7 +277,7 @@ def run(args: argparse.Namespace) -> int:
     if args.no_check:
         print(f"wrote {path}")
         return 0
-    from ct_pin.model import AssemblyModel
+    from ct_pin.model.urdf import AssemblyModel
 
     am = AssemblyModel(path)
     g = am.geometry

@@ -18,51 +18,10 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from ct_pin import kernels
-from ct_pin.mixer import rotor_wrench_matrix
-from ct_pin.model import AssemblyModel
-from ct_pin.spatial import FloatArray, euler_zxy, skew
-
-
-@dataclass(frozen=True)
-class ObjectState:
-    """What the single GPS/IMU broadcasts to every drone.
-
-    Attributes:
-        t: time (s).
-        r_o: position of the payload frame's origin (geometric centre), world (m), shape (3,).
-        eta: Z-X-Y Euler angles ``[phi, theta, psi]`` (rad), shape (3,).
-        R_world_body: attitude, shape (3, 3).
-        rdot_o: velocity of the geometric centre, world (m/s), shape (3,).
-        omega: angular velocity, world axes (rad/s), shape (3,).
-    """
-
-    t: float
-    r_o: FloatArray
-    eta: FloatArray
-    R_world_body: FloatArray
-    rdot_o: FloatArray
-    omega: FloatArray
-
-
-def object_state(q: FloatArray, v: FloatArray, t: float) -> ObjectState:
-    """Object state from the Pinocchio free-flyer state (q (7,), local v (6,))."""
-    if kernels.AVAILABLE:
-        out = np.empty(21)
-        kernels.object_state_arrays(q, v, out)
-        return ObjectState(
-            t=t, r_o=q[:3].copy(), eta=out[9:12], R_world_body=out[:9].reshape(3, 3),
-            rdot_o=out[12:15], omega=out[15:18],
-        )  # fmt: skip
-    R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
-    return ObjectState(
-        t=t,
-        r_o=np.array(q[:3]),
-        eta=euler_zxy(R),
-        R_world_body=R,
-        rdot_o=R @ v[:3],
-        omega=R @ v[3:],
-    )
+from ct_pin.jit import njit
+from ct_pin.model.mixer import rotor_wrench_matrix
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.spatial import FloatArray, skew
 
 
 @dataclass(frozen=True)
@@ -206,12 +165,12 @@ class FtSensors:
         Returns:
             (F_i at the mounts in B axes, the same in world axes), each (n, 6).
         """
-        if not kernels.AVAILABLE:
+        if not True:
             body = self.true_wrenches(R_world_body, v_body, a_body, thrusts)
             return body, self.to_world(R_world_body, body)
         body = np.empty(self._n6)
         world = np.empty(self._n6)
-        kernels.sensor_wrenches(
+        sensor_wrenches(
             self._inertia_n, self._gravity_n, self.rotor_stack, self._p_mount, R_world_body,
             v_body, a_body, thrusts, body, world,
         )  # fmt: skip
@@ -262,3 +221,54 @@ class FtSensors:
             if previous is not None:
                 return previous
         return world
+
+
+@njit(cache=True, fastmath=False)
+def sensor_wrenches(
+    inertia: np.ndarray,  # (n, 6, 6) drone spatial inertia at B's origin, B axes
+    gravity: np.ndarray,  # (n, 6, 3) weight wrench at B's origin per unit "down" vector
+    rotor: np.ndarray,  # (n, 6, 4) rotor wrench at B's origin per unit thrust
+    p_mount: np.ndarray,  # (n, 3) mount points in B
+    R: np.ndarray,  # (3, 3) attitude
+    v: np.ndarray,  # (6,) B's spatial velocity, local
+    a: np.ndarray,  # (6,) B's spatial acceleration, local
+    thrusts: np.ndarray,  # (n, 4)
+    out_body: np.ndarray,  # (n, 6) F_i at mount i, B axes
+    out_world: np.ndarray,  # (n, 6) the same in world axes
+) -> None:
+    """Every drone's contact wrench, ``rotors + weight - (I a + v x* I v)`` moved to its mount."""
+    n = inertia.shape[0]
+    down0, down1, down2 = -R[2, 0], -R[2, 1], -R[2, 2]
+    vl0, vl1, vl2, w0, w1, w2 = v[0], v[1], v[2], v[3], v[4], v[5]
+    h = np.empty(6)
+    f = np.empty(6)
+    for i in range(n):
+        for r in range(6):
+            hi = 0.0
+            ia = 0.0
+            for c in range(6):
+                hi += inertia[i, r, c] * v[c]
+                ia += inertia[i, r, c] * a[c]
+            h[r] = hi
+            g = gravity[i, r, 0] * down0 + gravity[i, r, 1] * down1 + gravity[i, r, 2] * down2
+            t = 0.0
+            for k in range(4):
+                t += rotor[i, r, k] * thrusts[i, k]
+            f[r] = t + g - ia
+        # v x* h = [w x h_lin; w x h_ang + v_lin x h_lin]
+        f[0] -= w1 * h[2] - w2 * h[1]
+        f[1] -= w2 * h[0] - w0 * h[2]
+        f[2] -= w0 * h[1] - w1 * h[0]
+        f[3] -= w1 * h[5] - w2 * h[4] + vl1 * h[2] - vl2 * h[1]
+        f[4] -= w2 * h[3] - w0 * h[5] + vl2 * h[0] - vl0 * h[2]
+        f[5] -= w0 * h[4] - w1 * h[3] + vl0 * h[1] - vl1 * h[0]
+        # to the mount: tau -= p x f
+        p0, p1, p2 = p_mount[i, 0], p_mount[i, 1], p_mount[i, 2]
+        f[3] -= p1 * f[2] - p2 * f[1]
+        f[4] -= p2 * f[0] - p0 * f[2]
+        f[5] -= p0 * f[1] - p1 * f[0]
+        for r in range(6):
+            out_body[i, r] = f[r]
+        for r in range(3):
+            out_world[i, r] = R[r, 0] * f[0] + R[r, 1] * f[1] + R[r, 2] * f[2]
+            out_world[i, 3 + r] = R[r, 0] * f[3] + R[r, 1] * f[4] + R[r, 2] * f[5]

@@ -1,0 +1,1 @@
+"""Scenario configuration: the YAML schema and the validated scenario."""

@@ -1,0 +1,1 @@
+"""The controller: reference model, object wrench, allocation, per-drone controllers, FL."""

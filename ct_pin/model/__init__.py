@@ -1,0 +1,1 @@
+"""The assembly model: URDF loading, geometry, rotor layouts, grasp matrix, generated shapes."""

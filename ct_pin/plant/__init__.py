@@ -1,0 +1,1 @@
+"""The simulated world: rigid-assembly dynamics and the sensors (F/T, object state)."""
