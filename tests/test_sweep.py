@@ -18,6 +18,7 @@ from typing import Any
 import pytest
 import yaml
 
+from ct_pin.cli.sweep import register
 from ct_pin.errors import ConfigError, CtPinError, UrdfError
 from ct_pin.experiments.sweep import (
     ResultsTable,
@@ -25,7 +26,6 @@ from ct_pin.experiments.sweep import (
     load_sweep,
     make_task,
     read_results,
-    register,
     run_point,
     run_sweep,
     sweep_from_dict,
@@ -173,7 +173,7 @@ BASE: dict[str, Any] = {"base": TUNED, "grid": {"seed": [0, 1]}}
             ">= 0",
         ),
         ({"grid": {"allocator.type": ["pinv", "lsq"]}}, "grid.allocator.type", "'lsq'"),
-        ({"grid": {"seed": []}}, "grid.seed", "at least one value"),
+        ({"grid": {"seed": []}}, "grid.seed", "a list of values (non-empty) or a mapping with"),
         ({"grid": {"duration": {"linspace": [1, 2]}}}, "grid.duration.linspace", "[low, high"),
         ({"grid": {"goal.position[3]": [1.0]}}, "grid.goal.position[3]", "out of range"),
         ({"grid": {"seed[0]": [1]}}, "grid.seed[0]", "not a vector"),
@@ -191,7 +191,11 @@ BASE: dict[str, Any] = {"base": TUNED, "grid": {"seed": [0, 1]}}
         ),
         ({"grid": {"shape.colour": [1]}}, "grid.shape.colour", "unknown shape key"),
         ({"random": {"samples": 0, "vars": {"seed": {"integers": [0, 9]}}}}, "random.samples", ""),
-        ({"random": {"samples": 2, "vars": {"seed": {"poisson": [3]}}}}, "random.vars.seed", ""),
+        (
+            {"random": {"samples": 2, "vars": {"seed": {"poisson": [3]}}}},
+            "random.vars.seed.poisson",
+            "valid keys here: uniform, loguniform, normal, integers, choice",
+        ),
         ({"random": {"samples": 2, "vars": {"duration": {"uniform": [5, 1]}}}}, None, "low"),
         ({"set": {"duration": -1.0}}, "set.duration", "> 0"),
         ({"report": {"group_by": ["seedz"]}}, "report.group_by", "neither"),

@@ -59,31 +59,12 @@ def summary_table(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _load(config: str, allocator: str | None, overrides: Sequence[str]) -> Any:
-    import yaml
-
-    from ct_pin.config.scenario import load_scenario, replace_field
-
-    sc = load_scenario(config)
-    if allocator:
-        sc = replace_field(sc, "allocator.type", allocator)
-    for item in overrides:
-        if "=" not in item:
-            raise CtPinError(f"--set expects FIELD=VALUE (e.g. duration=5), got {item!r}")
-        key, value = item.split("=", 1)
-        try:
-            parsed = yaml.safe_load(value)
-        except yaml.YAMLError as exc:
-            raise CtPinError(f"--set {key}: cannot parse value {value!r}: {exc}") from None
-        sc = replace_field(sc, key, parsed)
-    return sc
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario and write its run directory."""
+    from ct_pin.experiments.loading import load_with_overrides
     from ct_pin.sim.run import default_out_dir, run
 
-    sc = _load(args.config, args.allocator, args.set)
+    sc = load_with_overrides(args.config, args.allocator, args.set)
     out = Path(args.out) if args.out else default_out_dir(sc)
     on_step = None
     viewer = None
@@ -145,12 +126,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def _extra_commands() -> list[Any]:
     """``register(subparsers)`` functions of the subcommands that live in their own modules."""
-    from ct_pin.cli import make_urdf
-    from ct_pin.experiments import compare
+    from ct_pin.cli import compare, make_urdf
 
     commands = [compare.register, make_urdf.register]
     try:
-        from ct_pin.experiments import sweep
+        from ct_pin.cli import sweep
     except ImportError:  # the sweep module needs dask (an optional extra)
         return commands
     return [*commands, sweep.register]

@@ -1,17 +1,17 @@
-"""``ct-pin compare``: one scenario flown once per allocator, side by side.
+"""One scenario flown once per allocator, side by side (the library of ``ct-pin compare``).
 
-Writes ``OUT/<allocator>/`` (a full run directory each), ``comparison.json`` (allocator name ->
-that run's summary), ``comparison.md`` (the table) and overlay plots in ``OUT/plots/``.
+Writes ``OUT/<allocator>/`` (a full run directory each; a plug-in ``module:Class`` in
+``OUT/Class/``), ``comparison.json`` (allocator name ->
+that run's summary), ``comparison.md`` (the table) and overlay plots in ``OUT/plots/``. The
+command line is :mod:`ct_pin.cli.compare`.
 """
 
 from __future__ import annotations
 
-import argparse
-import time
 from pathlib import Path
 from typing import Any
 
-from ct_pin.errors import CtPinError
+from ct_pin.experiments.loading import load_with_overrides
 from ct_pin.io import write_json, write_text
 
 DEFAULT_ALLOCATORS = ("pinv", "weighted_pinv", "qp")
@@ -61,6 +61,11 @@ def comparison_table(results: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def run_dir_name(allocator: str) -> str:
+    """The run directory of an allocator: its name, or a plug-in's attribute name."""
+    return allocator.rpartition(":")[2] if ":" in allocator else allocator
+
+
 def compare(
     config: str | Path,
     allocators: list[str],
@@ -74,14 +79,13 @@ def compare(
     Returns:
         Allocator name -> summary.
     """
-    from ct_pin.cli.main import _load
     from ct_pin.sim.run import run
 
     results: dict[str, dict[str, Any]] = {}
     runs: dict[str, Path] = {}
     for name in allocators:
-        sc = _load(str(config), name, overrides or [])
-        run_dir = out / name
+        sc = load_with_overrides(str(config), name, overrides or [])
+        run_dir = out / run_dir_name(name)
         res = run(sc, run_dir, progress=progress)
         results[name] = res.summary
         runs[name] = run_dir
@@ -99,54 +103,3 @@ def compare(
 
         plot_comparison(runs, out / "plots")
     return results
-
-
-def cmd_compare(args: argparse.Namespace) -> int:
-    """The ``compare`` subcommand."""
-    from ct_pin.control.allocation import ALLOCATORS
-
-    names = [a.strip() for a in args.allocators.split(",") if a.strip()]
-    unknown = [a for a in names if a not in ALLOCATORS]
-    if unknown or not names:
-        raise CtPinError(
-            f"--allocators: unknown {unknown or names}; valid: {', '.join(ALLOCATORS)}"
-        )
-    stem = Path(args.config).stem
-    out = (
-        Path(args.out)
-        if args.out
-        else Path("runs") / f"compare-{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
-    )
-    results = compare(args.config, names, out, args.set, not args.quiet, not args.no_plots)
-    print(comparison_table(results))
-    if args.replay:
-        from viz.replay import replay
-
-        html = out / "replay.html"
-        replay([out / name for name in results], html=html, wait=False)
-        print(f"side-by-side replay: {html}")
-    print(
-        f"results: {out}/ (comparison.json, comparison.md, plots/, one run directory per allocator)"
-    )
-    return 0
-
-
-def register(sub: Any) -> None:
-    """Add ``compare`` to the ``ct-pin`` subcommands."""
-    p = sub.add_parser("compare", help="fly one scenario once per allocator and compare")
-    p.add_argument("config", help="scenario YAML")
-    p.add_argument(
-        "--allocators",
-        default=",".join(DEFAULT_ALLOCATORS),
-        help="comma-separated allocators (default pinv,weighted_pinv,qp)",
-    )
-    p.add_argument("--out", help="output directory (default runs/compare-<scenario>-<timestamp>/)")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.add_argument("--no-plots", action="store_true", help="do not write plots")
-    p.add_argument(
-        "--replay",
-        action="store_true",
-        help="also write OUT/replay.html: every allocator's run side by side, offline",
-    )
-    p.set_defaults(func=cmd_compare)

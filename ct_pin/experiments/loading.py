@@ -1,0 +1,44 @@
+"""Loading a scenario with command-line style overrides (``--allocator``, ``--set FIELD=VALUE``).
+
+Shared by the command line (``ct-pin run``) and :func:`ct_pin.experiments.compare.compare`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import yaml
+
+from ct_pin.config.scenario import Scenario, load_scenario, replace_field
+from ct_pin.errors import CtPinError
+
+
+def load_with_overrides(
+    config: str | Path, allocator: str | None = None, overrides: Sequence[str] = ()
+) -> Scenario:
+    """Load a scenario YAML, then set ``allocator.type`` and each ``FIELD=VALUE`` override.
+
+    Args:
+        config: the scenario YAML.
+        allocator: ``allocator.type`` to use instead of the file's, or None to keep it.
+        overrides: ``FIELD=VALUE`` items, the field a dotted path (``controller.gains.kp``) and
+            the value parsed as YAML (``duration=5``, ``sensors.force_bias=[0, 0, 1]``).
+
+    Raises:
+        CtPinError: an item without ``=`` or with a value that is not YAML.
+        ConfigError: the file, or a field or value it does not accept.
+    """
+    sc = load_scenario(config)
+    if allocator:
+        sc = replace_field(sc, "allocator.type", allocator)
+    for item in overrides:
+        if "=" not in item:
+            raise CtPinError(f"--set expects FIELD=VALUE (e.g. duration=5), got {item!r}")
+        key, value = item.split("=", 1)
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            raise CtPinError(f"--set {key}: cannot parse value {value!r}: {exc}") from None
+        sc = replace_field(sc, key, parsed)
+    return sc
