@@ -94,5 +94,82 @@ def test_docs_config_md_is_current() -> None:
     from ct_pin.config.scenario import config_reference_markdown
 
     doc = (CONFIGS.parent / "docs" / "config.md").read_text()
-    hint = "regenerate: python -m ct_pin.config.scenario > docs/config.md"
+    hint = "regenerate: python -m ct_pin.config > docs/config.md"
     assert doc == config_reference_markdown(), hint
+
+
+# ---------------------------------------------------------------------------- base: and --set
+def _yaml(p: Path, text: str) -> Path:
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(text)
+    return p
+
+
+def test_base_and_set_follow_one_merge_rule(tmp_path: Path) -> None:
+    _yaml(
+        tmp_path / "base.yaml",
+        "urdf: " + str(CONFIGS.parent / "urdf" / "paper_triangle.urdf") + "\n"
+        "controller: {type: linear, thrust_law: feedforward, gains: {kpz: 3.0}}\n"
+        "faults: [{kind: drone_lost, drone: 2}, {kind: sensor_dropout, at: 1}]\n",
+    )
+    child = _yaml(
+        tmp_path / "child.yaml",
+        "base: base.yaml\ncontroller: {type: fuzzy, gains: {kp: [0.2, 0.2, 0.2]}}\n"
+        "faults: [{kind: rotor_stuck}]\n",
+    )
+    sc = load_scenario(child)
+    # a mapping merges field by field (deep), a list replaces
+    assert sc.controller.type == "fuzzy" and sc.controller.thrust_law == "feedforward"
+    assert sc.controller.gains.kp == (0.2, 0.2, 0.2) and sc.controller.gains.kpz == 3.0
+    assert [f.kind for f in sc.faults] == ["rotor_stuck"]
+    # --set follows the same rule: `controller={type: linear}` keeps the other controller fields
+    lin = replace_field(sc, "controller", {"type": "linear", "gains": {"kpz": 5}})
+    assert lin.controller.type == "linear" and lin.controller.thrust_law == "feedforward"
+    assert lin.controller.gains.kp == (0.2, 0.2, 0.2) and lin.controller.gains.kpz == 5.0
+    assert replace_field(sc, "faults", []).faults == ()
+    assert replace_field(sc, "controller.gains.kp[1]", 0.5).controller.gains.kp == (0.2, 0.5, 0.2)
+    assert replace_field(sc, "faults[0].at", "1e1").faults[0].at == 10.0
+    with pytest.raises(ConfigError) as e:
+        replace_field(sc, "controller", {"type": "pid"})
+    assert e.value.field == "controller.type" and "'fuzzy' or 'linear'" in str(e.value)
+    with pytest.raises(ConfigError, match="not a vector"):
+        replace_field(sc, "duration[0]", 1)
+
+
+def test_relative_urdf_of_a_base_is_relative_to_the_base(tmp_path: Path) -> None:
+    urdf = (CONFIGS.parent / "urdf" / "paper_triangle.urdf").read_text()
+    _yaml(tmp_path / "shared" / "robots" / "a.urdf", urdf)
+    _yaml(tmp_path / "shared" / "base.yaml", "urdf: robots/a.urdf\n")
+    child = _yaml(tmp_path / "studies" / "child.yaml", "base: ../shared/base.yaml\nduration: 2\n")
+    assert load_scenario(child).urdf_path == tmp_path / "shared" / "robots" / "a.urdf"
+    # the child's own relative urdf is relative to the child
+    _yaml(tmp_path / "studies" / "b.urdf", urdf)
+    own = _yaml(tmp_path / "studies" / "own.yaml", "base: ../shared/base.yaml\nurdf: b.urdf\n")
+    assert load_scenario(own).urdf_path.resolve() == tmp_path / "studies" / "b.urdf"
+
+
+def test_relative_rules_of_a_base_are_relative_to_the_base(tmp_path: Path) -> None:
+    from ct_pin.control.fuzzy import load_rule_base, paper_rule_base
+
+    table = (CONFIGS / "fuzzy" / "paper_table1.yaml").read_text()
+    _yaml(tmp_path / "shared" / "fuzzy" / "t.yaml", table)
+    _yaml(
+        tmp_path / "shared" / "base.yaml",
+        f"urdf: {CONFIGS.parent / 'urdf' / 'paper_triangle.urdf'}\n"
+        "controller: {fuzzy: {rules: fuzzy/t.yaml}}\n",
+    )
+    child = _yaml(tmp_path / "studies" / "child.yaml", "base: ../shared/base.yaml\n")
+    rules = load_scenario(child).controller.fuzzy.rules
+    assert Path(rules) == tmp_path / "shared" / "fuzzy" / "t.yaml"
+    assert load_rule_base(rules) == paper_rule_base()
+    # `paper` is a name, not a path; a child's own relative rules are relative to the child
+    paper = _yaml(
+        tmp_path / "studies" / "paper.yaml",
+        "base: ../shared/base.yaml\ncontroller: {fuzzy: {rules: paper}}\n",
+    )
+    assert load_scenario(paper).controller.fuzzy.rules == "paper"
+    mine = _yaml(
+        tmp_path / "studies" / "mine.yaml",
+        "base: ../shared/base.yaml\ncontroller: {fuzzy: {rules: t.yaml}}\n",
+    )
+    assert load_scenario(mine).controller.fuzzy.rules == "t.yaml"  # next to mine.yaml

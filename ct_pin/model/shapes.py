@@ -26,11 +26,13 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, get_args
+from typing import Annotated, Any, Literal, get_args
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from ct_pin.config import schema
+from ct_pin.config.schema import InvalidError, Length, Range
 from ct_pin.errors import ConfigError
 from ct_pin.io import read_yaml, write_text
 from ct_pin.spatial import FloatArray
@@ -1013,50 +1015,173 @@ SHAPE_KEYS: dict[str, str] = {
     "mount_rpy_deg": "list of [roll, pitch, yaw] (deg), one per drone",
     "drone": "{type, mass, arm_length, inertia} or a list of those, one per drone",
 }
-_DRONE_KEYS = ("type", "mass", "arm_length", "inertia")
+_SPEC_TO_KEY = {
+    "n_sides": "sides",
+    "cg_offset": "cg",
+    "mount_yaw": "mount_yaw_deg",
+    "mount_rpy": "mount_rpy_deg",
+    "rotation": "rotation_deg",
+}
+"""ShapeSpec field -> its key in a shape file (for messages)."""
+_SAME_KEYS = (
+    "size",
+    "radius",
+    "vertices",
+    "thickness",
+    "height",
+    "mass",
+    "density",
+    "boundary_start",
+    "mount_z",
+)
+"""Shape-file keys that are ShapeSpec fields of the same name and unit."""
 
 
-def _number(value: Any, key: str, source: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ShapeError(f"must be a finite number, got {value!r}", source, key)
-    return float(value)
+@dataclass(frozen=True)
+class _DroneFile:
+    """A ``drone:`` entry: a drone type with optional overrides (:func:`drone_of_type`)."""
+
+    type: str = "hector"
+    mass: float | None = None
+    arm_length: float | None = None
+    inertia: Vec3 | None = None
+
+    def __post_init__(self) -> None:
+        if self.type not in DRONE_TYPES:
+            raise InvalidError(
+                "type", f"unknown drone type {self.type!r}; known: {', '.join(DRONE_TYPES)}"
+            )
+        self.spec()
+
+    def spec(self) -> DroneSpec:
+        try:
+            return drone_of_type(self.type, self.mass, self.arm_length, self.inertia)
+        except ValueError as exc:
+            raise InvalidError(None, str(exc)) from None
 
 
-def _numbers(value: Any, key: str, source: str, lengths: tuple[int, ...]) -> tuple[float, ...]:
-    if isinstance(value, int | float) and not isinstance(value, bool) and 1 in lengths:
-        value = [value]
-    if not isinstance(value, list | tuple) or len(value) not in lengths:
-        want = " or ".join(str(k) for k in lengths)
-        raise ShapeError(f"must be a list of {want} numbers, got {value!r}", source, key)
-    return tuple(_number(v, f"{key}[{i}]", source) for i, v in enumerate(value))
+@dataclass(frozen=True)
+class _PointMassFile:
+    """A ``point_masses`` entry."""
+
+    mass: float
+    position: Vec3
+
+    def __post_init__(self) -> None:
+        try:
+            PointMass(self.mass, self.position)
+        except ValueError as exc:
+            raise InvalidError("mass", str(exc)) from None
 
 
-def _drone_from_dict(value: Any, key: str, source: str) -> DroneSpec:
-    if isinstance(value, str):
-        value = {"type": value}
-    if not isinstance(value, Mapping):
-        raise ShapeError(f"must be a mapping with keys {', '.join(_DRONE_KEYS)}", source, key)
-    unknown = sorted(set(value) - set(_DRONE_KEYS))
-    if unknown:
-        raise ShapeError(
-            f"unknown key; valid keys: {', '.join(_DRONE_KEYS)}", source, f"{key}.{unknown[0]}"
-        )
-    t = value.get("type", "hector")
-    if t not in DRONE_TYPES:
-        raise ShapeError(
-            f"unknown drone type {t!r}; known: {', '.join(DRONE_TYPES)}", source, f"{key}.type"
-        )
-    mass = _number(value["mass"], f"{key}.mass", source) if "mass" in value else None
-    arm = (
-        _number(value["arm_length"], f"{key}.arm_length", source) if "arm_length" in value else None
-    )
-    inertia = (
-        _numbers(value["inertia"], f"{key}.inertia", source, (3,)) if "inertia" in value else None
-    )
-    try:
-        return drone_of_type(t, mass, arm, inertia)
-    except ValueError as exc:
-        raise ShapeError(str(exc), source, key) from None
+_DroneEntry = str | _DroneFile
+_MountPoint = Annotated[tuple[float, ...], Length(2, 3)]
+
+
+@dataclass(frozen=True)
+class _ShapeFile:
+    """The shape YAML format (:data:`SHAPE_KEYS`), checked by :mod:`ct_pin.config.schema`.
+
+    :meth:`spec` turns it into a :class:`ShapeSpec`, which checks the geometry.
+    """
+
+    name: Annotated[str, Length(1)] | None = None
+    preset: Preset = "vertices"
+    sides: float | tuple[float, ...] | None = None
+    size: tuple[float, float] | None = None
+    leg_width: float | Annotated[tuple[float, ...], Length(1, 2)] | None = None
+    radius: float | None = None
+    rotation_deg: float | None = None
+    vertices: tuple[tuple[float, float], ...] | None = None
+    thickness: float | None = None
+    height: float | None = None
+    mass: float | None = None
+    density: float | None = None
+    cg: Vec3 | None = None
+    point_masses: tuple[_PointMassFile, ...] | None = None
+    mounts: Literal["vertices", "boundary"] | tuple[_MountPoint, ...] | None = None
+    drones: Annotated[int, Range(ge=1)] | None = None
+    boundary_start: float | None = None
+    mount_z: float | None = None
+    mount_yaw_deg: Literal["radial"] | float | Annotated[tuple[float, ...], Length(1)] | None = None
+    mount_rpy_deg: Annotated[tuple[Vec3, ...], Length(1)] | None = None
+    drone: _DroneEntry | Annotated[tuple[_DroneEntry, ...], Length(1)] | None = None
+
+    def __post_init__(self) -> None:
+        if self.preset == "box" and self.thickness is not None:
+            raise InvalidError("thickness", "a box takes height, not thickness")
+        if self.sides is not None and self.preset == "polygon":
+            self._n_sides()
+        elif isinstance(self.sides, float):
+            raise InvalidError("sides", f"must be a list of 3 numbers, got {self.sides:g}")
+        elif self.sides is not None and len(self.sides) != 3:
+            raise InvalidError("sides", f"must be a list of 3 numbers, got {list(self.sides)}")
+
+    def _n_sides(self) -> int:
+        v = self.sides
+        if isinstance(v, tuple) and len(v) == 1:
+            v = v[0]
+        if not (isinstance(v, float) and v.is_integer()):
+            shown = list(v) if isinstance(v, tuple) else v
+            raise InvalidError("sides", f"a polygon's sides must be an integer count, got {shown}")
+        return int(v)
+
+    def spec(self, default_name: str) -> ShapeSpec:
+        """The :class:`ShapeSpec` (SI units, radians).
+
+        Raises:
+            ShapeError: invalid geometry (field: the ShapeSpec field).
+            InvalidError: an unknown drone type.
+        """
+        kw: dict[str, Any] = {
+            "name": default_name if self.name is None else self.name,
+            "preset": self.preset,
+        }
+        if self.sides is not None and self.preset == "polygon":
+            kw["n_sides"] = self._n_sides()
+        elif self.sides is not None:
+            kw["sides"] = self.sides
+        for key in _SAME_KEYS:
+            if getattr(self, key) is not None:
+                kw[key] = getattr(self, key)
+        if self.leg_width is not None:
+            w = self.leg_width
+            kw["leg_width"] = (w,) if isinstance(w, float) else w
+        if self.rotation_deg is not None:
+            kw["rotation"] = math.radians(self.rotation_deg)
+        if self.cg is not None:
+            kw["cg_offset"] = self.cg
+        if self.point_masses is not None:
+            kw["point_masses"] = tuple(PointMass(p.mass, p.position) for p in self.point_masses)
+        if isinstance(self.mounts, str):
+            kw["mounts"] = self.mounts
+        elif self.mounts is not None:
+            kw["mounts"], kw["mount_points"] = "list", self.mounts
+        if self.drones is not None:
+            kw["n_drones"] = self.drones
+        y = self.mount_yaw_deg
+        if y == "radial":
+            kw["mount_yaw"] = "radial"
+        elif y is not None:
+            kw["mount_yaw"] = tuple(math.radians(v) for v in ((y,) if isinstance(y, float) else y))
+        if self.mount_rpy_deg is not None:
+            kw["mount_rpy"] = tuple(
+                (math.radians(r), math.radians(p), math.radians(w))
+                for r, p, w in self.mount_rpy_deg
+            )
+        if isinstance(self.drone, tuple):
+            kw["drones"] = tuple(_drone(d, f"drone[{i}]") for i, d in enumerate(self.drone))
+        elif self.drone is not None:
+            kw["drones"] = (_drone(self.drone, "drone"),)
+        return ShapeSpec(**kw)
+
+
+def _drone(entry: str | _DroneFile, key: str) -> DroneSpec:
+    if isinstance(entry, _DroneFile):
+        return entry.spec()
+    if entry not in DRONE_TYPES:
+        raise InvalidError(key, f"unknown drone type {entry!r}; known: {', '.join(DRONE_TYPES)}")
+    return drone_of_type(entry)
 
 
 def shape_from_dict(
@@ -1075,146 +1200,14 @@ def shape_from_dict(
     Raises:
         ShapeError: naming ``source``, the key and what would be valid.
     """
-    if not isinstance(data, Mapping):
-        raise ShapeError("the top level must be a mapping of keys", source)
-    unknown = sorted(set(data) - set(SHAPE_KEYS))
-    if unknown:
-        raise ShapeError(f"unknown key; valid keys: {', '.join(SHAPE_KEYS)}", source, unknown[0])
-    kw: dict[str, Any] = {}
-    name = data.get("name", default_name)
-    if not isinstance(name, str) or not name:
-        raise ShapeError(f"must be a non-empty string, got {name!r}", source, "name")
-    kw["name"] = name
-    preset = data.get("preset", "vertices")
-    if preset not in PRESETS:
-        raise ShapeError(f"must be one of {', '.join(PRESETS)}; got {preset!r}", source, "preset")
-    kw["preset"] = preset
-    if "sides" in data:
-        if preset == "polygon":
-            v = data["sides"]
-            if isinstance(v, list | tuple) and len(v) == 1:
-                v = v[0]
-            if isinstance(v, bool) or not (
-                isinstance(v, int) or (isinstance(v, float) and v.is_integer())
-            ):
-                raise ShapeError(
-                    f"a polygon's sides must be an integer count, got {v!r}", source, "sides"
-                )
-            kw["n_sides"] = int(v)
-        else:
-            kw["sides"] = _numbers(data["sides"], "sides", source, (3,))
-    if preset == "box" and "thickness" in data:
-        raise ShapeError("a box takes height, not thickness", source, "thickness")
-    if "size" in data:
-        kw["size"] = _numbers(data["size"], "size", source, (2,))
-    if "leg_width" in data:
-        kw["leg_width"] = _numbers(data["leg_width"], "leg_width", source, (1, 2))
-    for key in ("radius", "thickness", "height", "mass", "density", "boundary_start", "mount_z"):
-        if key in data:
-            kw[key] = _number(data[key], key, source)
-    if "rotation_deg" in data:
-        kw["rotation"] = math.radians(_number(data["rotation_deg"], "rotation_deg", source))
-    if "vertices" in data:
-        vs = data["vertices"]
-        if not isinstance(vs, list | tuple):
-            raise ShapeError(f"must be a list of [x, y] pairs, got {vs!r}", source, "vertices")
-        kw["vertices"] = tuple(
-            _numbers(v, f"vertices[{i}]", source, (2,)) for i, v in enumerate(vs)
-        )
-    if "cg" in data:
-        kw["cg_offset"] = _numbers(data["cg"], "cg", source, (3,))
-    if "point_masses" in data:
-        pms = data["point_masses"]
-        if not isinstance(pms, list | tuple):
-            raise ShapeError("must be a list of {mass, position}", source, "point_masses")
-        out = []
-        for i, pm in enumerate(pms):
-            key = f"point_masses[{i}]"
-            if not isinstance(pm, Mapping) or set(pm) != {"mass", "position"}:
-                raise ShapeError(
-                    "must be a mapping with exactly mass (kg) and position "
-                    f"[x, y, z] (m), got {pm!r}",
-                    source,
-                    key,
-                )
-            m = _number(pm["mass"], f"{key}.mass", source)
-            pos = _numbers(pm["position"], f"{key}.position", source, (3,))
-            try:
-                out.append(PointMass(m, (pos[0], pos[1], pos[2])))
-            except ValueError as exc:
-                raise ShapeError(str(exc), source, f"{key}.mass") from None
-        kw["point_masses"] = tuple(out)
-    if "mounts" in data:
-        m = data["mounts"]
-        if isinstance(m, str):
-            if m not in ("vertices", "boundary"):
-                raise ShapeError(
-                    f"must be vertices, boundary or a list of points; got {m!r}", source, "mounts"
-                )
-            kw["mounts"] = m
-        elif isinstance(m, list | tuple):
-            kw["mounts"] = "list"
-            kw["mount_points"] = tuple(
-                _numbers(p, f"mounts[{i}]", source, (2, 3)) for i, p in enumerate(m)
-            )
-        else:
-            raise ShapeError(
-                f"must be vertices, boundary or a list of points; got {m!r}", source, "mounts"
-            )
-    if "drones" in data:
-        d = data["drones"]
-        if isinstance(d, bool) or not isinstance(d, int) or d < 1:
-            raise ShapeError(f"must be a positive integer, got {d!r}", source, "drones")
-        kw["n_drones"] = d
-    if "mount_yaw_deg" in data:
-        y = data["mount_yaw_deg"]
-        if y == "radial":
-            kw["mount_yaw"] = "radial"
-        else:
-            if isinstance(y, int | float) and not isinstance(y, bool):
-                y = [y]
-            if not isinstance(y, list | tuple) or not y:
-                raise ShapeError(
-                    f"must be a number, a list of numbers or radial; got {y!r}",
-                    source,
-                    "mount_yaw_deg",
-                )
-            kw["mount_yaw"] = tuple(
-                math.radians(_number(v, f"mount_yaw_deg[{i}]", source)) for i, v in enumerate(y)
-            )
-    if "mount_rpy_deg" in data:
-        r = data["mount_rpy_deg"]
-        if not isinstance(r, list | tuple) or not r:
-            raise ShapeError(
-                "must be a list of [roll, pitch, yaw], one per drone", source, "mount_rpy_deg"
-            )
-        rpys = []
-        for i, v in enumerate(r):
-            a = _numbers(v, f"mount_rpy_deg[{i}]", source, (3,))
-            rpys.append((math.radians(a[0]), math.radians(a[1]), math.radians(a[2])))
-        kw["mount_rpy"] = tuple(rpys)
-    if "drone" in data:
-        dv = data["drone"]
-        if isinstance(dv, list | tuple):
-            if not dv:
-                raise ShapeError("needs at least one drone", source, "drone")
-            kw["drones"] = tuple(
-                _drone_from_dict(x, f"drone[{i}]", source) for i, x in enumerate(dv)
-            )
-        else:
-            kw["drones"] = (_drone_from_dict(dv, "drone", source),)
     try:
-        shape = ShapeSpec(**kw)
-        build_assembly(shape)  # the count and rank checks
-    except ShapeError as exc:
-        field_name = {
-            "n_sides": "sides",
-            "cg_offset": "cg",
-            "mount_yaw": "mount_yaw_deg",
-            "mount_rpy": "mount_rpy_deg",
-            "rotation": "rotation_deg",
-        }.get(exc.field or "", exc.field)
-        raise ShapeError(exc.detail, source, field_name) from None
+        file: _ShapeFile = schema.build(_ShapeFile, data, source)
+        with schema.located(source):
+            shape = file.spec(default_name)
+            build_assembly(shape)  # the count and rank checks
+    except ConfigError as exc:
+        key = _SPEC_TO_KEY.get(exc.field or "", exc.field)
+        raise ShapeError(exc.detail, source, key) from None
     return shape
 
 

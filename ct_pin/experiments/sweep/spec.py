@@ -253,6 +253,11 @@ class _ReportFile:
     group_by: str | tuple[str, ...] = ("allocator",)
 
 
+_Shape = Annotated[
+    str | dict[str, Any], Text("a path to a shape YAML or a shape mapping (docs/shapes.md)")
+]
+
+
 @dataclass(frozen=True, kw_only=True)
 class _SweepFile:
     """The sweep YAML format (:data:`SPEC_KEYS`), checked by :mod:`ct_pin.config.schema`."""
@@ -261,7 +266,7 @@ class _SweepFile:
     description: str = ""
     base: Annotated[str, Length(1)]
     set: dict[str, Any] | None = None
-    shape: str | dict[str, Any] | None = None
+    shape: _Shape | None = None
     grid: dict[str, Any] | None = None
     random: _RandomFile | None = None
     success: _SuccessFile | None = None
