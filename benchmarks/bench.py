@@ -7,12 +7,13 @@ Measures, for each number of drones n:
 
 - **floor**: a bare loop of the same Pinocchio plant (``Plant.step``: RKMK4 with ``aba``,
   constant thrust command);
-- **full**: the closed loop as ``ct-pin run`` runs it (the fused loop: sensors, reference,
+- **full**: the closed loop as ``ct-pin run`` runs it (the one run loop: sensors, reference,
   object wrench, allocation, n drone controllers with the FL as used in runs, plant, logging),
-  with ``pinv`` (also on the staged loop, for comparison), ``qp`` (each QP solver) with no
-  bound active, and ``qp`` on a heavy payload in a narrow thrust box, whose bounds are active
-  (the share of steps is reported);
-- a per-stage breakdown (of the fused loop, and of the staged loop) and the FL paths;
+  with ``pinv``, ``pinv`` with faults (a rotor at half effectiveness and a biased, drifting
+  sensor from t = 0.1 s), ``qp`` (each QP solver) with no bound active, ``qp`` on a heavy
+  payload in a narrow thrust box, whose bounds are active (the share of steps is reported),
+  and the two plug-in examples (a Python allocator, a Python per-drone controller);
+- a breakdown of one step into its calls from Python, and the FL paths;
 - peak memory (tracemalloc of a short run; resident set of the 600 s paper run in a subprocess);
 - the live meshcat viewer's cost at its default rate (if ``viz.live`` is available).
 
@@ -49,6 +50,14 @@ TUNED = ROOT / "configs" / "paper_triangle_tuned.yaml"
 #: The QP solvers measured (ct-pin's own first, then the qpsolvers backends it drives directly).
 QP_SOLVERS = ("structured", "daqp", "osqp")
 PAPER = ROOT / "configs" / "paper_triangle.yaml"
+#: The plug-in examples (docs/api.md), flown through the same loop from Python.
+EQUAL_SHARE = f"{ROOT / 'examples' / 'equal_share_allocator.py'}:EqualShareAllocator"
+PD_CONTROLLER = f"{ROOT / 'examples' / 'pd_drone_controller.py'}:PdDroneController"
+#: Faults for the "with faults" column: from 0.1 s on, in the compiled step like any other run.
+FAULTS = (
+    {"kind": "rotor_effectiveness", "at": 0.1, "drone": 1, "rotor": 1, "effectiveness": 0.8},
+    {"kind": "sensor_drift", "at": 0.1, "drone": 2, "force": [0.0, 0.01, 0.0]},
+)
 
 
 def polygon_assembly(n: int, heavy: bool, folder: Path) -> Path:
@@ -90,18 +99,6 @@ def floor_us(sim: Simulation, steps: int) -> float:
     return float(np.median(out))
 
 
-def floor_numpy_us(sim: Simulation, steps: int) -> float:
-    """Time per step (us) of the numpy reference plant (``Plant.step_reference``)."""
-    p = sim.plant
-    q, v = p.q.copy(), p.v.copy()
-    th = sim.hover_thrusts()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        p.step_reference(th)
-    p.set_state(q, v)
-    return (time.perf_counter() - t0) / steps * 1e6
-
-
 def _per_call_us(f: Any, reps: int) -> float:
     """Best of 3 of the mean time per call (us)."""
     best = math.inf
@@ -113,56 +110,50 @@ def _per_call_us(f: Any, reps: int) -> float:
     return best
 
 
-def fused_breakdown_us(sc: Scenario, reps: int) -> dict[str, dict[str, float]]:
-    """Cost of each piece of a fused-loop step (us).
+def breakdown_us(sc: Scenario, reps: int) -> dict[str, float]:
+    """Cost (us) of each call of one control step from Python, on the loop's own state.
 
-    ``python``: the per-step calls from Python, each timed on the loop's own buffers;
-    ``compiled``: each stage inside the fused kernel, timed in a compiled loop
-    (:func:`ct_pin.kernels.fused_stage_repeat`, without the call's dispatch).
+    The whole step is ``aba`` + ``step_pinv`` (= ``sense`` + ``allocate_pinv`` +
+    ``control_drones``) + the plant's integration + the divergence check.
     """
     import pinocchio as pin
 
-    from ct_pin.sim import step as K  # noqa: N812
-    from ct_pin.sim.loop import FusedLoop
+    from ct_pin.sim import step as S  # noqa: N812
 
     sim = Simulation(sc)
-    loop = FusedLoop(sim)
     for _ in range(50):
-        loop.step()
+        sim.step()
     p = sim.plant
-    log = RunLog(sim.am.n, 2)
+    log = RunLog(sim.n, 2)
 
     def log_one() -> None:
         log.i = 0
-        log.append(loop.record())
+        log.append(sim.record())
 
-    a = pin.aba(p.model, p.data, p.q, p.v, p._tau0, p._fext)
-    args = (loop._err, loop.par, loop.st, loop.out, loop.off, loop.flags, loop._fext)
+    a = pin.aba(p.model, p.data, p.q, p.v, p.tau0, p.fext)
+    buf, off, flags, fext = sim.buf, sim.off, sim.flags, p.fext_vector
+    q, v = p.q.copy(), p.v.copy()
     decim = max(1, round(sc.rates.control_hz / sc.rates.log_hz))
-    python = {
-        "plant (4 aba + 4 integrate + stage kernels)": _per_call_us(p.integrate_held, reps),
+    out = {
         "sensor acceleration (aba)": _per_call_us(
-            lambda: pin.aba(p.model, p.data, p.q, p.v, p._tau0, p._fext), reps
+            lambda: pin.aba(p.model, p.data, q, v, p.tau0, p.fext), reps
         ),
-        "fused kernel (one call)": _per_call_us(lambda: K.fused_sense(p.q, p.v, a, *args), reps),
-        "divergence check": _per_call_us(
-            lambda: K.state_check(p.q, p.v, loop._limits, loop.stats), reps
+        "sense (object state, F/T, reference, F_o^d)": _per_call_us(
+            lambda: S.sense(q, v, a, buf, off, flags), reps
         ),
+        "allocate_pinv": _per_call_us(lambda: S.allocate_pinv(buf, off, flags), reps),
+        "control_drones (readings, eq. 23-26, FL, mixer, motors)": _per_call_us(
+            lambda: S.control_drones(buf, off, flags, fext), reps
+        ),
+        "step_pinv (the three in one call)": _per_call_us(
+            lambda: S.step_pinv(q, v, a, buf, off, flags, fext), reps
+        ),
+        "plant integration (4 aba + 4 integrate + stages)": _per_call_us(p.integrate, reps),
+        "divergence check": _per_call_us(lambda: S.state_check(q, v, buf, off), reps),
         f"logging per logged step (1 in {decim})": _per_call_us(log_one, reps),
-        "whole step (loop.step)": _per_call_us(loop.step, reps),
+        "whole step (Simulation.step)": _per_call_us(sim.step, reps),
     }
-    compiled = {}
-    kargs = (p.q, p.v, a, loop.par, loop.st, loop.out, loop.off, loop.flags, loop._fext)
-    for k, name in enumerate(K.FUSED_STAGES):
-        big = 20000
-        K.fused_stage_repeat(k, 10, *kargs)
-        t0 = time.perf_counter()
-        K.fused_stage_repeat(k, big, *kargs)
-        t1 = time.perf_counter()
-        K.fused_stage_repeat(k, 0, *kargs)
-        t2 = time.perf_counter()
-        compiled[name] = max(0.0, ((t1 - t0) - (t2 - t1)) / big * 1e6)
-    return {"python": python, "compiled": compiled}
+    return out
 
 
 def full_us(sc: Scenario, repeat_below_s: float = 0.0) -> tuple[float, dict[str, Any]]:
@@ -180,22 +171,6 @@ def full_us(sc: Scenario, repeat_below_s: float = 0.0) -> tuple[float, dict[str,
         if s["wall_time_s"] >= repeat_below_s:
             break
     return float(np.median(times)), s
-
-
-def stages_us(sc: Scenario, steps: int) -> dict[str, float]:
-    """Per-stage time per control step (us), logging included."""
-    sim = Simulation(sc)
-    sim.stage_times = {}
-    log = RunLog(sim.am.n, steps + 1)
-    t_log = 0.0
-    for _ in range(steps):
-        rec = sim.control_step()
-        t0 = time.perf_counter()
-        log.append(rec)
-        t_log += time.perf_counter() - t0
-    out = {k: v / steps * 1e6 for k, v in sim.stage_times.items()}
-    out["logging (every step)"] = t_log / steps * 1e6
-    return out
 
 
 def fl_paths_us(n: int) -> dict[str, float]:
@@ -216,7 +191,7 @@ def fl_paths_us(n: int) -> dict[str, float]:
         return (time.perf_counter() - t0) / k * 1e6
 
     return {
-        "surface (numpy, vectorised)": timeit(lambda: surf(x, y), reps),
+        "surface (compiled lookup, from Python)": timeit(lambda: surf(x, y), reps),
         "exact Mamdani": timeit(lambda: mamdani_exact(rb, x, y), 50),
     }
 
@@ -312,7 +287,9 @@ def main(argv: list[str] | None = None) -> int:
         # Warm-up: numba kernels and the FL surface are built once per process.
         warm = replace_field(load_scenario(TUNED), "duration", 0.2)
         run(warm)
-        run(replace_field(warm, "loop", "staged"))
+        run(replace_field(warm, "faults", list(FAULTS)))
+        run(replace_field(warm, "allocator.type", EQUAL_SHARE))
+        run(replace_field(warm, "controller.type", PD_CONTROLLER))
         for solver in solvers:  # each QP path's kernels are loaded once, outside the timings
             run(
                 replace_field(
@@ -331,10 +308,13 @@ def main(argv: list[str] | None = None) -> int:
             sc_pinv = scenario(light, "pinv", "osqp", seconds, False)
             sim = Simulation(sc_pinv)
             row["floor_us"] = floor_us(sim, int(seconds * 1000))
-            row["floor_numpy_plant_us"] = floor_numpy_us(sim, int(seconds * 500))
             cases = {
                 "pinv": sc_pinv,
-                "pinv, staged loop": replace_field(sc_pinv, "loop", "staged"),
+                "pinv, faults": replace_field(sc_pinv, "faults", list(FAULTS)),
+                "plug-in allocator (Python)": replace_field(sc_pinv, "allocator.type", EQUAL_SHARE),
+                "plug-in controller (Python)": replace_field(
+                    sc_pinv, "controller.type", PD_CONTROLLER
+                ),
             }
             for solver in solvers:
                 cases[f"qp {solver}"] = scenario(light, "qp", solver, seconds, False)
@@ -351,10 +331,7 @@ def main(argv: list[str] | None = None) -> int:
                     "allocation_us_mean": summary["allocation_time_s"]["mean"] * 1e6,
                 }
             row["active_bounds_fraction_qp"] = _active_fraction(cases["qp daqp, bounds active"])
-            row["fused_us"] = fused_breakdown_us(sc_pinv, int(seconds * 500))
-            row["stages_us"] = stages_us(
-                replace_field(sc_pinv, "loop", "staged"), int(seconds * 500)
-            )
+            row["breakdown_us"] = breakdown_us(sc_pinv, int(seconds * 500))
             row["fl_us"] = fl_paths_us(n)
             results["sizes"][str(n)] = row
             print(
@@ -362,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
                     {
                         k: (v["us_per_step"] if isinstance(v, dict) and "us_per_step" in v else v)
                         for k, v in row.items()
-                        if k not in ("stages_us", "fl_us", "fused_us")
+                        if k not in ("breakdown_us", "fl_us")
                     }
                 ),
                 flush=True,
@@ -414,12 +391,15 @@ def _qp_solvers() -> list[str]:
 
 def _active_fraction(sc: Scenario) -> float:
     """Share of control steps in which the QP reports an active rotor bound."""
+    from ct_pin.sim.layout import Seg
+
     sim = Simulation(sc)
     steps = 300
     active = 0
     for _ in range(steps):
-        rec = sim.control_step()
-        res = sim.allocator.allocate(sim.plant.R_world_body, rec.wrench_des_obj)
+        sim.step()
+        V = sim.views
+        res = sim.allocator.allocate(V[Seg.R].copy(), V[Seg.WRENCH_OBJ_DES].copy())
         active += bool(np.abs(res.active_bounds).any())
     return active / steps
 
@@ -434,12 +414,10 @@ def markdown(r: dict[str, Any]) -> str:
         "",
         f"Python {r['machine']['python']}, {r['machine']['cpus']} CPUs; {r['simulated_seconds_per_measure']} s simulated per figure.",
         "Each cell: microseconds per 1 kHz control step / ratio to the bare plant loop (floor) / real-time factor.",
-        "Floor: `Plant.step` (compiled stage arithmetic); the numpy reference plant is listed for comparison.",
+        "Floor: `Plant.step` (RKMK4: 4 `aba` + 4 `integrate` around the compiled stage arithmetic).",
         "",
-        "| n | floor [us] | numpy plant [us] | "
-        + " | ".join(cols)
-        + " | QP steps with an active bound |",
-        "|---" * (len(cols) + 4) + "|",
+        "| n | floor [us] | " + " | ".join(cols) + " | QP steps with an active bound |",
+        "|---" * (len(cols) + 3) + "|",
     ]
     for n, row in sizes.items():
         cells = []
@@ -449,41 +427,30 @@ def markdown(r: dict[str, Any]) -> str:
                 f"{x['us_per_step']:.0f} / {x['ratio_to_floor']:.2f}x / {x['real_time_factor']:.1f}x"
             )
         lines.append(
-            f"| {n} | {row['floor_us']:.1f} | {row['floor_numpy_plant_us']:.1f} | "
+            f"| {n} | {row['floor_us']:.1f} | "
             + " | ".join(cells)
             + f" | {row['active_bounds_fraction_qp']:.0%} |"
         )
     lines += ["", "Exit status of each measured run:", ""]
     for n, row in sizes.items():
         lines.append(f"- n = {n}: " + ", ".join(f"{c}: {row[c]['exit_status']}" for c in cols))
-    lines += ["", "Fused loop with pinv, per-step calls from Python [us]:", ""]
-    py_names = list(next(iter(sizes.values()))["fused_us"]["python"])
-    lines += ["| n | " + " | ".join(py_names) + " |", "|---" * (len(py_names) + 1) + "|"]
+    lines += ["", "One step with pinv, its calls from Python [us]:", ""]
+    names = list(next(iter(sizes.values()))["breakdown_us"])
+    lines += ["| n | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
     for n, row in sizes.items():
-        f = row["fused_us"]["python"]
-        lines.append(f"| {n} | " + " | ".join(f"{f[s]:.2f}" for s in py_names) + " |")
-    lines += ["", "Fused loop with pinv, stages inside the compiled kernel [us]:", ""]
-    c_names = list(next(iter(sizes.values()))["fused_us"]["compiled"])
-    lines += ["| n | " + " | ".join(c_names) + " |", "|---" * (len(c_names) + 1) + "|"]
-    for n, row in sizes.items():
-        f = row["fused_us"]["compiled"]
-        lines.append(f"| {n} | " + " | ".join(f"{f[s]:.3f}" for s in c_names) + " |")
-    lines += ["", "Staged loop (`loop: staged`) with pinv, per stage [us]:", ""]
-    stage_names = list(next(iter(sizes.values()))["stages_us"])
-    lines += ["| n | " + " | ".join(stage_names) + " |", "|---" * (len(stage_names) + 1) + "|"]
-    for n, row in sizes.items():
-        lines.append(
-            f"| {n} | " + " | ".join(f"{row['stages_us'][s]:.1f}" for s in stage_names) + " |"
-        )
+        f = row["breakdown_us"]
+        lines.append(f"| {n} | " + " | ".join(f"{f[s]:.2f}" for s in names) + " |")
     lines += [
         "",
-        "FL evaluation for all drones (2n input pairs) [us] (the runs use the compiled kernel's lookup, inside 'drones'):",
+        "FL evaluation for all drones (2n input pairs) [us] (runs call the same lookup inside the compiled step):",
         "",
     ]
-    lines += ["| n | surface (numpy) | exact Mamdani |", "|---|---|---|"]
+    lines += ["| n | surface (compiled lookup) | exact Mamdani |", "|---|---|---|"]
     for n, row in sizes.items():
         f = row["fl_us"]
-        lines.append(f"| {n} | {f['surface (numpy, vectorised)']:.1f} | {f['exact Mamdani']:.0f} |")
+        lines.append(
+            f"| {n} | {f['surface (compiled lookup, from Python)']:.1f} | {f['exact Mamdani']:.0f} |"
+        )
     lines += [""]
     if r.get("paper_scenario_pinv"):
         p = r["paper_scenario_pinv"]

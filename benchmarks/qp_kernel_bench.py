@@ -41,7 +41,7 @@ from bench import polygon_assembly, scenario  # noqa: E402
 from ct_pin.control.allocation import AllocationLimits, QpAllocator  # noqa: E402
 from ct_pin.model.geometry import AssemblyGeometry  # noqa: E402
 from ct_pin.model.urdf import AssemblyModel  # noqa: E402
-from ct_pin.sim.run import Simulation, allocation_limits  # noqa: E402
+from ct_pin.sim.loop import Simulation, allocation_limits  # noqa: E402
 
 SOLVERS = ("structured", "daqp", "osqp")
 Calls = list[tuple[np.ndarray, np.ndarray]]
@@ -60,7 +60,7 @@ def record(urdf: Path, heavy: bool, steps: int) -> tuple[AssemblyGeometry, Alloc
 
     sim.allocator.allocate = recording  # type: ignore[method-assign]
     for _ in range(steps):
-        sim.control_step()
+        sim.step()
     geometry = AssemblyModel(urdf).geometry
     return geometry, allocation_limits(sc, sim.controllers), calls
 

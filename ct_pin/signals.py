@@ -39,40 +39,35 @@ class ObjectState:
 
 def object_state(q: FloatArray, v: FloatArray, t: float) -> ObjectState:
     """Object state from the Pinocchio free-flyer state (q (7,), local v (6,))."""
-    out = np.empty(21)
-    object_state_arrays(q, v, out)
-    return ObjectState(
-        t=t, r_o=q[:3].copy(), eta=out[9:12], R_world_body=out[:9].reshape(3, 3),
-        rdot_o=out[12:15], omega=out[15:18],
-    )  # fmt: skip
+    R, eta, rdot, omega = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
+    object_state_arrays(q, v, R, eta, rdot, omega)
+    return ObjectState(t=t, r_o=q[:3].copy(), eta=eta, R_world_body=R, rdot_o=rdot, omega=omega)
 
 
 @njit(cache=True, fastmath=False)
-def object_state_arrays(q: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
-    """R (9, row-major), eta [phi theta psi], world velocity and angular velocity (21 values)."""
+def object_state_arrays(
+    q: np.ndarray,  # (7,) free-flyer configuration [x y z qx qy qz qw]
+    v: np.ndarray,  # (6,) local spatial velocity [v_B; omega_B]
+    R: np.ndarray,  # (3, 3) out: R_world_body
+    eta: np.ndarray,  # (3,) out: Z-X-Y Euler angles [phi theta psi] (rad)
+    rdot: np.ndarray,  # (3,) out: velocity of B's origin, world (m/s)
+    omega: np.ndarray,  # (3,) out: angular velocity, world (rad/s)
+) -> None:
+    """The broadcast object state from Pinocchio's free-flyer state (``R = Rz Rx Ry``)."""
     x, y, z, w = q[3], q[4], q[5], q[6]
-    r00 = 1 - 2 * (y * y + z * z)
-    r01 = 2 * (x * y - z * w)
-    r02 = 2 * (x * z + y * w)
-    r10 = 2 * (x * y + z * w)
-    r11 = 1 - 2 * (x * x + z * z)
-    r12 = 2 * (y * z - x * w)
-    r20 = 2 * (x * z - y * w)
-    r21 = 2 * (y * z + x * w)
-    r22 = 1 - 2 * (x * x + y * y)
-    out[0], out[1], out[2] = r00, r01, r02
-    out[3], out[4], out[5] = r10, r11, r12
-    out[6], out[7], out[8] = r20, r21, r22
-    s = r21
-    if s > 1.0:
-        s = 1.0
-    elif s < -1.0:
-        s = -1.0
-    out[9] = math.asin(s)
-    out[10] = math.atan2(-r20, r22)
-    out[11] = math.atan2(-r01, r11)
-    for k in range(2):
-        a0, a1, a2 = v[3 * k], v[3 * k + 1], v[3 * k + 2]
-        out[12 + 3 * k] = r00 * a0 + r01 * a1 + r02 * a2
-        out[13 + 3 * k] = r10 * a0 + r11 * a1 + r12 * a2
-        out[14 + 3 * k] = r20 * a0 + r21 * a1 + r22 * a2
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - z * w)
+    R[0, 2] = 2 * (x * z + y * w)
+    R[1, 0] = 2 * (x * y + z * w)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - x * w)
+    R[2, 0] = 2 * (x * z - y * w)
+    R[2, 1] = 2 * (y * z + x * w)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
+    s = min(1.0, max(-1.0, R[2, 1]))
+    eta[0] = math.asin(s)
+    eta[1] = math.atan2(-R[2, 0], R[2, 2])
+    eta[2] = math.atan2(-R[0, 1], R[1, 1])
+    for r in range(3):
+        rdot[r] = R[r, 0] * v[0] + R[r, 1] * v[1] + R[r, 2] * v[2]
+        omega[r] = R[r, 0] * v[3] + R[r, 1] * v[4] + R[r, 2] * v[5]

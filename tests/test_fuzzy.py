@@ -230,7 +230,7 @@ def test_odd_table_gives_odd_output(rb: FuzzyRuleBase) -> None:
 
 
 def test_paper_table_is_not_odd_symmetric(rb: FuzzyRuleBase) -> None:
-    # Regression guard: Table 1 must stay as printed, not symmetrised (DESIGN.md section 4).
+    # Regression guard: Table 1 stays as printed, not symmetrised (docs/design.md section 4.5).
     assert rb.rules == (
         ("NL", "NM", "NL", "NM", "Z"),
         ("NM", "NM", "NM", "Z", "PM"),

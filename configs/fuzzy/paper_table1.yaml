@@ -28,7 +28,7 @@ output_mfs:
   PL: {kind: trapmf, params: [0.5, 1.0, 1.5, 1.5]}
 
 # rules[row][col]: row = u_tau (torque) label, column = u_f (force) label, both in the order
-# NL NM Z PM PL. Not odd-symmetric, on purpose: it is the paper's table (DESIGN.md section 4).
+# NL NM Z PM PL. Not odd-symmetric, on purpose: it is the paper's table (docs/design.md section 4.5).
 rules:
   #     u_f: NL  NM  Z   PM  PL
   - [NL, NM, NL, NM, Z]    # u_tau NL

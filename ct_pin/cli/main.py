@@ -169,7 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="scenario YAML (default: the paper's)",
     )
     r.add_argument("--out", help="run directory (default runs/<scenario>-<timestamp>/)")
-    r.add_argument("--allocator", help="override allocator.type (pinv, weighted_pinv, qp)")
+    r.add_argument(
+        "--allocator",
+        help="override allocator.type (pinv, weighted_pinv, qp, or a plug-in module:Class)",
+    )
     r.add_argument(
         "--set",
         action="append",

@@ -8,7 +8,7 @@ interface (:class:`Allocator`):
 - ``pinv``: the paper's pseudo-inverse ``F^d = W^+ F_o^d`` (eq. 21-22), unit weights.
 - ``weighted_pinv``: the weighted minimum-norm inverse (force and torque components weighted
   separately), which lets the CG moment go into force differences across the payload
-  instead of equal contact torques (DESIGN.md section 4).
+  instead of equal contact torques (``docs/design.md`` section 4.7).
 - ``qp``: a quadratic program with per-rotor thrust bounds and optional contact torque and
   lateral force bounds: exact (``W F = F_o^d``) and equal to ``weighted_pinv`` while no bound
   is active; when the demand is not reachable, the lifted QP with a wrench-error slack gives
@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from ct_pin.errors import AllocationError
+from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
 from ct_pin.model.mixer import rotor_wrench_matrix
@@ -60,6 +61,7 @@ __all__ = [
     "available_qp_solvers",
     "build_allocation_qp",
     "make_allocator",
+    "pinv_allocate",
 ]
 
 #: Values of :attr:`AllocationResult.status`.
@@ -210,6 +212,29 @@ class AllocationResult:
     feasible: bool
     solve_time_s: float
     detail: str = ""
+
+    @classmethod
+    def from_wrenches(
+        cls,
+        wrenches_world: FloatArray,
+        unallocated_world: FloatArray | None = None,
+        solve_time_s: float = float("nan"),
+    ) -> AllocationResult:
+        """A result with only the wrenches known (for plug-in allocators; ``docs/api.md``).
+
+        Implied rotor thrusts are NaN and no bound is reported active; status ``ok``.
+        """
+        F = np.asarray(wrenches_world, dtype=np.float64)
+        n = F.shape[0]
+        return cls(
+            wrenches_world=F,
+            unallocated_world=np.zeros(6) if unallocated_world is None else unallocated_world,
+            rotor_thrusts=np.full((n, 4), np.nan),
+            active_bounds=np.zeros((n, 4), dtype=np.int8),
+            status="ok",
+            feasible=True,
+            solve_time_s=solve_time_s,
+        )
 
 
 def available_qp_solvers() -> list[str]:
@@ -512,6 +537,8 @@ class _PinvBase(Allocator):
         self._M[6 * n : 10 * n, :6] = T
         self._M[6 * n : 10 * n, 6:] = m.C
         self._M[10 * n :] = -self._M[6 * n : 10 * n]
+        #: the body-frame (weighted) pseudo-inverse (6n, 6) that :func:`pinv_allocate` applies
+        self.K_body: FloatArray = np.ascontiguousarray(K)
         self._buf = np.zeros((3, 3))
         self._buf[2, 2] = 1.0
         self._box_index = m.box_index
@@ -534,12 +561,15 @@ class _PinvBase(Allocator):
         construction), so ``W F^d = F_o^d`` to round-off.
         """
         t0 = time.perf_counter()
-        R = R_world_body
+        R = np.ascontiguousarray(R_world_body, dtype=np.float64)
         n = self._model.n
+        wrenches_world = np.empty((n, 6))
+        pinv_allocate(R, np.ascontiguousarray(wrench_world_at_cg, dtype=np.float64), self.K_body,
+                      wrenches_world)  # fmt: skip
+        # the implied rotor thrusts (diagnostics): [t; -t] = M[6n:] [F_o^B; z_B]
         buf = self._buf
         buf[:2] = np.reshape(wrench_world_at_cg, (2, 3))
         y = self._M @ (buf @ R).ravel()
-        wrenches_world = (y[: 6 * n].reshape(2 * n, 3) @ R.T).reshape(n, 6)
         thrusts = y[6 * n : 10 * n]
         at = y[6 * n :] >= self._at
         active = at[: 4 * n].view(np.int8) - at[4 * n :].view(np.int8)
@@ -963,3 +993,29 @@ def make_allocator(name: str, geometry: AssemblyGeometry, limits: AllocationLimi
             f"unknown allocator {name!r}; valid names: {sorted(ALLOCATORS)}"
         ) from None
     return cls(geometry, limits)
+
+
+@njit(cache=True, fastmath=False)
+def pinv_allocate(
+    R: np.ndarray,  # (3, 3) broadcast R_world_body
+    wrench_world_at_cg: np.ndarray,  # (6,) F_o^d about the CG, world (N, N m)
+    K: np.ndarray,  # (6n, 6) body-frame (weighted) pseudo-inverse of the grasp matrix
+    out: np.ndarray,  # (n, 6) out: F_i^d at the mounts, world (N, N m)
+) -> None:
+    """Eq. 21-22 in the payload frame: ``F_i^B = K_i [R^T f; R^T tau]``, rotated to world."""
+    n = out.shape[0]
+    fod = wrench_world_at_cg
+    z = np.empty(6)
+    for c in range(3):
+        z[c] = R[0, c] * fod[0] + R[1, c] * fod[1] + R[2, c] * fod[2]
+        z[3 + c] = R[0, c] * fod[3] + R[1, c] * fod[4] + R[2, c] * fod[5]
+    yb = np.empty(6)
+    for i in range(n):
+        for r in range(6):
+            s = 0.0
+            for c in range(6):
+                s += K[6 * i + r, c] * z[c]
+            yb[r] = s
+        for r in range(3):
+            out[i, r] = R[r, 0] * yb[0] + R[r, 1] * yb[1] + R[r, 2] * yb[2]
+            out[i, 3 + r] = R[r, 0] * yb[3] + R[r, 1] * yb[4] + R[r, 2] * yb[5]

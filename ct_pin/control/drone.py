@@ -25,20 +25,15 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
 from ct_pin.config.scenario import ControllerConfig
-from ct_pin.control.fuzzy import FuzzyRuleBase, FuzzySurface, _surface, mamdani_exact
-from ct_pin.control.reference import Reference
+from ct_pin.control.fuzzy import FuzzyRuleBase, FuzzySurface, surface_lookup
 from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.mixer import mixer_matrix
-from ct_pin.signals import ObjectState
-from ct_pin.spatial import FloatArray, skew
+from ct_pin.spatial import FloatArray
 
 
 @functools.lru_cache(maxsize=8)
@@ -47,35 +42,12 @@ def fuzzy_surface(rule_base: FuzzyRuleBase, n_grid: int) -> FuzzySurface:
     return FuzzySurface(rule_base, n_grid=n_grid)
 
 
-@dataclass(frozen=True)
-class DroneOutputs:
-    """What the drones command at one control step (row i = drone i).
-
-    Attributes:
-        thrust_cmd: rotor thrust commands after clipping (N), shape (n, 4).
-        u: eq. 24 inputs ``[u_fx u_fy u_fz u_tau_phi u_tau_theta u_tau_psi]``, world axes, (n, 6).
-        fl_inputs: normalised FL inputs ``[pitch force, roll force, pitch torque, roll torque]``
-            after saturation to the universe, shape (n, 4).
-        attitude_des: ``[phi^d, theta^d]`` (rad), shape (n, 2).
-        rddot_z_des: eq. 26 desired vertical acceleration (m/s^2), shape (n,).
-        collective: collective thrust (N), shape (n,).
-        saturated: any rotor of the drone at a bound, shape (n,), bool.
-        ft_held: the drone's F/T reading was not finite and the last valid one was used,
-            shape (n,), bool.
-    """
-
-    thrust_cmd: FloatArray
-    u: FloatArray
-    fl_inputs: FloatArray
-    attitude_des: FloatArray
-    rddot_z_des: FloatArray
-    collective: FloatArray
-    saturated: npt.NDArray[np.bool_]
-    ft_held: npt.NDArray[np.bool_]
-
-
 class DroneControllers:
-    """The n decentralised drone controllers (state: contact-error integrals, last valid F/T).
+    """The parameters of the n built-in drone controllers (FL FT-FC or the linear map).
+
+    The arithmetic is :func:`process_readings` (each drone's own reading processing) and
+    :func:`drone_step` (eq. 23-26, FL, attitude PD, mixer); their state (the contact-error
+    integrals, the last valid and the filtered readings) lives in the run loop's layout.
 
     Args:
         geometry: static knowledge every drone has (geometry, masses, n).
@@ -122,22 +94,10 @@ class DroneControllers:
             np.full(2, fz.torque_scale) if fz.torque_scale else self.kp_att[:2] * self.theta_max
         )
         self.rule_base = rule_base
-        self._fl: Callable[[FloatArray, FloatArray], FloatArray]
-        if cfg.type == "fuzzy":
-            if fz.evaluation == "surface":
-                self._fl = fuzzy_surface(rule_base, fz.grid)
-            else:
-                self._fl = lambda a, b: mamdani_exact(rule_base, a, b)
-        self.eta_F = np.zeros((self.n, 6))
-        self.last_ft = np.full((self.n, 6), np.nan)
-        # Precomputed for the hot path (all row-wise).
-        self._K_Omega = self.K * self.Omega
-        self._K_Psi = self.K * self.Psi
-        # s_ang x (R d_i) = R (s_ang_B x d_i) = R (-hat(d_i)) s_ang_B, stacked over drones.
-        self._minus_hat_d = np.vstack([-skew(d) for d in self.d_body])  # (3n, 3)
-        # FL inputs [pitch force, roll force, pitch torque, roll torque] from u's columns.
-        self._fl_cols = np.array([0, 1, 4, 3])
-        self._fl_scale = np.array(
+        self.z_offset = self.m_o * self.g / self.n
+        # FL inputs [pitch force, roll force, pitch torque, roll torque] from u's columns
+        # 0, 1, 4, 3; roll is mirrored (docs/design.md section 4.5).
+        self.fl_scale = np.array(
             [
                 1.0 / self.force_scale,
                 1.0 / self.force_scale,
@@ -145,202 +105,31 @@ class DroneControllers:
                 -1.0 / self.torque_scale[0],
             ]
         )
-        self._att_sign = np.array([-self.theta_max, self.theta_max])
-        self._z_offset = self.m_o * self.g / self.n
-        self._sensor_aligned = bool(np.allclose(self.R_body_sensor, np.eye(3)))
-        self._no_fault = np.zeros(self.n, dtype=bool)
-        self._ft_alpha = 0.0  # set by set_control_period when a filter is configured
-        self._ft_filtered: FloatArray | None = None
-        self._wrench_cmd = np.zeros((self.n, 4))
-        self._err = np.zeros((self.n, 3))
-        self._thrust_mid = 0.5 * (thrust_min + thrust_max)
-        self._thrust_half = 0.5 * (thrust_max - thrust_min) - 1e-12
-        # The compiled kernel: surface lookup (or the linear map) plus everything above.
-        self._use_kernel = (
-            True
-            and cfg.implementation == "compiled"
-            and (cfg.type == "linear" or fz.evaluation == "surface")
-        )
-        if cfg.type == "fuzzy" and fz.evaluation == "surface":
+        if cfg.type == "fuzzy":
             surf = fuzzy_surface(rule_base, fz.grid)
-            self._surface_values = np.ascontiguousarray(surf.values)
+            self.surface_values: FloatArray = np.ascontiguousarray(surf.values)
             lo, hi = rule_base.input_universe
-            self._surface_range = np.array([lo, hi, (fz.grid - 1) / (hi - lo)])
-        else:
-            self._surface_values = np.zeros((2, 2))
-            self._surface_range = np.array([-1.0, 1.0, 0.5])
-        self._gains = np.concatenate(
+            self.surface_range = np.array([lo, hi, (fz.grid - 1) / (hi - lo)])
+        else:  # the linear map needs no surface
+            self.surface_values = np.zeros((2, 2))
+            self.surface_range = np.array([-1.0, 1.0, 1.0])
+        #: the kernel's gain vector (see :func:`drone_step`)
+        self.gains = np.concatenate(
             [
                 self.K,
-                self._K_Omega,
-                self._K_Psi,
-                self._fl_scale,
-                [self.theta_max, self.kpz, self._z_offset, self.g, thrust_min, thrust_max],
+                self.K * self.Omega,
+                self.K * self.Psi,
+                self.fl_scale,
+                [self.theta_max, self.kpz, self.z_offset, self.g, thrust_min, thrust_max],
                 self.kp_att,
                 self.kd_att,
             ]
         )
 
-    def set_control_period(self, dt: float) -> None:
-        """Fix the control period (s), which sets the F/T filter's gain."""
+    def filter_gain(self, dt: float) -> float:
+        """The F/T low-pass filter's gain per control period ``dt`` (s); 0 without a filter."""
         tau = self.cfg.ft_filter_time_constant
-        self._ft_alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 0.0
-
-    def reset(self) -> None:
-        """Zero the contact-error integrals and forget the last valid readings."""
-        self.eta_F[:] = 0.0
-        self.last_ft[:] = np.nan
-        self._ft_filtered = None
-
-    def fl(self, x_force: FloatArray, x_torque: FloatArray) -> FloatArray:
-        """The FL FT-FC (or the linear baseline) on normalised inputs; output in [-1, 1]."""
-        if self.cfg.type == "linear":
-            return np.clip(np.clip(x_force, -1, 1) + np.clip(x_torque, -1, 1), -1.0, 1.0)
-        return np.asarray(self._fl(x_force, x_torque))
-
-    def step(
-        self,
-        state: ObjectState,
-        ref: Reference,
-        F_des_world: FloatArray,
-        F_meas_world: FloatArray,
-        dt: float,
-    ) -> DroneOutputs:
-        """One control step of every drone (row-wise; see the module docstring).
-
-        Uses the compiled kernel (:mod:`ct_pin.kernels`) when it applies, else
-        :meth:`step_reference`. Arguments and result as for :meth:`step_reference`.
-        """
-        if not self._use_kernel:
-            return self.step_reference(state, ref, F_des_world, F_meas_world, dt)
-        F_meas, bad = self._filter_readings(F_des_world, F_meas_world)
-        n = self.n
-        out = DroneOutputs(
-            thrust_cmd=np.empty((n, 4)),
-            u=np.empty((n, 6)),
-            fl_inputs=np.empty((n, 4)),
-            attitude_des=np.empty((n, 2)),
-            rddot_z_des=np.empty(n),
-            collective=np.empty(n),
-            saturated=np.empty(n, dtype=np.bool_),
-            ft_held=bad,
-        )
-        drone_step(
-            F_des_world, F_meas, self.eta_F, ref.s_o, state.R_world_body, state.eta,
-            state.omega, float(ref.rddot_or[2]), dt, self.d_body, self.R_body_sensor,
-            self.mixers, self.m_i, self.m_share, self._gains, self._surface_values,
-            self._surface_range, self.cfg.type == "linear", self.cfg.thrust_law == "feedforward",
-            out.thrust_cmd, out.u, out.fl_inputs, out.attitude_des, out.rddot_z_des,
-            out.collective, out.saturated,
-        )  # fmt: skip
-        return out
-
-    def _filter_readings(
-        self, F_des_world: FloatArray, F_meas_world: FloatArray
-    ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-        """Each drone's own processing of its reading (row-wise).
-
-        A non-finite reading is replaced by the drone's last valid one; then the optional
-        first-order low-pass filter (``ft_filter_time_constant``).
-        """
-        if math.isfinite(float(F_meas_world.sum())):
-            self.last_ft = F_meas_world
-            F_meas, bad = F_meas_world, self._no_fault
-        else:
-            bad = np.asarray(~np.isfinite(F_meas_world).all(axis=1))
-            F_meas = np.where(bad[:, None], self.last_ft, F_meas_world)
-            # Before any valid reading exists, trust the desired wrench (zero error).
-            F_meas = np.where(np.isfinite(F_meas), F_meas, F_des_world)
-            self.last_ft = np.where(bad[:, None], self.last_ft, F_meas_world)
-        if self._ft_alpha:
-            if self._ft_filtered is None:
-                self._ft_filtered = F_meas.copy()
-            else:
-                self._ft_filtered += self._ft_alpha * (F_meas - self._ft_filtered)
-            return self._ft_filtered, bad
-        return F_meas, bad
-
-    def step_reference(
-        self,
-        state: ObjectState,
-        ref: Reference,
-        F_des_world: FloatArray,
-        F_meas_world: FloatArray,
-        dt: float,
-    ) -> DroneOutputs:
-        """One control step of every drone in numpy (the reference path; row-wise).
-
-        Args:
-            state: broadcast object state.
-            ref: broadcast reference (each drone computes the same).
-            F_des_world: desired contact wrenches F_i^d, world axes at mounts, (n, 6).
-            F_meas_world: each drone's own F/T reading, world axes at its mount, (n, 6).
-            dt: control period (s).
-        """
-        F_meas, bad = self._filter_readings(F_des_world, F_meas_world)
-
-        R = state.R_world_body
-        s_o = ref.s_o
-        n = self.n
-        # W_i^T s_o = [s_lin + s_ang x d_i; s_ang] (eq. 23's first term)
-        WTs = np.empty((n, 6))
-        WTs[:, :3] = s_o[:3] + (self._minus_hat_d @ (s_o[3:] @ R)).reshape(n, 3) @ R.T
-        WTs[:, 3:] = s_o[3:]
-        dF = F_des_world - F_meas
-        self.eta_F += dF * dt
-        # u = F^d - K s_i with s_i = W_i^T s_o - Omega dF - Psi eta_F   (eq. 23-24)
-        u = F_des_world - self.K * WTs + self._K_Omega * dF + self._K_Psi * self.eta_F
-
-        # FL FT-FC: pitch from (u_fx, u_tau_theta); roll mirrored from (u_fy, -u_tau_phi).
-        # (np.minimum/np.maximum: np.clip costs a few microseconds more on small arrays)
-        X = np.minimum(np.maximum(u.take(self._fl_cols, axis=1) * self._fl_scale, -1.0), 1.0)
-        out = self.fl(X[:, :2].T.ravel(), X[:, 2:].T.ravel())  # [pitch (n); roll (n)]
-        att_des = out.reshape(2, n)[::-1].T * self._att_sign  # [phi^d, theta^d]
-
-        # Z axis, eq. 26, and the thrust law.
-        u_fz = u[:, 2]
-        rz = self.kpz * (u_fz - self._z_offset)
-        phi, theta, psi = state.eta
-        tilt = max(math.cos(phi) * math.cos(theta), 0.5)
-        if self.cfg.thrust_law == "paper":
-            collective = self.m_share * (self.g + rz)
-        else:
-            # The drone's own weight and inertia, then its contact-force demand passed 1:1.
-            f_dz = F_des_world[:, 2]
-            collective = (
-                self.m_i * (self.g + ref.rddot_or[2])
-                + f_dz
-                + (self.m_share * self.kpz) * (u_fz - f_dz)
-            )
-        collective = collective / tilt
-
-        # Attitude PD on the shared attitude, body axes; yaw torque demand fed forward.
-        err = self._err
-        err[:, :2] = att_des
-        err[:, 0] -= phi
-        err[:, 1] -= theta
-        err[:, 2] = -((psi + math.pi) % (2 * math.pi) - math.pi)
-        torque_b = self.kp_att * err - self.kd_att * (state.omega @ R)
-        torque_b[:, 2] += R[2, 2] * u[:, 5]
-        wrench_cmd = self._wrench_cmd
-        wrench_cmd[:, 0] = collective
-        if self._sensor_aligned:
-            wrench_cmd[:, 1:] = torque_b
-        else:
-            wrench_cmd[:, 1:] = np.einsum("nji,nj->ni", self.R_body_sensor, torque_b)
-        thrusts = np.matmul(self.mixers, wrench_cmd[:, :, None])[:, :, 0]
-        clipped = np.minimum(np.maximum(thrusts, self.thrust_min), self.thrust_max)
-        saturated = (np.abs(thrusts - self._thrust_mid) >= self._thrust_half).any(axis=1)
-        return DroneOutputs(
-            thrust_cmd=clipped,
-            u=u,
-            fl_inputs=X,
-            attitude_des=att_des,
-            rddot_z_des=rz,
-            collective=collective,
-            saturated=saturated,
-            ft_held=bad,
-        )
+        return 1.0 - math.exp(-dt / tau) if tau > 0 else 0.0
 
 
 @njit(cache=True, fastmath=False)
@@ -370,7 +159,7 @@ def drone_step(
     att_out: np.ndarray,  # (n, 2)
     rz_out: np.ndarray,  # (n,)
     coll_out: np.ndarray,  # (n,)
-    sat_out: np.ndarray,  # (n,) bool
+    sat_out: np.ndarray,  # (n,) out: 1.0 where a rotor of the drone is at a bound
 ) -> None:
     """All drones' eq. 23-26, FL FT-FC, attitude PD and mixer (row i = drone i)."""
     n = F_des.shape[0]
@@ -426,8 +215,8 @@ def drone_step(
             op = -1.0 if op < -1.0 else (1.0 if op > 1.0 else op)
             orr = -1.0 if orr < -1.0 else (1.0 if orr > 1.0 else orr)
         else:
-            op = _surface(surface, lo, hi, inv_h, fl_in_out[i, 0], fl_in_out[i, 2])
-            orr = _surface(surface, lo, hi, inv_h, fl_in_out[i, 1], fl_in_out[i, 3])
+            op = surface_lookup(surface, lo, hi, inv_h, fl_in_out[i, 0], fl_in_out[i, 2])
+            orr = surface_lookup(surface, lo, hi, inv_h, fl_in_out[i, 1], fl_in_out[i, 3])
         phi_d = -theta_max * orr
         theta_d = theta_max * op
         att_out[i, 0] = phi_d
@@ -453,19 +242,76 @@ def drone_step(
                 + R_body_sensor[i, 1, r] * torque[1]
                 + R_body_sensor[i, 2, r] * torque[2]
             )
-        sat = False
         for k in range(4):
-            t = (
+            thrust_out[i, k] = (
                 mixers[i, k, 0] * wc[0]
                 + mixers[i, k, 1] * wc[1]
                 + mixers[i, k, 2] * wc[2]
                 + mixers[i, k, 3] * wc[3]
             )
+    clip_rotor_commands(thrust_out, tmin, tmax, sat_out)
+
+
+@njit(cache=True, fastmath=False)
+def clip_rotor_commands(cmd: np.ndarray, tmin: float, tmax: float, sat: np.ndarray) -> None:
+    """Clip rotor commands (n, 4) to ``[tmin, tmax]`` (N) in place; flag saturated drones.
+
+    ``sat[i]`` = 1.0 where a rotor of drone i is at a bound (within 1e-12 N), else 0.0.
+    """
+    for i in range(cmd.shape[0]):
+        at = False
+        for k in range(4):
+            t = cmd[i, k]
             if t <= tmin + 1e-12:
-                sat = True
+                at = True
                 t = max(t, tmin)
             elif t >= tmax - 1e-12:
-                sat = True
+                at = True
                 t = min(t, tmax)
-            thrust_out[i, k] = t
-        sat_out[i] = sat
+            cmd[i, k] = t
+        sat[i] = 1.0 if at else 0.0
+
+
+@njit(cache=True, fastmath=False)
+def process_readings(
+    F_meas: np.ndarray,  # (n, 6) what each drone's sensor reports, world axes
+    F_des: np.ndarray,  # (n, 6) each drone's allocated wrench, world axes
+    alpha: float,  # low-pass gain per step (0: no filter)
+    last: np.ndarray,  # (n, 6) state: each drone's last finite reading (NaN before one)
+    filtered: np.ndarray,  # (n, 6) state: each drone's filtered reading
+    started: np.ndarray,  # (1,) state: 1 once the filters hold a value
+    used: np.ndarray,  # (n, 6) out: the reading each drone's controller uses
+    held: np.ndarray,  # (n,) out: 1 where the reading was not finite and was held
+) -> int:
+    """Each drone's own processing of its reading (row-wise); returns the count held.
+
+    A reading with a non-finite component is replaced by the drone's last finite one (before
+    any, by its desired wrench: zero error); then the optional first-order low-pass filter.
+    """
+    n = F_meas.shape[0]
+    n_held = 0
+    for i in range(n):
+        ok = True
+        for k in range(6):
+            if not math.isfinite(F_meas[i, k]):
+                ok = False
+        held[i] = 0.0 if ok else 1.0
+        for k in range(6):
+            if ok:
+                used[i, k] = F_meas[i, k]
+                last[i, k] = F_meas[i, k]
+            else:
+                x = last[i, k]
+                used[i, k] = x if math.isfinite(x) else F_des[i, k]
+        if not ok:
+            n_held += 1
+    if alpha != 0.0:
+        if started[0] == 0.0:
+            filtered[:, :] = used
+            started[0] = 1.0
+        else:
+            for i in range(n):
+                for k in range(6):
+                    filtered[i, k] += alpha * (used[i, k] - filtered[i, k])
+        used[:, :] = filtered
+    return n_held

@@ -16,11 +16,10 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-from array import array
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, cast
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -50,17 +49,6 @@ MF_KINDS: tuple[str, ...] = ("trimf", "trapmf")
 
 _N_PARAMS = {"trimf": 3, "trapmf": 4}
 _MIN_RESOLUTION = 11
-_TOP_KEYS = (
-    "input_universe",
-    "output_universe",
-    "input_mfs",
-    "output_mfs",
-    "rules",
-    "output_resolution",
-)
-_REQUIRED_KEYS = ("input_mfs", "output_mfs", "rules")
-_MF_KEYS = ("kind", "params")
-_SCALAR_TYPES = frozenset({float, int, np.float64})
 _CHUNK = 1024  # samples per block in mamdani_exact (bounds the memory of the work arrays)
 
 FloatArray = npt.NDArray[np.float64]
@@ -329,8 +317,8 @@ PAPER_TABLE1: tuple[tuple[str, ...], ...] = (
 )
 """Table 1 of the paper exactly as printed (rows = torque label, columns = force label).
 
-It is not odd-symmetric (e.g. row Z maps force NM to Z but force PM to PM); see DESIGN.md
-section 4. Do not symmetrise it.
+It is not odd-symmetric (e.g. row Z maps force NM to Z but force PM to PM); see ``docs/design.md``
+section 4.5. Do not symmetrise it.
 """
 
 
@@ -382,6 +370,40 @@ def rule_base_to_dict(rb: FuzzyRuleBase) -> dict[str, Any]:
     }
 
 
+_Label = Literal["NL", "NM", "Z", "PM", "PL"]  # LABELS, as a type
+
+
+@dataclass(frozen=True)
+class _MfFile:
+    """One membership function as the YAML writes it: ``{kind: trimf, params: [a, b, c]}``."""
+
+    kind: Literal["trimf", "trapmf"]
+    params: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class _MfGroupFile:
+    """``input_mfs`` / ``output_mfs``: one membership function per label, all required."""
+
+    NL: _MfFile
+    NM: _MfFile
+    Z: _MfFile
+    PM: _MfFile
+    PL: _MfFile
+
+
+@dataclass(frozen=True, kw_only=True)
+class _RuleBaseFile:
+    """The rule-base YAML format (``docs/fuzzy.md``), checked by :mod:`ct_pin.config.schema`."""
+
+    input_universe: tuple[float, float] = (-1.0, 1.0)
+    output_universe: tuple[float, float] = (-1.0, 1.0)
+    input_mfs: _MfGroupFile
+    output_mfs: _MfGroupFile
+    rules: tuple[tuple[_Label, ...], ...]
+    output_resolution: int = 2001
+
+
 def rule_base_from_dict(
     data: object, *, path: str | None = None, field_prefix: str = ""
 ) -> FuzzyRuleBase:
@@ -402,81 +424,28 @@ def rule_base_from_dict(
             5x5, MFs that do not cover the universe, ...; the message names the field and what
             would be valid.
     """
-    pre = f"{field_prefix}." if field_prefix else ""
+    from ct_pin.config import schema
 
-    def fail(message: str, field: str | None) -> ConfigError:
-        name = pre + field if field else (field_prefix or None)
-        return ConfigError(message, path=path, field=name)
+    f: _RuleBaseFile = schema.build(_RuleBaseFile, data, path, field_prefix)
 
-    if not isinstance(data, Mapping):
-        raise fail(
-            f"a rule base must be a mapping with keys {', '.join(_TOP_KEYS)}, "
-            f"got {type(data).__name__}",
-            None,
-        )
-    unknown = [k for k in data if k not in _TOP_KEYS]
-    if unknown:
-        raise fail(
-            f"unknown key {', '.join(map(repr, unknown))}; valid keys: {', '.join(_TOP_KEYS)}",
-            str(unknown[0]),
-        )
-    missing = [k for k in _REQUIRED_KEYS if k not in data]
-    if missing:
-        raise fail(f"missing required key; required keys: {', '.join(_REQUIRED_KEYS)}", missing[0])
-
-    def mf_group(name: str) -> tuple[MembershipFunction, ...]:
-        group = data[name]
-        if not isinstance(group, Mapping):
-            raise fail(
-                f"must be a mapping from label ({', '.join(LABELS)}) to "
-                f"{{kind, params}}, got {type(group).__name__}",
-                name,
-            )
-        bad = [k for k in group if k not in LABELS]
-        if bad:
-            raise fail(
-                f"unknown label {bad[0]!r}; valid labels: {', '.join(LABELS)}", f"{name}.{bad[0]}"
-            )
-        absent = [lab for lab in LABELS if lab not in group]
-        if absent:
-            raise fail(
-                f"missing label(s) {', '.join(absent)}; all of {', '.join(LABELS)} are required",
-                name,
-            )
+    def mfs(group: str) -> tuple[MembershipFunction, ...]:
         out = []
         for label in LABELS:
-            spec = group[label]
-            field = f"{name}.{label}"
-            if not isinstance(spec, Mapping):
-                raise fail("must be a mapping {kind: trimf|trapmf, params: [...]}", field)
-            extra = [k for k in spec if k not in _MF_KEYS]
-            if extra:
-                raise fail(
-                    f"unknown key {extra[0]!r}; valid keys: {', '.join(_MF_KEYS)}",
-                    f"{field}.{extra[0]}",
-                )
-            lack = [k for k in _MF_KEYS if k not in spec]
-            if lack:
-                raise fail(
-                    f"missing key; required keys: {', '.join(_MF_KEYS)}", f"{field}.{lack[0]}"
-                )
-            try:
-                out.append(MembershipFunction(label, spec["kind"], spec["params"]))
-            except ConfigError as err:
-                raise fail(err.detail, f"{field}.{err.field}" if err.field else field) from None
+            spec: _MfFile = getattr(getattr(f, group), label)
+            with schema.located(path, schema.join(field_prefix, f"{group}.{label}")):
+                out.append(MembershipFunction(label, spec.kind, spec.params))
         return tuple(out)
 
-    kwargs: dict[str, Any] = {
-        "input_mfs": mf_group("input_mfs"),
-        "output_mfs": mf_group("output_mfs"),
-    }
-    for key in ("input_universe", "output_universe", "rules", "output_resolution"):
-        if key in data:
-            kwargs[key] = data[key]
-    try:
-        return FuzzyRuleBase(**kwargs)
-    except ConfigError as err:
-        raise fail(err.detail, err.field) from None
+    input_mfs, output_mfs = mfs("input_mfs"), mfs("output_mfs")
+    with schema.located(path, field_prefix):
+        return FuzzyRuleBase(
+            input_universe=f.input_universe,
+            output_universe=f.output_universe,
+            input_mfs=input_mfs,
+            output_mfs=output_mfs,
+            rules=f.rules,
+            output_resolution=f.output_resolution,
+        )
 
 
 def load_rule_base(path: str | Path) -> FuzzyRuleBase:
@@ -738,10 +707,6 @@ class FuzzySurface:
     exact inference at the nodes (to round-off) and is within :attr:`max_abs_error` of it
     elsewhere (about 3e-3 at 401x401: the surface has creases that cut across cells).
 
-    Speed (this 2-core machine): a scalar call about 0.8 us (:meth:`evaluate_scalar`, which
-    returns a Python float, about 0.5 us), a length-3 array about 3 us (arrays of up to 8
-    elements take the pure-Python path), 1000 points about 40 us (vectorised).
-
     Args:
         rb: the rule base.
         n_grid: nodes per input axis, at least 2.
@@ -768,45 +733,25 @@ class FuzzySurface:
         self.values = values
         self._lo, self._hi = lo, hi
         self._inv_h = (self.n_grid - 1) / (hi - lo)
-        self._last = self.n_grid - 2  # last cell index
-        v00, v01 = values[:-1, :-1], values[:-1, 1:]  # [torque, force]
-        v10, v11 = values[1:, :-1], values[1:, 1:]
-        # f = a + s*b + t*(c + s*d), s / t the fractions in the force / torque cell.
-        coef = np.stack([v00, v01 - v00, v10 - v00, v11 - v10 - v01 + v00], axis=0).reshape(4, -1)
-        self._coef = coef  # (4, (n-1)^2), cell index = torque_cell * (n-1) + force_cell
-        # Scalar path: the same coefficients as Python arrays (fast item access), unpacked once.
-        a, b, c, d = (array("d", row.tolist()) for row in coef)
-        self._fast = (lo, hi, self._inv_h, self._last, a, b, c, d)
 
     def evaluate_scalar(self, u_force: float, u_torque: float) -> float:
-        """Surface at one input pair, as a Python float (the control-loop path, about 0.5 us).
+        """Surface at one input pair, as a Python float (:func:`surface_lookup`).
 
         Args:
-            u_force: normalised force demand (a Python float; numpy scalars work but are
-                slower).
+            u_force: normalised force demand.
             u_torque: normalised torque demand.
 
         Returns:
             Normalised output; NaN if an input is NaN.
         """
-        lo, hi, inv_h, last, a, b, c, d = self._fast
-        if u_force != u_force or u_torque != u_torque:  # NaN
-            return math.nan
-        s = ((hi if u_force > hi else lo if u_force < lo else u_force) - lo) * inv_h
-        t = ((hi if u_torque > hi else lo if u_torque < lo else u_torque) - lo) * inv_h
-        i = int(s)
-        if i > last:
-            i = last
-        j = int(t)
-        if j > last:
-            j = last
-        s -= i
-        t -= j
-        k = j * (last + 1) + i
-        return a[k] + s * b[k] + t * (c[k] + s * d[k])
+        return float(
+            surface_lookup(
+                self.values, self._lo, self._hi, self._inv_h, float(u_force), float(u_torque)
+            )
+        )
 
     def __call__(self, u_force: npt.ArrayLike, u_torque: npt.ArrayLike) -> FloatArray:
-        """Surface at input pairs (vectorised, inputs clipped to the universe).
+        """Surface at input pairs (inputs clipped to the universe; :func:`surface_lookup`).
 
         Args:
             u_force: normalised force demand(s), any shape broadcastable with ``u_torque``.
@@ -816,38 +761,15 @@ class FuzzySurface:
             Normalised output, float64 array of the broadcast shape (0-d for scalars);
             NaN where an input is NaN.
         """
-        if type(u_force) in _SCALAR_TYPES and type(u_torque) in _SCALAR_TYPES:
-            uf0, ut0 = cast(float, u_force), cast(float, u_torque)
-            return np.array(self.evaluate_scalar(float(uf0), float(ut0)))
-        uf = np.asarray(u_force, dtype=np.float64)
-        ut = np.asarray(u_torque, dtype=np.float64)
-        if uf.shape != ut.shape:
-            uf, ut = np.broadcast_arrays(uf, ut)
-        if uf.size > self._SMALL:
-            return self._vector(uf, ut)
-        ev = self.evaluate_scalar
-        if uf.ndim == 1:
-            return np.array(list(map(ev, uf.tolist(), ut.tolist())))
-        vals = list(map(ev, uf.ravel().tolist(), ut.ravel().tolist()))
-        return np.array(vals).reshape(uf.shape)
-
-    def _vector(self, uf: FloatArray, ut: FloatArray) -> FloatArray:
-        """Vectorised bilinear lookup for large arrays of equal shape."""
-        lo, hi = self._lo, self._hi
-        s = (np.clip(uf, lo, hi) - lo) * self._inv_h
-        t = (np.clip(ut, lo, hi) - lo) * self._inv_h
-        nan = np.isnan(s) | np.isnan(t)
-        s[nan] = 0.0
-        t[nan] = 0.0
-        i = np.minimum(s.astype(np.intp), self._last)
-        j = np.minimum(t.astype(np.intp), self._last)
-        s -= i
-        t -= j
-        k = j * (self._last + 1) + i
-        a, b, c, d = self._coef[:, k]
-        out = a + s * b + t * (c + s * d)
-        out[nan] = np.nan
-        return cast(FloatArray, out)
+        uf, ut = np.broadcast_arrays(
+            np.asarray(u_force, dtype=np.float64), np.asarray(u_torque, dtype=np.float64)
+        )
+        out = np.empty(uf.shape)
+        _lookup_many(
+            self.values, self._lo, self._hi, self._inv_h, np.ascontiguousarray(uf).ravel(),
+            np.ascontiguousarray(ut).ravel(), out.reshape(-1),
+        )  # fmt: skip
+        return out
 
     def measure_error(self, n_check: int | None = None) -> float:
         """Largest ``|surface - mamdani_exact|`` over a check grid of cell centres.
@@ -876,8 +798,14 @@ class FuzzySurface:
 
 
 @njit(cache=True, fastmath=False)
-def _surface(values: np.ndarray, lo: float, hi: float, inv_h: float, x: float, y: float) -> float:
-    """Bilinear lookup of ``values[torque_index, force_index]`` at (force x, torque y)."""
+def surface_lookup(values: np.ndarray, lo: float, hi: float, inv_h: float, x: float, y: float) -> float:
+    """Bilinear lookup of ``values[torque_index, force_index]`` at (force x, torque y).
+
+    ``lo``, ``hi``: the input universe; ``inv_h``: 1 / the grid step. Inputs are clipped to the
+    universe; NaN in, NaN out. The FL surface is looked up only here, in the loop and outside.
+    """
+    if x != x or y != y:  # NaN
+        return math.nan
     last = values.shape[0] - 2
     if x < lo:
         x = lo
@@ -902,3 +830,18 @@ def _surface(values: np.ndarray, lo: float, hi: float, inv_h: float, x: float, y
     v10 = values[j + 1, i]
     v11 = values[j + 1, i + 1]
     return v00 + s * (v01 - v00) + t * ((v10 - v00) + s * (v11 - v10 - v01 + v00))
+
+
+@njit(cache=True, fastmath=False)
+def _lookup_many(
+    values: np.ndarray,
+    lo: float,
+    hi: float,
+    inv_h: float,
+    x: np.ndarray,
+    y: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:func:`surface_lookup` at every pair ``(x[k], y[k])`` (flat arrays)."""
+    for k in range(x.shape[0]):
+        out[k] = surface_lookup(values, lo, hi, inv_h, x[k], y[k])

@@ -1,8 +1,14 @@
 """Object reference model, eq. 14-19.
 
 Every drone can run this itself: it uses only the broadcast object state, the goal and static
-knowledge, and it is deterministic, so all drones hold the same reference. The simulation
-computes it once per control step and hands the same result to each drone.
+knowledge, and it is deterministic, so all drones hold the same reference. The run loop computes
+it once per control step (:func:`reference_step`) and hands the same result to each drone.
+
+Eq. 14 ``rddot_or = kp e_o + kd (rdot_goal - rdot_o)``; the reference velocity is its integral
+(``integral``, from 0) or ``Lambda e_o`` (``lambda``), see ``docs/design.md`` section 4.2;
+eq. 15-17 the reference orientation from the horizontal reference acceleration at the goal yaw;
+eq. 18 the reference angular acceleration ``alpha = I_o^-1 (kp_eta d_eta - kd_eta omega)`` with
+``I_o`` in world axes; eq. 19 ``s_o = [rdot_o - rdot_or; omega - omega_or]``, ``omega_or = 0``.
 """
 
 from __future__ import annotations
@@ -13,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ct_pin.jit import njit
-from ct_pin.signals import ObjectState
 from ct_pin.spatial import FloatArray
 
 
@@ -41,7 +46,7 @@ class Reference:
 
 
 class ReferenceModel:
-    """Eq. 14-19 with a configurable reference velocity.
+    """The parameters of eq. 14-19 (the arithmetic is :func:`reference_step`).
 
     Args:
         kp, kd: eq. 14 gains per axis, shape (3,).
@@ -51,6 +56,11 @@ class ReferenceModel:
             (rdot_or = Lambda e_o).
         lam: Lambda per axis (1/s), shape (3,).
         gravity: g (m/s^2).
+
+    Attributes:
+        params: ``[kp kd kp_eta kd_eta lam g]`` (16,), the kernel's parameter vector.
+        inertia_inv_body: inverse of ``inertia_cg_body`` (3, 3).
+        integral: True for the ``integral`` reference velocity.
     """
 
     def __init__(
@@ -64,121 +74,62 @@ class ReferenceModel:
         lam: FloatArray | None = None,
         gravity: float = 9.81,
     ) -> None:
-        self.kp, self.kd = np.asarray(kp, float), np.asarray(kd, float)
-        self.kp_eta, self.kd_eta = np.asarray(kp_eta, float), np.asarray(kd_eta, float)
-        self.inertia_cg_body = np.asarray(inertia_cg_body, float)
         if reference_velocity not in ("integral", "lambda"):
             raise ValueError(
                 f"reference_velocity must be 'integral' or 'lambda', got {reference_velocity!r}"
             )
         self.mode = reference_velocity
-        self.lam = np.zeros(3) if lam is None else np.asarray(lam, float)
+        self.integral = reference_velocity == "integral"
         self.g = gravity
-        self._inertia_inv_body = np.ascontiguousarray(np.linalg.inv(self.inertia_cg_body))
-        self.rdot_or = np.zeros(3)
-        self._zero3 = np.zeros(3)
-        self._params = np.concatenate(
-            [self.kp, self.kd, self.kp_eta, self.kd_eta, self.lam, [gravity]]
+        lam_ = np.zeros(3) if lam is None else np.asarray(lam, float)
+        self.params = np.concatenate(
+            [np.asarray(x, float) for x in (kp, kd, kp_eta, kd_eta, lam_)] + [[gravity]]
         )
-
-    def reset(self) -> None:
-        """Restart the reference-velocity integrator at zero."""
-        self.rdot_or[:] = 0.0
-
-    def update(
-        self,
-        state: ObjectState,
-        r_goal: FloatArray,
-        psi_goal: float,
-        dt: float,
-        rdot_goal: FloatArray | None = None,
-    ) -> Reference:
-        """Advance the reference model one control step of ``dt`` seconds.
-
-        Runs the compiled kernel when available, else :meth:`update_reference` (same result to
-        round-off; ``tests/test_object_wrench.py`` compares them).
-        """
-        if not True:
-            return self.update_reference(state, r_goal, psi_goal, dt, rdot_goal)
-        out = np.empty(24)
-        reference_step(
-            state.eta, state.R_world_body, state.r_o, state.rdot_o, state.omega,
-            np.asarray(r_goal, dtype=np.float64), self._zero3 if rdot_goal is None else rdot_goal,
-            float(psi_goal), float(dt), self._params, self._inertia_inv_body,
-            self.mode == "integral", self.rdot_or, out,
-        )  # fmt: skip
-        return Reference(
-            out[0:3], out[3:6], out[6:9], out[9:12], self._zero3.copy(), out[12:18], out[21:24]
+        self.inertia_inv_body = np.ascontiguousarray(
+            np.linalg.inv(np.asarray(inertia_cg_body, float))
         )
-
-    def update_reference(
-        self,
-        state: ObjectState,
-        r_goal: FloatArray,
-        psi_goal: float,
-        dt: float,
-        rdot_goal: FloatArray | None = None,
-    ) -> Reference:
-        """The numpy implementation of :meth:`update` (the reference path)."""
-        rdot_d = np.zeros(3) if rdot_goal is None else rdot_goal
-        e_o = r_goal - state.r_o
-        rddot = self.kp * e_o + self.kd * (rdot_d - state.rdot_o)  # eq. 14
-        if self.mode == "integral":
-            self.rdot_or += rddot * dt
-            rdot_or = self.rdot_or
-        else:
-            rdot_or = self.lam * e_o
-        s, c = math.sin(psi_goal), math.cos(psi_goal)
-        ax, ay = float(rddot[0]), float(rddot[1])
-        eta_or = np.array([(ax * s - ay * c) / self.g, (ax * c + ay * s) / self.g, psi_goal])
-        # eq. 15-17
-        omega_or = np.zeros(3)
-        R = state.R_world_body
-        d_eta = eta_or - state.eta
-        d_eta[2] = (d_eta[2] + math.pi) % (2 * math.pi) - math.pi
-        # eq. 18, with I_o in world axes: I_world^-1 = R I_body^-1 R^T
-        torque = self.kp_eta * d_eta + self.kd_eta * (omega_or - state.omega)
-        alpha = R @ (self._inertia_inv_body @ (torque @ R))
-        s_o = np.concatenate([state.rdot_o - rdot_or, state.omega - omega_or])  # eq. 19
-        return Reference(rddot, rdot_or.copy(), eta_or, alpha, omega_or, s_o, e_o)
 
 
 @njit(cache=True, fastmath=False)
 def reference_step(
-    state_eta: np.ndarray,  # (3,) [phi, theta, psi]
-    R: np.ndarray,  # (3, 3)
-    r_o: np.ndarray,  # (3,)
-    rdot_o: np.ndarray,  # (3,)
-    omega: np.ndarray,  # (3,)
-    r_goal: np.ndarray,  # (3,)
-    rdot_goal: np.ndarray,  # (3,)
-    psi_goal: float,
-    dt: float,
+    eta: np.ndarray,  # (3,) broadcast [phi, theta, psi] (rad)
+    R: np.ndarray,  # (3, 3) broadcast R_world_body
+    r_o: np.ndarray,  # (3,) broadcast position, world (m)
+    rdot_o: np.ndarray,  # (3,) broadcast velocity, world (m/s)
+    omega: np.ndarray,  # (3,) broadcast angular velocity, world (rad/s)
+    r_goal: np.ndarray,  # (3,) goal position, world (m)
+    psi_goal: float,  # goal yaw (rad)
+    dt: float,  # control period (s)
     params: np.ndarray,  # (16,) kp(3) kd(3) kp_eta(3) kd_eta(3) lam(3) g
-    inertia_inv_body: np.ndarray,  # (3, 3)
-    integral: bool,
-    rdot_or: np.ndarray,  # (3,) the integrator state, updated in place when integral
-    out: np.ndarray,  # (24,) rddot(3) rdot_or(3) eta_or(3) alpha(3) s_o(6) e_o(3) pad(3)
+    inertia_inv_body: np.ndarray,  # (3, 3) payload inertia about the CG, B axes, inverted
+    integral: bool,  # rdot_or integrates rddot_or (else Lambda e_o)
+    rdot_or_state: np.ndarray,  # (3,) the integrator, updated in place when integral
+    acc: np.ndarray,  # (3,) out: rddot_or
+    vel: np.ndarray,  # (3,) out: rdot_or
+    eta_or: np.ndarray,  # (3,) out
+    alpha: np.ndarray,  # (3,) out: alpha_or
+    s_o: np.ndarray,  # (6,) out
+    e_o: np.ndarray,  # (3,) out
 ) -> None:
-    """Eq. 14-19 in one call (see ``ReferenceModel.update_reference``)."""
+    """Eq. 14-19 for one control step (the goal velocity is zero: a fixed goal)."""
     g = params[15]
     for k in range(3):
         e = r_goal[k] - r_o[k]
-        acc = params[k] * e + params[3 + k] * (rdot_goal[k] - rdot_o[k])
-        out[k] = acc
-        out[21 + k] = e
+        a = params[k] * e - params[3 + k] * rdot_o[k]
+        acc[k] = a
+        e_o[k] = e
         if integral:
-            rdot_or[k] += acc * dt
-            out[3 + k] = rdot_or[k]
+            rdot_or_state[k] += a * dt
+            vel[k] = rdot_or_state[k]
         else:
-            out[3 + k] = params[12 + k] * e
+            vel[k] = params[12 + k] * e
     s, c = math.sin(psi_goal), math.cos(psi_goal)
-    out[6] = (out[0] * s - out[1] * c) / g
-    out[7] = (out[0] * c + out[1] * s) / g
-    out[8] = psi_goal
+    eta_or[0] = (acc[0] * s - acc[1] * c) / g
+    eta_or[1] = (acc[0] * c + acc[1] * s) / g
+    eta_or[2] = psi_goal
     d_eta = np.empty(3)
     for k in range(3):
-        d_eta[k] = out[6 + k] - state_eta[k]
+        d_eta[k] = eta_or[k] - eta[k]
     d_eta[2] = (d_eta[2] + math.pi) % (2.0 * math.pi) - math.pi
     torque = np.empty(3)
     for k in range(3):
@@ -195,6 +146,6 @@ def reference_step(
             + inertia_inv_body[k, 2] * tb[2]
         )
     for k in range(3):
-        out[9 + k] = R[k, 0] * ab[0] + R[k, 1] * ab[1] + R[k, 2] * ab[2]
-        out[12 + k] = rdot_o[k] - out[3 + k]
-        out[15 + k] = omega[k]
+        alpha[k] = R[k, 0] * ab[0] + R[k, 1] * ab[1] + R[k, 2] * ab[2]
+        s_o[k] = rdot_o[k] - vel[k]
+        s_o[3 + k] = omega[k]

@@ -3,11 +3,16 @@
 State: Pinocchio free-flyer configuration ``q = [x y z qx qy qz qw]`` (payload frame B in the
 world) and velocity ``v = [v_B; omega_B]`` in B's local axes. Rotor thrusts are held constant
 over a step (zero-order hold); an optional first-order motor lag sits between the commanded and
-the actual thrust.
+the actual thrust, and faults scale (rotor effectiveness) or fix (stuck rotors) what a rotor
+produces (:func:`apply_thrusts`). Integration is RKMK4 on SE(3) (``rk4``, the stage arithmetic
+in :func:`rkmk_stage` between Pinocchio's ``aba`` and ``integrate``) or semi-implicit Euler
+(``euler``); ``docs/design.md`` section 6.1 records why.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,17 +58,43 @@ def rotor_joint_wrench_matrix(am: AssemblyModel, drag_coefficient: float) -> Flo
     return np.array(cols).T
 
 
+@dataclass
+class Motors:
+    """The rotors' state and fault inputs, each (n, 4) unless noted (arrays written in place).
+
+    Attributes:
+        params: ``[thrust_min, thrust_max, lag gain per step]`` (3,), N and 1.
+        thrust: motor state after the lag, before faults (N).
+        actual: thrusts the rotors produce (N).
+        effectiveness: rotor effectiveness in [0, 1] (faults).
+        stuck: thrust of a stuck rotor (N); NaN where the rotor is not stuck.
+    """
+
+    params: FloatArray
+    thrust: FloatArray
+    actual: FloatArray
+    effectiveness: FloatArray
+    stuck: FloatArray
+
+    @classmethod
+    def zeros(cls, n: int) -> Motors:
+        """Healthy rotors at zero thrust, arrays of their own."""
+        return cls(
+            np.zeros(3), np.zeros((n, 4)), np.zeros((n, 4)), np.ones((n, 4)),
+            np.full((n, 4), np.nan),
+        )  # fmt: skip
+
+
 class Plant:
-    """Rigid-assembly dynamics integrated with RK4 (default) or semi-implicit Euler on SE(3).
+    """Rigid-assembly dynamics integrated with RKMK4 (default) or semi-implicit Euler on SE(3).
 
     Args:
         am: the loaded assembly.
         rotors: rotor limits and dynamics.
         dt: integration step (s).
         integrator: ``"rk4"`` or ``"euler"`` (semi-implicit).
-        implementation: ``"compiled"``: the RK4 stage arithmetic runs in a numba kernel
-            between the Pinocchio calls (when numba is available); ``"numpy"``: the reference
-            path :meth:`step_reference`. Both give the same result to round-off.
+        motors: the arrays holding the rotors' state (the run loop passes views of its packed
+            state); None: arrays of the plant's own.
     """
 
     def __init__(
@@ -72,14 +103,10 @@ class Plant:
         rotors: RotorParams,
         dt: float,
         integrator: str = "rk4",
-        implementation: str = "compiled",
+        motors: Motors | None = None,
     ) -> None:
         if integrator not in ("rk4", "euler"):
             raise ValueError(f"integrator must be 'rk4' or 'euler', got {integrator!r}")
-        if implementation not in ("compiled", "numpy"):
-            raise ValueError(
-                f"implementation must be 'compiled' or 'numpy', got {implementation!r}"
-            )
         self.am = am
         self.model = am.model
         self.data = am.data
@@ -91,27 +118,20 @@ class Plant:
         self.q = pin.neutral(self.model)
         self.v = np.zeros(6)
         self.t = 0.0
-        self.thrusts = np.zeros((self.n, 4))
-        """Actual rotor thrusts (N), shape (n, 4), after lag, clipping and faults."""
-        self.effectiveness = np.ones((self.n, 4))
-        """Rotor effectiveness in [0, 1] (fault injection), shape (n, 4)."""
-        self.stuck: dict[tuple[int, int], float] = {}
-        self._tau0 = np.zeros(6)
-        self._fext = pin.StdVec_Force()
-        self._fext.append(pin.Force.Zero())
-        self._fext.append(pin.Force.Zero())
-        # A view of the root joint's external force inside Pinocchio's vector: writing it
-        # changes what aba sees without building a pin.Force per step.
-        self.fext_vector: FloatArray = self._fext[1].vector
-        self._compiled = True and implementation == "compiled" and integrator == "rk4"
+        self.motors = motors if motors is not None else Motors.zeros(self.n)
+        lag = 0.0 if rotors.time_constant <= 0 else 1.0 - math.exp(-self.dt / rotors.time_constant)
+        self.motors.params[:] = (rotors.thrust_min, rotors.thrust_max, lag)
+        self.tau0 = np.zeros(6)
+        self.fext = pin.StdVec_Force()
+        self.fext.append(pin.Force.Zero())
+        self.fext.append(pin.Force.Zero())
+        #: A view of the root joint's external force inside Pinocchio's vector: writing it
+        #: changes what aba sees without building a pin.Force per step.
+        self.fext_vector: FloatArray = self.fext[1].vector
         self._ws = np.zeros((9, 6))  # RKMK4 stage workspace (rkmk_stage)
-        self._th, self._vs = self._ws[0], self._ws[1]
-        self._actual = np.zeros((self.n, 4))
-        self._limits = np.array([rotors.thrust_min, rotors.thrust_max, 0.0])
-        self._lag = (
-            0.0 if rotors.time_constant <= 0 else 1.0 - np.exp(-self.dt / rotors.time_constant)
+        self.integrate: Callable[[], None] = (
+            self._integrate_rk4 if integrator == "rk4" else self._integrate_euler
         )
-        self._limits[2] = self._lag
 
     # ------------------------------------------------------------------ state
     def set_state(self, q: FloatArray, v: FloatArray, t: float = 0.0) -> None:
@@ -125,63 +145,43 @@ class Plant:
         """Payload attitude, shape (3, 3)."""
         return pin.Quaternion(self.q[6], self.q[3], self.q[4], self.q[5]).toRotationMatrix()
 
-    # ------------------------------------------------------------------ dynamics
-    def body_wrench(self, thrusts: FloatArray) -> FloatArray:
-        """Rotor wrench on the root joint (B origin, B axes) for thrusts (n, 4); shape (6,)."""
-        return self.B_joint @ thrusts.reshape(-1)
-
-    def acceleration(self, q: FloatArray, v: FloatArray, wrench_body: FloatArray) -> FloatArray:
-        """Spatial acceleration of the root joint (local axes) under a body wrench; shape (6,)."""
-        self._fext[1] = pin.Force(wrench_body)
-        return np.asarray(pin.aba(self.model, self.data, q, v, self._tau0, self._fext))
-
-    def apply_command(self, thrust_cmd: FloatArray) -> None:
-        """Update the actual thrusts from a command (n, 4): lag, faults, clipping."""
-        if self._compiled:
-            apply_thrusts(
-                thrust_cmd, self._limits, self.thrusts, self.effectiveness, self._actual,
-                self.B_joint, self.fext_vector,
-            )  # fmt: skip
-            if self.stuck:
-                for (i, k), value in self.stuck.items():
-                    self._actual[i, k] = value
-                self.fext_vector[:] = self.B_joint @ self._actual.reshape(-1)
-            return
-        cmd = np.minimum(np.maximum(thrust_cmd, self.rotors.thrust_min), self.rotors.thrust_max)
-        if self._lag:
-            self.thrusts = self.thrusts + self._lag * (cmd - self.thrusts)
-        else:
-            self.thrusts = cmd
-        actual = self.thrusts * self.effectiveness
-        for (i, k), value in self.stuck.items():
-            actual[i, k] = value
-        self._actual = actual
-
     @property
     def actual_thrusts(self) -> FloatArray:
         """Thrusts the rotors produce this step (after faults), shape (n, 4)."""
-        return self._actual
+        return self.motors.actual
+
+    # ------------------------------------------------------------------ dynamics
+    def acceleration(self) -> FloatArray:
+        """Spatial acceleration of the root joint (local axes) under the force now acting, (6,)."""
+        return np.asarray(
+            pin.aba(self.model, self.data, self.q, self.v, self.tau0, self.fext), dtype=np.float64
+        )
+
+    def apply_command(self, thrust_cmd: FloatArray) -> None:
+        """Update the motors from a command (n, 4) (lag, clipping, faults) and the joint force."""
+        m = self.motors
+        apply_thrusts(
+            thrust_cmd, m.params, m.thrust, m.effectiveness, m.stuck, m.actual, self.B_joint,
+            self.fext_vector,
+        )  # fmt: skip
 
     def step(self, thrust_cmd: FloatArray | None = None) -> None:
-        """Advance one step ``dt`` with the given thrust command (or the last one)."""
-        if not self._compiled:
-            self.step_reference(thrust_cmd)
-            return
+        """Advance one step ``dt`` with the given thrust command (or the force acting now)."""
         if thrust_cmd is not None:
-            self.apply_command(thrust_cmd)  # also writes fext_vector
-        else:
-            self.fext_vector[:] = self.B_joint @ self._actual.reshape(-1)
-        self.integrate_held()
+            self.apply_command(thrust_cmd)
+        self.integrate()
 
-    def integrate_held(self) -> None:
-        """One RKMK4 step of ``dt`` under the force already in :attr:`fext_vector`.
+    def _integrate_rk4(self) -> None:
+        """One RKMK4 step of ``dt`` under the force in :attr:`fext_vector`.
 
-        The compiled path of :meth:`step`; the fused loop (``ct_pin.sim.loop``) writes the rotor
-        wrench itself and calls this. Four ``pin.aba`` and four ``pin.integrate`` calls, the
-        stage arithmetic in :func:`ct_pin.rkmk_stage`.
+        Four ``pin.aba`` and four ``pin.integrate`` calls, the stage arithmetic in
+        :func:`rkmk_stage`: stages live in the tangent space at q, and a stage's body velocity
+        is mapped there by ``dexp^-1``, truncated after the bracket term (without it angular
+        momentum drifts ~1e-6 over 10 s at 1 kHz).
         """
         model, data, q, v, h = self.model, self.data, self.q, self.v, self.dt
-        fext, tau0, ws, th, vs = self._fext, self._tau0, self._ws, self._th, self._vs
+        fext, tau0, ws = self.fext, self.tau0, self._ws
+        th, vs = ws[0], ws[1]
         aba, integrate, stage = pin.aba, pin.integrate, rkmk_stage
         stage(1, h, v, aba(model, data, q, v, tau0, fext), ws)
         stage(2, h, v, aba(model, data, integrate(model, q, th), vs, tau0, fext), ws)
@@ -191,38 +191,12 @@ class Plant:
         self.v = ws[8].copy()
         self.t += h
 
-    def step_reference(self, thrust_cmd: FloatArray | None = None) -> None:
-        """:meth:`step` in numpy (the reference path; also the semi-implicit Euler path)."""
-        if thrust_cmd is not None:
-            self.apply_command(thrust_cmd)
-        wrench = self.body_wrench(self.actual_thrusts)
-        model, q, v, h = self.model, self.q, self.v, self.dt
-        if self.integrator == "euler":
-            a = self.acceleration(q, v, wrench)
-            self.v = v + h * a
-            self.q = pin.integrate(model, q, self.v * h)
-        else:
-            # Runge-Kutta-Munthe-Kaas: stages live in the tangent space at q, and a stage's
-            # body velocity v_j is mapped there by dexp^-1(theta_j) v_j, truncated after the
-            # bracket term. Without it angular momentum drifts ~1e-6 over 10 s at 1 kHz.
-            self._fext[1] = pin.Force(wrench)
-            fext, tau0, data, Motion = self._fext, self._tau0, self.data, pin.Motion
-            k1 = pin.aba(model, data, q, v, tau0, fext)
-            th = (0.5 * h) * v
-            v2 = v + (0.5 * h) * k1
-            k2 = pin.aba(model, data, pin.integrate(model, q, th), v2, tau0, fext)
-            d2 = v2 + 0.5 * (Motion(th).action @ v2)
-            th = (0.5 * h) * d2
-            v3 = v + (0.5 * h) * k2
-            k3 = pin.aba(model, data, pin.integrate(model, q, th), v3, tau0, fext)
-            d3 = v3 + 0.5 * (Motion(th).action @ v3)
-            th = h * d3
-            v4 = v + h * k3
-            k4 = pin.aba(model, data, pin.integrate(model, q, th), v4, tau0, fext)
-            d4 = v4 + 0.5 * (Motion(th).action @ v4)
-            self.q = pin.integrate(model, q, (h / 6.0) * (v + 2.0 * (d2 + d3) + d4))
-            self.v = v + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        self.t += h
+    def _integrate_euler(self) -> None:
+        """One semi-implicit Euler step: ``v += h a(q, v)``, then ``q = q (+) h v``."""
+        a = pin.aba(self.model, self.data, self.q, self.v, self.tau0, self.fext)
+        self.v = self.v + self.dt * a
+        self.q = pin.integrate(self.model, self.q, self.v * self.dt)
+        self.t += self.dt
 
 
 @njit(cache=True, fastmath=False)
@@ -272,16 +246,17 @@ def rkmk_stage(stage: int, h: float, v: np.ndarray, k: np.ndarray, ws: np.ndarra
 @njit(cache=True, fastmath=False)
 def apply_thrusts(
     cmd: np.ndarray,  # (n, 4) commanded thrusts (N)
-    limits: np.ndarray,  # (3,) thrust_min, thrust_max, lag gain (0: no lag)
+    params: np.ndarray,  # (3,) thrust_min, thrust_max, lag gain (0: no lag)
     thrusts: np.ndarray,  # (n, 4) motor state (after lag, before faults), updated in place
-    effectiveness: np.ndarray,  # (n, 4)
+    effectiveness: np.ndarray,  # (n, 4) rotor effectiveness in [0, 1]
+    stuck: np.ndarray,  # (n, 4) thrust of a stuck rotor (N), NaN where not stuck
     actual: np.ndarray,  # (n, 4) out: thrusts produced (after faults)
     B_joint: np.ndarray,  # (6, 4n) rotor thrusts -> root-joint wrench
     fext: np.ndarray,  # (6,) out: root-joint wrench (Pinocchio's external force)
 ) -> None:
-    """``Plant.apply_command`` (without stuck rotors) and the root-joint wrench, in one call."""
+    """Motors (clip, lag), faults (effectiveness, stuck rotors) and the root-joint wrench."""
     n = cmd.shape[0]
-    tmin, tmax, lag = limits[0], limits[1], limits[2]
+    tmin, tmax, lag = params[0], params[1], params[2]
     for i in range(n):
         for k in range(4):
             c = min(max(cmd[i, k], tmin), tmax)
@@ -289,10 +264,11 @@ def apply_thrusts(
                 thrusts[i, k] = thrusts[i, k] + lag * (c - thrusts[i, k])
             else:
                 thrusts[i, k] = c
-            actual[i, k] = thrusts[i, k] * effectiveness[i, k]
+            s = stuck[i, k]
+            actual[i, k] = thrusts[i, k] * effectiveness[i, k] if math.isnan(s) else s
     for r in range(6):
-        s = 0.0
+        acc = 0.0
         for i in range(n):
             for k in range(4):
-                s += B_joint[r, 4 * i + k] * actual[i, k]
-        fext[r] = s
+                acc += B_joint[r, 4 * i + k] * actual[i, k]
+        fext[r] = acc

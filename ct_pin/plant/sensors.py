@@ -1,13 +1,16 @@
 """Sensors: the broadcast object state (one GPS/IMU) and each drone's F/T sensor (eq. 11-13).
 
 The F/T sensor of drone i measures the wrench the drone applies to the payload at its mount,
-which is (DESIGN.md section 1)::
+which is (``docs/design.md`` section 1)::
 
     F_i = wrench_rotors_i + wrench_gravity_i - (I_i a_i + v_i x* I_i v_i)
 
 with ``wrench_gravity_i`` the drone's weight (pointing down), ``I_i`` its spatial inertia and
-``a_i``, ``v_i`` the spatial acceleration and velocity of its sensor frame. Readings are
-returned in world axes at the mount point (the convention of F_i in docs/conventions.md).
+``a_i``, ``v_i`` the spatial acceleration and velocity of its sensor frame
+(:func:`sensor_wrenches`). What a sensor reports (:func:`measure_readings`) adds bias and
+Gaussian noise in the sensor's own axes, can drop out (NaN) and can arrive one control step
+late. Readings are in world axes at the mount point (the convention of F_i in
+docs/conventions.md).
 """
 
 from __future__ import annotations
@@ -15,13 +18,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 import pinocchio as pin
 
 from ct_pin.jit import njit
 from ct_pin.model.mixer import rotor_wrench_matrix
 from ct_pin.model.urdf import AssemblyModel
-from ct_pin.spatial import FloatArray, skew
+from ct_pin.spatial import skew
 
 
 @dataclass(frozen=True)
@@ -46,15 +48,13 @@ class FtNoise:
 class FtSensors:
     """All drones' F/T sensors, vectorised over drones.
 
-    Everything is computed in the payload frame B with stacked per-drone matrices, so one
-    reading of all n sensors costs a dozen numpy calls whatever n is. Wrenches are returned at
-    each mount point (the sensor origin) in B axes; :meth:`to_world` rotates them.
+    The static per-drone matrices of eq. 11-13 in the payload frame B; the arithmetic is
+    :func:`sensor_wrenches` and :func:`measure_readings`.
 
     Args:
         am: the assembly.
         drag_coefficient: rotor drag torque per unit thrust (m), as in the plant.
         noise: sensor imperfections.
-        rng: random generator for the noise (seeded by the caller).
     """
 
     def __init__(
@@ -62,10 +62,9 @@ class FtSensors:
         am: AssemblyModel,
         drag_coefficient: float,
         noise: FtNoise | None = None,
-        rng: np.random.Generator | None = None,
     ) -> None:
         self.am = am
-        n = self.n = am.n
+        self.n = am.n
         g = am.geometry.gravity
         geo = am.geometry.drones
         inertia_b, gravity_b, rotor_b, to_mount = [], [], [], []
@@ -87,140 +86,23 @@ class FtSensors:
             T = np.eye(6)  # force transport from B origin to the mount, B axes
             T[3:, :3] = -skew(fr.jMs.translation)
             to_mount.append(T)
-        # Per drone for the compiled kernel; the numpy path uses (6n, .) views of the same data.
-        self._inertia_n = np.ascontiguousarray(np.stack(inertia_b))  # (n, 6, 6)
-        self._gravity_n = np.ascontiguousarray(np.stack(gravity_b))  # (n, 6, 3)
-        self.inertia_stack = self._inertia_n.reshape(6 * n, 6)
-        self.gravity_stack = self._gravity_n.reshape(6 * n, 3)
-        self._p_mount = np.ascontiguousarray(
+        #: per drone: spatial inertia at B's origin (n, 6, 6), weight wrench per unit "down"
+        #: (n, 6, 3), rotor wrench per unit thrust (n, 6, 4), all at B's origin in B axes
+        self.inertia = np.ascontiguousarray(np.stack(inertia_b))
+        self.gravity = np.ascontiguousarray(np.stack(gravity_b))
+        self.rotor = np.ascontiguousarray(np.stack(rotor_b))
+        #: mount points in B (n, 3), force transports B origin -> mount (n, 6, 6), sensor axes
+        self.p_mount = np.ascontiguousarray(
             np.stack([fr.jMs.translation for fr in am.drone_frames])
         )
-        self.rotor_stack = np.stack(rotor_b)  # (n, 6, 4), wrench at B origin
-        self.to_mount = np.stack(to_mount)  # (n, 6, 6)
-        self.R_body_sensor = np.stack([fr.jMs.rotation for fr in am.drone_frames])
-        self._sensor_aligned = bool(np.allclose(self.R_body_sensor, np.eye(3)))
+        self.to_mount = np.stack(to_mount)
+        self.R_body_sensor = np.ascontiguousarray(
+            np.stack([fr.jMs.rotation for fr in am.drone_frames])
+        )
         self.noise = noise or FtNoise()
-        self.rng = rng or np.random.default_rng(0)
-        self._bias = np.concatenate([self.noise.force_bias, self.noise.torque_bias])
-        self._std = np.array([self.noise.force_std] * 3 + [self.noise.torque_std] * 3)
-        self._previous: FloatArray | None = None
-        self._n6 = (n, 6)
-        self._fault_bias: FloatArray | None = None
-        self._fault_std: FloatArray | None = None
-        self._dropout: npt.NDArray[np.bool_] | None = None
-
-    def set_faults(
-        self, bias: FloatArray, noise_std: FloatArray, dropout: npt.NDArray[np.bool_]
-    ) -> None:
-        """Set per-drone sensor faults (sensor axes).
-
-        Args:
-            bias: extra bias, shape (n, 6).
-            noise_std: extra noise standard deviation, shape (n, 6).
-            dropout: sensors that report NaN, shape (n,).
-        """
-        self._fault_bias = bias if bias.any() else None
-        self._fault_std = noise_std if noise_std.any() else None
-        self._dropout = dropout if dropout.any() else None
-
-    def true_wrenches(
-        self,
-        R_world_body: FloatArray,
-        v_body: FloatArray,
-        a_body: FloatArray,
-        thrusts: FloatArray,
-    ) -> FloatArray:
-        """Exact contact wrenches at each mount point, in payload (B) axes.
-
-        ``F_i = rotors_i + weight_i - (I_i a + v x* I_i v)``, all at B's origin, then moved to
-        the mount.
-
-        Args:
-            R_world_body: attitude (3, 3).
-            v_body: root-joint spatial velocity, local axes (6,).
-            a_body: root-joint spatial acceleration, local axes (6,) (from ``pin.aba``).
-            thrusts: actual rotor thrusts (n, 4) (N).
-
-        Returns:
-            F_i at mount i in B axes, shape (n, 6).
-        """
-        n6 = self._n6
-        Ia = (self.inertia_stack @ a_body).reshape(n6)
-        h = (self.inertia_stack @ v_body).reshape(n6)
-        # v x* h = -ad_v^T h; row-wise: h @ (-ad_v)
-        ne = Ia - h @ pin.Motion(v_body).action
-        rotor = np.einsum("nij,nj->ni", self.rotor_stack, thrusts)
-        grav = (self.gravity_stack @ (-R_world_body[2])).reshape(n6)
-        return np.einsum("nij,nj->ni", self.to_mount, rotor + grav - ne)
-
-    def true_wrenches_both(
-        self,
-        R_world_body: FloatArray,
-        v_body: FloatArray,
-        a_body: FloatArray,
-        thrusts: FloatArray,
-    ) -> tuple[FloatArray, FloatArray]:
-        """:meth:`true_wrenches` and its :meth:`to_world`, in one compiled call when available.
-
-        Returns:
-            (F_i at the mounts in B axes, the same in world axes), each (n, 6).
-        """
-        if not True:
-            body = self.true_wrenches(R_world_body, v_body, a_body, thrusts)
-            return body, self.to_world(R_world_body, body)
-        body = np.empty(self._n6)
-        world = np.empty(self._n6)
-        sensor_wrenches(
-            self._inertia_n, self._gravity_n, self.rotor_stack, self._p_mount, R_world_body,
-            v_body, a_body, thrusts, body, world,
-        )  # fmt: skip
-        return body, world
-
-    def to_world(self, R_world_body: FloatArray, wrench_body: FloatArray) -> FloatArray:
-        """Rotate B-axes wrenches (n, 6) into world axes (same points)."""
-        return (wrench_body.reshape(-1, 3) @ R_world_body.T).reshape(wrench_body.shape)
-
-    def _sensor_to_body(self, w_sensor: FloatArray) -> FloatArray:
-        if self._sensor_aligned:
-            return w_sensor
-        f = np.einsum("nij,nj->ni", self.R_body_sensor, w_sensor[:, :3])
-        t = np.einsum("nij,nj->ni", self.R_body_sensor, w_sensor[:, 3:])
-        return np.concatenate([f, t], axis=1)
-
-    def measure_from_true(
-        self,
-        R_world_body: FloatArray,
-        true_body: FloatArray,
-        true_world: FloatArray | None = None,
-    ) -> FloatArray:
-        """What the sensors report given the true wrenches at the mounts in B axes (n, 6).
-
-        True wrench + bias + Gaussian noise (both in each sensor's own axes), optionally one
-        sample late, rotated into world axes at each mount; shape (n, 6). ``true_world`` (the
-        same wrenches in world axes), when given, saves the rotation of a perfect reading.
-        """
-        reading = true_body
-        if self._std.any() or self._bias.any():
-            err = self.rng.standard_normal(reading.shape) * self._std + self._bias
-            reading = reading + self._sensor_to_body(err)
-        if self._fault_bias is not None or self._fault_std is not None:
-            err = np.zeros(reading.shape)
-            if self._fault_std is not None:
-                err += self.rng.standard_normal(reading.shape) * self._fault_std
-            if self._fault_bias is not None:
-                err += self._fault_bias
-            reading = reading + self._sensor_to_body(err)
-        if self._dropout is not None:
-            reading = np.where(self._dropout[:, None], np.nan, reading)
-        if reading is true_body and true_world is not None:
-            world = true_world
-        else:
-            world = self.to_world(R_world_body, reading)
-        if self.noise.delay_steps:
-            previous, self._previous = self._previous, world
-            if previous is not None:
-                return previous
-        return world
+        #: noise standard deviation and bias of every sensor, sensor axes, shape (6,)
+        self.std = np.array([self.noise.force_std] * 3 + [self.noise.torque_std] * 3)
+        self.bias = np.concatenate([self.noise.force_bias, self.noise.torque_bias])
 
 
 @njit(cache=True, fastmath=False)
@@ -272,3 +154,59 @@ def sensor_wrenches(
         for r in range(3):
             out_world[i, r] = R[r, 0] * f[0] + R[r, 1] * f[1] + R[r, 2] * f[2]
             out_world[i, 3 + r] = R[r, 0] * f[3] + R[r, 1] * f[4] + R[r, 2] * f[5]
+
+
+@njit(cache=True, fastmath=False)
+def measure_readings(
+    F_body: np.ndarray,  # (n, 6) true contact wrenches at the mounts, B axes
+    F_world: np.ndarray,  # (n, 6) the same in world axes
+    R: np.ndarray,  # (3, 3) R_world_body
+    R_body_sensor: np.ndarray,  # (n, 3, 3) sensor axes in B
+    noisy: bool,  # add noise and bias
+    noise: np.ndarray,  # (n, 6) this step's standard normal draws
+    std: np.ndarray,  # (n, 6) noise standard deviation, sensor axes
+    bias: np.ndarray,  # (n, 6) bias, sensor axes
+    dropout: np.ndarray,  # (n,) 1: the sensor reports NaN
+    delay: bool,  # readings arrive one control step late
+    previous: np.ndarray,  # (n, 6) state: the previous step's readings
+    started: np.ndarray,  # (1,) state: 1 once a previous reading exists
+    out: np.ndarray,  # (n, 6) out: the readings, world axes at the mounts
+) -> None:
+    """What the F/T sensors report: ``F + R_BS (std * noise + bias)``, to world, maybe late."""
+    n = F_body.shape[0]
+    if noisy:
+        e = np.empty(6)
+        rd = np.empty(6)
+        for i in range(n):
+            for k in range(6):
+                e[k] = noise[i, k] * std[i, k] + bias[i, k]
+            for r in range(3):
+                rd[r] = F_body[i, r] + (
+                    R_body_sensor[i, r, 0] * e[0]
+                    + R_body_sensor[i, r, 1] * e[1]
+                    + R_body_sensor[i, r, 2] * e[2]
+                )
+                rd[3 + r] = F_body[i, 3 + r] + (
+                    R_body_sensor[i, r, 0] * e[3]
+                    + R_body_sensor[i, r, 1] * e[4]
+                    + R_body_sensor[i, r, 2] * e[5]
+                )
+            for r in range(3):
+                out[i, r] = R[r, 0] * rd[0] + R[r, 1] * rd[1] + R[r, 2] * rd[2]
+                out[i, 3 + r] = R[r, 0] * rd[3] + R[r, 1] * rd[4] + R[r, 2] * rd[5]
+    else:
+        out[:, :] = F_world
+    for i in range(n):
+        if dropout[i] != 0.0:
+            for k in range(6):
+                out[i, k] = np.nan
+    if delay:
+        if started[0] != 0.0:
+            for i in range(n):
+                for k in range(6):
+                    x = previous[i, k]
+                    previous[i, k] = out[i, k]
+                    out[i, k] = x
+        else:
+            previous[:, :] = out
+            started[0] = 1.0

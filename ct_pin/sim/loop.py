@@ -1,121 +1,182 @@
-"""The fused loop: one control step as one compiled call around the Pinocchio calls.
+"""The one run loop: a scenario's parts on one packed state, stepped one control period at a time.
 
-The staged loop (:meth:`ct_pin.sim.run.Simulation.control_step`) calls each pipeline stage
-from Python: about ten Pinocchio calls, half a dozen kernels and as many result dataclasses per
-step, and that glue costs several times the arithmetic. The fused loop runs the same arithmetic
-with the per-step Python reduced to
+:class:`Simulation` builds every part of a scenario (plant, sensors, reference model, object
+wrench, allocator, drone controllers, faults), lays their parameters and state out in one packed
+array (:mod:`ct_pin.sim.layout`) and steps it. A control step is (``docs/design.md`` section 5)::
 
-    pin.aba (the acceleration the F/T sensors feel)  ->  fused_kernels.fused_sense (object state,
-    F/T readings, reference, F_o^d, allocation, drones, motors, root-joint wrench, statistics)
-    ->  Plant.integrate_held (4 pin.aba + 4 pin.integrate)  ->  fused_kernels.state_check
+    faults (when one is due)  ->  pin.aba (the acceleration the F/T sensors feel)
+    ->  the compiled step (ct_pin.sim.step), with a Python allocator or per-drone
+        controllers between its parts where the scenario has them
+    ->  the integrator (RKMK4 or semi-implicit Euler; Pinocchio's aba and integrate)
+    ->  the divergence check
 
-With ``qp`` and ``allocator.solver: structured`` the QP is compiled into the same call
-(``fused_sense_qp``, :mod:`.qp_structured`); with any other QP solver the allocation runs in
-Python between ``fused_sense`` and ``fused_act``. Pinocchio keeps the dynamics (``aba``) and
-the Lie-group integration; the object wrench is Pinocchio's RNEA for a free-flyer written
-out (``tests/test_fused.py`` checks it against ``pin.rnea``, and whole runs against the
-staged loop, to round-off).
-
-It applies when numba is available, the controllers are compiled (``controller.implementation:
-compiled``, FL surface or linear) and the scenario has no faults; otherwise ``run`` uses the
-staged loop. ``loop: staged`` forces the staged loop (per-stage timings, allocation times).
+Every scenario runs in this loop: faults, both integrators, every allocator (the compiled
+pseudo-inverse and structured QP, OSQP and daqp, plug-ins) and every controller (the built-in
+FL FT-FC and linear map, plug-ins). The summary says which parts ran compiled
+(:meth:`Simulation.describe`).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
-from ct_pin.control.allocation import PinvAllocator, QpAllocator, WeightedPinvAllocator
-from ct_pin.control.drone import DroneOutputs
-from ct_pin.control.reference import Reference
-from ct_pin.sim import step as K  # noqa: N812 - the segment constants read as K.P_*, K.O_*
-from ct_pin.spatial import FloatArray
-
-if TYPE_CHECKING:
-    from ct_pin.sim.run import Simulation, StepRecord
-
-EXIT_CODES = ("", "non_finite", "tilt", "below_ground")
-
-
-def fused_applies(sim: Simulation) -> tuple[bool, str]:
-    """Whether the fused loop can run this simulation, and if not, why (one phrase)."""
-    sc = sim.sc
-    if not K.AVAILABLE:
-        return False, "numba is not installed"
-    if sc.loop != "fused":
-        return False, "loop: staged was asked for"
-    if sc.faults:
-        return False, "the scenario has faults"
-    if not sim.controllers._use_kernel:
-        return False, "the controllers run the numpy or exact-Mamdani path"
-    if sc.integrator != "rk4" or not sim.plant._compiled:
-        return False, "the plant runs the numpy or Euler path"
-    return True, ""
-
-
-class _Packer:
-    """Concatenates float arrays into one flat array and records each segment's offset."""
-
-    def __init__(self, off: np.ndarray) -> None:
-        self.parts: list[np.ndarray] = []
-        self.size = 0
-        self.off = off
-
-    def add(self, segment: int, arr: FloatArray | float | list[float]) -> None:
-        a = np.ascontiguousarray(np.asarray(arr, dtype=np.float64).ravel())
-        self.off[segment] = self.size
-        self.parts.append(a)
-        self.size += a.size
-
-    def build(self) -> FloatArray:
-        return np.concatenate(self.parts) if self.parts else np.zeros(0)
+from ct_pin.config.scenario import Scenario
+from ct_pin.control.allocation import (
+    STRUCTURED,
+    AllocationLimits,
+    PinvAllocator,
+    QpAllocator,
+    WeightedPinvAllocator,
+    make_allocator,
+)
+from ct_pin.control.drone import DroneControllers
+from ct_pin.control.fuzzy import FuzzyRuleBase, load_rule_base, paper_rule_base
+from ct_pin.control.interfaces import DroneKnowledge, DroneObservation
+from ct_pin.control.object_wrench import ObjectWrench
+from ct_pin.control.plugins import BUILTIN_CONTROLLERS, load_plugin
+from ct_pin.control.reference import Reference, ReferenceModel
+from ct_pin.errors import ConfigError
+from ct_pin.model.geometry import AssemblyGeometry
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.plant.dynamics import Motors, Plant, RotorParams
+from ct_pin.plant.sensors import FtNoise, FtSensors
+from ct_pin.signals import ObjectState
+from ct_pin.sim import step as S  # noqa: N812 - the compiled step
+from ct_pin.sim.faults import FaultInjector, FaultTargets
+from ct_pin.sim.layout import ALLOC_PINV, ALLOC_PYTHON, ALLOC_QP, Flag, Layout, Seg, Stat
+from ct_pin.sim.records import DroneOutputs, StepRecord
+from ct_pin.spatial import FloatArray, rotation_zxy
 
 
-class FusedLoop:
-    """The compiled per-step path of one :class:`~ct_pin.sim.run.Simulation`.
+def load_rules(sc: Scenario) -> FuzzyRuleBase:
+    """The scenario's FL rule base (``paper`` or a YAML path relative to the scenario)."""
+    if sc.controller.fuzzy.rules == "paper":
+        return paper_rule_base()
+    p = Path(sc.controller.fuzzy.rules)
+    if not p.is_absolute() and sc.source:
+        p = Path(sc.source).parent / p
+    return load_rule_base(p)
 
-    It takes over the simulation's state (plant pose and velocity, drone integrals, reference
-    integrator, motor state) at construction and writes it back with :meth:`sync`.
+
+def allocation_limits(sc: Scenario, controllers: DroneControllers) -> AllocationLimits:
+    """Allocator limits from the scenario; torque bound auto = the FL torque universe."""
+    a = sc.allocator
+    torque_max = a.torque_max or float(np.min(controllers.torque_scale))
+    return AllocationLimits(
+        thrust_min=sc.rotors.thrust_min,
+        thrust_max=sc.rotors.thrust_max,
+        margin=a.margin,
+        drag_coefficient=sc.rotors.drag_coefficient,
+        torque_max=torque_max if a.type == "qp" else None,
+        lateral_force_max=a.lateral_force_max or None,
+        force_weight=a.force_weight,
+        torque_weight=a.torque_weight,
+        slack_weight=a.slack_weight,
+        solver=a.solver,
+    )
+
+
+def belief_geometry(
+    sc: Scenario, geo: AssemblyGeometry
+) -> tuple[AssemblyGeometry, pin.Inertia | None]:
+    """The geometry the controllers believe in, and the believed payload inertia (or None).
+
+    ``belief.payload_mass`` (0: the URDF's) and ``belief.cg_error`` (added to the true CG)
+    change only what the controllers, the reference model, the object wrench and the allocator
+    use; the rotational inertia about the CG is kept.
+    """
+    b = sc.belief
+    if b.payload_mass == 0.0 and not any(b.cg_error):
+        return geo, None
+    mass = b.payload_mass or geo.payload_mass
+    cg = geo.p_body_cg + np.array(b.cg_error)
+    believed = dataclasses.replace(geo, payload_mass=mass, p_body_cg=cg, _cache={})
+    return believed, pin.Inertia(mass, cg.copy(), geo.payload_inertia_cg.copy())
+
+
+class Simulation:
+    """All the parts of one scenario on one packed state, ready to step.
 
     Args:
-        sim: a freshly built simulation (``fused_applies(sim)`` must hold).
+        sc: the validated scenario.
+        model: an already-loaded assembly (else loaded from ``sc.urdf_path``).
+
+    Attributes:
+        layout: the packed state's layout; ``buf`` the packed state itself.
+        plant, sensors, reference, object_wrench, allocator, controllers, faults: the parts.
+        t: time at the start of the last step (s).
     """
 
-    def __init__(self, sim: Simulation) -> None:
-        ok, why = fused_applies(sim)
-        if not ok:
-            raise ValueError(f"the fused loop does not apply: {why}")
-        self.sim = sim
-        sc = sim.sc
-        n = self.n = sim.am.n
-        s, c, r, ow, al = (
-            sim.sensors,
-            sim.controllers,
-            sim.reference,
-            sim.object_wrench,
-            sim.allocator,
+    def __init__(self, sc: Scenario, model: AssemblyModel | None = None) -> None:
+        self.sc = sc
+        am = self.am = model or AssemblyModel(sc.urdf_path)
+        n = self.n = am.n
+        # What the controllers believe (model mismatch); the plant always uses the URDF.
+        geo, belief_inertia = belief_geometry(sc, am.geometry)
+        self.geometry = geo
+        c = sc.controller
+        builtin_controller = c.type in BUILTIN_CONTROLLERS
+        rules = load_rules(sc) if c.type == "fuzzy" else paper_rule_base()
+        r = sc.rotors
+        self.controllers = DroneControllers(
+            geo, c, rules, r.thrust_min, r.thrust_max, r.drag_coefficient
         )
-        self.off = np.zeros(K.N_SEGMENTS, dtype=np.int64)
-        par = _Packer(self.off)
-        par.add(K.P_INERTIA, s._inertia_n)
-        par.add(K.P_GRAVITY, s._gravity_n)
-        par.add(K.P_ROTOR, s.rotor_stack)
-        par.add(K.P_PMOUNT, s._p_mount)
-        par.add(K.P_RBS, s.R_body_sensor)
-        par.add(K.P_REFPAR, r._params)
-        par.add(K.P_IINV, r._inertia_inv_body)
-        par.add(K.P_OBJI, ow.model.inertias[1].matrix())
-        par.add(K.P_OBJC, ow.p_body_cg)
+        m = self.controllers.surface_values.shape[0]
+        L = self.layout = Layout(n, m)
+        buf = self.buf = L.allocate()
+        self.off = L.off
+        V = self._v = lambda seg: L.view(buf, seg)
+        motors = Motors(
+            V(Seg.MOTOR), V(Seg.MOTOR_THRUST), V(Seg.ACTUAL_THRUST), V(Seg.EFFECTIVENESS),
+            V(Seg.STUCK),
+        )  # fmt: skip
+        self.plant = Plant(
+            am,
+            RotorParams(r.thrust_min, r.thrust_max, r.drag_coefficient, r.time_constant),
+            sc.sim_dt,
+            sc.integrator,
+            motors,
+        )
+        s = sc.sensors
+        self.rng = np.random.default_rng(sc.seed)
+        self.sensors = FtSensors(
+            am,
+            r.drag_coefficient,
+            FtNoise(
+                s.force_noise_std, s.torque_noise_std, s.force_bias, s.torque_bias, s.delay_steps
+            ),
+        )
+        g = c.gains
+        self.reference = ReferenceModel(
+            np.array(g.kp), np.array(g.kd), np.array(g.kp_eta), np.array(g.kd_eta),
+            geo.payload_inertia_cg, c.reference_velocity, np.array(g.lam), geo.gravity,
+        )  # fmt: skip
+        self.object_wrench = ObjectWrench(am, belief_inertia)
+        self.allocator: Any = self._make_allocator(sc, geo)
+        self.control_dt = 1.0 / sc.rates.control_hz
+        self.goal = np.array(sc.goal.position)
+        self._write_parameters()
+        self.faults = FaultInjector(
+            sc.faults, sc.fault_detection, n,
+            FaultTargets(V(Seg.EFFECTIVENESS), V(Seg.STUCK), V(Seg.BIAS), V(Seg.DRIFT),
+                         V(Seg.NOISE_STD), V(Seg.DROPOUT)),
+            self.sensors.std, self.sensors.bias, self.allocator, sc.source,
+        )  # fmt: skip
+        # --- which parts run compiled
         self._qp: tuple[np.ndarray, ...] | None = None
+        al = self.allocator
         if isinstance(al, PinvAllocator | WeightedPinvAllocator):
-            par.add(K.P_K, al._M[: 6 * n, :6])
-            mode = 0
-        elif isinstance(al, QpAllocator) and al._kernel is not None:
-            # the compiled QP in the same call; its fallback is the weighted pseudo-inverse
-            par.add(K.P_K, al._model.wpinv)
+            alloc = ALLOC_PINV
+        elif isinstance(al, QpAllocator) and al.limits.solver == STRUCTURED:
+            alloc = ALLOC_QP
             k = al._kernel
+            assert k is not None
             self.qp_thrusts = np.zeros((n, 4))
             self.qp_active = np.zeros((n, 4), dtype=np.int8)
             self.qp_info = np.zeros(4, dtype=np.int64)
@@ -123,185 +184,254 @@ class FusedLoop:
                 k.rows, k.limits, k.drone, k.params, k.ws_f, k.ws_i, k.ws_b, k.scratch,
                 self.qp_thrusts, self.qp_active, self.qp_info,
             )  # fmt: skip
-            mode = 2
         else:
-            par.add(K.P_K, np.zeros(36 * n))
-            mode = 1
-        par.add(K.P_DBODY, c.d_body)
-        par.add(K.P_MIXERS, c.mixers)
-        par.add(K.P_MI, c.m_i)
-        par.add(K.P_MSHARE, c.m_share)
-        par.add(K.P_GAINS, c._gains)
-        par.add(K.P_SURF, c._surface_values)
-        par.add(K.P_SRANGE, c._surface_range)
-        par.add(K.P_BJOINT, sim.plant.B_joint)
-        par.add(K.P_GOAL, sim.goal)
-        rot = sim.plant.rotors
-        par.add(
-            K.P_SCAL,
-            [
-                sc.goal.yaw,
-                sim.control_dt,
-                rot.thrust_min,
-                rot.thrust_max,
-                sim.plant._lag,
-                c._ft_alpha,
-            ],
+            alloc = ALLOC_PYTHON
+        noisy = bool(self.sensors.std.any() or self.sensors.bias.any() or self.faults.noisy)
+        self.flags = np.zeros(len(Flag), dtype=np.int64)
+        self.flags[:] = 0
+        for flag, value in (
+            (Flag.N, n), (Flag.M, m), (Flag.ALLOCATION, alloc), (Flag.NOISY, noisy),
+            (Flag.DELAY, s.delay_steps > 0), (Flag.INTEGRAL, self.reference.integral),
+            (Flag.LINEAR, c.type == "linear"), (Flag.FEEDFORWARD, c.thrust_law == "feedforward"),
+            (Flag.DRIFTING, self.faults.drifting),
+        ):  # fmt: skip
+            self.flags[flag] = int(value)
+        self._noisy = noisy
+        self._drone_plugins: list[Any] | None = None
+        if not builtin_controller:
+            self._drone_plugins = self._make_controllers(c.type)
+        self._fast = (
+            alloc if self._drone_plugins is None and alloc in (ALLOC_PINV, ALLOC_QP) else -1
         )
-        par.add(K.P_EFF, sim.plant.effectiveness)
-        par.add(K.P_GVEC, ow.model.gravity.linear)
-        self.par = par.build()
-        st = _Packer(self.off)
-        st.add(K.S_THRUST, sim.plant.thrusts)
-        st.add(K.S_ACTUAL, sim.plant.actual_thrusts)
-        st.add(K.S_ETAF, c.eta_F)
-        st.add(K.S_RDOTOR, r.rdot_or)
-        st.add(K.S_LASTFT, np.full((n, 6), np.nan))
-        st.add(K.S_FILT, np.zeros((n, 6)))
-        st.add(K.S_PREV, np.zeros((n, 6)))
-        st.add(K.S_STATS, np.zeros(K.N_STATS))
-        self.st = st.build()
-        out = _Packer(self.off)
-        # The outputs' layout, one table: name (None: the kernels' own buffers), segment, shape.
-        layout = (
-            ("state", K.O_STATE, (21,)),
-            ("ref", K.O_REF, (24,)),
-            ("F_o_d", K.O_FOD, (6,)),
-            ("F_des", K.O_FDES, (n, 6)),
-            ("F_meas", K.O_FMEAS, (n, 6)),
-            ("F_true", K.O_FTRUE, (n, 6)),
-            ("thrust_cmd", K.O_CMD, (n, 4)),
-            ("u", K.O_U, (n, 6)),
-            ("fl_inputs", K.O_FLIN, (n, 4)),
-            ("attitude_des", K.O_ATT, (n, 2)),
-            ("rddot_z_des", K.O_RZ, (n,)),
-            ("collective", K.O_COLL, (n,)),
-            ("saturated", K.O_SAT, (n,)),
-            ("ft_held", K.O_HELD, (n,)),
-            ("unallocated", K.O_UNALLOC, (6,)),
-            (None, K.O_FBODY, (n, 6)),
-            (None, K.O_FUSE, (n, 6)),
-        )
-        for _, seg, shape in layout:
-            out.add(seg, np.zeros(shape))
-        self.out = out.build()
-        noise = s.noise
-        self._noisy = bool(s._std.any() or s._bias.any())
-        self.flags = np.array(
-            [
-                n, c._surface_values.shape[0], mode, self._noisy, noise.delay_steps > 0,
-                r.mode == "integral", c.cfg.type == "linear", c.cfg.thrust_law == "feedforward",
-            ],
-            dtype=np.int64,
-        )  # fmt: skip
-        self._err = np.zeros((n, 6))
-        self._limits = np.array([sim._max_tilt, sc.limits.ground_z])
-        self.stats = self._seg(self.st, K.S_STATS, K.N_STATS)
-        self.views = {
-            name: self._seg(self.out, seg, int(np.prod(shape))).reshape(shape)
-            for name, seg, shape in layout
-            if name is not None
-        }
+        self.views: dict[Seg, FloatArray] = {seg: V(seg) for seg in Seg}
+        self.stats = self.views[Seg.STATS]
         self.qp_status = 0
-        # Allocation times exist only when the allocator runs from Python.
-        self._alloc_time = 0.0 if mode == 1 else float("nan")
-        self.alloc_time_sum = self._alloc_time
-        self.alloc_time_max = self._alloc_time
-        self.t = sim.plant.t  # time at the start of the last step
-        self._q = sim.plant.q
-        self._n6 = (n, 6)
+        # Allocation times exist only for an allocator called from Python.
+        self.alloc_time_sum = 0.0 if alloc == ALLOC_PYTHON else math.nan
+        self.alloc_time_max = self.alloc_time_sum
+        self._alloc_time = self.alloc_time_sum
+        # --- the initial state, at hover thrust so the first F/T reading is meaningful
+        ini = sc.initial_state
+        R0 = rotation_zxy(ini.euler_zxy[2], ini.euler_zxy[0], ini.euler_zxy[1])
+        q0 = pin.SE3ToXYZQUAT(pin.SE3(R0, np.array(ini.position)))
+        v0 = np.concatenate([R0.T @ np.array(ini.velocity), R0.T @ np.array(ini.angular_velocity)])
+        self.plant.set_state(q0, v0)
+        self.views[Seg.LAST_FT][:] = np.nan
+        self.plant.apply_command(self.hover_thrusts())
+        self.t = self.plant.t
+        self._q = self.plant.q
         self._extra_substeps = sc.substeps - 1
-        # Hand the state over: the components' state arrays become views of the loop's, so
-        # both paths see one state (and the plant's motors keep working for extra substeps).
-        p = self._plant = sim.plant
-        p.thrusts = self._seg(self.st, K.S_THRUST, 4 * n).reshape(n, 4)
-        p._actual = self._seg(self.st, K.S_ACTUAL, 4 * n).reshape(n, 4)
-        c.eta_F = self._seg(self.st, K.S_ETAF, 6 * n).reshape(n, 6)
-        r.rdot_or = self._seg(self.st, K.S_RDOTOR, 3)
-        self._fext = p.fext_vector
-        self._fext[:] = p.B_joint @ p._actual.reshape(-1)  # the force acting now
-        import pinocchio as pin
 
-        self._aba = pin.aba
+    # ------------------------------------------------------------------ construction
+    def _make_allocator(self, sc: Scenario, geo: AssemblyGeometry) -> Any:
+        limits = allocation_limits(sc, self.controllers)
+        if ":" not in sc.allocator.type:
+            return make_allocator(sc.allocator.type, geo, limits)
+        cls = load_plugin(sc.allocator.type, "allocator.type", sc.source)
+        allocator = cls(geo, limits)
+        if not callable(getattr(allocator, "allocate", None)):
+            raise ConfigError(
+                f"{sc.allocator.type} has no allocate(R_world_body, wrench_world_at_cg) method "
+                "(see docs/api.md)",
+                sc.source,
+                "allocator.type",
+            )
+        return allocator
 
-    def _seg(self, arr: FloatArray, seg: int, size: int) -> FloatArray:
-        o = int(self.off[seg])
-        return arr[o : o + size]
+    def _make_controllers(self, spec: str) -> list[Any]:
+        cls = load_plugin(spec, "controller.type", self.sc.source)
+        c, r = self.controllers, self.sc.rotors
+        plugins = []
+        for i, drone in enumerate(self.geometry.drones):
+            knowledge = DroneKnowledge(
+                index=i, n_drones=self.n, geometry=self.geometry, drone=drone,
+                mixer=c.mixers[i].copy(), thrust_min=r.thrust_min, thrust_max=r.thrust_max,
+                control_dt=self.control_dt, config=self.sc.controller,
+            )  # fmt: skip
+            plugin = cls(knowledge)
+            if not callable(getattr(plugin, "step", None)):
+                raise ConfigError(
+                    f"{spec} has no step(observation) method (see docs/api.md)",
+                    self.sc.source,
+                    "controller.type",
+                )
+            plugins.append(plugin)
+        return plugins
 
+    def _write_parameters(self) -> None:
+        """Every part's static parameters into the packed state."""
+        L, buf, sc = self.layout, self.buf, self.sc
+        s, c, ref, ow = self.sensors, self.controllers, self.reference, self.object_wrench
+        pinv = getattr(self.allocator, "K_body", None)
+        if pinv is None:  # a QP's fallback, and a placeholder for Python allocators
+            pinv = self.allocator._model.wpinv if isinstance(self.allocator, QpAllocator) else 0
+        for seg, value in (
+            (Seg.DRONE_INERTIA, s.inertia), (Seg.DRONE_GRAVITY, s.gravity),
+            (Seg.ROTOR_WRENCH, s.rotor), (Seg.P_MOUNT, s.p_mount),
+            (Seg.R_BODY_SENSOR, s.R_body_sensor), (Seg.REF_PARAMS, ref.params),
+            (Seg.INERTIA_INV_BODY, ref.inertia_inv_body), (Seg.OBJ_INERTIA, ow.spatial_inertia),
+            (Seg.OBJ_CG, ow.p_body_cg), (Seg.GRAVITY_VEC, ow.gravity), (Seg.PINV, pinv),
+            (Seg.D_BODY, c.d_body), (Seg.MIXERS, c.mixers), (Seg.M_I, c.m_i),
+            (Seg.M_SHARE, c.m_share), (Seg.GAINS, c.gains), (Seg.SURFACE, c.surface_values),
+            (Seg.SURFACE_RANGE, c.surface_range), (Seg.B_JOINT, self.plant.B_joint),
+            (Seg.GOAL, self.goal), (Seg.GOAL_YAW, sc.goal.yaw), (Seg.DT, self.control_dt),
+            (Seg.FT_ALPHA, c.filter_gain(self.control_dt)),
+            (Seg.LIMITS, (math.radians(sc.limits.max_tilt_deg), sc.limits.ground_z)),
+        ):  # fmt: skip
+            L.write(buf, seg, value)
+
+    def hover_thrusts(self) -> FloatArray:
+        """Per-rotor thrust if every rotor carried an equal share of the total weight (n, 4)."""
+        w = self.am.total_mass * self.am.geometry.gravity / (4 * self.n)
+        return np.full((self.n, 4), w)
+
+    def describe(self) -> dict[str, str]:
+        """Which parts of the step ran compiled and which in Python (for ``summary.json``)."""
+        alloc = int(self.flags[Flag.ALLOCATION])
+        name = getattr(self.allocator, "name", type(self.allocator).__name__)
+        return {
+            "allocation": {
+                ALLOC_PINV: f"compiled ({name})",
+                ALLOC_QP: "compiled (qp, structured solver)",
+                ALLOC_PYTHON: f"python ({self.sc.allocator.type}"
+                + (f", {self.sc.allocator.solver})" if self.sc.allocator.type == "qp" else ")"),
+            }[alloc],
+            "controller": (
+                f"compiled ({self.sc.controller.type})"
+                if self._drone_plugins is None
+                else f"python ({self.sc.controller.type})"
+            ),
+            "integrator": self.sc.integrator,
+        }
+
+    # ------------------------------------------------------------------ stepping
     def step(self) -> int:
-        """One control period; returns the divergence code of the new state.
-
-        Codes: 0 fine, 1 non-finite state, 2 tilt beyond the limit, 3 below the ground plane
-        (the checks of ``Simulation.check``).
-        """
-        p = self._plant
+        """One control period; returns the divergence code of the new state (``S.CHECK_*``)."""
+        p = self.plant
         q, v = p.q, p.v
         self._q = q
-        self.t = p.t
-        a = self._aba(p.model, p.data, q, v, p._tau0, p._fext)
+        self.t = t = p.t
+        if t >= self.faults.next_time:
+            self.faults.update(t)
+        a = pin.aba(p.model, p.data, q, v, p.tau0, p.fext)
+        buf, off, flags, fext = self.buf, self.off, self.flags, p.fext_vector
         if self._noisy:
-            s = self.sim.sensors
-            self._err = s.rng.standard_normal(self._n6) * s._std + s._bias
-        if self._qp is not None:
-            self.qp_status = K.fused_sense_qp(
-                q, v, a, self._err, self.par, self.st, self.out, self.off, self.flags,
-                self._fext, *self._qp,
-            )  # fmt: skip
+            self.rng.standard_normal(out=self.views[Seg.NOISE])
+        fast = self._fast
+        if fast == ALLOC_PINV:
+            S.step_pinv(q, v, a, buf, off, flags, fext)
+        elif fast == ALLOC_QP:
+            assert self._qp is not None
+            self.qp_status = S.step_qp(q, v, a, buf, off, flags, fext, *self._qp)
         else:
-            K.fused_sense(
-                q, v, a, self._err, self.par, self.st, self.out, self.off, self.flags, self._fext
-            )
-            if self.flags[K.F_MODE] == 1:
+            S.sense(q, v, a, buf, off, flags)
+            alloc = flags[Flag.ALLOCATION]
+            if alloc == ALLOC_PINV:
+                S.allocate_pinv(buf, off, flags)
+            elif alloc == ALLOC_QP:
+                assert self._qp is not None
+                self.qp_status = S.allocate_qp(buf, off, flags, *self._qp)
+            else:
                 self._allocate()
-                K.fused_act(self.par, self.st, self.out, self.off, self.flags, self._fext)
-        p.integrate_held()
+            if self._drone_plugins is None:
+                S.control_drones(buf, off, flags, fext)
+            else:
+                S.prepare_readings(buf, off, flags)
+                self._control(t)
+                S.apply_commands(buf, off, flags, fext)
+        p.integrate()
         for _ in range(self._extra_substeps):
-            p.apply_command(self.views["thrust_cmd"])
-            p.integrate_held()
-        return int(K.state_check(p.q, p.v, self._limits, self.stats))
+            p.apply_command(self.views[Seg.THRUST_CMD])
+            p.integrate()
+        return int(S.state_check(p.q, p.v, buf, off))
 
     def _allocate(self) -> None:
-        R = self.views["state"][:9].reshape(3, 3)
-        res = self.sim.allocator.allocate(R, self.views["F_o_d"])
-        self.views["F_des"][:] = res.wrenches_world
-        self.views["unallocated"][:] = res.unallocated_world
-        self._alloc_time = res.solve_time_s
-        self.alloc_time_sum += res.solve_time_s
-        self.alloc_time_max = max(self.alloc_time_max, res.solve_time_s)
+        """The allocation from Python (OSQP, daqp, plug-ins)."""
+        V = self.views
+        res = self.allocator.allocate(V[Seg.R].copy(), V[Seg.WRENCH_OBJ_DES].copy())
+        V[Seg.F_DES][:] = res.wrenches_world
+        V[Seg.UNALLOCATED][:] = getattr(res, "unallocated_world", 0.0)
+        dt = float(getattr(res, "solve_time_s", math.nan))
+        self._alloc_time = dt
+        self.alloc_time_sum += dt
+        self.alloc_time_max = max(self.alloc_time_max, dt)
+
+    def _control(self, t: float) -> None:
+        """Each plug-in controller, once per drone, with that drone's data only."""
+        assert self._drone_plugins is not None
+        V = self.views
+        state, ref = self.object_state(), self.reference_now()
+        cmd = V[Seg.THRUST_CMD]
+        F_des, F_used = V[Seg.F_DES], V[Seg.F_USED]
+        for i, plugin in enumerate(self._drone_plugins):
+            obs = DroneObservation(t, state, ref, F_des[i].copy(), F_used[i].copy())
+            out = np.asarray(plugin.step(obs), dtype=np.float64)
+            if out.shape != (4,):
+                raise ValueError(
+                    f"{self.sc.controller.type}.step returned shape {out.shape} for drone "
+                    f"{i + 1}; expected 4 rotor thrusts (N)"
+                )
+            cmd[i] = out
+
+    # ------------------------------------------------------------------ reading the state
+    def object_state(self) -> ObjectState:
+        """The broadcast object state of the last step (copies)."""
+        V = self.views
+        return ObjectState(
+            t=self.t, r_o=self._q[:3].copy(), eta=V[Seg.ETA].copy(), R_world_body=V[Seg.R].copy(),
+            rdot_o=V[Seg.VEL].copy(), omega=V[Seg.OMEGA].copy(),
+        )  # fmt: skip
+
+    def reference_now(self) -> Reference:
+        """The reference of the last step (copies)."""
+        V = self.views
+        return Reference(
+            V[Seg.REF_ACC].copy(), V[Seg.REF_VEL].copy(), V[Seg.REF_ETA].copy(),
+            V[Seg.REF_ALPHA].copy(), np.zeros(3), V[Seg.S_O].copy(), V[Seg.E_O].copy(),
+        )  # fmt: skip
+
+    @property
+    def steps_taken(self) -> int:
+        """Control steps taken so far."""
+        return int(self.stats[Stat.STEPS])
 
     def record(self, copy: bool = False) -> StepRecord:
-        """The last step as a :class:`~ct_pin.sim.run.StepRecord`.
+        """The last step as a :class:`~ct_pin.sim.records.StepRecord`.
 
-        Views of the loop's buffers (valid until the next step) unless ``copy``.
+        Views of the packed state (valid until the next step) unless ``copy``.
         """
-        from ct_pin.sim.run import StepRecord  # ct_pin.sim.run imports this module
-
-        w = {k: x.copy() for k, x in self.views.items()} if copy else self.views
-        st, ref = w["state"], w["ref"]
+        V = self.views
+        w = {seg: x.copy() for seg, x in V.items()} if copy else V
         return StepRecord(
             t=self.t,
             q=self._q,
-            v_world=st[12:15],
-            omega_world=st[15:18],
-            eta=st[9:12],
+            v_world=w[Seg.VEL],
+            omega_world=w[Seg.OMEGA],
+            eta=w[Seg.ETA],
             ref=Reference(
-                ref[0:3], ref[3:6], ref[6:9], ref[9:12], np.zeros(3), ref[12:18], ref[21:24]
+                w[Seg.REF_ACC],
+                w[Seg.REF_VEL],
+                w[Seg.REF_ETA],
+                w[Seg.REF_ALPHA],
+                np.zeros(3),
+                w[Seg.S_O],
+                w[Seg.E_O],
             ),
-            wrench_des_obj=w["F_o_d"],
-            unallocated=w["unallocated"],
-            F_des=w["F_des"],
-            F_meas=w["F_meas"],
-            F_true=w["F_true"],
+            wrench_des_obj=w[Seg.WRENCH_OBJ_DES],
+            unallocated=w[Seg.UNALLOCATED],
+            F_des=w[Seg.F_DES],
+            F_meas=w[Seg.F_MEAS],
+            F_true=w[Seg.F_TRUE],
             out=DroneOutputs(
-                thrust_cmd=w["thrust_cmd"],
-                u=w["u"],
-                fl_inputs=w["fl_inputs"],
-                attitude_des=w["attitude_des"],
-                rddot_z_des=w["rddot_z_des"],
-                collective=w["collective"],
-                saturated=w["saturated"] > 0.5,
-                ft_held=w["ft_held"] > 0.5,
+                thrust_cmd=w[Seg.THRUST_CMD],
+                u=w[Seg.U],
+                fl_inputs=w[Seg.FL_INPUTS],
+                attitude_des=w[Seg.ATT_DES],
+                rddot_z_des=w[Seg.RZ_DES],
+                collective=w[Seg.COLLECTIVE],
+                saturated=w[Seg.SATURATED] > 0.5,
+                ft_held=w[Seg.HELD] > 0.5,
             ),
-            thrusts=w["thrust_cmd"],
+            thrusts=w[Seg.THRUST_CMD],
             alloc_time=self._alloc_time,
         )

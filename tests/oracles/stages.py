@@ -1,0 +1,239 @@
+"""Numpy oracles of each stage of a control step (see the package docstring).
+
+Each function or class takes the *parameters* of the package's parts (geometry, gains, static
+matrices, which are not arithmetic of the step) and recomputes the step's arithmetic in numpy or
+with Pinocchio's own algorithms (``pin.rnea``, ``pin.Motion.action``, ``pin.Quaternion``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from ct_pin.control.drone import DroneControllers
+from ct_pin.control.fuzzy import mamdani_exact
+from ct_pin.control.reference import Reference, ReferenceModel
+from ct_pin.model.urdf import payload_only_model
+from ct_pin.plant.dynamics import Plant
+from ct_pin.plant.sensors import FtSensors
+from ct_pin.signals import ObjectState
+from ct_pin.spatial import FloatArray, euler_zxy, skew
+
+
+def object_state(q: FloatArray, v: FloatArray, t: float) -> ObjectState:
+    """The broadcast state via Pinocchio's quaternion and ct_pin.spatial.euler_zxy."""
+    R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+    return ObjectState(
+        t=t, r_o=np.array(q[:3]), eta=euler_zxy(R), R_world_body=R, rdot_o=R @ v[:3],
+        omega=R @ v[3:],
+    )  # fmt: skip
+
+
+def true_wrenches(
+    s: FtSensors, R: FloatArray, v: FloatArray, a: FloatArray, thrusts: FloatArray
+) -> FloatArray:
+    """Eq. 11-13 at each mount, B axes (n, 6): ``rotors + weight - (I a + v x* I v)``."""
+    n = s.inertia.shape[0]
+    I_stack = s.inertia.reshape(6 * n, 6)
+    Ia = (I_stack @ a).reshape(n, 6)
+    h = (I_stack @ v).reshape(n, 6)
+    ne = Ia - h @ pin.Motion(v).action  # v x* h = -ad_v^T h
+    rotor = np.einsum("nij,nj->ni", s.rotor, thrusts)
+    grav = (s.gravity.reshape(6 * n, 3) @ (-R[2])).reshape(n, 6)
+    return np.einsum("nij,nj->ni", s.to_mount, rotor + grav - ne)
+
+
+def to_world(R: FloatArray, wrench_body: FloatArray) -> FloatArray:
+    """Rotate B-axes wrenches (n, 6) into world axes."""
+    return (wrench_body.reshape(-1, 3) @ R.T).reshape(wrench_body.shape)
+
+
+def sensor_to_body(s: FtSensors, w_sensor: FloatArray) -> FloatArray:
+    """Sensor-axes wrenches (n, 6) into B axes."""
+    f = np.einsum("nij,nj->ni", s.R_body_sensor, w_sensor[:, :3])
+    t = np.einsum("nij,nj->ni", s.R_body_sensor, w_sensor[:, 3:])
+    return np.concatenate([f, t], axis=1)
+
+
+class OracleReference:
+    """Eq. 14-19 in numpy, with its own integrator state."""
+
+    def __init__(self, model: ReferenceModel) -> None:
+        p = model.params
+        self.kp, self.kd, self.kp_eta, self.kd_eta, self.lam = (
+            p[3 * k : 3 * k + 3] for k in range(5)
+        )
+        self.g = p[15]
+        self.integral = model.integral
+        self.inertia_inv_body = model.inertia_inv_body
+        self.rdot_or = np.zeros(3)
+
+    def update(
+        self, state: ObjectState, r_goal: FloatArray, psi_goal: float, dt: float
+    ) -> Reference:
+        e_o = r_goal - state.r_o
+        rddot = self.kp * e_o + self.kd * (np.zeros(3) - state.rdot_o)  # eq. 14
+        if self.integral:
+            self.rdot_or = self.rdot_or + rddot * dt
+            rdot_or = self.rdot_or
+        else:
+            rdot_or = self.lam * e_o
+        s, c = math.sin(psi_goal), math.cos(psi_goal)
+        ax, ay = float(rddot[0]), float(rddot[1])
+        eta_or = np.array([(ax * s - ay * c) / self.g, (ax * c + ay * s) / self.g, psi_goal])
+        omega_or = np.zeros(3)
+        R = state.R_world_body
+        d_eta = eta_or - state.eta
+        d_eta[2] = (d_eta[2] + math.pi) % (2 * math.pi) - math.pi
+        torque = self.kp_eta * d_eta + self.kd_eta * (omega_or - state.omega)
+        alpha = R @ (self.inertia_inv_body @ (torque @ R))  # I_world^-1 = R I_body^-1 R^T
+        s_o = np.concatenate([state.rdot_o - rdot_or, state.omega - omega_or])  # eq. 19
+        return Reference(rddot, rdot_or.copy(), eta_or, alpha, omega_or, s_o, e_o)
+
+
+def object_wrench_rnea(
+    inertia: pin.Inertia, gravity: pin.Motion, q: FloatArray, R: FloatArray, ref: Reference
+) -> FloatArray:
+    """Eq. 20 with ``pin.rnea`` on a payload-only model, moved to the CG, world axes (6,)."""
+    model = payload_only_model(inertia, gravity)
+    data = model.createData()
+    v_ref = (np.stack((ref.rdot_or, ref.omega_or)) @ R).ravel()
+    a_ref = (np.stack((ref.rddot_or, ref.alpha_or)) @ R).ravel()
+    tau = pin.rnea(model, data, q, v_ref, a_ref)  # wrench at B origin, B axes
+    f_b = tau[:3]
+    m_cg_b = tau[3:] - np.cross(np.asarray(inertia.lever), f_b)
+    return (np.stack((f_b, m_cg_b)) @ R.T).ravel()
+
+
+class OracleDrones:
+    """Every drone's reading processing and eq. 23-26, FL, attitude, mixer, in numpy.
+
+    ``fl``: the FL evaluation, ``(x_force, x_torque) -> output``; default the exact Mamdani
+    inference of the controllers' rule base (the package flies a bilinear lookup of its surface).
+    """
+
+    def __init__(
+        self,
+        c: DroneControllers,
+        control_dt: float,
+        fl: Callable[[FloatArray, FloatArray], FloatArray] | None = None,
+    ) -> None:
+        self.c = c
+        n = self.n = c.n
+        self.eta_F = np.zeros((n, 6))
+        self.last_ft = np.full((n, 6), np.nan)
+        self.filtered: FloatArray | None = None
+        self.alpha = c.filter_gain(control_dt)
+        self.fl = fl or (lambda a, b: mamdani_exact(c.rule_base, a, b))
+        self.minus_hat_d = np.vstack([-skew(d) for d in c.d_body])  # (3n, 3)
+
+    def readings(self, F_des: FloatArray, F_meas: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        bad = ~np.isfinite(F_meas).all(axis=1)
+        used = np.where(bad[:, None], self.last_ft, F_meas)
+        used = np.where(np.isfinite(used), used, F_des)
+        self.last_ft = np.where(bad[:, None], self.last_ft, F_meas)
+        if self.alpha:
+            if self.filtered is None:
+                self.filtered = used.copy()
+            else:
+                self.filtered = self.filtered + self.alpha * (used - self.filtered)
+            used = self.filtered.copy()
+        return used, bad
+
+    def step(
+        self, state: ObjectState, ref: Reference, F_des: FloatArray, F_used: FloatArray, dt: float
+    ) -> dict[str, FloatArray]:
+        c, n = self.c, self.n
+        R, s_o = state.R_world_body, ref.s_o
+        WTs = np.empty((n, 6))  # W_i^T s_o = [s_lin + s_ang x d_i; s_ang]
+        WTs[:, :3] = s_o[:3] + (self.minus_hat_d @ (s_o[3:] @ R)).reshape(n, 3) @ R.T
+        WTs[:, 3:] = s_o[3:]
+        dF = F_des - F_used
+        self.eta_F = self.eta_F + dF * dt
+        u = F_des - c.K * (WTs - c.Omega * dF - c.Psi * self.eta_F)  # eq. 23-24
+        X = np.clip(u[:, [0, 1, 4, 3]] * c.fl_scale, -1.0, 1.0)
+        if c.cfg.type == "linear":
+            pitch = np.clip(X[:, 0] + X[:, 2], -1, 1)
+            roll = np.clip(X[:, 1] + X[:, 3], -1, 1)
+        else:
+            pitch = np.asarray(self.fl(X[:, 0], X[:, 2]))
+            roll = np.asarray(self.fl(X[:, 1], X[:, 3]))
+        att = np.stack([-c.theta_max * roll, c.theta_max * pitch], axis=1)
+        rz = c.kpz * (u[:, 2] - c.z_offset)  # eq. 26
+        phi, theta, psi = state.eta
+        tilt = max(math.cos(phi) * math.cos(theta), 0.5)
+        if c.cfg.thrust_law == "paper":
+            coll = c.m_share * (c.g + rz)
+        else:
+            f_dz = F_des[:, 2]
+            coll = c.m_i * (c.g + ref.rddot_or[2]) + f_dz + c.m_share * c.kpz * (u[:, 2] - f_dz)
+        coll = coll / tilt
+        err = np.zeros((n, 3))
+        err[:, 0] = att[:, 0] - phi
+        err[:, 1] = att[:, 1] - theta
+        err[:, 2] = -((psi + math.pi) % (2 * math.pi) - math.pi)
+        torque_b = c.kp_att * err - c.kd_att * (state.omega @ R)
+        torque_b[:, 2] += R[2, 2] * u[:, 5]
+        torque_s = np.einsum("nji,nj->ni", c.R_body_sensor, torque_b)
+        wc = np.concatenate([coll[:, None], torque_s], axis=1)
+        thrust = np.einsum("nij,nj->ni", c.mixers, wc)
+        sat = ((thrust <= c.thrust_min + 1e-12) | (thrust >= c.thrust_max - 1e-12)).any(axis=1)
+        return {
+            "thrust": np.clip(thrust, c.thrust_min, c.thrust_max), "u": u, "fl_inputs": X,
+            "attitude_des": att, "rddot_z_des": rz, "collective": coll, "saturated": sat,
+        }  # fmt: skip
+
+
+class OraclePlant:
+    """RKMK4 and semi-implicit Euler in numpy around ``pin.aba``, with motors and faults."""
+
+    def __init__(self, plant: Plant, q: FloatArray, v: FloatArray) -> None:
+        self.model, self.data = plant.model, plant.am.model.createData()
+        self.B = plant.B_joint
+        self.dt, self.integrator = plant.dt, plant.integrator
+        self.tmin, self.tmax, self.lag = (float(x) for x in plant.motors.params)
+        n = plant.n
+        self.q, self.v, self.t = q.copy(), v.copy(), 0.0
+        self.motor = np.zeros((n, 4))
+        self.actual = np.zeros((n, 4))
+        self.effectiveness = np.ones((n, 4))
+        self.stuck = np.full((n, 4), np.nan)
+
+    def apply_command(self, cmd: FloatArray) -> None:
+        c = np.clip(cmd, self.tmin, self.tmax)
+        self.motor = self.motor + self.lag * (c - self.motor) if self.lag else c
+        self.actual = np.where(np.isnan(self.stuck), self.motor * self.effectiveness, self.stuck)
+
+    def acceleration(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        fext = pin.StdVec_Force()
+        fext.append(pin.Force.Zero())
+        fext.append(pin.Force(self.B @ self.actual.reshape(-1)))
+        return np.asarray(pin.aba(self.model, self.data, q, v, np.zeros(6), fext))
+
+    def step(self) -> None:
+        model, q, v, h = self.model, self.q, self.v, self.dt
+        acc = self.acceleration
+        if self.integrator == "euler":
+            self.v = v + h * acc(q, v)
+            self.q = pin.integrate(model, q, self.v * h)
+        else:  # RKMK4 with dexp^-1 truncated after the bracket term
+            Motion = pin.Motion
+            k1 = acc(q, v)
+            th = (0.5 * h) * v
+            v2 = v + (0.5 * h) * k1
+            k2 = acc(pin.integrate(model, q, th), v2)
+            d2 = v2 + 0.5 * (Motion(th).action @ v2)
+            th = (0.5 * h) * d2
+            v3 = v + (0.5 * h) * k2
+            k3 = acc(pin.integrate(model, q, th), v3)
+            d3 = v3 + 0.5 * (Motion(th).action @ v3)
+            th = h * d3
+            v4 = v + h * k3
+            k4 = acc(pin.integrate(model, q, th), v4)
+            d4 = v4 + 0.5 * (Motion(th).action @ v4)
+            self.q = pin.integrate(model, q, (h / 6.0) * (v + 2.0 * (d2 + d3) + d4))
+            self.v = v + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        self.t += h
