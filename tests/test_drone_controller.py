@@ -1,4 +1,9 @@
-"""Per-drone controller: decentralisation, FL mirroring, thrust laws, mixer."""
+"""Per-drone controller: decentralisation, FL mirroring, thrust laws, mixer, F/T filter.
+
+Every test calls the compiled stages (:func:`ct_pin.control.drone.process_readings`,
+:func:`ct_pin.control.drone.drone_step`, :func:`ct_pin.control.fuzzy.surface_lookup`) with
+explicit arrays built from a :class:`DroneControllers`' parameters (``tests/stage_calls.py``).
+"""
 
 from __future__ import annotations
 
@@ -8,11 +13,14 @@ import numpy as np
 
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.control.drone import DroneControllers
-from ct_pin.control.fuzzy import paper_rule_base
+from ct_pin.control.fuzzy import paper_rule_base, surface_lookup
 from ct_pin.control.reference import Reference
 from ct_pin.model.mixer import control_wrench_matrix, mixer_matrix
 from ct_pin.model.urdf import AssemblyModel
-from ct_pin.signals import object_state
+from ct_pin.signals import ObjectState, object_state
+from tests import stage_calls as calls
+
+DT = 1e-3
 
 
 def _inputs(rng: np.random.Generator, n: int) -> tuple:
@@ -38,74 +46,132 @@ def _bank(am: AssemblyModel, **kw: object) -> DroneControllers:
     return DroneControllers(am.geometry, cfg, paper_rule_base(), 0.0, 8.0, 0.016)
 
 
+def _at_rest() -> tuple[ObjectState, Reference]:
+    st = object_state(np.array([0, 0, 0, 0, 0, 0, 1.0]), np.zeros(6), 0.0)
+    return st, Reference(*(np.zeros(3),) * 5, np.zeros(6), np.zeros(3))
+
+
+def _control(
+    c: DroneControllers,
+    mem: calls.DroneState,
+    st: ObjectState,
+    ref: Reference,
+    F_des: np.ndarray,
+    F_meas: np.ndarray,
+    rows: list[int] | None = None,
+) -> dict[str, np.ndarray]:
+    """One control step of the drones in ``rows``: own reading processing, then drone_step."""
+    used, held, _ = calls.readings(c, mem, F_des, F_meas, DT)
+    out = calls.step(c, st, ref, F_des, used, mem.eta_F, DT, rows)
+    out["held"] = held
+    return out
+
+
 def test_one_drones_reading_does_not_change_another_drones_command(
     paper_model: AssemblyModel,
 ) -> None:
+    """Drone 2's reading differs (finite, then NaN): drones 1 and 3 command the same, bit for
+    bit, over several steps (integral state, held readings and the F/T filter included)."""
     rng = np.random.default_rng(5)
     st, ref, F_des, F_meas = _inputs(rng, 3)
-    a, b = _bank(paper_model), _bank(paper_model)
-    for _ in range(5):  # several steps, so the integral state is exercised too
-        out_a = a.step(st, ref, F_des, F_meas, 1e-3)
+    c = _bank(paper_model, ft_filter_time_constant=0.02)
+    a, b = calls.DroneState(3), calls.DroneState(3)
+    for k in range(8):
+        out_a = _control(c, a, st, ref, F_des, F_meas)
         F_other = F_meas.copy()
         F_other[1] += rng.normal(scale=2.0, size=6)  # only drone 2's sensor differs
-        out_b = b.step(st, ref, F_des, F_other, 1e-3)
+        if k in (4, 5):
+            F_other[1, 3] = np.nan  # ... or drops out (held)
+        out_b = _control(c, b, st, ref, F_des, F_other)
         for i in (0, 2):
-            np.testing.assert_array_equal(out_a.thrust_cmd[i], out_b.thrust_cmd[i])
-            np.testing.assert_array_equal(out_a.u[i], out_b.u[i])
-        assert not np.array_equal(out_a.u[1], out_b.u[1])
+            for key, x in out_a.items():
+                np.testing.assert_array_equal(x[i], out_b[key][i], err_msg=f"{key}, drone {i}")
+            np.testing.assert_array_equal(a.eta_F[i], b.eta_F[i])
+        assert not np.array_equal(out_a["u"][1], out_b["u"][1])
+        assert out_b["held"][1] == (k in (4, 5)) and not out_a["held"].any()
 
 
 def test_row_i_matches_a_controller_that_only_has_drone_i(paper_model: AssemblyModel) -> None:
-    """Run all drones together and each drone with the others' data scrambled: same rows."""
+    """Row i of the n-drone step equals a one-drone drone_step given drone i's data only."""
     rng = np.random.default_rng(9)
     st, ref, F_des, F_meas = _inputs(rng, 3)
-    full = _bank(paper_model).step(st, ref, F_des, F_meas, 1e-3)
-    for i in range(3):
-        F_meas_i = rng.normal(size=(3, 6))
-        F_meas_i[i] = F_meas[i]
-        F_des_i = rng.normal(size=(3, 6))
-        F_des_i[i] = F_des[i]
-        alone = _bank(paper_model).step(st, ref, F_des_i, F_meas_i, 1e-3)
-        np.testing.assert_array_equal(alone.thrust_cmd[i], full.thrust_cmd[i])
+    for law in ("paper", "feedforward"):
+        for typ in ("fuzzy", "linear"):
+            c = _bank(paper_model, thrust_law=law, type=typ)
+            full_mem = calls.DroneState(3)
+            alone_mem = [calls.DroneState(1) for _ in range(3)]
+            for _ in range(3):  # several steps: the integral state stays per drone
+                full = calls.step(c, st, ref, F_des, F_meas, full_mem.eta_F, DT)
+                for i in range(3):
+                    alone = calls.step(
+                        c, st, ref, F_des[i : i + 1], F_meas[i : i + 1], alone_mem[i].eta_F, DT,
+                        rows=[i],
+                    )  # fmt: skip
+                    for key, x in full.items():
+                        np.testing.assert_array_equal(
+                            alone[key][0], x[i], err_msg=f"{law} {typ} {key}, drone {i}"
+                        )
+                    np.testing.assert_array_equal(alone_mem[i].eta_F[0], full_mem.eta_F[i])
 
 
 def test_roll_mirrors_pitch(paper_model: AssemblyModel) -> None:
     """A +y demand meets the same table quadrant as a +x demand: phi^d = -theta^d."""
-    bank = _bank(paper_model)
-    st = object_state(np.array([0, 0, 0, 0, 0, 0, 1.0]), np.zeros(6), 0.0)
-    ref = Reference(*(np.zeros(3),) * 5, np.zeros(6), np.zeros(3))
+    c = _bank(paper_model)
+    st, ref = _at_rest()
     for fx, ty in [(0.05, 0.1), (-0.08, 0.2), (0.1, -0.3)]:
         F_x = np.zeros((3, 6))
         F_x[:, 0], F_x[:, 4] = fx, ty  # +x force, +y torque -> pitch
         F_y = np.zeros((3, 6))
         F_y[:, 1], F_y[:, 3] = fx, -ty  # the same demand rotated by +90 deg about z
-        bank.reset()
-        ox = bank.step(st, ref, F_x, F_x, 1e-3)
-        bank.reset()
-        oy = bank.step(st, ref, F_y, F_y, 1e-3)
-        np.testing.assert_allclose(oy.attitude_des[:, 0], -ox.attitude_des[:, 1], atol=1e-12)
+        ox = calls.step(c, st, ref, F_x, F_x, np.zeros((3, 6)), DT)
+        oy = calls.step(c, st, ref, F_y, F_y, np.zeros((3, 6)), DT)
+        assert np.abs(ox["attitude_des"][:, 1]).max() > 1e-3  # the FL answered
+        np.testing.assert_allclose(oy["attitude_des"][:, 0], -ox["attitude_des"][:, 1], atol=1e-12)
 
 
 def test_fl_along_zero_force_column(paper_model: AssemblyModel) -> None:
-    """Column u_f = Z of Table 1 is NL NM Z PM PL: odd, monotone, exact at the MF peaks."""
-    fl = _bank(paper_model)
+    """Column u_f = Z of Table 1 is NL NM Z PM PL: odd, monotone, exact at the MF peaks.
+
+    Evaluated on the surface the drones fly (the controllers' ``surface_values``), through the
+    compiled lookup, and through drone_step itself (theta^d = theta_max FL).
+    """
+    c = _bank(paper_model)
+    lo, hi, inv_h = c.surface_range
+    fl = np.vectorize(lambda x, y: surface_lookup(c.surface_values, lo, hi, inv_h, x, y))
     x = np.linspace(-1, 1, 41)
-    y = fl.fl(np.zeros_like(x), x)
+    y = fl(np.zeros_like(x), x)
     np.testing.assert_allclose(y, -y[::-1], atol=1e-9)
     assert np.all(np.diff(y) >= -1e-12)
     # At +-0.5 only NM/PM fire (fully), and a symmetric triangle's centroid is its peak.
-    np.testing.assert_allclose(fl.fl(np.zeros(2), np.array([-0.5, 0.5])), [-0.5, 0.5], atol=1e-9)
+    np.testing.assert_allclose(fl(np.zeros(2), np.array([-0.5, 0.5])), [-0.5, 0.5], atol=1e-9)
+    # The same through drone_step at rest: the pitch torque demand alone.
+    st, ref = _at_rest()
+    F = np.zeros((3, 6))
+    F[:, 4] = np.array([-0.5, 0.25, 0.5]) / c.fl_scale[2]
+    out = calls.step(c, st, ref, F, F, np.zeros((3, 6)), DT)
+    np.testing.assert_allclose(out["fl_inputs"][:, 2], [-0.5, 0.25, 0.5], atol=1e-12)
+    np.testing.assert_allclose(
+        out["attitude_des"][:, 1], c.theta_max * fl(np.zeros(3), out["fl_inputs"][:, 2]),
+        atol=1e-15,
+    )  # fmt: skip
+    np.testing.assert_allclose(out["attitude_des"][[0, 2], 1], c.theta_max * np.array([-0.5, 0.5]))
 
 
 def test_feedforward_thrust_law_hover(paper_model: AssemblyModel) -> None:
-    """At rest with F^d = F (no error) the feedforward law gives m_i g + F_iz^d per drone."""
-    bank = _bank(paper_model, thrust_law="feedforward")
-    st = object_state(np.array([0, 0, 0, 0, 0, 0, 1.0]), np.zeros(6), 0.0)
-    ref = Reference(*(np.zeros(3),) * 5, np.zeros(6), np.zeros(3))
+    """At rest with F^d = F (no error) the feedforward law gives m_i g + F_iz^d per drone;
+    the paper's law gives (m_i + m_o/n) (g + k_pz (F_iz^d - m_o g / n))."""
+    st, ref = _at_rest()
     F = np.zeros((3, 6))
     F[:, 2] = [0.5, 0.7, 0.8]
-    out = bank.step(st, ref, F, F, 1e-3)
-    np.testing.assert_allclose(out.collective, 1.0 * 9.81 + F[:, 2])
+    ff = _bank(paper_model, thrust_law="feedforward")
+    out = calls.step(ff, st, ref, F, F, np.zeros((3, 6)), DT)
+    np.testing.assert_allclose(out["collective"], ff.m_i * 9.81 + F[:, 2], rtol=1e-14)
+    np.testing.assert_allclose(out["collective"], 1.0 * 9.81 + F[:, 2], rtol=1e-14)
+    paper = _bank(paper_model)
+    out = calls.step(paper, st, ref, F, F, np.zeros((3, 6)), DT)
+    m_o = paper_model.geometry.payload_mass
+    expected = (1.0 + m_o / 3) * (9.81 + paper.kpz * (F[:, 2] - m_o * 9.81 / 3))
+    np.testing.assert_allclose(out["collective"], expected, rtol=1e-14)
 
 
 def test_mixer_inverts_the_rotor_map(paper_model: AssemblyModel) -> None:
@@ -119,13 +185,14 @@ def test_mixer_inverts_the_rotor_map(paper_model: AssemblyModel) -> None:
 
 
 def test_ft_filter_is_first_order_and_per_drone(paper_model: AssemblyModel) -> None:
-    bank = _bank(paper_model, ft_filter_time_constant=0.05)
-    bank.set_control_period(1e-3)
+    c = _bank(paper_model, ft_filter_time_constant=0.05)
+    mem = calls.DroneState(3)
     zeros = np.zeros((3, 6))
-    filtered, _ = bank._filter_readings(zeros, zeros)  # first reading initialises the state
+    calls.readings(c, mem, zeros, zeros, DT)  # the first reading initialises the state
     step = np.zeros((3, 6))
     step[1, 2] = 1.0  # only drone 2's sensor steps
     for _ in range(50):  # one time constant
-        filtered, _ = bank._filter_readings(zeros, step)
+        filtered, held, n_held = calls.readings(c, mem, zeros, step, DT)
     np.testing.assert_allclose(filtered[1, 2], 1 - np.exp(-1.0), rtol=1e-9)
     assert np.count_nonzero(filtered) == 1
+    assert n_held == 0 and not held.any()

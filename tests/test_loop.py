@@ -169,7 +169,12 @@ def test_a_crash_inside_the_loop_keeps_the_log(tmp_path: Any, monkeypatch: Any) 
     with pytest.raises(SimulationError, match="boom"):
         run(sc, out_dir=tmp_path / "r")
     log = np.load(tmp_path / "r" / "log.npz")
-    assert log["t"][-1] == pytest.approx(0.199)  # the last step before the crash is kept
+    # the crash is in step 200 (t = 0.199 s); the log ends at the last logged step before it,
+    # whole: every logged row equals the oracle's
+    assert log["t"][-1] == pytest.approx(0.18)
+    oracle = run_oracle(replace_field(sc, "duration", 0.181)).log
+    for key in ("q", "ft_des", "thrust", "u"):
+        np.testing.assert_allclose(log[key], oracle[key][: len(log["t"])], atol=1e-8)
     summary = (tmp_path / "r" / "summary.json").read_text()
     assert "FloatingPointError: boom" in summary
 

@@ -26,10 +26,12 @@ from ct_pin.control.fuzzy import paper_rule_base
 from ct_pin.control.reference import Reference
 from ct_pin.errors import SimulationError
 from ct_pin.model.urdf import AssemblyModel
-from ct_pin.signals import object_state
+from ct_pin.signals import ObjectState, object_state
+from ct_pin.sim.layout import Seg
 from ct_pin.sim.run import Simulation, run
 from ct_pin.spatial import rotation_zxy
-from tests.conftest import CONFIGS, PAPER_URDF
+from tests import stage_calls
+from tests.conftest import CONFIGS, PAPER_URDF, WAIT_BUDGET_S
 
 TUNED = CONFIGS / "paper_triangle_tuned.yaml"
 
@@ -153,15 +155,60 @@ def test_each_fault_leaves_a_complete_run_directory(tmp_path: Path, fault: dict)
 
 
 def test_faults_act_on_the_plant_and_the_allocator() -> None:
+    """Drone 3 lost at 0.01 s, the allocator told 0.02 s later: the fault injector writes the
+    EFFECTIVENESS segment the plant's motors read, and the compiled QP in the step (and the
+    allocator called from Python) then gives drone 3 no thrust."""
     sc = replace_field(load_scenario(TUNED), "allocator.type", "qp")
     sc = replace_field(sc, "faults", [{"kind": "drone_lost", "at": 0.01, "drone": 3}])
     sc = replace_field(sc, "fault_detection", {"inform_allocator": True, "delay": 0.02})
     sim = Simulation(sc)
-    for _ in range(40):
-        rec = sim.control_step()
+    eff = sim.views[Seg.EFFECTIVENESS]
+    assert np.shares_memory(sim.plant.motors.effectiveness, eff)
+    assert sim.faults.next_time == pytest.approx(0.01)
+    for _ in range(20):  # to t = 0.019 s: drone 3 lost, the allocator not yet told
+        sim.step()
+    np.testing.assert_array_equal(eff[2], 0.0)
+    np.testing.assert_array_equal(eff[:2], 1.0)
     assert np.all(sim.plant.actual_thrusts[2] == 0.0)  # drone 3 gives no thrust
-    res = sim.allocator.allocate(sim.plant.R_world_body, rec.wrench_des_obj)
-    assert np.allclose(res.rotor_thrusts[2], 0.0, atol=1e-6)  # and the QP knows it
+    assert sim.plant.motors.thrust[2].min() > 0.1  # though its motors are commanded
+    assert sim.qp_thrusts[2].min() > 0.1  # the QP still counts on it
+    for _ in range(20):
+        sim.step()
+    np.testing.assert_array_equal(sim.allocator.effectiveness, eff)
+    assert np.allclose(sim.qp_thrusts[2], 0.0, atol=1e-6)  # the compiled QP knows it
+    rec = sim.record(copy=True)
+    res = sim.allocator.allocate(sim.views[Seg.R].copy(), rec.wrench_des_obj)
+    assert np.allclose(res.rotor_thrusts[2], 0.0, atol=1e-6)  # and so does allocate()
+    assert any("allocator informed" in e.description for e in sim.faults.events)
+
+
+def test_fault_injector_writes_the_segments_in_place() -> None:
+    """faults.update(t) switches faults on and off in the packed state at their times."""
+    sc = replace_field(load_scenario(TUNED), "faults", [
+        {"kind": "rotor_effectiveness", "at": 0.1, "duration": 0.1, "drone": 1, "rotor": 2,
+         "effectiveness": 0.3},
+        {"kind": "rotor_stuck", "at": 0.15, "drone": 2, "rotor": 4, "thrust": 1.5},
+        {"kind": "sensor_dropout", "at": 0.12, "duration": 0.01, "drone": 3},
+    ])  # fmt: skip
+    sim = Simulation(sc)
+    V, f = sim.views, sim.faults
+    assert np.isnan(V[Seg.STUCK]).all() and (V[Seg.EFFECTIVENESS] == 1.0).all()
+    times = []
+    for t in np.arange(0.0, 0.3, 0.001):
+        if t >= f.next_time:
+            times.append(round(t, 3))
+            f.update(t)
+        eff, stuck, drop = V[Seg.EFFECTIVENESS], V[Seg.STUCK], V[Seg.DROPOUT]
+        assert eff[0, 1] == (0.3 if 0.1 <= t < 0.2 else 1.0), t
+        assert (eff.sum() == 12.0 - 0.7) == (0.1 <= t < 0.2), t
+        assert (stuck[1, 3] == 1.5) if t >= 0.15 else np.isnan(stuck[1, 3]), t
+        assert np.isnan(stuck).sum() == (11 if t >= 0.15 else 12), t
+        assert drop[2] == (1.0 if 0.12 <= t < 0.13 else 0.0), t
+    assert times == [0.1, 0.12, 0.13, 0.15, 0.2]
+    assert f.next_time == np.inf
+    # the plant produces what the segments say
+    sim.plant.apply_command(np.full((3, 4), 3.0))
+    assert sim.plant.actual_thrusts[1, 3] == 1.5 and sim.plant.actual_thrusts[0, 1] == 3.0
 
 
 def test_diverging_run_keeps_log_summary_and_plots(
@@ -190,23 +237,31 @@ def test_crash_keeps_the_run_and_says_why(tmp_path: Path, monkeypatch: pytest.Mo
     from ct_pin.control import allocation
 
     calls = {"n": 0}
-    original = allocation.PinvAllocator.allocate
+    original = allocation.QpAllocator.allocate
 
     def flaky(
-        self: allocation.PinvAllocator, R: np.ndarray, w: np.ndarray
+        self: allocation.QpAllocator, R: np.ndarray, w: np.ndarray
     ) -> allocation.AllocationResult:
         calls["n"] += 1
         if calls["n"] > 200:
             raise RuntimeError("solver exploded")
         return original(self, R, w)
 
-    monkeypatch.setattr(allocation.PinvAllocator, "allocate", flaky)
-    # the staged loop calls the allocator from Python (the fused one: tests/test_fused.py)
-    sc = replace_field(replace_field(load_scenario(TUNED), "duration", 1.0), "loop", "staged")
+    monkeypatch.setattr(allocation.QpAllocator, "allocate", flaky)
+    # a QP with daqp: an allocator the loop calls from Python between the compiled stages
+    sc = replace_field(load_scenario(TUNED), "duration", 1.0)
+    sc = replace_field(sc, "allocator", {"type": "qp", "solver": "daqp"})
     with pytest.raises(SimulationError, match="solver exploded"):
         run(sc, tmp_path)
+    assert calls["n"] == 201
     summary = _check_run_dir(tmp_path)
     assert summary["exit_status"].startswith("error: RuntimeError: solver exploded")
+    assert summary["loop"]["allocation"] == "python (qp, daqp)"
+    with np.load(tmp_path / "log.npz") as z:
+        # the 200 steps before the crash are flown; the log (every 20th step) keeps every
+        # whole one up to the last logged (the crashed step's signals are partly written)
+        assert z["t"][-1] == pytest.approx(0.18)
+    assert summary["duration_s"] == pytest.approx(0.2)
 
 
 def test_ctrl_c_on_the_command_line(tmp_path: Path) -> None:
@@ -222,12 +277,15 @@ def test_ctrl_c_on_the_command_line(tmp_path: Path) -> None:
     seen: list[str] = []
     reader = threading.Thread(target=lambda: seen.extend(iter(lambda: proc.stderr.read(64), "")))
     reader.start()
-    deadline = time.time() + 120
-    while time.time() < deadline and not re.search(r"[1-9]\d*000/600000", "".join(seen)):
+    deadline = time.monotonic() + WAIT_BUDGET_S  # generous: a busy machine starts slowly
+    while not re.search(r"[1-9]\d*000/600000", "".join(seen)):
+        if time.monotonic() > deadline or proc.poll() is not None:
+            proc.kill()
+            pytest.fail(f"the run showed no flown steps (exit {proc.wait()}):\n{''.join(seen)}")
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
-    proc.wait(timeout=120)
-    reader.join(timeout=30)
+    proc.wait(timeout=WAIT_BUDGET_S)
+    reader.join(timeout=WAIT_BUDGET_S)
     stderr = "".join(seen)
     assert proc.returncode == 0, stderr
     summary = _check_run_dir(out)
@@ -255,6 +313,20 @@ _model = AssemblyModel(PAPER_URDF)
 finite = st.floats(-50, 50, allow_nan=False)
 
 
+def _drone_step(
+    c: DroneControllers, state: ObjectState, ref: Reference, F_des: np.ndarray, F_meas: np.ndarray
+) -> dict[str, np.ndarray]:
+    return stage_calls.step(c, state, ref, F_des, F_meas, np.zeros((c.n, 6)), 1e-3)
+
+
+def _controllers(typ: str) -> DroneControllers:
+    cfg = dataclasses.replace(ControllerConfig(), type=typ)
+    return DroneControllers(_model.geometry, cfg, paper_rule_base(), 0.0, 8.0, 0.016)
+
+
+_BANKS = {typ: _controllers(typ) for typ in ("fuzzy", "linear")}
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     st.lists(finite, min_size=36, max_size=36),
@@ -265,32 +337,41 @@ finite = st.floats(-50, 50, allow_nan=False)
 def test_drone_controller_outputs_finite_and_within_rotor_limits(
     values: list[float], roll: float, pitch: float, typ: str
 ) -> None:
-    cfg = dataclasses.replace(ControllerConfig(), type=typ)
-    bank = DroneControllers(_model.geometry, cfg, paper_rule_base(), 0.0, 8.0, 0.016)
+    c = _BANKS[typ]
     v = np.array(values)
-
     q = pin.SE3ToXYZQUAT(pin.SE3(rotation_zxy(0.0, roll, pitch), v[:3] / 10))
     state = object_state(q, v[3:9] / 10, 0.0)
     ref = Reference(
         v[9:12], v[12:15], np.zeros(3), np.zeros(3), np.zeros(3), np.r_[v[15:18], v[:3] / 50], v[:3]
     )
     F_des = v[18:36].reshape(3, 6)
-    out = bank.step(state, ref, F_des, F_des[::-1], 1e-3)
-    assert np.all(np.isfinite(out.thrust_cmd))
-    assert np.all((out.thrust_cmd >= 0.0) & (out.thrust_cmd <= 8.0))
-    assert np.all(np.abs(out.attitude_des) <= np.deg2rad(15) + 1e-12)
+    out = _drone_step(c, state, ref, F_des, np.ascontiguousarray(F_des[::-1]))
+    assert np.all(np.isfinite(out["thrust"]))
+    assert np.all((out["thrust"] >= 0.0) & (out["thrust"] <= 8.0))
+    assert np.all(np.abs(out["attitude_des"]) <= np.deg2rad(15) + 1e-12)
+
+
+def _fl(c: DroneControllers, x: float, y: float) -> float:
+    """The FL (or linear map) as drone_step flies it, pitch channel: at rest, no error, so
+    ``u = F^d``, and ``theta^d = theta_max FL(x, y)`` for the normalised inputs (x, y)."""
+    state = object_state(np.array([0, 0, 0, 0, 0, 0, 1.0]), np.zeros(6), 0.0)
+    ref = Reference(*(np.zeros(3),) * 5, np.zeros(6), np.zeros(3))
+    F = np.zeros((3, 6))
+    F[:, 0], F[:, 4] = x / c.fl_scale[0], y / c.fl_scale[2]
+    out = _drone_step(c, state, ref, F, F)
+    assert np.all(out["attitude_des"][:, 1] == out["attitude_des"][0, 1])
+    return float(out["attitude_des"][0, 1] / c.theta_max)
 
 
 @settings(max_examples=60, deadline=None)
 @given(st.floats(-3, 3), st.floats(-3, 3))
 def test_linear_baseline_is_odd_and_fl_follows_table_signs(x: float, y: float) -> None:
-    cfg = dataclasses.replace(ControllerConfig(), type="linear")
-    lin = DroneControllers(_model.geometry, cfg, paper_rule_base(), 0.0, 8.0, 0.016)
-    a = lin.fl(np.array([x]), np.array([y]))
-    b = lin.fl(np.array([-x]), np.array([-y]))
+    lin = _BANKS["linear"]
+    a, b = _fl(lin, x, y), _fl(lin, -x, -y)
     np.testing.assert_allclose(a, -b, atol=1e-15)
-    fl = DroneControllers(_model.geometry, ControllerConfig(), paper_rule_base(), 0.0, 8.0, 0.016)
-    out = float(fl.fl(np.array([x]), np.array([y]))[0])
+    expected = np.clip(np.clip(x, -1, 1) + np.clip(y, -1, 1), -1, 1)
+    np.testing.assert_allclose(a, expected, atol=1e-12)
+    out = _fl(_BANKS["fuzzy"], x, y)
     # Table 1: both inputs >= PM gives >= PM; both <= NM gives <= Z (row NM, col NM is NM).
     if x >= 0.5 and y >= 0.5:
         assert out >= 0.5 - 1e-9

@@ -9,6 +9,9 @@ import numpy as np
 import pytest
 
 from ct_pin.config.scenario import load_scenario, replace_field
+from ct_pin.sim.layout import Seg
+from ct_pin.sim.loop import Simulation
+from ct_pin.sim.records import StepRecord
 from ct_pin.sim.run import ExitStatus, run
 from tests.conftest import CONFIGS
 
@@ -97,26 +100,22 @@ def test_ctrl_c_keeps_the_run(tmp_path: Path) -> None:
 
 
 def test_nan_sensor_reading_is_held(tmp_path: Path) -> None:
-    from ct_pin.plant.sensors import FtSensors
-
+    """Every 10th control step drone 1's sensor reports NaN (its DROPOUT segment, set between
+    steps): the run completes, every such reading is held, and the commands stay finite."""
     sc = replace_field(load_scenario(CONFIGS / "paper_triangle_tuned.yaml"), "duration", 1.0)
-    sc = replace_field(sc, "loop", "staged")  # the fused loop: tests/test_fused.py
-    original = FtSensors.measure_from_true
-    count = {"k": 0}
+    held_at: list[int] = []
 
-    def flaky(self: FtSensors, R: np.ndarray, *true: np.ndarray) -> np.ndarray:
-        out = original(self, R, *true)
-        count["k"] += 1
-        if count["k"] % 10 == 0:
-            out = out.copy()
-            out[0, 2] = np.nan
-        return out
+    def flaky(sim: Simulation, rec: StepRecord) -> None:
+        k = sim.steps_taken  # the step just taken
+        if rec.out.ft_held[0]:
+            held_at.append(k)
+            assert np.isnan(sim.views[Seg.F_MEAS][0]).all()
+            assert np.isfinite(sim.views[Seg.F_USED][0]).all()
+        assert not rec.out.ft_held[1:].any()
+        sim.views[Seg.DROPOUT][0] = 1.0 if (k + 1) % 10 == 0 else 0.0  # for the next step
 
-    FtSensors.measure_from_true = flaky  # type: ignore[method-assign]
-    try:
-        res = run(sc, tmp_path)
-    finally:
-        FtSensors.measure_from_true = original  # type: ignore[method-assign]
+    res = run(sc, tmp_path, on_step=flaky)
     assert res.summary["exit_status"] == "completed"
+    assert held_at == list(range(10, 1001, 10))
     assert res.summary["ft_readings_held"] == 100
     assert np.all(np.isfinite(res.log["thrust"]))
