@@ -148,7 +148,7 @@ def drone_step(
     mixers: np.ndarray,  # (n, 4, 4) static
     m_i: np.ndarray,  # (n,) static drone masses
     m_share: np.ndarray,  # (n,) static m_i + m_o / n
-    gains: np.ndarray,  # (27,) see pack_gains
+    gains: np.ndarray,  # (34,) DroneControllers.gains: K, K Omega, K Psi, FL scales, ...
     surface: np.ndarray,  # (m, m) FL surface values [torque, force]
     surface_range: np.ndarray,  # (3,) lo, hi, inv_h
     linear: bool,

@@ -215,7 +215,7 @@ def _ad_half(th: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
 
 @njit(cache=True, fastmath=False)
 def rkmk_stage(stage: int, h: float, v: np.ndarray, k: np.ndarray, ws: np.ndarray) -> None:
-    """The arithmetic of one Runge-Kutta-Munthe-Kaas stage (see ``Plant.step_reference``).
+    """The arithmetic of one Runge-Kutta-Munthe-Kaas stage (see ``Plant._integrate_rk4``).
 
     ``ws`` (9, 6) rows: 0 theta (tangent vector at q of the next stage), 1 the next stage's
     velocity, 2 d2, 3 d3, 4 k1, 5 k2, 6 k3, 7 the final tangent increment, 8 the new velocity.

@@ -63,7 +63,7 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("MIXERS", lambda n, m: (n, 4, 4), "[collective, torques] -> rotor thrusts per drone"),
     ("M_I", lambda n, m: (n,), "drone masses (kg)"),
     ("M_SHARE", lambda n, m: (n,), "m_i + m_o / n (kg)"),
-    ("GAINS", lambda n, m: (34,), "drone controller gains (control.drone.pack_gains)"),
+    ("GAINS", lambda n, m: (34,), "drone controller gains (DroneControllers.gains)"),
     ("SURFACE", lambda n, m: (m, m), "FL control surface [torque index, force index]"),
     ("SURFACE_RANGE", lambda n, m: (3,), "FL surface: lo, hi, 1 / grid step"),
     ("B_JOINT", lambda n, m: (6, 4 * n), "rotor thrusts -> root-joint wrench (B origin, B axes)"),

@@ -219,10 +219,12 @@ def run(
         "alloc_time_sum": sim.alloc_time_sum,
         "alloc_time_max": sim.alloc_time_max,
     }
-    if sim.steps_taken > 0:
+    # Keep the last step, unless the run stopped inside one (an exception, Ctrl-C): that
+    # step's signals are only partly written, so the log ends at the last logged step.
+    if sim.steps_taken > 0 and status not in (ExitStatus.ERROR, ExitStatus.INTERRUPTED):
         rec = sim.record()
         if log.i == 0 or log.a["t"][log.i - 1] != rec.t:
-            log.append(rec)  # always keep the last step
+            log.append(rec)
     stats["sim_time"] = sim.plant.t
     q_end = sim.plant.q
     stats["final_error"] = (
