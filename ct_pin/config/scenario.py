@@ -591,4 +591,3 @@ def config_reference_markdown() -> str:
 
     section(Scenario, "")
     return "\n".join(lines) + "\n"
-

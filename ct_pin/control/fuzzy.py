@@ -798,7 +798,9 @@ class FuzzySurface:
 
 
 @njit(cache=True, fastmath=False)
-def surface_lookup(values: np.ndarray, lo: float, hi: float, inv_h: float, x: float, y: float) -> float:
+def surface_lookup(
+    values: np.ndarray, lo: float, hi: float, inv_h: float, x: float, y: float
+) -> float:
     """Bilinear lookup of ``values[torque_index, force_index]`` at (force x, torque y).
 
     ``lo``, ``hi``: the input universe; ``inv_h``: 1 / the grid step. Inputs are clipped to the
