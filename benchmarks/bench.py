@@ -240,6 +240,37 @@ def paper_run_rss() -> dict[str, float]:
     }  # fmt: skip
 
 
+def cold_start() -> dict[str, float]:
+    """Wall time (s) of a newcomer's first commands, with no numba cache, then again warm.
+
+    Each command runs in a fresh process with ``NUMBA_CACHE_DIR`` pointing at an empty folder
+    (the first run compiles what its scenario uses), then once more with that cache filled:
+    ``ct-pin run`` of the tuned preset (30 s simulated, plots included) and ``ct-pin compare``
+    of its three allocators.
+    """
+    exe = str(Path(sys.executable).with_name("ct-pin"))
+    tuned = str(TUNED)
+    commands = {
+        "run tuned preset": [exe, "run", tuned, "--quiet"],
+        "compare 3 allocators": [exe, "compare", tuned, "--quiet"],
+    }
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "numba-cache")}
+        for label, cmd in commands.items():
+            for phase in ("cold", "warm"):
+                target = Path(tmp) / f"{label.replace(' ', '_')}-{phase}"
+                t0 = time.perf_counter()
+                subprocess.run([*cmd, "--out", str(target)], env=env, check=True,
+                               capture_output=True)  # fmt: skip
+                out[f"{label}, {phase}"] = time.perf_counter() - t0
+                summaries = sorted(target.rglob("summary.json"))
+                out[f"{label}, {phase}, compile"] = sum(
+                    json.loads(p.read_text()).get("compile_time_s") or 0.0 for p in summaries
+                )
+    return out
+
+
 def meshcat_ratio(sc: Scenario) -> dict[str, float] | None:
     """Wall time of a run with the live viewer at its default rate over the same run without."""
     try:
@@ -266,6 +297,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="3,6,12,24,48,96", help="numbers of drones")
     ap.add_argument("--quick", action="store_true", help="short runs (noisier)")
     ap.add_argument("--no-long", action="store_true", help="skip the 600 s paper run (memory)")
+    ap.add_argument(
+        "--no-cold", action="store_true", help="skip the cold-start (no numba cache) timings"
+    )
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
@@ -362,6 +396,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         # the tuned scenario's own 30 s: scene start-up (~0.05 s) is part of the cost
         results["meshcat"] = meshcat_ratio(load_scenario(TUNED))
+    if not args.no_cold:
+        print("cold start (no numba cache) ...", flush=True)
+        results["cold_start_s"] = cold_start()
     if not args.no_long:
         print("600 s paper run (peak memory) ...", flush=True)
         results["paper_600s"] = paper_run_rss()
@@ -470,6 +507,20 @@ def markdown(r: dict[str, Any]) -> str:
             f"({p['real_time_factor']:.1f}x real time), final error {p['final_error_m']:.4f} m, "
             f"{p.get('kernels_compiled_in_process', '?')} kernels compiled in that process"
         )
+    if r.get("cold_start_s"):
+        c = r["cold_start_s"]
+        lines += [
+            "",
+            "A newcomer's first commands [s of wall time] (no numba cache, then warm):",
+            "",
+        ]
+        lines += ["| command | cold | of which compiling | warm |", "|---|---|---|---|"]
+        for label in ("run tuned preset", "compare 3 allocators"):
+            lines.append(
+                f"| `ct-pin {label.split()[0]}` ({label}) | {c[f'{label}, cold']:.1f} | "
+                f"{c[f'{label}, cold, compile']:.1f} | {c[f'{label}, warm']:.1f} |"
+            )
+        lines.append("")
     if r.get("meshcat"):
         m = r["meshcat"]
         lines.append(

@@ -305,6 +305,43 @@ class Simulation:
         }
 
     # ------------------------------------------------------------------ stepping
+    def compile(self) -> None:
+        """Compile (or load from numba's cache) what this scenario's step calls, without running.
+
+        The first :meth:`step` would otherwise do it, inside the run's clock.
+        Only what the scenario uses: the whole-step function of its allocation, or the parts
+        around its Python allocator or controllers, and the divergence check.
+        """
+        import numba
+
+        p = self.plant
+        q, v, a = p.q, p.v, np.zeros(6)
+        args = (q, v, a, self.buf, self.off, self.flags)
+        fext = p.fext_vector
+        todo: list[tuple[Any, tuple[Any, ...]]] = [
+            (S.state_check, (q, v, self.buf, self.off)),
+        ]
+        parts = (self.buf, self.off, self.flags)
+        alloc = int(self.flags[Flag.ALLOCATION])
+        if self._fast == ALLOC_PINV:
+            todo.append((S.step_pinv, (*args, fext)))
+        elif self._fast == ALLOC_QP:
+            assert self._qp is not None
+            todo.append((S.step_qp, (*args, fext, *self._qp)))
+        else:
+            todo.append((S.sense, args))
+            if alloc == ALLOC_PINV:
+                todo.append((S.allocate_pinv, parts))
+            elif alloc == ALLOC_QP:
+                assert self._qp is not None
+                todo.append((S.allocate_qp, (*parts, *self._qp)))
+            if self._drone_plugins is None:
+                todo.append((S.control_drones, (*parts, fext)))
+            else:
+                todo += [(S.prepare_readings, parts), (S.apply_commands, (*parts, fext))]
+        for fn, fn_args in todo:
+            fn.compile(tuple(numba.typeof(x) for x in fn_args))
+
     def step(self) -> int:
         """One control period; returns the divergence code of the new state (``S.CHECK_*``)."""
         p = self.plant

@@ -7,6 +7,7 @@ loses it: a diverging run or Ctrl-C stops the loop, and what was simulated so fa
 from __future__ import annotations
 
 import enum
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ import numpy as np
 from ct_pin.config.scenario import Scenario, scenario_to_dict
 from ct_pin.errors import SimulationError
 from ct_pin.io import write_json, write_npz, write_yaml
+from ct_pin.jit import CompileWatch
 from ct_pin.model.urdf import AssemblyModel
 from ct_pin.sim import step as S  # noqa: N812
 from ct_pin.sim.layout import Stat
@@ -159,6 +161,21 @@ def _loop(
     return status
 
 
+def _compile_notice(sc: Scenario, bar: Any) -> Callable[[], None] | None:
+    """A one-line notice when the first run compiles (with a progress bar only)."""
+    if bar is None:
+        return None
+
+    def notice() -> None:
+        bar.write(
+            f"{sc.name}: compiling the control step for this scenario (first run after an "
+            "install or an edit; cached for later runs) ...",
+            file=sys.stderr,
+        )
+
+    return notice
+
+
 def run(
     sc: Scenario,
     out_dir: str | Path | None = None,
@@ -194,6 +211,8 @@ def run(
         from tqdm import tqdm
 
         bar = tqdm(total=steps, unit="step", desc=sc.name, mininterval=0.5, leave=False)
+    with CompileWatch(on_first=_compile_notice(sc, bar)) as compiling:
+        sim.compile()  # before the clock starts: reported apart (compile_time_s)
     status = ExitStatus.COMPLETED
     crash: Exception | None = None
     wall0 = time.perf_counter()
@@ -233,6 +252,7 @@ def run(
     arrays = log.arrays()
     arrays["goal"] = sim.goal
     summary = summarize(sc, n, arrays, stats, status, wall)
+    summary["compile_time_s"] = compiling.seconds
     summary["fault_events"] = [{"t": e.t, "event": e.description} for e in sim.faults.events]
     summary["loop"] = sim.describe()
     if crash is not None:
