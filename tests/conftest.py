@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -14,3 +15,10 @@ CONFIGS = ROOT / "configs"
 @pytest.fixture(scope="session")
 def paper_model() -> AssemblyModel:
     return AssemblyModel(PAPER_URDF)
+
+
+#: Overall wall-clock budget (s) of any wait in the tests: a browser run, a server's answer, a
+#: subprocess reaching a state. Waits poll for their condition and end as soon as it holds, so
+#: the budget only bounds how long a test takes to report a hang; it is generous on purpose (a
+#: slow or busy machine must never fail a test). ``CT_PIN_TEST_WAIT_S`` overrides it.
+WAIT_BUDGET_S = float(os.environ.get("CT_PIN_TEST_WAIT_S", "300"))

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import base64
 import dataclasses
+import inspect
 import re
+import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -17,7 +20,7 @@ from ct_pin.config.scenario import load_scenario, replace_field
 from ct_pin.errors import CtPinError
 from ct_pin.sim.run import Simulation, StepRecord, run
 from tests.browser import chromatic, colour_mask, differs_from, find_chromium, screenshot
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, WAIT_BUDGET_S
 from viz import scene as vs
 from viz.live import LiveViewer, ObjectStream, PipelinedWindow
 from viz.replay import SEEK_SCRIPT, load_replay_run, replay, sample_times
@@ -59,7 +62,31 @@ def replay_html(run_dirs: dict[str, Path], tmp_path_factory: pytest.TempPathFact
 @pytest.fixture(scope="module")
 def sim_and_record() -> tuple[Simulation, StepRecord]:
     sim = Simulation(_scenario(1.0))
-    return sim, sim.control_step()
+    sim.step()
+    return sim, sim.record(copy=True)
+
+
+class FakeClock:
+    """A wall clock that moves only when told to: by the test (:meth:`advance`) or a sleep.
+
+    Passed as a :class:`LiveViewer`'s ``clock`` and (:meth:`sleep`) ``sleep``, so the pacing
+    and the frame cap are tested without measuring time.
+    """
+
+    def __init__(self, now: float = 1000.0) -> None:
+        self.now = now
+        self.sleeps: list[float] = []
+
+    def __call__(self) -> float:
+        return self.now
+
+    def advance(self, dt: float) -> None:
+        self.now += dt
+
+    def sleep(self, dt: float) -> None:
+        assert dt > 0, f"asked to sleep {dt} s"
+        self.sleeps.append(dt)
+        self.now += dt
 
 
 def _commands(html: Path) -> list[dict[str, Any]]:
@@ -223,10 +250,17 @@ def test_pipelined_window_drops_instead_of_blocking_when_nobody_reads() -> None:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     w = PipelinedWindow(f"tcp://127.0.0.1:{port}")
-    t0 = time.perf_counter()
-    for _ in range(1500):
-        w.set_transform("/meshcat/x", np.eye(4))
-    assert time.perf_counter() - t0 < 5.0
+
+    def send_all() -> None:
+        for _ in range(1500):
+            w.set_transform("/meshcat/x", np.eye(4))
+
+    # A blocking send would never return: run the sends aside, so that a regression fails
+    # (after the budget) instead of hanging the suite. How long they take is not the point.
+    sender = threading.Thread(target=send_all, daemon=True)
+    sender.start()
+    sender.join(WAIT_BUDGET_S)
+    assert not sender.is_alive(), "set_transform blocked on a server that reads nothing"
     assert w.dropped >= 400 and w.pending + w.dropped == 1500
     w.close(timeout_s=0.1)
 
@@ -242,13 +276,26 @@ def test_live_viewer_rate_limits_to_about_rate_per_simulated_second(
         for k in range(2000):  # 2 s of 1 kHz control steps
             viewer(sim, dataclasses.replace(rec, t=k * 1e-3))
         assert viewer.draws == 60
-        # The calls that draw nothing are cheap (one comparison).
-        t0 = time.perf_counter()
-        for _ in range(1000):
-            viewer(sim, dataclasses.replace(rec, t=1.9995))
-        idle = (time.perf_counter() - t0) / 1000
+        # The calls that draw nothing are cheap (one comparison): they call nothing at all,
+        # neither the clock, nor numpy, nor the socket, nor a drawing method.
+        idle_rec = dataclasses.replace(rec, t=1.9995)
+        code = type(viewer).__call__.__code__
+        called: list[str] = []
+
+        def profile(frame: Any, event: str, arg: Any) -> None:
+            if event == "c_call" and frame.f_code is code:
+                called.append(getattr(arg, "__qualname__", repr(arg)))
+            elif event == "call" and frame.f_back is not None and frame.f_back.f_code is code:
+                called.append(frame.f_code.co_qualname)
+
+        sys.setprofile(profile)
+        try:
+            for _ in range(1000):
+                viewer(sim, idle_rec)
+        finally:
+            sys.setprofile(None)
         assert viewer.draws == 60
-        assert idle < 2e-4
+        assert called == [], f"a call that draws nothing called {sorted(set(called))}"
     finally:
         viewer.close()
     viewer.close()  # idempotent
@@ -257,15 +304,46 @@ def test_live_viewer_rate_limits_to_about_rate_per_simulated_second(
 def test_live_viewer_caps_frames_per_wall_second(
     sim_and_record: tuple[Simulation, StepRecord],
 ) -> None:
-    """Faster than real time, frames beyond max_fps per wall second are skipped, not queued."""
+    """Faster than real time, frames beyond max_fps per wall second are skipped, not queued.
+
+    The wall clock is a fake one that the test moves: each 1 ms control step takes
+    ``wall_per_step`` of it.
+    """
     sim, rec = sim_and_record
-    with LiveViewer(rate_hz=30.0, quiet=True, max_fps=20.0) as viewer:
-        t0 = time.perf_counter()
-        for k in range(2000):  # 2 s simulated, in far less than 2 s of wall time
-            viewer(sim, dataclasses.replace(rec, t=k * 1e-3))
-        wall = time.perf_counter() - t0
-        assert viewer.draws + viewer.skipped == 60
-        assert 1 <= viewer.draws <= 20.0 * wall + 2
+
+    def fly(max_fps: float, wall_per_step: float) -> tuple[list[float], list[float], int]:
+        """Wall times of the frames drawn and of those skipped; draws at close."""
+        clock = FakeClock()
+        drawn: list[float] = []
+        skipped: list[float] = []
+        with LiveViewer(rate_hz=30.0, quiet=True, max_fps=max_fps, clock=clock) as viewer:
+            for k in range(2000):  # 2 s simulated, 60 frames due
+                clock.advance(wall_per_step)
+                before = (viewer.draws, viewer.skipped)
+                viewer(sim, dataclasses.replace(rec, t=k * 1e-3))
+                if viewer.draws > before[0]:
+                    drawn.append(clock.now)
+                if viewer.skipped > before[1]:
+                    skipped.append(clock.now)
+            assert viewer.draws + viewer.skipped == 60
+            assert viewer.draws == len(drawn) and viewer.skipped == len(skipped)
+        return drawn, skipped, viewer.draws - len(drawn)
+
+    # Ten times faster than real time (0.2 s of wall time): at most 20 frames per wall second.
+    period = 1 / 20.0
+    drawn, skipped, at_close = fly(20.0, 1e-4)
+    assert len(drawn) >= 2
+    gaps = np.diff(drawn)
+    assert gaps.min() >= period - 1e-9, f"frames {gaps.min()} s apart, cap {period} s"
+    # A frame is skipped only when one was drawn less than a cap period before (not queued
+    # either: the skipped frames are never drawn later; close draws only the run's last step).
+    for t in skipped:
+        last = max(d for d in drawn if d <= t)
+        assert t - last < period, f"frame at {t} skipped, {t - last} s after the last one drawn"
+    assert at_close == 1
+    # At real time, 30 frames per simulated second are under a 60 fps cap: none is skipped.
+    drawn, skipped, _ = fly(60.0, 1e-3)
+    assert len(drawn) == 60 and skipped == []
     with pytest.raises(ValueError, match="max_fps"):
         LiveViewer(quiet=True, max_fps=-1.0)
 
@@ -309,14 +387,49 @@ def test_live_viewer_other_rates_and_bad_rate(
 def test_live_viewer_realtime_paces_to_the_wall_clock(
     sim_and_record: tuple[Simulation, StepRecord],
 ) -> None:
+    """At each frame it sleeps until the wall clock catches up with the simulated time.
+
+    The wall clock is a fake one that the test moves (each 1 ms control step takes
+    ``wall_per_step`` of it) and that the viewer's sleeps move.
+    """
     sim, rec = sim_and_record
-    with LiveViewer(rate_hz=30.0, realtime=True, quiet=True) as viewer:
-        viewer(sim, dataclasses.replace(rec, t=0.0))  # first frame: builds the scene
-        t0 = time.perf_counter()
-        for k in range(1, 500):
-            viewer(sim, dataclasses.replace(rec, t=k * 1e-3))
-        wall = time.perf_counter() - t0
-    assert 0.45 <= wall < 2.0
+
+    def fly(wall_per_step: float) -> tuple[FakeClock, list[tuple[float, float]]]:
+        """The clock, and (simulated, wall) time since the first frame of each later frame."""
+        clock = FakeClock()
+        frames: list[tuple[float, float]] = []
+        with LiveViewer(
+            rate_hz=30.0, realtime=True, quiet=True, clock=clock, sleep=clock.sleep
+        ) as viewer:
+            viewer(sim, dataclasses.replace(rec, t=0.0))  # first frame: builds the scene
+            wall0 = clock.now
+            for k in range(1, 500):
+                clock.advance(wall_per_step)
+                draws = viewer.draws
+                t = k * 1e-3
+                viewer(sim, dataclasses.replace(rec, t=t))
+                wall = clock.now - wall0
+                if viewer.draws > draws:  # a frame: shown no earlier than its simulated time
+                    assert wall >= t - 1e-9, f"frame of t={t} shown at {wall} s"
+                    frames.append((t, wall))
+                # Between frames the simulation is at most one frame ahead of the wall clock.
+                assert t - wall <= 1 / 30.0 + 1e-9, f"t={t} reached at {wall} s"
+            assert viewer.draws == 15
+        return clock, frames
+
+    # Ten times faster than real time: at each frame it sleeps until exactly its simulated
+    # time (neither shown early nor held longer), so 0.5 s simulated last 0.5 s.
+    clock, frames = fly(1e-4)
+    assert len(clock.sleeps) == 14 and len(frames) == 14
+    for t, wall in frames:
+        assert wall == pytest.approx(t, abs=1e-9), f"frame of t={t} shown at {wall} s"
+    # Slower than real time: never asked to sleep (not slowed down further).
+    clock, frames = fly(2e-3)
+    assert clock.sleeps == [] and len(frames) == 14
+    # By default the pacing uses the real clock and sleep.
+    params = inspect.signature(LiveViewer).parameters
+    assert params["clock"].default is time.perf_counter
+    assert params["sleep"].default is time.sleep
 
 
 def test_run_with_meshcat_prints_the_url_once(
@@ -450,6 +563,19 @@ def _assert_scene_drawn(rgb: np.ndarray) -> np.ndarray:
     return orange
 
 
+def _scene_is_drawn(rgb: np.ndarray) -> bool:
+    """What the browser tests wait for: :func:`_assert_scene_drawn` holds."""
+    try:
+        _assert_scene_drawn(rgb)
+    except AssertionError:
+        return False
+    return True
+
+
+#: True in a replay page once it has applied its ``#t=`` seek (:data:`viz.replay.SEEK_SCRIPT`).
+SEEKED_JS = "document.title.startsWith('MeshCat t=')"
+
+
 def _centroid(mask: np.ndarray) -> np.ndarray:
     ys, xs = np.nonzero(mask)
     return np.array([xs.mean(), ys.mean()])
@@ -458,7 +584,13 @@ def _centroid(mask: np.ndarray) -> np.ndarray:
 @pytest.mark.browser
 @needs_chromium
 def test_browser_exported_replay_renders_offline(replay_html: Path, tmp_path: Path) -> None:
-    shot = screenshot(f"{replay_html.as_uri()}#t=1", tmp_path / "replay.png", offline=True)
+    shot = screenshot(
+        f"{replay_html.as_uri()}#t=1",
+        tmp_path / "replay.png",
+        offline=True,
+        ready_js=SEEKED_JS,
+        ready=_scene_is_drawn,
+    )
     _assert_scene_drawn(shot.rgb)
     assert shot.page_requests == [], f"the page fetched {shot.page_requests}"
 
@@ -471,7 +603,11 @@ def test_browser_replay_seek_shows_two_places(replay_html: Path, tmp_path: Path)
     with ThreadPoolExecutor(2) as pool:  # two browsers at once
         a, b = pool.map(
             lambda t: screenshot(
-                f"{replay_html.as_uri()}#t={t}", tmp_path / f"t{t}.png", offline=True
+                f"{replay_html.as_uri()}#t={t}",
+                tmp_path / f"t{t}.png",
+                offline=True,
+                ready_js=SEEKED_JS,
+                ready=_scene_is_drawn,
             ),
             (0, 2),
         )
@@ -488,7 +624,8 @@ def test_browser_live_server_page_shows_the_run(tmp_path: Path) -> None:
     try:
         run(_scenario(0.5), None, on_step=viewer)
         assert viewer.draws == 15
-        shot = screenshot(viewer.url, tmp_path / "live.png", budget_ms=3000)
+        # The page draws what the server sends it over its websocket: wait until it shows.
+        shot = screenshot(viewer.url, tmp_path / "live.png", ready=_scene_is_drawn)
     finally:
         viewer.close()
     _assert_scene_drawn(shot.rgb)
@@ -504,7 +641,12 @@ def test_browser_net_log_sees_a_page_fetch(tmp_path: Path) -> None:
     """The offline check is not vacuous: a page's remote fetch does show in the net log."""
     page = tmp_path / "fetch.html"
     page.write_text('<html><body><img src="http://example.invalid/x.png"></body></html>')
-    shot = screenshot(page.as_uri(), tmp_path / "fetch.png", budget_ms=500, offline=True)
+    shot = screenshot(
+        page.as_uri(),
+        tmp_path / "fetch.png",
+        offline=True,
+        ready_js="Array.from(document.images).every((img) => img.complete)",  # tried and failed
+    )
     assert shot.page_requests == ["http://example.invalid/x.png"]
 
 
@@ -533,7 +675,7 @@ def test_replay_serves_and_waits_for_enter(
 
     def fake_input(prompt: str = "") -> str:
         url = capsys.readouterr().out.split("replay at ")[1].split()[0]
-        with urllib.request.urlopen(url, timeout=5) as page:  # served while waiting
+        with urllib.request.urlopen(url, timeout=WAIT_BUDGET_S) as page:  # served while waiting
             asked.append(page.read().decode())
         return ""
 
@@ -541,7 +683,7 @@ def test_replay_serves_and_waits_for_enter(
     url = replay([run_dirs["pinv"]], wait=True)
     assert url.startswith("http://127.0.0.1:") and "MeshCat" in asked[0]
     with pytest.raises(OSError):  # stopped after Enter
-        urllib.request.urlopen(url, timeout=2)
+        urllib.request.urlopen(url, timeout=WAIT_BUDGET_S)
     url = replay([run_dirs["pinv"]], wait=False)
     assert len(vr._open_viewers) == 1
     vr.close_viewers()

@@ -13,7 +13,9 @@ the server.
 
 With ``realtime=True`` it also paces the simulation to the wall clock: at each draw it sleeps
 until the wall time elapsed since the first step catches up with the simulated time (a run that
-is slower than real time is not slowed further).
+is slower than real time is not slowed further). The clock and the sleep are parameters
+(``clock``, ``sleep``; :func:`time.perf_counter` and :func:`time.sleep` by default), so that
+the pacing and the frame cap can be tested without measuring time.
 """
 
 from __future__ import annotations
@@ -225,6 +227,9 @@ class LiveViewer:
         trail_points: the trail keeps this many most recent frames.
         vis: draw into this visualizer instead of starting a server (it is not closed).
         quiet: do not print the viewer's URL.
+        clock: the wall clock used for the pacing and the frame cap (s, monotonic; the
+            default :func:`time.perf_counter`).
+        sleep: how the pacing waits (s; the default :func:`time.sleep`).
 
     Attributes:
         draws: number of frames drawn so far.
@@ -247,6 +252,8 @@ class LiveViewer:
         trail_points: int = 600,
         vis: meshcat.Visualizer | None = None,
         quiet: bool = False,
+        clock: Callable[[], float] = time.perf_counter,
+        sleep: Callable[[float], object] = time.sleep,
     ) -> None:
         if not (rate_hz > 0 and math.isfinite(rate_hz)):
             raise ConfigError(
@@ -273,6 +280,8 @@ class LiveViewer:
         self._wall_period = 1.0 / self.max_fps if self.max_fps > 0 else 0.0
         self._wall_next = -math.inf
         self.skipped = 0
+        self._clock = clock
+        self._sleep = sleep
         self._own_server = vis is None
         warm_up()  # imports and fonts now, not at the first frame inside the loop
         if vis is None:
@@ -317,7 +326,7 @@ class LiveViewer:
     def wants(self, t: float) -> bool:
         """Whether a call at simulated time ``t`` (s) could draw.
 
-        The fused loop builds a step record for the viewer only then (and for the run's last
+        The run loop builds a step record for the viewer only then (and for the run's last
         step in any case).
         """
         return t >= self._t_next
@@ -333,7 +342,7 @@ class LiveViewer:
         if self._wall_period and not self.realtime:
             # A simulation faster than real time would ask for more frames per wall second
             # than a browser shows: those are skipped (the run's last step is still drawn).
-            now = time.perf_counter()
+            now = self._clock()
             if now < self._wall_next and self._scene is not None:
                 self.skipped += 1
                 return
@@ -342,9 +351,9 @@ class LiveViewer:
             self._build(sim, rec)
         self._draw(rec)
         if self.realtime:
-            ahead = (t - self._t0) - (time.perf_counter() - self._wall0)
+            ahead = (t - self._t0) - (self._clock() - self._wall0)
             if ahead > 0:
-                time.sleep(ahead)
+                self._sleep(ahead)
 
     def close(self) -> None:
         """Draw the last step if it was not drawn, and stop the server this viewer started."""
@@ -399,7 +408,7 @@ class LiveViewer:
         self._trail_stream = ObjectStream(root["trail"], trail_line, self._trail.shape[0])
         self._assembly_path = root["assembly"].path.lower()
         self._t0 = rec.t
-        self._wall0 = time.perf_counter()
+        self._wall0 = self._clock()
 
     def _send(self, stream: ObjectStream, vertices: np.ndarray) -> None:
         if self._pipe is not None:
