@@ -55,7 +55,7 @@ def rotor_joint_wrench_matrix(am: AssemblyModel, drag_coefficient: float) -> Flo
                 np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -spin * drag_coefficient])
             )
             cols.append(jMr.act(f_rotor).vector)
-    return np.array(cols).T
+    return np.ascontiguousarray(np.array(cols).T)
 
 
 @dataclass

@@ -219,18 +219,21 @@ class Layout:
         m: FL surface grid size (2 when the controller has no surface).
 
     Attributes:
-        off: offset of each segment in the packed array, int64, indexed by :class:`Seg`.
+        off: offset of each segment in the packed array, int64, indexed by :class:`Seg`, and
+            the total size last (so segment ``s`` is ``buf[off[s]:off[s + 1]]``).
         size: length of the packed array.
     """
 
     def __init__(self, n: int, m: int) -> None:
         self.n, self.m = n, m
         self.shapes = {Seg[name]: shape(n, m) for name, shape, _ in SEGMENTS}
-        self.off = np.zeros(len(Seg), dtype=np.int64)
+        # one entry more than segments: off[s + 1] ends segment s, off[-1] is the total size
+        self.off = np.zeros(len(Seg) + 1, dtype=np.int64)
         size = 0
         for seg in Seg:
             self.off[seg] = size
             size += int(np.prod(self.shapes[seg]))
+        self.off[-1] = size
         self.size = size
 
     def allocate(self) -> FloatArray:

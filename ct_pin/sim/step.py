@@ -49,10 +49,9 @@ CHECK_OK, CHECK_NON_FINITE, CHECK_TILT, CHECK_BELOW_GROUND = 0, 1, 2, 3
 
 
 @njit(cache=True, fastmath=False)
-def _s(buf: np.ndarray, off: np.ndarray, seg: int, size: int) -> np.ndarray:
-    """Segment ``seg`` of ``buf`` (a flat view of ``size`` values)."""
-    o = off[seg]
-    return buf[o : o + size]
+def _s(buf: np.ndarray, off: np.ndarray, seg: int) -> np.ndarray:
+    """Segment ``seg`` of ``buf``, flat (a view; ``off[seg + 1]`` ends it)."""
+    return buf[off[seg] : off[seg + 1]]
 
 
 @njit(cache=True, fastmath=False)
@@ -66,48 +65,48 @@ def sense(
 ) -> None:
     """Stages 1-5: object state, true and measured F/T wrenches, reference, F_o^d."""
     n = flags[Flag.N]
-    R = _s(buf, off, Seg.R, 9).reshape((3, 3))
-    eta, vel, omega = _s(buf, off, Seg.ETA, 3), _s(buf, off, Seg.VEL, 3), _s(buf, off, Seg.OMEGA, 3)
+    R = _s(buf, off, Seg.R).reshape((3, 3))
+    eta, vel, omega = _s(buf, off, Seg.ETA), _s(buf, off, Seg.VEL), _s(buf, off, Seg.OMEGA)
     object_state_arrays(q, v, R, eta, vel, omega)
-    f_body = _s(buf, off, Seg.F_TRUE_BODY, 6 * n).reshape((n, 6))
-    f_true = _s(buf, off, Seg.F_TRUE, 6 * n).reshape((n, 6))
+    f_body = _s(buf, off, Seg.F_TRUE_BODY).reshape((n, 6))
+    f_true = _s(buf, off, Seg.F_TRUE).reshape((n, 6))
     sensor_wrenches(
-        _s(buf, off, Seg.DRONE_INERTIA, 36 * n).reshape((n, 6, 6)),
-        _s(buf, off, Seg.DRONE_GRAVITY, 18 * n).reshape((n, 6, 3)),
-        _s(buf, off, Seg.ROTOR_WRENCH, 24 * n).reshape((n, 6, 4)),
-        _s(buf, off, Seg.P_MOUNT, 3 * n).reshape((n, 3)),
-        R, v, a, _s(buf, off, Seg.ACTUAL_THRUST, 4 * n).reshape((n, 4)), f_body, f_true,
+        _s(buf, off, Seg.DRONE_INERTIA).reshape((n, 6, 6)),
+        _s(buf, off, Seg.DRONE_GRAVITY).reshape((n, 6, 3)),
+        _s(buf, off, Seg.ROTOR_WRENCH).reshape((n, 6, 4)),
+        _s(buf, off, Seg.P_MOUNT).reshape((n, 3)),
+        R, v, a, _s(buf, off, Seg.ACTUAL_THRUST).reshape((n, 4)), f_body, f_true,
     )  # fmt: skip
-    stats = _s(buf, off, Seg.STATS, N_STATS)
-    bias = _s(buf, off, Seg.BIAS, 6 * n).reshape((n, 6))
+    stats = _s(buf, off, Seg.STATS)
+    bias = _s(buf, off, Seg.BIAS).reshape((n, 6))
     measure_readings(
-        f_body, f_true, R, _s(buf, off, Seg.R_BODY_SENSOR, 9 * n).reshape((n, 3, 3)),
-        flags[Flag.NOISY] != 0, _s(buf, off, Seg.NOISE, 6 * n).reshape((n, 6)),
-        _s(buf, off, Seg.NOISE_STD, 6 * n).reshape((n, 6)), bias,
-        _s(buf, off, Seg.DROPOUT, n), flags[Flag.DELAY] != 0,
-        _s(buf, off, Seg.FT_PREVIOUS, 6 * n).reshape((n, 6)),
+        f_body, f_true, R, _s(buf, off, Seg.R_BODY_SENSOR).reshape((n, 3, 3)),
+        flags[Flag.NOISY] != 0, _s(buf, off, Seg.NOISE).reshape((n, 6)),
+        _s(buf, off, Seg.NOISE_STD).reshape((n, 6)), bias,
+        _s(buf, off, Seg.DROPOUT), flags[Flag.DELAY] != 0,
+        _s(buf, off, Seg.FT_PREVIOUS).reshape((n, 6)),
         stats[Stat.DELAY_STARTED : Stat.DELAY_STARTED + 1],
-        _s(buf, off, Seg.F_MEAS, 6 * n).reshape((n, 6)),
+        _s(buf, off, Seg.F_MEAS).reshape((n, 6)),
     )  # fmt: skip
-    dt = _s(buf, off, Seg.DT, 1)[0]
+    dt = _s(buf, off, Seg.DT)[0]
     if flags[Flag.DRIFTING]:  # a drifting bias, for the next step's reading
-        drift = _s(buf, off, Seg.DRIFT, 6 * n).reshape((n, 6))
+        drift = _s(buf, off, Seg.DRIFT).reshape((n, 6))
         for i in range(n):
             for k in range(6):
                 bias[i, k] += drift[i, k] * dt
-    acc, ref_vel = _s(buf, off, Seg.REF_ACC, 3), _s(buf, off, Seg.REF_VEL, 3)
-    alpha = _s(buf, off, Seg.REF_ALPHA, 3)
+    acc, ref_vel = _s(buf, off, Seg.REF_ACC), _s(buf, off, Seg.REF_VEL)
+    alpha = _s(buf, off, Seg.REF_ALPHA)
     reference_step(
-        eta, R, q[0:3], vel, omega, _s(buf, off, Seg.GOAL, 3), _s(buf, off, Seg.GOAL_YAW, 1)[0],
-        dt, _s(buf, off, Seg.REF_PARAMS, 16),
-        _s(buf, off, Seg.INERTIA_INV_BODY, 9).reshape((3, 3)), flags[Flag.INTEGRAL] != 0,
-        _s(buf, off, Seg.RDOT_OR, 3), acc, ref_vel, _s(buf, off, Seg.REF_ETA, 3), alpha,
-        _s(buf, off, Seg.S_O, 6), _s(buf, off, Seg.E_O, 3),
+        eta, R, q[0:3], vel, omega, _s(buf, off, Seg.GOAL), _s(buf, off, Seg.GOAL_YAW)[0],
+        dt, _s(buf, off, Seg.REF_PARAMS),
+        _s(buf, off, Seg.INERTIA_INV_BODY).reshape((3, 3)), flags[Flag.INTEGRAL] != 0,
+        _s(buf, off, Seg.RDOT_OR), acc, ref_vel, _s(buf, off, Seg.REF_ETA), alpha,
+        _s(buf, off, Seg.S_O), _s(buf, off, Seg.E_O),
     )  # fmt: skip
     object_wrench(
-        R, ref_vel, acc, alpha, _s(buf, off, Seg.OBJ_INERTIA, 36).reshape((6, 6)),
-        _s(buf, off, Seg.OBJ_CG, 3), _s(buf, off, Seg.GRAVITY_VEC, 3),
-        _s(buf, off, Seg.WRENCH_OBJ_DES, 6),
+        R, ref_vel, acc, alpha, _s(buf, off, Seg.OBJ_INERTIA).reshape((6, 6)),
+        _s(buf, off, Seg.OBJ_CG), _s(buf, off, Seg.GRAVITY_VEC),
+        _s(buf, off, Seg.WRENCH_OBJ_DES),
     )  # fmt: skip
 
 
@@ -116,11 +115,11 @@ def allocate_pinv(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> None:
     """Stage 6 with the precomputed (weighted) pseudo-inverse (``PINV``)."""
     n = flags[Flag.N]
     pinv_allocate(
-        _s(buf, off, Seg.R, 9).reshape((3, 3)), _s(buf, off, Seg.WRENCH_OBJ_DES, 6),
-        _s(buf, off, Seg.PINV, 36 * n).reshape((6 * n, 6)),
-        _s(buf, off, Seg.F_DES, 6 * n).reshape((n, 6)),
+        _s(buf, off, Seg.R).reshape((3, 3)), _s(buf, off, Seg.WRENCH_OBJ_DES),
+        _s(buf, off, Seg.PINV).reshape((6 * n, 6)),
+        _s(buf, off, Seg.F_DES).reshape((n, 6)),
     )  # fmt: skip
-    _s(buf, off, Seg.UNALLOCATED, 6)[:] = 0.0
+    _s(buf, off, Seg.UNALLOCATED)[:] = 0.0
 
 
 @njit(cache=True, fastmath=False)
@@ -146,16 +145,16 @@ def allocate_qp(
     ``QpAllocator`` does. Returns the QP's status (``qp_structured.STATUS_*``).
     """
     n = flags[Flag.N]
-    R = _s(buf, off, Seg.R, 9).reshape((3, 3))
-    fod = _s(buf, off, Seg.WRENCH_OBJ_DES, 6)
-    fdes = _s(buf, off, Seg.F_DES, 6 * n).reshape((n, 6))
-    unalloc = _s(buf, off, Seg.UNALLOCATED, 6)
+    R = _s(buf, off, Seg.R).reshape((3, 3))
+    fod = _s(buf, off, Seg.WRENCH_OBJ_DES)
+    fdes = _s(buf, off, Seg.F_DES).reshape((n, 6))
+    unalloc = _s(buf, off, Seg.UNALLOCATED)
     status = allocate_world(
         rows, limits, drone, params, ws_f, ws_i, ws_b, scratch, R, fod, fdes, unalloc,
         thrusts, active, info,
     )  # fmt: skip
     if status == STATUS_NON_FINITE:
-        pinv_allocate(R, fod, _s(buf, off, Seg.PINV, 36 * n).reshape((6 * n, 6)), fdes)
+        pinv_allocate(R, fod, _s(buf, off, Seg.PINV).reshape((6 * n, 6)), fdes)
         unalloc[:] = 0.0
     return status
 
@@ -164,14 +163,14 @@ def allocate_qp(
 def prepare_readings(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> None:
     """Stage 7: each drone's own reading processing (hold a non-finite one, filter)."""
     n = flags[Flag.N]
-    stats = _s(buf, off, Seg.STATS, N_STATS)
+    stats = _s(buf, off, Seg.STATS)
     stats[Stat.HELD] += process_readings(
-        _s(buf, off, Seg.F_MEAS, 6 * n).reshape((n, 6)),
-        _s(buf, off, Seg.F_DES, 6 * n).reshape((n, 6)), _s(buf, off, Seg.FT_ALPHA, 1)[0],
-        _s(buf, off, Seg.LAST_FT, 6 * n).reshape((n, 6)),
-        _s(buf, off, Seg.FT_FILTERED, 6 * n).reshape((n, 6)),
+        _s(buf, off, Seg.F_MEAS).reshape((n, 6)),
+        _s(buf, off, Seg.F_DES).reshape((n, 6)), _s(buf, off, Seg.FT_ALPHA)[0],
+        _s(buf, off, Seg.LAST_FT).reshape((n, 6)),
+        _s(buf, off, Seg.FT_FILTERED).reshape((n, 6)),
         stats[Stat.FILTER_STARTED : Stat.FILTER_STARTED + 1],
-        _s(buf, off, Seg.F_USED, 6 * n).reshape((n, 6)), _s(buf, off, Seg.HELD, n),
+        _s(buf, off, Seg.F_USED).reshape((n, 6)), _s(buf, off, Seg.HELD),
     )  # fmt: skip
 
 
@@ -179,17 +178,17 @@ def prepare_readings(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> Non
 def _actuate(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np.ndarray) -> None:
     """Stages 9-10: the rotor commands to the motors and the joint force; statistics."""
     n = flags[Flag.N]
-    cmd = _s(buf, off, Seg.THRUST_CMD, 4 * n).reshape((n, 4))
+    cmd = _s(buf, off, Seg.THRUST_CMD).reshape((n, 4))
     apply_thrusts(
-        cmd, _s(buf, off, Seg.MOTOR, 3), _s(buf, off, Seg.MOTOR_THRUST, 4 * n).reshape((n, 4)),
-        _s(buf, off, Seg.EFFECTIVENESS, 4 * n).reshape((n, 4)),
-        _s(buf, off, Seg.STUCK, 4 * n).reshape((n, 4)),
-        _s(buf, off, Seg.ACTUAL_THRUST, 4 * n).reshape((n, 4)),
-        _s(buf, off, Seg.B_JOINT, 24 * n).reshape((6, 4 * n)), fext,
+        cmd, _s(buf, off, Seg.MOTOR), _s(buf, off, Seg.MOTOR_THRUST).reshape((n, 4)),
+        _s(buf, off, Seg.EFFECTIVENESS).reshape((n, 4)),
+        _s(buf, off, Seg.STUCK).reshape((n, 4)),
+        _s(buf, off, Seg.ACTUAL_THRUST).reshape((n, 4)),
+        _s(buf, off, Seg.B_JOINT).reshape((6, 4 * n)), fext,
     )  # fmt: skip
     record_statistics(
-        cmd, _s(buf, off, Seg.SATURATED, n), _s(buf, off, Seg.ETA, 3)[2],
-        _s(buf, off, Seg.STATS, N_STATS),
+        cmd, _s(buf, off, Seg.SATURATED), _s(buf, off, Seg.ETA)[2],
+        _s(buf, off, Seg.STATS),
     )  # fmt: skip
 
 
@@ -199,23 +198,23 @@ def control_drones(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np
     n = flags[Flag.N]
     m = flags[Flag.M]
     prepare_readings(buf, off, flags)
-    R = _s(buf, off, Seg.R, 9).reshape((3, 3))
+    R = _s(buf, off, Seg.R).reshape((3, 3))
     drone_step(
-        _s(buf, off, Seg.F_DES, 6 * n).reshape((n, 6)),
-        _s(buf, off, Seg.F_USED, 6 * n).reshape((n, 6)),
-        _s(buf, off, Seg.ETA_F, 6 * n).reshape((n, 6)), _s(buf, off, Seg.S_O, 6), R,
-        _s(buf, off, Seg.ETA, 3), _s(buf, off, Seg.OMEGA, 3), _s(buf, off, Seg.REF_ACC, 3)[2],
-        _s(buf, off, Seg.DT, 1)[0], _s(buf, off, Seg.D_BODY, 3 * n).reshape((n, 3)),
-        _s(buf, off, Seg.R_BODY_SENSOR, 9 * n).reshape((n, 3, 3)),
-        _s(buf, off, Seg.MIXERS, 16 * n).reshape((n, 4, 4)), _s(buf, off, Seg.M_I, n),
-        _s(buf, off, Seg.M_SHARE, n), _s(buf, off, Seg.GAINS, 34),
-        _s(buf, off, Seg.SURFACE, m * m).reshape((m, m)), _s(buf, off, Seg.SURFACE_RANGE, 3),
+        _s(buf, off, Seg.F_DES).reshape((n, 6)),
+        _s(buf, off, Seg.F_USED).reshape((n, 6)),
+        _s(buf, off, Seg.ETA_F).reshape((n, 6)), _s(buf, off, Seg.S_O), R,
+        _s(buf, off, Seg.ETA), _s(buf, off, Seg.OMEGA), _s(buf, off, Seg.REF_ACC)[2],
+        _s(buf, off, Seg.DT)[0], _s(buf, off, Seg.D_BODY).reshape((n, 3)),
+        _s(buf, off, Seg.R_BODY_SENSOR).reshape((n, 3, 3)),
+        _s(buf, off, Seg.MIXERS).reshape((n, 4, 4)), _s(buf, off, Seg.M_I),
+        _s(buf, off, Seg.M_SHARE), _s(buf, off, Seg.GAINS),
+        _s(buf, off, Seg.SURFACE).reshape((m, m)), _s(buf, off, Seg.SURFACE_RANGE),
         flags[Flag.LINEAR] != 0, flags[Flag.FEEDFORWARD] != 0,
-        _s(buf, off, Seg.THRUST_CMD, 4 * n).reshape((n, 4)),
-        _s(buf, off, Seg.U, 6 * n).reshape((n, 6)),
-        _s(buf, off, Seg.FL_INPUTS, 4 * n).reshape((n, 4)),
-        _s(buf, off, Seg.ATT_DES, 2 * n).reshape((n, 2)), _s(buf, off, Seg.RZ_DES, n),
-        _s(buf, off, Seg.COLLECTIVE, n), _s(buf, off, Seg.SATURATED, n),
+        _s(buf, off, Seg.THRUST_CMD).reshape((n, 4)),
+        _s(buf, off, Seg.U).reshape((n, 6)),
+        _s(buf, off, Seg.FL_INPUTS).reshape((n, 4)),
+        _s(buf, off, Seg.ATT_DES).reshape((n, 2)), _s(buf, off, Seg.RZ_DES),
+        _s(buf, off, Seg.COLLECTIVE), _s(buf, off, Seg.SATURATED),
     )  # fmt: skip
     _actuate(buf, off, flags, fext)
 
@@ -224,10 +223,10 @@ def control_drones(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np
 def apply_commands(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np.ndarray) -> None:
     """Stages 9-10 after controllers that wrote ``THRUST_CMD`` from Python (clipped here)."""
     n = flags[Flag.N]
-    motor = _s(buf, off, Seg.MOTOR, 3)
+    motor = _s(buf, off, Seg.MOTOR)
     clip_rotor_commands(
-        _s(buf, off, Seg.THRUST_CMD, 4 * n).reshape((n, 4)), motor[0], motor[1],
-        _s(buf, off, Seg.SATURATED, n),
+        _s(buf, off, Seg.THRUST_CMD).reshape((n, 4)), motor[0], motor[1],
+        _s(buf, off, Seg.SATURATED),
     )  # fmt: skip
     _actuate(buf, off, flags, fext)
 
@@ -319,10 +318,10 @@ def state_check(q: np.ndarray, v: np.ndarray, buf: np.ndarray, off: np.ndarray) 
         return CHECK_NON_FINITE
     qx, qy = q[3], q[4]
     tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
-    stats = _s(buf, off, Seg.STATS, N_STATS)
+    stats = _s(buf, off, Seg.STATS)
     if tilt > stats[Stat.MAX_TILT]:
         stats[Stat.MAX_TILT] = tilt
-    limits = _s(buf, off, Seg.LIMITS, 2)
+    limits = _s(buf, off, Seg.LIMITS)
     if tilt > limits[0]:
         return CHECK_TILT
     if q[2] < limits[1]:
