@@ -480,3 +480,30 @@ def test_dataclass_validation(rb: FuzzyRuleBase) -> None:
     mf = MembershipFunction("Z", "trimf", (-0.5, 0, 0.5))
     assert mf.params == (-0.5, 0.0, 0.5)
     np.testing.assert_allclose(mf(np.array([-0.5, -0.25, 0.0, 0.3, 0.6])), [0, 0.5, 1, 0.4, 0])
+
+
+def test_surface_cache_between_processes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A surface built once is read back from CT_PIN_CACHE_DIR, equal to the built one; a
+    corrupt file is rebuilt; an empty CT_PIN_CACHE_DIR turns the cache off."""
+    from ct_pin.control import fuzzy as fz
+
+    rb = fz.paper_rule_base()
+    monkeypatch.setenv("CT_PIN_CACHE_DIR", str(tmp_path))
+    built = fz.FuzzySurface(rb, n_grid=21)
+    files = list((tmp_path / "fl-surfaces").glob("*.npy"))
+    assert len(files) == 1
+
+    def no_inference(*args: object, **kwargs: object) -> None:
+        raise AssertionError("recomputed although cached")
+
+    with monkeypatch.context() as m:
+        m.setattr(fz, "mamdani_exact", no_inference)
+        again = fz.FuzzySurface(rb, n_grid=21)
+    np.testing.assert_array_equal(again.values, built.values)
+    files[0].write_bytes(b"not a numpy file")
+    np.testing.assert_array_equal(fz.FuzzySurface(rb, n_grid=21).values, built.values)
+    other = fz.FuzzySurface(rb, n_grid=23)  # another grid: another entry
+    assert other.values.shape == (23, 23)
+    assert len(list((tmp_path / "fl-surfaces").glob("*.npy"))) == 2
+    monkeypatch.setenv("CT_PIN_CACHE_DIR", "")
+    assert fz._surface_cache_file(rb, 21) is None

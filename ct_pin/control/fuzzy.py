@@ -14,12 +14,16 @@ Pure numpy; the only I/O is :func:`load_rule_base`. See ``docs/fuzzy.md``.
 from __future__ import annotations
 
 import functools
+import hashlib
 import itertools
+import json
 import math
+import os
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -698,6 +702,54 @@ def mamdani_exact(rb: FuzzyRuleBase, u_force: npt.ArrayLike, u_torque: npt.Array
 # ----------------------------------------------------------------------------------------
 
 
+def _surface_cache_file(rb: FuzzyRuleBase, n_grid: int) -> Path | None:
+    """Where the surface of ``rb`` at ``n_grid`` is kept between processes (None: nowhere).
+
+    ``CT_PIN_CACHE_DIR`` (default ``$XDG_CACHE_HOME/ct-pin`` or ``~/.cache/ct-pin``; an empty
+    value turns the cache off). The key hashes the rule base, the grid and this module's own
+    source, so an edit to the inference never reads a stale surface.
+    """
+    root = os.environ.get("CT_PIN_CACHE_DIR")
+    if root is None:
+        root = str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ct-pin")
+    if not root:
+        return None
+    key = hashlib.sha256()
+    key.update(json.dumps(rule_base_to_dict(rb), sort_keys=True).encode())
+    key.update(f"grid={n_grid}".encode())
+    key.update(Path(__file__).read_bytes())
+    return Path(root) / "fl-surfaces" / f"{key.hexdigest()[:32]}.npy"
+
+
+def _cached_surface(rb: FuzzyRuleBase, n_grid: int) -> FloatArray | None:
+    """The surface from the cache, or None (absent, unreadable, or of the wrong shape)."""
+    try:
+        path = _surface_cache_file(rb, n_grid)
+        if path is None or not path.is_file():
+            return None
+        values = np.load(path)
+    except (OSError, ValueError):
+        return None
+    if values.shape != (n_grid, n_grid) or values.dtype != np.float64:
+        return None
+    return cast(FloatArray, values)
+
+
+def _store_surface(rb: FuzzyRuleBase, n_grid: int, values: FloatArray) -> None:
+    """Keep a surface for later processes, atomically (an unwritable cache is skipped)."""
+    try:
+        path = _surface_cache_file(rb, n_grid)
+        if path is None:
+            return
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "wb") as fh:
+            np.save(fh, values)
+        os.replace(tmp, path)
+    except OSError:
+        return
+
+
 class FuzzySurface:
     """Precomputed control surface on a regular grid of the normalised inputs, bilinear lookup.
 
@@ -728,7 +780,10 @@ class FuzzySurface:
         self.n_grid = int(n_grid)
         lo, hi = rb.input_universe
         self.nodes = np.linspace(lo, hi, self.n_grid)
-        values = mamdani_exact(rb, self.nodes[None, :], self.nodes[:, None])
+        values = _cached_surface(rb, self.n_grid)
+        if values is None:
+            values = mamdani_exact(rb, self.nodes[None, :], self.nodes[:, None])
+            _store_surface(rb, self.n_grid, values)
         values.setflags(write=False)
         self.values = values
         self._lo, self._hi = lo, hi
