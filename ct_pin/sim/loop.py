@@ -305,42 +305,58 @@ class Simulation:
         }
 
     # ------------------------------------------------------------------ stepping
-    def compile(self) -> None:
-        """Compile (or load from numba's cache) what this scenario's step calls, without running.
-
-        The first :meth:`step` would otherwise do it, inside the run's clock.
-        Only what the scenario uses: the whole-step function of its allocation, or the parts
-        around its Python allocator or controllers, and the divergence check.
-        """
-        import numba
-
+    def _calls(self) -> dict[str, tuple[Any, ...]]:
+        """The arguments the loop passes to each function of :mod:`ct_pin.sim.step`."""
         p = self.plant
         q, v, a = p.q, p.v, np.zeros(6)
         args = (q, v, a, self.buf, self.off, self.flags)
         fext = p.fext_vector
-        todo: list[tuple[Any, tuple[Any, ...]]] = [
-            (S.state_check, (q, v, self.buf, self.off)),
-        ]
-        parts = (self.buf, self.off, self.flags)
+        bof = (self.buf, self.off, self.flags)
+        qp = self._qp or ()
+        return {
+            "sense": args,
+            "allocate_pinv": bof,
+            "allocate_qp": (*bof, *qp),
+            "control_drones": (*bof, fext),
+            "prepare_readings": bof,
+            "apply_commands": (*bof, fext),
+            "step_pinv": (*args, fext),
+            "step_qp": (*args, fext, *qp),
+            "state_check": (q, v, self.buf, self.off),
+        }
+
+    def compile_plan(self) -> list[tuple[str, tuple[Any, ...]]]:
+        """What this scenario's step calls from Python, by name in :mod:`ct_pin.sim.step`.
+
+        Each with its arguments: the whole-step function of the allocation, or the parts
+        around a Python allocator or controller; and the divergence check.
+        """
+        calls = self._calls()
         alloc = int(self.flags[Flag.ALLOCATION])
         if self._fast == ALLOC_PINV:
-            todo.append((S.step_pinv, (*args, fext)))
+            entries = ["step_pinv"]
         elif self._fast == ALLOC_QP:
-            assert self._qp is not None
-            todo.append((S.step_qp, (*args, fext, *self._qp)))
+            entries = ["step_qp"]
         else:
-            todo.append((S.sense, args))
-            if alloc == ALLOC_PINV:
-                todo.append((S.allocate_pinv, parts))
-            elif alloc == ALLOC_QP:
-                assert self._qp is not None
-                todo.append((S.allocate_qp, (*parts, *self._qp)))
-            if self._drone_plugins is None:
-                todo.append((S.control_drones, (*parts, fext)))
-            else:
-                todo += [(S.prepare_readings, parts), (S.apply_commands, (*parts, fext))]
-        for fn, fn_args in todo:
-            fn.compile(tuple(numba.typeof(x) for x in fn_args))
+            allocate = {ALLOC_PINV: ["allocate_pinv"], ALLOC_QP: ["allocate_qp"]}.get(alloc, [])
+            drones = (
+                ["control_drones"]
+                if self._drone_plugins is None
+                else ["prepare_readings", "apply_commands"]
+            )
+            entries = ["sense", *allocate, *drones]
+        return [(name, calls[name]) for name in [*entries, "state_check"]]
+
+    def compile(self) -> None:
+        """Compile (or load from numba's cache) what this scenario's step calls, without running.
+
+        The first :meth:`step` would otherwise do it, inside the run's clock. Only what the
+        scenario uses (:meth:`compile_plan`).
+        """
+        import numba
+
+        for name, args in self.compile_plan():
+            getattr(S, name).compile(tuple(numba.typeof(x) for x in args))
 
     def step(self) -> int:
         """One control period; returns the divergence code of the new state (``S.CHECK_*``)."""
