@@ -42,7 +42,7 @@ from ct_pin.jit import njit
 from ct_pin.plant.dynamics import apply_thrusts
 from ct_pin.plant.sensors import measure_readings, sensor_wrenches
 from ct_pin.signals import object_state_arrays
-from ct_pin.sim.layout import N_STATS, Flag, Seg, Stat
+from ct_pin.sim.layout import Flag, Seg, Stat
 
 #: Divergence codes of :func:`state_check`.
 CHECK_OK, CHECK_NON_FINITE, CHECK_TILT, CHECK_BELOW_GROUND = 0, 1, 2, 3
