@@ -226,7 +226,7 @@ def test_diverging_run_keeps_log_summary_and_plots(
         "--set",
         "duration=2",
     ]
-    assert main(args) == 0
+    assert main(args) == 1  # diverged: exit status 1, with every file written
     summary = _check_run_dir(out)
     assert summary["exit_status"] == "diverged: payload below the ground plane"
     assert (out / "plots" / "overview.png").exists()
@@ -287,7 +287,7 @@ def test_ctrl_c_on_the_command_line(tmp_path: Path) -> None:
     proc.wait(timeout=WAIT_BUDGET_S)
     reader.join(timeout=WAIT_BUDGET_S)
     stderr = "".join(seen)
-    assert proc.returncode == 0, stderr
+    assert proc.returncode == 130, stderr
     summary = _check_run_dir(out)
     assert summary["exit_status"] == "interrupted"
     assert 0 < summary["duration_s"] < 600

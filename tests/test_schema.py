@@ -105,10 +105,20 @@ set_values = st.one_of(
 BASE = scenario_from_dict({}, "<dict>")
 
 
+def _same_modulo_paths(a: Scenario, b: Scenario) -> bool:
+    def strip(sc: Scenario) -> Scenario:
+        fz = dataclasses.replace(sc.controller.fuzzy, rules="")
+        return dataclasses.replace(
+            sc, urdf="", controller=dataclasses.replace(sc.controller, fuzzy=fz)
+        )
+
+    return strip(a) == strip(b)
+
+
 def _check(sc: Scenario) -> None:
     assert isinstance(sc, Scenario)
     again = scenario_from_dict(scenario_to_dict(sc), sc.source)  # a valid scenario round-trips
-    assert dataclasses.replace(again, urdf=sc.urdf) == sc
+    assert _same_modulo_paths(again, sc)  # path fields are saved absolute (scenario_to_dict)
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -284,3 +294,100 @@ def test_sweep_file_error_names_file_field_and_choices(tmp_path: Path) -> None:
     p.write_text(head + "grid: {duration: {linspace: [1, 2, 1e1]}}\n")
     spec = load_sweep(p)
     assert spec.max_final_error_m == 0.05 and spec.n_points == 10
+
+
+# ---------------------------------------------------------------------------- the whole loader
+NASTY_TEXT = st.sampled_from(
+    [
+        "duration: " + "[" * 3000 + "]" * 3000,
+        "{" * 2000,
+        "controller: " + "{a: " * 400 + "1" + "}" * 400,
+        "\x00\x01",
+        ": : :",
+        "base: base.yaml\nbase: base.yaml\n",
+        "duration: *nope\n",
+        "a: &x [*x]\n",
+        "!!python/object/apply:os.system [echo]\n",
+        "duration: 1e3\nseed: '7'\n",
+        "\ufeffduration: 2\n",
+        "- 1\n- 2\n",
+    ]
+)
+SET_ITEMS = st.one_of(
+    st.tuples(set_paths, set_values).map(lambda kv: f"{kv[0]}={kv[1]}"),
+    st.sampled_from(
+        [
+            "duration",
+            "=",
+            "=5",
+            "goal=" + "[" * 3000,
+            "controller={type: linear}",
+            "seed=-1",
+            "controller.fuzzy.rules=../nope.yaml",
+            "urdf=5",
+            "name=../../x",
+            "faults=[{}]",
+        ]
+    ),
+    st.text(max_size=20),
+)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    child=st.one_of(top_level.map(yaml.safe_dump), NASTY_TEXT, st.text(max_size=40)),
+    base=st.one_of(st.none(), top_level.map(yaml.safe_dump), NASTY_TEXT),
+    allocator=st.sampled_from([None, "qp", "weighted_pinv", "magic", "mod:Cls", ""]),
+    items=st.lists(SET_ITEMS, max_size=4),
+)
+def test_random_files_bases_and_set_strings_give_a_scenario_or_a_ct_pin_error(
+    child: str, base: str | None, allocator: str | None, items: list[str]
+) -> None:
+    """As ``ct-pin run FILE --allocator A --set ...`` loads: a YAML file (text, not a tree: it
+    may not even parse), perhaps built on a ``base:`` file, then ``--set`` strings."""
+    import tempfile
+
+    from ct_pin.experiments.loading import load_with_overrides
+
+    with tempfile.TemporaryDirectory() as d:
+        folder = Path(d)
+        path = folder / "child.yaml"
+        if base is not None:
+            (folder / "base.yaml").write_text(base, encoding="utf-8")
+            child = "base: base.yaml\n" + child if not child.startswith("base:") else child
+        path.write_text(child, encoding="utf-8")
+        try:
+            sc = load_with_overrides(path, allocator, items)
+        except CtPinError:
+            return
+        assert isinstance(sc, Scenario)
+        again = scenario_from_dict(scenario_to_dict(sc), sc.source)  # it saves and reloads
+        assert _same_modulo_paths(again, sc)
+
+
+def test_set_and_base_follow_one_merge_rule_and_base_paths_mean_the_base_folder(
+    tmp_path: Path,
+) -> None:
+    """Verified, not redone (the schema work): ``--set controller={type: linear}`` keeps the
+    other controller fields as ``base:`` does; a base file's relative ``rules:`` is its own."""
+    from ct_pin.experiments.loading import load_with_overrides
+
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    rules = (Path(__file__).parent.parent / "configs" / "fuzzy" / "paper_table1.yaml").read_text()
+    (lib / "rules.yaml").write_text(rules)
+    (lib / "base.yaml").write_text(
+        "controller: {thrust_law: feedforward, fuzzy: {rules: rules.yaml, grid: 101}}\n"
+    )
+    child = tmp_path / "child.yaml"
+    child.write_text("base: lib/base.yaml\ncontroller: {type: linear}\n")
+    via_base = load_scenario(child)
+    via_set = load_with_overrides(lib / "base.yaml", None, ["controller={type: linear}"])
+    for sc in (via_base, via_set):
+        c = sc.controller
+        assert (c.type, c.thrust_law, c.fuzzy.grid) == ("linear", "feedforward", 101)
+        assert (
+            Path(sc.controller.fuzzy.rules).resolve() == (lib / "rules.yaml").resolve()
+            or (Path(sc.source).parent / sc.controller.fuzzy.rules).resolve()
+            == (lib / "rules.yaml").resolve()
+        )

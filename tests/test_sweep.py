@@ -330,9 +330,98 @@ def test_table_survives_a_torn_last_line_and_refuses_another_sweep(tmp_path: Pat
 def test_cli_dry_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     parser = argparse.ArgumentParser(prog="ct-pin")
     register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["sweep", str(_tiny(tmp_path)), "--out", str(tmp_path), "--dry-run"])
+    out = str(tmp_path / "out")
+    args = parser.parse_args(["sweep", str(_tiny(tmp_path)), "--out", out, "--dry-run"])
     assert args.func(args) == 0
     assert "tiny: 6 points" in capsys.readouterr().out
     bad = parser.parse_args(["sweep", str(_tiny(tmp_path)), "--workers", "2", "--scheduler", "x"])
     with pytest.raises(CtPinError, match="--workers"):
         bad.func(bad)
+
+
+# ---------------------------------------------------------------------------- issue 15
+def _table_with(tmp_path: Path, mutate: Any) -> tuple[Path, Path]:
+    """A sweep folder whose results.csv holds one real row, then corrupted by ``mutate``."""
+    spec_path = _tiny(tmp_path)
+    out = tmp_path / "out"
+    spec = load_sweep(spec_path)
+    p = expand(spec, out, write_urdfs=False)[0]
+    t = ResultsTable(out / "results.csv", table_columns(spec))
+    from ct_pin.experiments.sweep.results import _row
+
+    t.append(_row(p, run_point(make_task(_short(p))), spec, 1))
+    t.close()
+    path = out / "results.csv"
+    path.write_bytes(mutate(path.read_bytes()))
+    return spec_path, out
+
+
+def _short(p: Any) -> Any:
+    import dataclasses
+
+    from ct_pin.config.scenario import replace_field
+
+    return dataclasses.replace(p, scenario=replace_field(p.scenario, "duration", 0.02))
+
+
+CORRUPTIONS = {
+    "binary garbage": lambda b: b"\xff\xfe\x00garbage\n" + b,
+    "an int column": lambda b: b.replace(b",0,", b",zero,", 1),
+    "a torn summary": lambda b: b.replace(b'"{', b'"{{', 1),
+    "a missing field": lambda b: b.rstrip(b"\n").rsplit(b",", 1)[0] + b"\n",
+    "an unclosed quote mid-file": lambda b: b + b'x,1,"unclosed\n' + b.splitlines(True)[1],
+}
+
+
+@pytest.mark.parametrize("how", list(CORRUPTIONS))
+def test_a_corrupt_results_table_is_one_line_on_resume_and_dry_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], how: str
+) -> None:
+    from ct_pin.cli.main import main
+
+    spec_path, out = _table_with(tmp_path, CORRUPTIONS[how])
+    before = (out / "results.csv").read_bytes()
+    for extra in (["--dry-run"], ["--workers", "1", "--quiet"], ["--report-only"]):
+        code = main(["sweep", str(spec_path), "--out", str(out), *extra])
+        err = capsys.readouterr().err
+        assert code == 2, (extra, err)
+        assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+        assert "results.csv: line" in err, err
+    assert (out / "results.csv").read_bytes() == before  # not "repaired" behind the user's back
+
+
+def test_a_torn_last_line_is_not_corruption(tmp_path: Path) -> None:
+    _, out = _table_with(tmp_path, lambda b: b + b'y,1,completed,true,"pin')
+    assert len(read_results(out / "results.csv")) == 1
+
+
+def test_sweep_refuses_a_folder_that_is_not_a_sweeps(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from ct_pin.cli.main import main
+
+    spec_path = _tiny(tmp_path)
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine\n")
+    for extra in (["--dry-run"], ["--workers", "1", "--quiet"]):
+        assert main(["sweep", str(spec_path), "--out", str(other), *extra]) == 2
+        err = capsys.readouterr().err
+        assert "not a sweep's folder" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+
+
+def test_a_custom_rule_file_is_identified_by_its_content_not_its_path(tmp_path: Path) -> None:
+    from ct_pin.config.scenario import load_scenario
+    from ct_pin.experiments.sweep import scenario_identity
+
+    ids = []
+    for folder in ("a", "b"):
+        d = tmp_path / folder
+        d.mkdir()
+        shutil.copy(ROOT / "configs" / "fuzzy" / "paper_table1.yaml", d / "rules.yaml")
+        (d / "s.yaml").write_text(f"base: {TUNED}\ncontroller: {{fuzzy: {{rules: rules.yaml}}}}\n")
+        ident = scenario_identity(load_scenario(d / "s.yaml"))
+        assert str(tmp_path) not in json.dumps(ident) and "rules_sha256" in ident
+        ids.append(ident)
+    assert ids[0] == ids[1]

@@ -328,8 +328,8 @@ def test_drones_may_differ_in_mass_and_arm_length(tmp_path: Path) -> None:
         ),
         (
             {"preset": "vertices", "vertices": [[0, 0], [1, 0], [0, 1], [1, 1]], "mass": 1},
-            "vertices",
-            "intersects itself",
+            "vertices[3]",
+            "touches or crosses edge 1-2",
         ),
         (
             {"preset": "rectangle", "size": [0.6, 0.4], "mass": 1, "drones": 3},
@@ -624,3 +624,55 @@ def test_register_adds_the_subcommand(tmp_path: Path) -> None:
     )
     with pytest.raises(CtPinError, match="--height"):
         bad.func(bad)  # ct-pin's main turns this into a one-line message and exit status 2
+
+
+# ---------------------------------------------------------------------------- issue 15
+NOT_SIMPLE = [
+    ("duplicate vertex", [[0, 0], [1, 0], [1, 0], [0, 1]], "vertices[2]", "coincide"),
+    ("duplicate, far apart", [[1, 1], [3, 1], [3, 3], [1, 1], [0, 2]], "vertices[3]", "coincide"),
+    ("zero-width spike", [[0, 0], [1, 0], [1, 1], [0.5, 1], [0.5, 2], [0.5, 1.0 + 1e-7], [0, 1]],
+     "vertices[4]", "folds back"),
+    ("spike along an edge", [[0, 0], [2, 0], [1, 0], [3, 0], [3, 1], [0, 1]], "vertices[1]",
+     "folds back"),
+    ("vertex touching an edge", [[0, 0], [2, 0], [2, 2], [1, 0], [0, 2]], "vertices[2]",
+     "touches or crosses"),
+    ("bow tie", [[0, 0], [1, 1], [1, 0], [0, 1]], "vertices[2]", "touches or crosses"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("vertices", "field", "words"), [c[1:] for c in NOT_SIMPLE], ids=[c[0] for c in NOT_SIMPLE]
+)
+def test_outlines_that_are_not_simple_polygons_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], vertices: list, field: str, words: str
+) -> None:
+    with pytest.raises(ShapeError) as info:
+        shape_from_dict({"preset": "vertices", "vertices": vertices, "mass": 1}, "s.yaml", "s")
+    assert info.value.field is not None and info.value.field.startswith(field)
+    assert words in info.value.detail
+    args = ["--vertices", *(f"{x},{y}" for x, y in vertices), "--mass", "1"]
+    assert make_urdf.main([*args, "--out", str(tmp_path / "x.urdf")]) == 2
+    err = capsys.readouterr().err
+    assert "--vertices" in err and "Traceback" not in err and len(err.splitlines()) == 1
+    assert not any(tmp_path.iterdir())
+
+
+def test_simple_outlines_stay_accepted() -> None:
+    from ct_pin.model.shapes import simple_polygon_problem
+
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    assert simple_polygon_problem(square) is None
+    collinear = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [0, 1]], float)  # a straight vertex
+    assert simple_polygon_problem(collinear) is None
+    l_shape = np.array([[0, 0], [0.6, 0], [0.6, 0.2], [0.2, 0.2], [0.2, 0.6], [0, 0.6]], float)
+    assert simple_polygon_problem(l_shape) is None
+    tiny = square * 1e-4  # tolerances scale with the outline
+    assert simple_polygon_problem(tiny) is None
+
+
+def test_two_explicit_mounts_on_one_point_are_refused() -> None:
+    data = {"preset": "rectangle", "size": [0.6, 0.4], "mass": 1,
+            "mounts": [[0, 0], [0.6, 0], [0.6, 0], [0, 0.4]]}  # fmt: skip
+    with pytest.raises(ShapeError, match="mounts 1 and 2 coincide") as info:
+        write_shape(data, Path("/nonexistent/never-written.urdf"))
+    assert info.value.field == "mounts[2]"

@@ -294,3 +294,48 @@ def test_refuses_non_robot_root_and_missing_file(tmp_path: Path) -> None:
     assert "expected <robot>" in err.detail
     with pytest.raises(UrdfError, match="file not found"):
         AssemblyModel(tmp_path / "absent.urdf")
+
+
+# ---------------------------------------------------------------------------- issue 15
+def _paper(tmp_path: Path, old: str, new: str) -> Path:
+    from tests.conftest import PAPER_URDF
+
+    text = PAPER_URDF.read_text()
+    assert old in text
+    text = text.replace(old, new).replace('"meshes/', f'"{PAPER_URDF.parent}/meshes/')
+    p = tmp_path / "x.urdf"
+    p.write_text(text)
+    return p
+
+
+def test_pinocchio_parser_messages_are_folded_into_one_error(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    bad = _paper(tmp_path, "</robot>", '<link name="lonely"/></robot>')
+    with pytest.raises(UrdfError, match=r"Two root links found: \[lonely\] and \[payload\]"):
+        AssemblyModel(bad)
+    assert capfd.readouterr().err == ""  # nothing of urdfdom's own "Error:" lines
+    import os
+
+    os.write(2, b"still stderr\n")  # fd 2 is ours again
+    assert capfd.readouterr().err == "still stderr\n"
+    good = _paper(tmp_path, "</robot>", "</robot>")
+    assert AssemblyModel(good).n == 3 and capfd.readouterr().err == ""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [
+        ('ixx="0.000786303155006858"', 'ixx="nan"', "finite"),
+        ('ixx="0.000786303155006858"', 'ixx="inf"', "finite"),
+        ('izz="0.00323444444444444"', 'izz="0"', "positive definite"),
+        ('filename="meshes/paper_triangle_payload.obj"', 'filename=""', 'filename=""'),
+        ('filename="meshes/paper_triangle_payload.obj"', 'filename="/"', "not found"),  # a dir
+    ],
+)
+def test_payload_inertia_and_meshes_are_checked_at_load(
+    tmp_path: Path, old: str, new: str, words: str
+) -> None:
+    with pytest.raises(UrdfError) as info:
+        AssemblyModel(_paper(tmp_path, old, new))
+    assert info.value.element == "link 'payload'" and words in str(info.value)

@@ -22,12 +22,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ct_pin.errors import CtPinError
+from ct_pin.errors import CtPinError, OutputError
+from ct_pin.io import make_dirs
 from ct_pin.model.shapes import (
     DRONE_TYPES,
     PRESETS,
@@ -97,7 +99,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--name", help="robot name (default: the shape file's name or --out's stem)")
     p.add_argument("--from-yaml", metavar="SHAPE.yaml", help="read the shape from a YAML file")
     g = p.add_argument_group("outline")
-    g.add_argument("--preset", choices=[x for x in PRESETS if x != "vertices"])
+    g.add_argument(
+        "--preset",
+        choices=[x for x in PRESETS if x != "vertices"],
+        help="the outline's kind (docs/shapes.md); --vertices gives any polygon instead",
+    )
     g.add_argument(
         "--sides",
         type=float,
@@ -273,7 +279,11 @@ def run(args: argparse.Namespace) -> int:
         UrdfError: the written URDF does not load (a generator bug, or a missing drone mesh).
     """
     shape = _shape_from_args(args)
-    path = write_shape(shape, args.out)
+    out = Path(args.out)
+    if os.path.isdir(out):
+        raise OutputError(f"{out}: is a directory; --out takes the URDF file to write", str(out))
+    make_dirs(out.parent)  # a file in the way or no permission: one line, nothing written
+    path = write_shape(shape, out)
     if args.no_check:
         print(f"wrote {path}")
         return 0
@@ -317,8 +327,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return run(args)
     except CtPinError as exc:
-        print(f"ct-pin make-urdf: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        print(f"ct-pin make-urdf: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return exc.exit_status
 
 
 if __name__ == "__main__":

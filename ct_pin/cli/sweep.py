@@ -7,9 +7,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ct_pin.errors import CtPinError
+from ct_pin.errors import EXIT_COMPLETED, EXIT_STATUS_TEXT, CtPinError, Terminated
 from ct_pin.experiments.sweep import (
     available_cores,
+    check_out_dir,
     default_out_dir,
     expand,
     load_sweep,
@@ -28,6 +29,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise CtPinError(f"--workers must be at least 1, got {args.workers}")
     if args.dry_run:
+        check_out_dir(out)
         points = expand(spec, out, write_urdfs=False)
         done = {r["id"] for r in read_results(out / "results.csv")}
         todo = sum(1 for p in points if p.id not in done)
@@ -35,10 +37,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             f"{spec.name}: {len(points)} points ({', '.join(spec.columns)}); "
             f"{len(points) - todo} finished in {out}, {todo} to run"
         )
-        return 0
+        return EXIT_COMPLETED
     if args.report_only:
+        check_out_dir(out)
         print(write_report(spec, out))
-        return 0
+        return EXIT_COMPLETED
     try:
         table = run_sweep(
             spec,
@@ -50,16 +53,18 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             retry_errors=args.retry_errors,
             progress=not args.quiet,
         )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        how = "terminated" if isinstance(exc, Terminated) else "interrupted"
         print(
-            f"sweep interrupted: finished runs are in {out / 'results.csv'}; run the same "
+            f"sweep {how}: finished runs are in {out / 'results.csv'}; run the same "
             "command again to resume",
             file=sys.stderr,
         )
         raise
-    print((out / "report.md").read_text() if (out / "report.md").is_file() else "")
+    report = out / "report.md"
+    print(report.read_text(encoding="utf-8", errors="replace") if report.is_file() else "")
     print(f"results: {table} (report.md, plots/, sweep.json in {out}/)")
-    return 0
+    return EXIT_COMPLETED  # every point asked for has its row, whatever the runs' verdicts
 
 
 def register(sub: Any) -> None:
@@ -69,6 +74,8 @@ def register(sub: Any) -> None:
         help="run a parameter sweep / Monte Carlo study on Dask (docs/sweeps.md)",
         description="Run a sweep file's points on a Dask cluster, append every finished run to "
         "OUT/results.csv and write OUT/report.md. Rerunning resumes where it stopped.",
+        epilog=EXIT_STATUS_TEXT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("sweep", help="sweep YAML (e.g. configs/sweeps/cg_offset_map.yaml)")
     p.add_argument(

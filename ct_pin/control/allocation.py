@@ -286,7 +286,16 @@ class _AllocationModel:
             np.repeat([limits.force_weight, limits.torque_weight], 3).astype(np.float64), n
         )
         self.pinv = pseudo_inverse(self.W)
-        self.wpinv = weighted_pseudo_inverse(self.W, self.weights)
+        try:
+            self.wpinv = weighted_pseudo_inverse(self.W, self.weights)
+        except AllocationError:
+            if np.linalg.matrix_rank(self.W) < 6:
+                raise  # the geometry: mounts on one line
+            raise AllocationError(
+                f"torque_weight / force_weight = {limits.torque_weight:g} / "
+                f"{limits.force_weight:g} makes the weighted grasp matrix numerically singular "
+                "(the mounts themselves are fine); keep the ratio within [1e-8, 1e8]"
+            ) from None
 
         self.A3 = np.zeros((n, 4, 6))
         self.C = np.zeros((4 * n, 3))

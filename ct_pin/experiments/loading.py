@@ -8,10 +8,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import yaml
-
 from ct_pin.config.scenario import Scenario, load_scenario, replace_field
-from ct_pin.errors import CtPinError
+from ct_pin.errors import ConfigError, CtPinError
+from ct_pin.io import parse_yaml
+
+
+def _short(text: str) -> str:
+    shown = repr(text)
+    return shown if len(shown) <= 60 else shown[:56] + " ..."
 
 
 def load_with_overrides(
@@ -37,8 +41,10 @@ def load_with_overrides(
             raise CtPinError(f"--set expects FIELD=VALUE (e.g. duration=5), got {item!r}")
         key, value = item.split("=", 1)
         try:
-            parsed = yaml.safe_load(value)
-        except yaml.YAMLError as exc:
-            raise CtPinError(f"--set {key}: cannot parse value {value!r}: {exc}") from None
+            parsed = parse_yaml(value, f"--set {key}")
+        except ConfigError as exc:
+            raise CtPinError(
+                f"--set {key}: cannot parse value {_short(value)}: {' '.join(exc.detail.split())}"
+            ) from None
         sc = replace_field(sc, key, parsed)
     return sc

@@ -409,23 +409,77 @@ def boundary_points(vertices: FloatArray, n: int, start: float = 0.0) -> FloatAr
     return np.asarray(v[idx] + t[:, None] * edges[idx], dtype=np.float64)
 
 
-def _is_simple_polygon(v: FloatArray) -> bool:
-    """No two non-adjacent edges of the closed polygon intersect."""
-    k = len(v)
+def _segment_distance(p: FloatArray, q: FloatArray, a: FloatArray, b: FloatArray) -> float:
+    """The shortest distance between the segments pq and ab (m); 0 when they touch or cross."""
 
-    def orient(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
-        return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+    def cross(o: FloatArray, u: FloatArray, w: FloatArray) -> float:
+        return float((u[0] - o[0]) * (w[1] - o[1]) - (u[1] - o[1]) * (w[0] - o[0]))
+
+    d1, d2, d3, d4 = cross(a, b, p), cross(a, b, q), cross(p, q, a), cross(p, q, b)
+    if ((d1 > 0 > d2) or (d1 < 0 < d2)) and ((d3 > 0 > d4) or (d3 < 0 < d4)):
+        return 0.0  # a proper crossing
+
+    def point_segment(x: FloatArray, u: FloatArray, w: FloatArray) -> float:
+        e = w - u
+        ee = float(e @ e)
+        t = 0.0 if ee == 0.0 else min(1.0, max(0.0, float((x - u) @ e) / ee))
+        return float(np.linalg.norm(x - (u + t * e)))
+
+    return min(point_segment(p, a, b), point_segment(q, a, b), point_segment(a, p, q),
+               point_segment(b, p, q))  # fmt: skip
+
+
+def simple_polygon_problem(v: FloatArray) -> tuple[str, str] | None:
+    """Why a closed outline is not a simple polygon, or None when it is one.
+
+    Simple: no two vertices coincide, no edge folds back onto the previous one (a zero-width
+    spike), and no edge touches or crosses an edge it is not adjacent to (which also catches a
+    vertex lying on another edge). Distances are compared with 1e-9 of the outline's size.
+
+    Returns:
+        ``(field, message)``: the vertex field (``vertices[3]``) and what is wrong.
+    """
+    v = np.asarray(v, dtype=np.float64)
+    k = len(v)
+    size = float(np.max(np.ptp(v, axis=0))) if k else 0.0
+    tol = 1e-9 * max(size, 1e-300)
+
+    def pt(i: int) -> str:
+        return f"({v[i][0]:g}, {v[i][1]:g})"
 
     for i in range(k):
-        a, b = v[i], v[(i + 1) % k]
         for j in range(i + 1, k):
-            if j == i or (j + 1) % k == i or (i + 1) % k == j:
-                continue
-            c, d = v[j], v[(j + 1) % k]
-            o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
-            if o1 * o2 < 0 and o3 * o4 < 0:
-                return False
-    return True
+            if float(np.linalg.norm(v[i] - v[j])) <= tol:
+                return (
+                    f"vertices[{j}]",
+                    f"vertices {i} and {j} coincide at {pt(i)}: a polygon visits each point once",
+                )
+    for i in range(k):
+        a, b, c = v[i - 1], v[i], v[(i + 1) % k]
+        e1, e2 = b - a, c - b
+        crs = float(e1[0] * e2[1] - e1[1] * e2[0])
+        if (
+            abs(crs) <= tol * (float(np.linalg.norm(e1)) + float(np.linalg.norm(e2)))
+            and float(e1 @ e2) < 0
+        ):
+            return (
+                f"vertices[{i}]",
+                f"the outline folds back at vertex {i} {pt(i)}: a zero-width spike",
+            )
+    for i in range(k):
+        p, q = v[i], v[(i + 1) % k]
+        for j in range(i + 1, k):
+            if j == i + 1 or (j + 1) % k == i:
+                continue  # adjacent edges share a vertex
+            a, b = v[j], v[(j + 1) % k]
+            if _segment_distance(p, q, a, b) <= tol:
+                return (
+                    f"vertices[{j}]",
+                    f"edge {j}-{(j + 1) % k} ({pt(j)} to {pt((j + 1) % k)}) touches or crosses "
+                    f"edge {i}-{(i + 1) % k} ({pt(i)} to {pt((i + 1) % k)}): the outline must "
+                    "not meet itself",
+                )
+    return None
 
 
 # ---------------------------------------------------------------------------- writing
@@ -808,8 +862,9 @@ class ShapeSpec:
             v = np.asarray(self.vertices, dtype=np.float64)
             if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3 or not np.all(np.isfinite(v)):
                 raise bad("vertices", "must be at least three finite (x, y) pairs (m)")
-            if not _is_simple_polygon(v):
-                raise bad("vertices", "the outline intersects itself")
+            problem = simple_polygon_problem(v)
+            if problem is not None:
+                raise bad(*problem)
             area = polygon_area(v)
             if not area > 1e-12:
                 raise bad(
@@ -913,6 +968,16 @@ def build_assembly(shape: ShapeSpec) -> AssemblySpec:
             )
     pts = pts - c3
     n = len(pts)
+    tol = 1e-9 * max(float(np.max(np.ptp(pts, axis=0))) if n else 0.0, 1e-300)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if float(np.linalg.norm(pts[i] - pts[j])) <= tol:
+                raise ShapeError(
+                    f"mounts {i} and {j} coincide at ({', '.join(f'{x:g}' for x in pts[i] + c3)})"
+                    " m: two drones cannot share one point",
+                    None,
+                    f"mounts[{j}]" if shape.mounts == "list" else "mounts",
+                )
     centred = pts - pts.mean(axis=0)
     if n < 3 or np.linalg.matrix_rank(centred, tol=1e-9) < 2:
         raise ShapeError(

@@ -12,9 +12,14 @@ and the spin directions, and checks both readings against each other.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
+import os
 import re
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -112,7 +117,7 @@ def _parse(
         name = el.get("name", "")
         where = f"link '{name}'"
         inertial = el.find("inertial")
-        meshes[name] = [m.get("filename", "") for m in el.findall("visual/geometry/mesh")]
+        meshes[name] = [m.get("filename", "") for m in el.iter("mesh")]
         if inertial is None:
             links[name] = None
             continue
@@ -139,6 +144,10 @@ def _parse(
         except ValueError as exc:
             raise UrdfError(f"<inertia> has a non-numeric entry: {exc}", spath, where) from exc
         I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if not np.all(np.isfinite(I)):
+            raise UrdfError(
+                f"<inertia> entries must be finite numbers (kg m^2), got {ie.attrib}", spath, where
+            )
         if np.any(np.linalg.eigvalsh(I) < -1e-12):
             raise UrdfError("<inertia> is not positive semi-definite", spath, where)
         links[name] = _Link(mass, o.translation.copy(), o.rotation.copy(), I)
@@ -162,6 +171,38 @@ def _parse(
             axis,
         )
     return root.get("name", path.stem), links, joints, meshes
+
+
+@contextlib.contextmanager
+def _captured_stderr() -> Iterator[Callable[[], list[str]]]:
+    """Capture what C/C++ code writes to file descriptor 2 inside the block.
+
+    Yields a function returning the captured lines (after the block). Where fd 2 cannot be
+    redirected (no such descriptor), nothing is captured.
+    """
+    lines: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:  # no fd 2: nothing to capture
+        yield lambda: lines
+        return
+    try:
+        tmp = tempfile.TemporaryFile(mode="w+b")
+    except OSError:  # no temporary file (a full disk): the parser speaks for itself
+        os.close(saved)
+        yield lambda: lines
+        return
+    with tmp:
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lambda: lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(tmp.read().decode("utf-8", "replace").splitlines())
 
 
 def payload_only_model(inertia: pin.Inertia, gravity: pin.Motion) -> pin.Model:
@@ -219,6 +260,14 @@ class AssemblyModel:
             raise UrdfError(
                 "the payload needs an <inertial> with a positive mass", spath, "link 'payload'"
             )
+        eig = np.linalg.eigvalsh(payload_link.inertia)
+        if not eig.min() > 1e-12 * max(1.0, float(eig.max())):
+            raise UrdfError(
+                "the payload's <inertia> must be positive definite (every principal moment > 0 "
+                f"kg m^2; the controllers invert it), got principal moments {eig.tolist()}",
+                spath,
+                "link 'payload'",
+            )
         child_joint = {j.child: j for j in joints.values()}
         if "payload" in child_joint:
             raise UrdfError(
@@ -238,10 +287,16 @@ class AssemblyModel:
             raise UrdfError(
                 f"drones must be numbered 1..n without gaps, found {drone_names}", spath
             )
-        for uri_list in meshes.values():
+        for owner, uri_list in meshes.items():
             for uri in uri_list:
-                if not resolve_mesh_uri(uri, self.urdf_path.parent).exists():
-                    owner = next(k for k, v in meshes.items() if uri in v)
+                if not uri.strip():
+                    raise UrdfError(
+                        '<mesh filename=""> names no file; give the mesh file, or drop the '
+                        "<visual> or <collision> element",
+                        spath,
+                        f"link '{owner}'",
+                    )
+                if not resolve_mesh_uri(uri, self.urdf_path.parent).is_file():
                     raise UrdfError(
                         f"mesh {uri!r} not found (package:// URIs resolve against "
                         f"{package_dirs()}; relative paths against the URDF's folder)",
@@ -279,10 +334,23 @@ class AssemblyModel:
                 )
 
         # --- Pinocchio model of the whole rigid assembly.
-        try:
-            self.model = pin.buildModelFromUrdf(spath, pin.JointModelFreeFlyer())
-        except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
-            raise UrdfError(f"Pinocchio could not load it: {exc}", spath) from exc
+        failure: str | None = None
+        with _captured_stderr() as said:
+            try:
+                self.model = pin.buildModelFromUrdf(spath, pin.JointModelFreeFlyer())
+            except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
+                failure = " ".join(str(exc).split())
+        if failure is not None:
+            # urdfdom writes its reason ("Error: ...") to the C stderr: put it in our one line
+            reasons = [
+                " ".join(line.split()).removeprefix("Error: ").strip()
+                for line in said()
+                if line.strip().startswith("Error:")
+            ]
+            detail = "; ".join(r for r in reasons if r) or failure
+            raise UrdfError(f"Pinocchio could not load it: {detail}", spath) from None
+        for line in said():  # anything else the parser said (warnings) still reaches the user
+            print(line, file=sys.stderr)
         self.model.gravity = pin.Motion(np.array([0, 0, -gravity, 0, 0, 0]))
         self.data = self.model.createData()
         if self.model.nv != 6:

@@ -1,12 +1,17 @@
 """Running a scenario: the step loop of :class:`~ct_pin.sim.loop.Simulation`, its log and summary.
 
-:func:`run` writes a run directory (``config.yaml``, ``log.npz``, ``summary.json``) and never
-loses it: a diverging run or Ctrl-C stops the loop, and what was simulated so far is written.
+:func:`run` writes a run directory (``config.yaml``, ``summary.json``, ``log.npz``) and never
+loses it: a diverging run, Ctrl-C or SIGTERM stops the loop, and what was simulated so far is
+written. Before anything is written the scenario is built (bad input fails there) and the log is
+checked to fit in memory and on the disk (:func:`check_fits`). The directory is one
+transaction (:class:`~ct_pin.io.RunDirectory`): built in a hidden sibling, moved into place when
+complete, or marked ``INCOMPLETE`` when a file could not be written (a full disk).
 """
 
 from __future__ import annotations
 
 import enum
+import re
 import sys
 import time
 from collections.abc import Callable
@@ -17,8 +22,23 @@ from typing import Any
 import numpy as np
 
 from ct_pin.config.scenario import Scenario, scenario_to_dict
-from ct_pin.errors import SimulationError
-from ct_pin.io import write_json, write_npz, write_yaml
+from ct_pin.errors import (
+    AllocationError,
+    ConfigError,
+    OutputError,
+    RunFailedError,
+    SimulationError,
+    Terminated,
+)
+from ct_pin.io import (
+    RunDirectory,
+    available_memory,
+    deferred_signals,
+    free_disk,
+    write_json,
+    write_npz,
+    write_yaml,
+)
 from ct_pin.jit import CompileWatch
 from ct_pin.model.urdf import AssemblyModel
 from ct_pin.sim import step as S  # noqa: N812
@@ -35,6 +55,7 @@ class ExitStatus(enum.StrEnum):
     NON_FINITE = "diverged: non-finite state"
     BELOW_GROUND = "diverged: payload below the ground plane"
     INTERRUPTED = "interrupted"
+    TERMINATED = "terminated"
     ERROR = "error"
 
 
@@ -108,15 +129,105 @@ def summarize(
     }
 
 
+def _path_component(name: str) -> str:
+    """``name`` as one file name: no separators, no leading dots (never a path out of root)."""
+    safe = re.sub(r"[^\w.+-]+", "_", name).lstrip(".")
+    return safe or "scenario"
+
+
 def default_out_dir(sc: Scenario, root: str | Path = "runs") -> Path:
-    """``runs/<scenario>-<YYYYmmdd-HHMMSS>/`` (with a suffix if it exists)."""
+    """``runs/<scenario>-<YYYYmmdd-HHMMSS>/`` (with a suffix if it exists), always inside root.
+
+    :func:`run` with ``unique=True`` takes the next suffix if another run claims it first.
+    """
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    base = Path(root) / f"{sc.name}-{stamp}"
+    base = Path(root) / f"{_path_component(sc.name)}-{stamp}"
     out, k = base, 1
     while out.exists():
         k += 1
         out = Path(f"{base}-{k}")
     return out
+
+
+def _gib(n: float) -> str:
+    """A size in bytes as MiB, GiB or TiB."""
+    for unit, scale in (("TiB", 2**40), ("GiB", 2**30)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{n / 2**20:.3g} MiB"
+
+
+def log_bytes(sc: Scenario, n: int) -> int:
+    """The size of a run's log in memory (and, uncompressed, in ``log.npz``) (bytes).
+
+    Args:
+        sc: the scenario (``duration``, ``rates.control_hz``, ``rates.log_hz``).
+        n: the number of drones.
+    """
+    steps = round(sc.duration * sc.rates.control_hz)
+    decim = max(1, round(sc.rates.control_hz / sc.rates.log_hz))
+    per_sample = sum(a.nbytes for a in RunLog(n, 1).a.values())
+    return (steps // decim + 2) * per_sample
+
+
+#: Bytes per FL surface node while the surface is built and packed (float64 copies).
+SURFACE_BYTES_PER_NODE = 48
+
+
+def check_fits(sc: Scenario, n: int, out_dir: str | Path | None = None) -> None:
+    """Refuse, before anything is written, a run whose log or FL surface cannot fit.
+
+    The log's size follows from ``duration``, ``rates.log_hz`` and the number of drones
+    (:func:`log_bytes`); it must fit in the memory available and (uncompressed, an upper bound
+    of ``log.npz``) on the disk of ``out_dir``. The FL surface takes about
+    :data:`SURFACE_BYTES_PER_NODE` bytes per node (``controller.fuzzy.grid`` squared).
+
+    Raises:
+        ConfigError: naming the scenario file and the field to change.
+    """
+    need_log = log_bytes(sc, n)
+    grid = sc.controller.fuzzy.grid
+    need_surface = SURFACE_BYTES_PER_NODE * grid * grid if sc.controller.type == "fuzzy" else 0
+    memory = available_memory()
+    if memory is not None and need_surface > memory:
+        raise ConfigError(
+            f"a {grid} x {grid} FL surface needs about {_gib(need_surface)} of memory, more than "
+            f"the {_gib(memory)} available; use fewer grid points (default 401)",
+            sc.source or None,
+            "controller.fuzzy.grid",
+        )
+    where = (
+        f"a {sc.duration:g} s run logged at rates.log_hz = {sc.rates.log_hz:g} Hz with {n} "
+        f"drones needs about {_gib(need_log)} for its log"
+    )
+    if memory is not None and need_log + need_surface > memory:
+        raise ConfigError(
+            f"{where}, more than the {_gib(memory)} of memory available; shorten the run or "
+            "lower rates.log_hz",
+            sc.source or None,
+            "duration",
+        )
+    if out_dir is not None:
+        free = free_disk(out_dir)
+        if free is not None and need_log > free:
+            raise ConfigError(
+                f"{where} (uncompressed), more than the {_gib(free)} free on the disk of "
+                f"{out_dir}; shorten the run, lower rates.log_hz or choose another --out",
+                sc.source or None,
+                "duration",
+            )
+
+
+def build(sc: Scenario, model: AssemblyModel | None = None) -> Simulation:
+    """The :class:`Simulation` of a scenario; an allocator that cannot be built names the file.
+
+    Raises:
+        ConfigError, UrdfError: bad input (the scenario file and field, or the URDF element).
+    """
+    try:
+        return Simulation(sc, model)
+    except AllocationError as exc:
+        raise ConfigError(str(exc), sc.source or None, "allocator") from None
 
 
 _EXIT_BY_CODE = {
@@ -182,25 +293,72 @@ def run(
     progress: bool = False,
     on_step: Callable[[Simulation, StepRecord], None] | None = None,
     model: AssemblyModel | None = None,
+    *,
+    replace: bool = False,
+    unique: bool = False,
+    finish: Callable[[Path], None] | None = None,
 ) -> RunResult:
     """Simulate a scenario to its end (or until it diverges or is interrupted).
 
     Args:
         sc: the scenario.
-        out_dir: where to write ``config.yaml``, ``log.npz`` and ``summary.json`` (None: keep
-            everything in memory only).
+        out_dir: the run directory to write (``config.yaml``, ``summary.json``, ``log.npz``;
+            None: keep everything in memory only). It is built aside and moved into place when
+            complete (:class:`~ct_pin.io.RunDirectory`).
         progress: show a progress bar on stderr.
         on_step: called after every control step (live viewers); must be cheap.
         model: a preloaded assembly model.
+        replace: replace a non-empty ``out_dir`` (``--force``); otherwise it is refused.
+        unique: ``out_dir`` is a default path: take ``out_dir-2``, ... if it is taken.
+        finish: called with the directory being written once the results are in it, before it
+            is moved into place (the command line writes the plots there). Ctrl-C inside it
+            keeps the complete run and is raised again afterwards.
 
     Returns:
-        The summary, the log and the output directory.
+        The summary, the log and the run directory's final path.
+
+    Raises:
+        ConfigError, UrdfError: bad input; nothing was written.
+        OutputError: ``out_dir`` cannot be written (a file, a read-only or full disk, in use,
+            not empty without ``replace``); nothing was written.
+        RunFailedError: the loop raised, or a result file could not be written (a full disk);
+            what could be written is in the directory, marked ``INCOMPLETE`` if a file is
+            missing.
     """
-    out = Path(out_dir) if out_dir is not None else None
-    sim = Simulation(sc, model)  # bad input fails here, before anything is written
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        write_yaml(out / "config.yaml", scenario_to_dict(sc))
+    target = Path(out_dir) if out_dir is not None else None
+    am = model or AssemblyModel(sc.urdf_path)
+    check_fits(sc, am.n, target)
+    sim = build(sc, am)  # bad input fails here, before anything is written
+    rd: RunDirectory | None = None
+    if target is not None:
+        rd = RunDirectory(target, replace=replace, unique=unique)
+        try:
+            with deferred_signals():
+                rd.open()
+                write_yaml(rd.work / "config.yaml", scenario_to_dict(sc))
+        except OutputError as exc:  # nothing is kept: name the directory the user asked for
+            work = rd.work
+            rd.discard()
+            raise OutputError(str(exc).replace(str(work), str(rd.path)), str(rd.path)) from None
+        except BaseException:  # Ctrl-C before the flight: nothing worth keeping
+            rd.discard()
+            raise
+    try:
+        return _fly(sc, sim, rd, progress, on_step, finish)
+    finally:
+        if rd is not None:
+            rd.release()
+
+
+def _fly(
+    sc: Scenario,
+    sim: Simulation,
+    rd: RunDirectory | None,
+    progress: bool,
+    on_step: Callable[[Simulation, StepRecord], None] | None,
+    finish: Callable[[Path], None] | None,
+) -> RunResult:
+    """The loop of :func:`run`, then its summary and its files."""
     n = sim.n
     control_hz = sc.rates.control_hz
     steps = round(sc.duration * control_hz)
@@ -211,22 +369,24 @@ def run(
         from tqdm import tqdm
 
         bar = tqdm(total=steps, unit="step", desc=sc.name, mininterval=0.5, leave=False)
-    with CompileWatch(on_first=_compile_notice(sc, bar)) as compiling:
-        sim.compile()  # before the clock starts: reported apart (compile_time_s)
     status = ExitStatus.COMPLETED
     crash: Exception | None = None
-    wall0 = time.perf_counter()
+    compiling = CompileWatch(on_first=_compile_notice(sc, bar))
+    wall0: float | None = None
     try:
+        with compiling:
+            sim.compile()  # before the clock starts: reported apart (compile_time_s)
+        wall0 = time.perf_counter()
         status = _loop(sim, steps, decim, log, on_step, bar)
-    except KeyboardInterrupt:
-        status = ExitStatus.INTERRUPTED
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM in the command line
+        status = ExitStatus.TERMINATED if isinstance(exc, Terminated) else ExitStatus.INTERRUPTED
     except Exception as exc:  # a bug or a numerical failure: save what we have, then re-raise
         status = ExitStatus.ERROR
         crash = exc
     finally:
         if bar is not None:
             bar.close()
-    wall = time.perf_counter() - wall0
+    wall = time.perf_counter() - wall0 if wall0 is not None else 0.0
     st = sim.stats
     stats: dict[str, Any] = {
         "steps": int(st[Stat.STEPS]),
@@ -240,7 +400,8 @@ def run(
     }
     # Keep the last step, unless the run stopped inside one (an exception, Ctrl-C): that
     # step's signals are only partly written, so the log ends at the last logged step.
-    if sim.steps_taken > 0 and status not in (ExitStatus.ERROR, ExitStatus.INTERRUPTED):
+    stopped_inside = (ExitStatus.ERROR, ExitStatus.INTERRUPTED, ExitStatus.TERMINATED)
+    if sim.steps_taken > 0 and status not in stopped_inside:
         rec = sim.record()
         if log.i == 0 or log.a["t"][log.i - 1] != rec.t:
             log.append(rec)
@@ -257,23 +418,79 @@ def run(
     summary["loop"] = sim.describe()
     if crash is not None:
         summary["exit_status"] = f"{ExitStatus.ERROR}: {type(crash).__name__}: {crash}"
-    if out is not None:
-        write_npz(out / "log.npz", arrays)
-        write_json(out / "summary.json", summary)
+    out = _write_results(rd, summary, arrays, finish) if rd is not None else None
     if crash is not None:
-        raise SimulationError(
+        raise RunFailedError(
             f"the run stopped with {type(crash).__name__}: {crash}"
-            + (f" (log and summary kept in {out})" if out is not None else "")
+            + (f" (log and summary kept in {out})" if out is not None else ""),
+            summary,
+            out,
         ) from crash
     return RunResult(summary, arrays, out)
 
 
+def _write_results(
+    rd: RunDirectory,
+    summary: dict[str, Any],
+    arrays: dict[str, np.ndarray],
+    finish: Callable[[Path], None] | None,
+) -> Path:
+    """Write summary.json (small and vital: first), then log.npz; run ``finish``; commit.
+
+    Signals wait until the files are written. A file that cannot be written (a full disk) does
+    not stop the others; the directory is then moved into place marked ``INCOMPLETE`` and a
+    :class:`RunFailedError` says, in one line, what is missing.
+    """
+    failed: list[tuple[str, OutputError]] = []
+    with deferred_signals():
+        for name, write in (
+            ("summary.json", lambda p: write_json(p, summary)),
+            ("log.npz", lambda p: write_npz(p, arrays)),
+        ):
+            try:
+                write(rd.work / name)
+            except OutputError as exc:
+                failed.append((name, exc))
+    interrupted: KeyboardInterrupt | None = None
+    if finish is not None and not failed:
+        try:
+            finish(rd.work)
+        except KeyboardInterrupt as stop:  # the run is complete: keep it, then stop
+            interrupted = stop
+    missing = [name for name, _ in failed]
+    work = rd.work
+    with deferred_signals():
+        out = rd.commit(
+            complete=not failed,
+            why=f"{', '.join(missing)} could not be written ({failed[0][1]})" if failed else "",
+        )
+    if failed:
+        first = failed[0][1]
+        written = ["config.yaml"] + [f for f in ("summary.json", "log.npz") if f not in missing]
+        reason = str(first).replace(str(work), str(out))
+        raise RunFailedError(
+            f"{reason}; {out} is incomplete (marked INCOMPLETE): it has {', '.join(written)}, "
+            f"not {', '.join(missing)}",
+            summary,
+            out,
+        )
+    if interrupted is not None:
+        raise interrupted
+    return out
+
+
 __all__ = [
+    "SURFACE_BYTES_PER_NODE",
     "ExitStatus",
+    "RunFailedError",
     "RunLog",
     "RunResult",
     "Simulation",
     "SimulationError",
+    "build",
+    "check_fits",
+    "default_out_dir",
+    "log_bytes",
     "run",
     "summarize",
 ]

@@ -34,6 +34,7 @@ The command line (``ct-pin sweep``) is :mod:`ct_pin.cli.sweep`.
 from ct_pin.experiments.sweep.execute import (
     LOCAL_WORKER_CONFIG,
     available_cores,
+    check_out_dir,
     default_out_dir,
     run_sweep,
 )
@@ -72,6 +73,7 @@ __all__ = [
     "SweepSpec",
     "Variable",
     "available_cores",
+    "check_out_dir",
     "default_out_dir",
     "expand",
     "is_success",

@@ -24,32 +24,54 @@ from ct_pin.config.scenario import (
     Scenario,
     scenario_to_dict,
 )
-from ct_pin.errors import CtPinError
+from ct_pin.errors import CtPinError, OutputError, RunFailedError, Terminated
 from ct_pin.experiments.sweep.expand import Point, expand
 from ct_pin.experiments.sweep.report import write_report
 from ct_pin.experiments.sweep.results import ResultsTable, _row, read_results, table_columns
 from ct_pin.experiments.sweep.spec import SweepSpec, load_sweep
 from ct_pin.experiments.sweep.tasks import make_task, run_point, warm_up
-from ct_pin.io import write_json, write_npz, write_yaml
+from ct_pin.io import (
+    FileLock,
+    RunDirectory,
+    make_dirs,
+    output_error,
+    write_json,
+    write_npz,
+    write_yaml,
+)
+
+
+def check_out_dir(out: Path) -> None:
+    """A folder a sweep may write into: absent, empty, or one a sweep wrote (it resumes).
+
+    Raises:
+        OutputError: a file, under a file, or a non-empty folder that is not a sweep's.
+    """
+    if os.path.lexists(out) and not os.path.isdir(out):
+        raise OutputError(f"{out}: exists and is not a directory", str(out))
+    for parent in out.parents:
+        if os.path.lexists(parent) and not os.path.isdir(parent):
+            raise OutputError(f"{out}: cannot create the directory: {parent} is a file", str(out))
+    if os.path.isdir(out):
+        try:
+            entries = set(os.listdir(out))
+        except OSError as exc:
+            raise output_error(exc, out, "cannot read") from None
+        if entries and not entries & {"sweep.json", "results.csv"}:
+            raise OutputError(
+                f"{out}: not empty and not a sweep's folder (no sweep.json or results.csv); "
+                "choose another --out",
+                str(out),
+            )
 
 
 @contextlib.contextmanager
 def _lock(out: Path) -> Iterator[None]:
     """One sweep process per output folder at a time."""
-    out.mkdir(parents=True, exist_ok=True)
-    fh = open(out / ".lock", "w")
-    try:
-        try:
-            import fcntl
-
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except ImportError:  # pragma: no cover - not POSIX
-            pass
-        except OSError:
-            raise CtPinError(f"{out}: another sweep is writing into this folder") from None
+    check_out_dir(out)
+    make_dirs(out)
+    with FileLock(out / ".lock", f"{out}: another sweep is writing into this folder"):
         yield
-    finally:
-        fh.close()
 
 
 def default_out_dir(spec: SweepSpec, root: str | Path = "runs/sweeps") -> Path:
@@ -100,11 +122,19 @@ def _read_manifest(path: Path) -> dict[str, Any] | None:
 
 
 def _write_log_dir(run_dir: Path, sc: Scenario, out: Mapping[str, Any]) -> None:
-    write_yaml(run_dir / "config.yaml", scenario_to_dict(sc))
-    if "log" in out:
-        write_npz(run_dir / "log.npz", out["log"])
-    if "summary" in out:
-        write_json(run_dir / "summary.json", out["summary"])
+    """A point's run directory (``runs/<id>/``), one transaction like ``ct-pin run``'s.
+
+    Written before the point's row: killed in between, the point runs again on resume and
+    replaces it. A failed point's directory holds its config and is marked ``INCOMPLETE``.
+    """
+    with RunDirectory(run_dir, replace=True) as rd:
+        write_yaml(rd.work / "config.yaml", scenario_to_dict(sc))
+        if "summary" in out:
+            write_json(rd.work / "summary.json", out["summary"])
+        if "log" in out:
+            write_npz(rd.work / "log.npz", out["log"])
+        complete = "summary" in out and "log" in out
+        rd.commit(complete=complete, why=str(out.get("error", "no log")))
 
 
 def _start_client(workers: int | None, scheduler: str | None) -> tuple[Any, Any, str]:
@@ -251,6 +281,9 @@ def run_sweep(
             todo = todo[: max(0, max_runs)]
         manifest_path = out / "sweep.json"
         manifest = _manifest(spec, points, _read_manifest(manifest_path))
+        for old in manifest["sessions"]:  # we hold the lock: a session still running was killed
+            if isinstance(old, dict) and old.get("status") == "running":
+                old["status"] = "killed"
         session = len(manifest["sessions"]) + 1
         sess: dict[str, Any] = {
             "session": session,
@@ -283,13 +316,25 @@ def run_sweep(
                     on_result,
                 )
             sess["status"] = "completed"
+        except Terminated:
+            sess["status"] = "terminated"
+            raise
+        except OutputError as exc:  # a full disk: every finished row is in the table
+            sess["status"] = "failed"
+            raise RunFailedError(
+                f"{exc}; the finished runs are in {table_path}: free some space and run the same "
+                "command again to resume"
+            ) from None
         except BaseException:
             sess["status"] = "interrupted"
             raise
         finally:
             table.close()
             sess["ended"] = time.strftime("%Y-%m-%dT%H:%M:%S")
-            write_json(manifest_path, manifest)
+            try:
+                write_json(manifest_path, manifest)
+            except OutputError as exc:  # the table is what matters; say so, do not mask
+                print(f"warning: {exc}", file=sys.stderr)
             if report:
                 try:
                     write_report(spec, out, points)
@@ -384,9 +429,9 @@ def _execute(
             except Exception as exc:  # a worker died, the task was lost, ...
                 res = {"id": p.id, "error": f"{type(exc).__name__}: {exc}"}
             row = _row(p, res, spec, session)
-            table.append(row)
-            if logs:
+            if logs:  # before the row: see _write_log_dir
                 _write_log_dir(out / "runs" / p.id, p.scenario, res)
+            table.append(row)
             sess["ran"] += 1
             if "error" in res:
                 sess["errors"] += 1

@@ -115,6 +115,13 @@ def scenario_identity(sc: Scenario, with_urdf: bool = True) -> dict[str, Any]:
         out["urdf_sha256"] = _file_sha(sc.urdf_path)
     rules = sc.controller.fuzzy.rules
     if rules != "paper":
+        # the content identifies the rule file, not its (absolute, checkout-dependent) path
+        fuzzy = out.get("controller", {}).get("fuzzy", {})
+        fuzzy.pop("rules", None)
+        if "controller" in out and "fuzzy" in out["controller"] and not fuzzy:
+            del out["controller"]["fuzzy"]
+        if "controller" in out and not out["controller"]:
+            del out["controller"]
         out["rules_sha256"] = _file_sha(_rules_path(sc))
     return out
 

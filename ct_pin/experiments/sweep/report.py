@@ -14,7 +14,7 @@ import numpy as np
 from ct_pin.experiments.sweep.expand import Point, _canon, expand
 from ct_pin.experiments.sweep.results import is_success, read_results
 from ct_pin.experiments.sweep.spec import SweepSpec
-from ct_pin.io import write_text
+from ct_pin.io import atomic_file, make_dirs, write_text
 
 
 def _group_of(row: Mapping[str, Any], point: Point, group_by: Sequence[str]) -> str:
@@ -250,8 +250,7 @@ def _plots(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    pdir = out / "plots"
-    pdir.mkdir(parents=True, exist_ok=True)
+    pdir = make_dirs(out / "plots")
     files: list[Path] = []
     me = spec.max_final_error_m
     for ax in axes:
@@ -280,8 +279,7 @@ def _plots(
         fig.suptitle(f"{spec.name}: against {ax.name}")
         fig.tight_layout()
         f = pdir / f"vs_{_slug(ax.column)}.png"
-        fig.savefig(f, dpi=110)
-        plt.close(fig)
+        _save_png(plt, fig, f, dpi=110)
         files.append(f)
     num = [a for a in axes if a.numeric and not a.binned and a.grid]
     if len(num) >= 2:
@@ -367,9 +365,16 @@ def _success_map(
         fig.colorbar(im, ax=list(axs[0]), label="success rate", shrink=0.9)
     fig.suptitle(f"{spec.name}: success map (cell text: median settle time [s], x: failed)")
     f = pdir / "success_map.png"
-    fig.savefig(f, dpi=120, bbox_inches="tight")
-    plt.close(fig)
+    _save_png(plt, fig, f, dpi=120, bbox_inches="tight")
     return f
+
+
+def _save_png(plt: Any, fig: Any, path: Path, **options: Any) -> None:
+    """Write a figure as a PNG atomically (an interrupted plot leaves no truncated file)."""
+    try:
+        atomic_file(path, lambda fh: fig.savefig(fh, format="png", **options))
+    finally:
+        plt.close(fig)
 
 
 def _axis_label(ax: _Axis) -> str:
