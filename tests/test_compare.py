@@ -43,7 +43,7 @@ def test_compare_writes_table_json_and_plots(
     assert "| exit status |" in table and "`qp`" in table and "| exit status |" in printed
     assert (out / "plots" / "comparison.png").stat().st_size > 10_000
     # one offline page with every allocator's run: larger than the replay of one run alone
-    from viz.replay import replay
+    from ct_pin.viz.replay import replay
 
     single = tmp_path / "single.html"
     replay([out / "qp"], html=single, wait=False)

@@ -4,8 +4,9 @@
 #
 #   ct-pin sweep configs/sweeps/cg_offset_map.yaml            # 98 runs of 30 s
 #
-# About 25 s on this 2-core machine with 2 workers (a QP run costs ~0.6 s, a pinv run less: those
-# that diverge stop early). Output: runs/sweeps/cg_offset_map/ (report.md, plots/success_map.png).
+# Measured 1 min 48 s on this 2-core machine with 2 workers while other jobs shared the cores
+# (load average 2.4 to 4.4; a QP run took ~3 s, a pinv run ~0.5 s: those that diverge stop early);
+# faster on idle cores. Output: runs/sweeps/cg_offset_map/ (report.md, plots/success_map.png).
 # The base shape reproduces urdf/heavy_offset.urdf exactly; the grid contains its CG (0.2, -0.05).
 name: cg_offset_map
 description: >

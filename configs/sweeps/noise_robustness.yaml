@@ -4,7 +4,8 @@
 #
 #   ct-pin sweep configs/sweeps/noise_robustness.yaml         # 40 runs of 30 s
 #
-# About 15 s on this 2-core machine with 2 workers. Output: runs/sweeps/noise_robustness/.
+# Measured 55 s on this 2-core machine with 2 workers while other jobs shared the cores (load
+# average 3.7 to 4.4; ~2 s per run); faster on idle cores. Output: runs/sweeps/noise_robustness/.
 name: noise_robustness
 description: >
   paper_triangle_tuned with Gaussian F/T noise on every force component (std 0 to 32 N) and every

@@ -8,6 +8,7 @@ degrees. ``docs/config.md`` documents every field.
 from __future__ import annotations
 
 import dataclasses
+import os
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -424,6 +425,8 @@ class Scenario:
                     f"goal.position[{axis}] = {g} lies outside the workspace "
                     f"[{lo}, {hi}] (limits.workspace_min/max)",
                 )
+        _check_name(self.name)
+        _check_rotor_limits(self)
 
     @property
     def urdf_path(self) -> Path:
@@ -442,6 +445,56 @@ class Scenario:
     def substeps(self) -> int:
         """Plant steps per control step."""
         return round(self.rates.sim_hz / self.rates.control_hz)
+
+
+#: ``allocator.torque_weight / allocator.force_weight`` must lie within these bounds: beyond,
+#: the weighted grasp matrix is numerically singular (the allocation cannot be computed).
+WEIGHT_RATIO_RANGE = (1e-8, 1e8)
+
+
+def _check_name(name: str) -> None:
+    """``name`` names the default run directory: one plain file name, never a path."""
+    if (
+        not name
+        or name in (".", "..")
+        or name.startswith(".")
+        or any(c in name for c in "/\\\0")
+        or not name.isprintable()
+    ):
+        raise InvalidError(
+            "name",
+            "must be a plain name (it names the run directory runs/<name>-<time>/): no '/', "
+            f"'\\', leading '.' or control characters, got {name!r}",
+        )
+
+
+def _check_rotor_limits(sc: Scenario) -> None:
+    """The rotor limits against what other sections ask of them."""
+    r, a = sc.rotors, sc.allocator
+    half = 0.5 * (r.thrust_max - r.thrust_min)
+    if not a.margin < half:
+        raise InvalidError(
+            "allocator.margin",
+            f"must be less than half the rotor thrust range rotors.thrust_min..thrust_max = "
+            f"[{r.thrust_min:g}, {r.thrust_max:g}] N, i.e. < {half:g} N, got {a.margin:g} "
+            "(lower the margin or raise rotors.thrust_max)",
+        )
+    ratio = a.torque_weight / a.force_weight
+    lo, hi = WEIGHT_RATIO_RANGE
+    if not lo <= ratio <= hi:
+        raise InvalidError(
+            "allocator.torque_weight",
+            f"torque_weight / force_weight = {a.torque_weight:g} / {a.force_weight:g} = "
+            f"{ratio:.3g} must lie in [{lo:g}, {hi:g}]: beyond, the weighted grasp matrix is "
+            "numerically singular",
+        )
+    for i, f in enumerate(sc.faults):
+        if f.kind == "rotor_stuck" and f.thrust > r.thrust_max:
+            raise InvalidError(
+                f"faults[{i}].thrust",
+                f"a stuck rotor's thrust must be at most rotors.thrust_max = {r.thrust_max:g} N "
+                f"(a rotor cannot give more), got {f.thrust:g}",
+            )
 
 
 # ---------------------------------------------------------------------------- loading
@@ -503,10 +556,72 @@ def load_scenario(path: str | Path) -> Scenario:
     return scenario_from_dict(_resolve_base(p), str(p))
 
 
-def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
-    """The scenario as plain data (enough to rerun); the URDF path is made absolute."""
+def _repository_root(path: Path) -> Path | None:
+    """The checkout a file lies in: its nearest ancestor folder holding ``.git``, or None."""
+    for folder in path.parents:
+        if (folder / ".git").exists():
+            return folder
+    return None
+
+
+def saved_path(value: str, folder: Path, relative_to: str | Path | None = None) -> str:
+    """How a path field is written out (``config.yaml``) so that it names the same file.
+
+    The one rule for every path field (``urdf``, ``controller.fuzzy.rules``): a relative value
+    is first resolved against ``folder`` (the scenario file's); the result is written relative
+    to ``relative_to`` (the folder the data is saved in, a run directory) when the file and that
+    folder lie in the same repository checkout (an ancestor with ``.git``), else absolute.
+
+    Args:
+        value: the field's value.
+        folder: the folder relative values are relative to.
+        relative_to: where the data will be saved; None: always absolute.
+    """
+    p = Path(value)
+    target = (p if p.is_absolute() else folder / p).resolve()
+    if relative_to is not None:
+        base = Path(relative_to).resolve()
+        root = _repository_root(target)
+        if root is not None and base.is_relative_to(root):
+            return os.path.relpath(target, base)
+    return str(target)
+
+
+def _save_paths(obj: Any, data: Any, folder: Path, relative_to: str | Path | None) -> None:
+    """Rewrite, in the plain ``data`` of format instance ``obj``, every path field's value."""
+    if isinstance(obj, tuple) and isinstance(data, list):
+        for item, sub in zip(obj, data, strict=True):
+            _save_paths(item, sub, folder, relative_to)
+        return
+    if isinstance(obj, type) or not (dataclasses.is_dataclass(obj) and isinstance(data, dict)):
+        return
+    cls: type = type(obj)
+    for name, f in schema.yaml_fields(cls).items():
+        value = getattr(obj, name)
+        special = schema.path_special(f)
+        if special is not None:
+            if isinstance(value, str) and value and value not in special:
+                data[name] = saved_path(value, folder, relative_to)
+        elif name in data:
+            _save_paths(value, data[name], folder, relative_to)
+
+
+def scenario_to_dict(sc: Scenario, relative_to: str | Path | None = None) -> dict[str, Any]:
+    """The scenario as plain data, enough to rerun from any working directory.
+
+    Every path field (``urdf``, ``controller.fuzzy.rules``; not the name ``paper``) follows
+    :func:`saved_path`: absolute, or, given ``relative_to`` (the directory the data is saved in,
+    such as a run directory), relative to it when the file lies in the same repository checkout.
+    ``load_scenario`` resolves a relative path against the file's folder, so a saved
+    ``config.yaml`` means the same files wherever it is loaded from.
+
+    Args:
+        sc: the scenario.
+        relative_to: the directory the dict will be written to (None: paths absolute).
+    """
     d: dict[str, Any] = schema.to_plain(sc)
-    d["urdf"] = str(sc.urdf_path.resolve())
+    folder = Path(sc.source).parent if sc.source else Path(".")
+    _save_paths(sc, d, folder, relative_to)
     return d
 
 

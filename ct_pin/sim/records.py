@@ -1,8 +1,15 @@
-"""What a run keeps: one control step's record and the decimated time series (``log.npz``)."""
+"""What a run keeps: one control step's record and the decimated time series (``log.npz``).
+
+:data:`LOG_ARRAYS` describes every array of ``log.npz`` once (dimensions, unit, frame, point);
+:data:`LOG_COORDS` names the components along each dimension. The log carries both as JSON in
+its ``_meta`` array (:func:`log_meta`), so the file describes itself; ``docs/log-format.md``
+prints the same table and :func:`ct_pin.load_run` builds an ``xarray.Dataset`` from it.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -58,6 +65,203 @@ class StepRecord:
     alloc_time: float
 
 
+@dataclass(frozen=True)
+class LogArray:
+    """What one array of ``log.npz`` holds.
+
+    Attributes:
+        dims: dimension names, one per axis of the array (``time``, ``drone`` and a component
+            dimension of :data:`LOG_COORDS`).
+        unit: SI unit (``"1"``: dimensionless; ``""``: a boolean flag); for a wrench the force
+            and torque units ``"N, N m"`` (per component in :data:`COMPONENT_UNITS`).
+        frame: the axes the vector is expressed in (``world``, ``B``, ...) or ``""``.
+        point: the point a position, velocity or wrench refers to, or ``""``.
+        description: what it is, with the paper's equation where there is one.
+    """
+
+    dims: tuple[str, ...]
+    unit: str
+    frame: str
+    point: str
+    description: str
+
+
+_T, _N = "time", "drone"
+_MOUNT = "drone i's mount (its F/T sensor origin)"
+
+#: Every array of ``log.npz`` (n drones, T samples at ``rates.log_hz``), in the file's order.
+LOG_ARRAYS: dict[str, LogArray] = {
+    "t": LogArray((_T,), "s", "", "", "simulated time of the sample"),
+    "q": LogArray(
+        (_T, "pose"),
+        "m, 1",
+        "world",
+        "B's origin (the payload's geometric centre)",
+        "Pinocchio free-flyer configuration [x y z qx qy qz qw] (quaternion xyzw, B -> world)",
+    ),
+    "position": LogArray(
+        (_T, "axis"), "m", "world", "B's origin", "payload position r_o (= q[:, :3])"
+    ),
+    "euler_zxy": LogArray(
+        (_T, "euler"),
+        "rad",
+        "B relative to world",
+        "",
+        "payload attitude: Z-X-Y Euler angles of eq. 4, R = Rz(psi) Rx(phi) Ry(theta)",
+    ),
+    "velocity": LogArray((_T, "axis"), "m/s", "world", "B's origin", "payload linear velocity"),
+    "omega": LogArray((_T, "axis"), "rad/s", "world", "", "payload angular velocity"),
+    "ref_acc": LogArray(
+        (_T, "axis"), "m/s^2", "world", "B's origin", "reference acceleration rddot_or (eq. 14)"
+    ),
+    "ref_vel": LogArray(
+        (_T, "axis"), "m/s", "world", "B's origin", "reference velocity rdot_or (eq. 14-19)"
+    ),
+    "ref_euler": LogArray(
+        (_T, "euler"), "rad", "B relative to world", "", "reference orientation eta_or (eq. 15-17)"
+    ),
+    "wrench_obj_des": LogArray(
+        (_T, "component"),
+        "N, N m",
+        "world",
+        "the payload CG",
+        "desired object wrench F_o^d (eq. 20)",
+    ),
+    "unallocated": LogArray(
+        (_T, "component"),
+        "N, N m",
+        "world",
+        "the payload CG",
+        "what the allocation left out: F_o^d - W F^d (0 for an exact allocation)",
+    ),
+    "ft_des": LogArray(
+        (_T, _N, "component"),
+        "N, N m",
+        "world",
+        _MOUNT,
+        "allocated contact wrench F_i^d drone i should apply to the payload (eq. 21-22)",
+    ),
+    "ft_meas": LogArray(
+        (_T, _N, "component"),
+        "N, N m",
+        "world",
+        _MOUNT,
+        "what drone i's F/T sensor reports (noise, bias, faults; NaN while it drops out)",
+    ),
+    "ft_true": LogArray(
+        (_T, _N, "component"),
+        "N, N m",
+        "world",
+        _MOUNT,
+        "true contact wrench drone i applies to the payload (eq. 11-13)",
+    ),
+    "u": LogArray(
+        (_T, _N, "component"),
+        "N, N m",
+        "world",
+        _MOUNT,
+        "eq. 24 inputs [u_fx u_fy u_fz u_tau_phi u_tau_theta u_tau_psi] (0 for plug-ins)",
+    ),
+    "fl_inputs": LogArray(
+        (_T, _N, "fl_input"),
+        "1",
+        "",
+        "",
+        "normalised FL inputs after saturation to the universe [-1, 1]",
+    ),
+    "attitude_des": LogArray(
+        (_T, _N, "tilt"), "rad", "B relative to world", "", "desired roll and pitch [phi^d theta^d]"
+    ),
+    "rddot_z_des": LogArray(
+        (_T, _N), "m/s^2", "world", "", "desired vertical acceleration (eq. 26)"
+    ),
+    "thrust": LogArray(
+        (_T, _N, "rotor"),
+        "N",
+        "rotor k's frame, along +z",
+        "rotor k",
+        "rotor thrust commands after clipping to the rotor bounds",
+    ),
+    "alloc_time": LogArray(
+        (_T,),
+        "s",
+        "",
+        "",
+        "wall time of a Python allocator's call (NaN when the allocation is compiled)",
+    ),
+    "saturated": LogArray((_T, _N), "", "", "", "a rotor of drone i at a thrust bound"),
+    "ft_held": LogArray(
+        (_T, _N),
+        "",
+        "",
+        "",
+        "drone i's F/T reading was not finite and its last valid one was used",
+    ),
+    "goal": LogArray(("axis",), "m", "world", "B's origin", "goal position"),
+}
+
+#: Component names along each dimension (``drone`` is numbered 1..n, ``time`` is ``t``).
+LOG_COORDS: dict[str, tuple[str, ...] | tuple[int, ...]] = {
+    "axis": ("x", "y", "z"),
+    "pose": ("x", "y", "z", "qx", "qy", "qz", "qw"),
+    "euler": ("phi", "theta", "psi"),
+    "tilt": ("phi", "theta"),
+    "component": ("fx", "fy", "fz", "tx", "ty", "tz"),
+    "fl_input": ("pitch_force", "roll_force", "pitch_torque", "roll_torque"),
+    "rotor": (1, 2, 3, 4),
+}
+
+#: Units per component where they differ along a dimension.
+COMPONENT_UNITS: dict[str, tuple[str, ...]] = {
+    "component": ("N", "N", "N", "N m", "N m", "N m"),
+    "pose": ("m", "m", "m", "1", "1", "1", "1"),
+}
+
+#: Version of the ``_meta`` description (bumped when an array changes meaning).
+LOG_FORMAT_VERSION = 1
+
+
+def log_meta(n: int) -> dict[str, object]:
+    """The description :data:`LOG_ARRAYS` / :data:`LOG_COORDS` as plain data, for ``n`` drones."""
+    return {
+        "format": "ct-pin log",
+        "version": LOG_FORMAT_VERSION,
+        "n_drones": n,
+        "coords": {"drone": list(range(1, n + 1)), **{k: list(v) for k, v in LOG_COORDS.items()}},
+        "component_units": {k: list(v) for k, v in COMPONENT_UNITS.items()},
+        "arrays": {k: {**asdict(v), "dims": list(v.dims)} for k, v in LOG_ARRAYS.items()},
+    }
+
+
+def encode_meta(meta: dict[str, object]) -> np.ndarray:
+    """JSON as a ``uint8`` array (``log.npz``'s ``_meta``: no pickle needed to read it)."""
+    return np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8).copy()
+
+
+def decode_meta(raw: np.ndarray) -> dict[str, object]:
+    """The inverse of :func:`encode_meta`: ``json.loads(z["_meta"].tobytes())``."""
+    meta: dict[str, object] = json.loads(np.asarray(raw, dtype=np.uint8).tobytes().decode())
+    return meta
+
+
+def log_format_table() -> str:
+    """:data:`LOG_ARRAYS` as the Markdown table of ``docs/log-format.md`` (a test keeps them equal).
+
+    Shapes are written with T (samples) and n (drones); units, frames and points as described.
+    """
+    size = {"time": "T", "drone": "n"} | {k: str(len(v)) for k, v in LOG_COORDS.items()}
+    rows = [
+        "| array | shape | dimensions | unit | frame | point | meaning |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, a in LOG_ARRAYS.items():
+        shape = "(" + ", ".join(size[d] for d in a.dims) + ("," if len(a.dims) == 1 else "") + ")"
+        unit = a.unit or "bool"
+        cells = [f"`{name}`", shape, ", ".join(a.dims), unit, a.frame or "-", a.point or "-"]
+        rows.append("| " + " | ".join([*cells, a.description]) + " |")
+    return "\n".join(rows)
+
+
 class RunLog:
     """Preallocated, decimated time series of a run (``log.npz``).
 
@@ -67,8 +271,9 @@ class RunLog:
     ``wrench_obj_des`` (T, 6) F_o^d about the CG, world; ``unallocated`` (T, 6);
     ``ft_des`` / ``ft_meas`` / ``ft_true`` (T, n, 6) contact wrenches at mounts, world;
     ``u`` (T, n, 6) eq. 24 inputs; ``fl_inputs`` (T, n, 4); ``attitude_des`` (T, n, 2)
-    [phi^d theta^d]; ``rddot_z_des`` (T, n); ``thrust`` (T, n, 4) N; ``alloc_time`` (T,) s;
-    ``saturated`` (T, n) bool; ``ft_held`` (T, n) bool.
+    [phi^d theta^d]; ``rddot_z_des`` (T, n); ``thrust`` (T, n, 4) N commanded; ``alloc_time``
+    (T,) s; ``saturated`` (T, n) bool; ``ft_held`` (T, n) bool. :data:`LOG_ARRAYS` gives each one's
+    dimensions, unit, frame and point; :meth:`arrays` adds ``_meta``, that description as JSON.
     """
 
     def __init__(self, n: int, capacity: int) -> None:
@@ -131,5 +336,7 @@ class RunLog:
         self.i += 1
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The filled part of every array."""
-        return {k: v[: self.i] for k, v in self.a.items()}
+        """The filled part of every array, and ``_meta`` (:func:`log_meta` as JSON bytes)."""
+        out = {k: v[: self.i] for k, v in self.a.items()}
+        out["_meta"] = encode_meta(log_meta(self.n))
+        return out
