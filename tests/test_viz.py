@@ -19,11 +19,11 @@ import umsgpack
 from ct_pin.config.scenario import load_scenario, replace_field
 from ct_pin.errors import CtPinError
 from ct_pin.sim.run import Simulation, StepRecord, run
+from ct_pin.viz import scene as vs
+from ct_pin.viz.live import LiveViewer, ObjectStream, PipelinedWindow
+from ct_pin.viz.replay import SEEK_SCRIPT, load_replay_run, replay, sample_times
 from tests.browser import chromatic, colour_mask, differs_from, find_chromium, screenshot
 from tests.conftest import CONFIGS, WAIT_BUDGET_S
-from viz import scene as vs
-from viz.live import LiveViewer, ObjectStream, PipelinedWindow
-from viz.replay import SEEK_SCRIPT, load_replay_run, replay, sample_times
 
 PAYLOAD_RGB = (0.85, 0.55, 0.2)  # the payload's URDF colour
 TUNED = CONFIGS / "paper_triangle_tuned.yaml"
@@ -669,7 +669,7 @@ def test_replay_serves_and_waits_for_enter(
 ) -> None:
     import urllib.request
 
-    from viz import replay as vr
+    from ct_pin.viz import replay as vr
 
     asked: list[str] = []
 

@@ -34,7 +34,7 @@ import zmq
 from meshcat.commands import SetObject
 
 from ct_pin.errors import ConfigError, CtPinError
-from viz.scene import (
+from ct_pin.viz.scene import (
     ARROW_RADIUS,
     ROOT,
     AssemblyScene,

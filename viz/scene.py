@@ -11,9 +11,10 @@ view, ``/meshcat/ct_pin/run_<k>`` in a replay)::
                                          a disc per rotor, coloured by closeness to its bounds
                                          (replay: one child bin_<b> per colour, one visible)
     <root>/forces/...                    contact-force arrows at the mount points, world axes:
-                                         desired F_i^d wide translucent blue, measured F_i thin
-                                         magenta (live: one mesh per kind, forces/desired and
-                                         forces/measured; replay: forces/drone_<i>/<kind>)
+                                         desired F_i^d wide translucent blue, measured F_i solid
+                                         magenta inside it (live: one mesh per kind,
+                                         forces/desired and forces/measured; replay:
+                                         forces/drone_<i>/<kind>)
     <root>/goal                          goal marker (translucent green sphere)
     <root>/trail                         payload-origin trail (replay: segments trail/seg_<j>)
     <root>/world                         the run's world frame (small triad)
@@ -35,6 +36,7 @@ import atexit
 import contextlib
 import functools
 import io
+import math
 import os
 import subprocess
 import sys
@@ -61,7 +63,12 @@ ROTOR_BINS = 8
 ARROW_REFERENCE_LENGTH = 0.15
 
 DESIRED_FORCE_COLOUR = 0x2F6FDF
-MEASURED_FORCE_COLOUR = 0xD63AD6
+#: Vivid magenta: apart from the blue desired arrow, the orange payload, the rotors' green to red
+#: and the grey grid, and lit from within (``emissive``) so that its shaded side stays vivid.
+MEASURED_FORCE_COLOUR = 0xE0007A
+MEASURED_FORCE_EMISSIVE = 0x70003D
+#: Vertical field of view (deg) of the replay's camera (meshcat's default: 75).
+CAMERA_FOV_DEG = 40.0
 CG_COLOUR = 0x111111
 GOAL_COLOUR = 0x22AA44
 TRAIL_COLOUR = 0x303030
@@ -306,14 +313,22 @@ def arrow_mesh(
 
 
 def arrow_material(kind: Literal["desired", "measured"]) -> mg.MeshPhongMaterial:
-    """Material of the desired (translucent blue) or measured (solid magenta) force arrows."""
+    """Material of the desired (translucent blue) or measured (solid magenta) force arrows.
+
+    The desired arrow is wide and see-through, and writes no depth, so that the measured arrow
+    inside it (thinner, solid, self-lit) shows whole through it.
+    """
     if kind == "desired":
-        return mg.MeshPhongMaterial(color=DESIRED_FORCE_COLOUR, opacity=0.45, flatShading=True)
-    return mg.MeshPhongMaterial(color=MEASURED_FORCE_COLOUR, flatShading=True)
+        return mg.MeshPhongMaterial(
+            color=DESIRED_FORCE_COLOUR, opacity=0.35, flatShading=True, depthWrite=False
+        )
+    return mg.MeshPhongMaterial(
+        color=MEASURED_FORCE_COLOUR, emissive=MEASURED_FORCE_EMISSIVE, flatShading=True
+    )
 
 
 #: Shaft radius (m) of the desired and the measured force arrows.
-ARROW_RADIUS: dict[str, float] = {"desired": 0.011, "measured": 0.005}
+ARROW_RADIUS: dict[str, float] = {"desired": 0.015, "measured": 0.0085}
 
 
 @functools.lru_cache(maxsize=4)
@@ -380,11 +395,59 @@ def ground_grid(lo: FloatArray, hi: FloatArray, step: float = 0.25) -> mg.LineSe
     return mg.LineSegments(mg.PointsGeometry(pts.T), mg.LineBasicMaterial(color=0xB8BCC4))
 
 
+def camera_distance(
+    centre: FloatArray,
+    points: FloatArray,
+    extents: FloatArray | float,
+    direction: Sequence[float] | FloatArray,
+    fov_deg: float = CAMERA_FOV_DEG,
+    aspect: float = 1.3,
+    fill: float = 0.92,
+) -> float:
+    """How far from ``centre`` a camera looking at it must be for some objects to fill the view.
+
+    Each object (a point and its half-size on screen: the assembly around a point of its path,
+    a label, the goal) must fall inside ``fill`` of the view: the vertical field of view
+    ``fov_deg`` and the horizontal one of a window ``aspect`` times wider than high (1.3, so
+    that 4:3 and wider windows show them all).
+
+    Args:
+        centre: where the camera looks (m, world).
+        points: the objects' centres (m, world), (N, 3).
+        extents: their half-sizes across and up the screen (m): (N, 2), or (N,) or one
+            number for both.
+        direction: from ``centre`` towards the camera (world axes, any length).
+        fov_deg: vertical field of view (deg).
+        aspect: width / height of the window assumed.
+        fill: fraction of the view the objects may take, in each direction.
+
+    Returns:
+        The distance (m).
+    """
+    back = np.asarray(direction, dtype=float)
+    back = back / np.linalg.norm(back)
+    right = np.cross(-back, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < 1e-9:  # looking straight down or up
+        right = np.array([1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, -back)
+    rel = np.atleast_2d(np.asarray(points, dtype=float)) - np.asarray(centre, dtype=float)
+    e = np.asarray(extents, dtype=float)
+    e = np.broadcast_to(e[..., None] if e.ndim < 2 else e, (len(rel), 2))
+    tan_v = math.tan(math.radians(fov_deg) / 2.0) * fill
+    tan_h = tan_v * aspect
+    need = np.maximum((np.abs(rel @ right) + e[:, 0]) / tan_h, (np.abs(rel @ up) + e[:, 1]) / tan_v)
+    return float(max((need + rel @ back + e.max(axis=1)).max(), 0.2))
+
+
 def frame_view(
     vis: meshcat.Visualizer,
     lo: FloatArray,
     hi: FloatArray,
     direction: Sequence[float] = (1.0, -1.35, 0.75),
+    *,
+    fov_deg: float | None = None,
+    objects: tuple[FloatArray, FloatArray] | None = None,
 ) -> None:
     """Centre the view on a world box: shift ct-pin's root, draw a ground grid, place the camera.
 
@@ -399,6 +462,12 @@ def frame_view(
         lo: lower corner of the box to show (m, world).
         hi: upper corner (m, world).
         direction: from the box centre towards the camera (world axes; normalised here).
+        fov_deg: set the camera's vertical field of view (deg) and put the camera where
+            ``objects`` (or the box's corners) just fill the view (:func:`camera_distance`);
+            None: meshcat's field of view and a distance of 0.3 m plus 0.75 times the box's
+            largest side.
+        objects: what must be in view: centres (m, world), (N, 3), and half-sizes on screen
+            (m), (N, 2) (:func:`camera_distance`).
     """
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
@@ -409,11 +478,18 @@ def frame_view(
     vis["/Grid"].set_property("visible", False)
     vis["/Axes"].set_property("visible", False)
     d = np.asarray(direction, dtype=float)
-    eye = d / np.linalg.norm(d) * (0.3 + 0.75 * extent)
+    camera = vis["/Cameras/default/rotated/<object>"]
+    if fov_deg is None:
+        distance = 0.3 + 0.75 * extent
+    else:
+        camera.set_property("fov", float(fov_deg))
+        if objects is None:
+            corners = np.array([[a, b, e] for a in (0, 1) for b in (0, 1) for e in (0, 1)])
+            objects = (lo + corners * (hi - lo), np.zeros(8))
+        distance = camera_distance(c, objects[0], objects[1], d, fov_deg)
+    eye = d / np.linalg.norm(d) * distance
     # The camera sits in meshcat's y-up "rotated" frame: world (x, y, z) is (x, z, -y) there.
-    vis["/Cameras/default/rotated/<object>"].set_property(
-        "position", [float(eye[0]), float(eye[2]), float(-eye[1])]
-    )
+    camera.set_property("position", [float(eye[0]), float(eye[2]), float(-eye[1])])
 
 
 def set_background(vis: meshcat.Visualizer, rgb: Sequence[int] = BACKGROUND_RGB) -> None:
@@ -554,6 +630,13 @@ class AssemblyScene:
             T[:3, :3] = np.column_stack([np.cross(y, z), y, z])
             node.set_transform(T)  # placed by the caller through place_label()
             self._label_R = T[:3, :3]
+
+    def label_size(self) -> tuple[float, float]:
+        """Width and height (m) of the label panel (zero without a label)."""
+        if not self.label:
+            return 0.0, 0.0
+        _, aspect = label_png(self.label)
+        return _LABEL_HEIGHT * aspect, _LABEL_HEIGHT
 
     def place_label(self, vis: meshcat.Visualizer, position: FloatArray) -> None:
         """Put the label panel's centre at ``position`` (m, world of the run)."""
@@ -716,6 +799,7 @@ __all__ = [
     "arrow_material",
     "arrow_mesh",
     "bin_colour",
+    "camera_distance",
     "closeness",
     "closeness_bin",
     "frame_view",
