@@ -15,7 +15,7 @@ Measures, for each number of drones n:
   and the two plug-in examples (a Python allocator, a Python per-drone controller);
 - a breakdown of one step into its calls from Python, and the FL paths;
 - peak memory (tracemalloc of a short run; resident set of the 600 s paper run in a subprocess);
-- the live meshcat viewer's cost at its default rate (if ``viz.live`` is available).
+- the live meshcat viewer's cost at its default rate (if ``ct_pin.viz.live`` is available).
 
 Writes ``bench.json`` and ``bench.md`` (default ``benchmarks/results/``). No timing is asserted
 anywhere; this script is how we know.
@@ -274,7 +274,7 @@ def cold_start() -> dict[str, float]:
 def meshcat_ratio(sc: Scenario) -> dict[str, float] | None:
     """Wall time of a run with the live viewer at its default rate over the same run without."""
     try:
-        from viz.live import LiveViewer
+        from ct_pin.viz.live import LiveViewer
     except Exception:
         return None
     run(replace_field(sc, "duration", 0.2))  # loads every compiled kernel

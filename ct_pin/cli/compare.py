@@ -7,12 +7,17 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ct_pin.errors import CtPinError
+from ct_pin.errors import (
+    EXIT_COMPLETED,
+    EXIT_FAILED,
+    EXIT_STATUS_TEXT,
+    CtPinError,
+    run_exit_status,
+)
 from ct_pin.experiments.compare import (
     DEFAULT_ALLOCATORS,
     compare,
     comparison_table,
-    run_dir_name,
 )
 
 
@@ -29,28 +34,50 @@ def cmd_compare(args: argparse.Namespace) -> int:
             "plug-in 'package.module:Class' / 'file.py:Class' (docs/api.md)"
         )
     stem = Path(args.config).stem
-    out = (
-        Path(args.out)
-        if args.out
-        else Path("runs") / f"compare-{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = Path(args.out) if args.out else _default_out(stem)
+    results = compare(
+        args.config,
+        names,
+        out,
+        args.set,
+        not args.quiet,
+        not args.no_plots,
+        replace=args.force,
+        replay=args.replay,
     )
-    results = compare(args.config, names, out, args.set, not args.quiet, not args.no_plots)
     print(comparison_table(results))
     if args.replay:
-        from viz.replay import replay
-
-        html = out / "replay.html"
-        replay([out / run_dir_name(name) for name in results], html=html, wait=False)
-        print(f"side-by-side replay: {html}")
+        print(f"side-by-side replay: {out / 'replay.html'}")
     print(
         f"results: {out}/ (comparison.json, comparison.md, plots/, one run directory per allocator)"
     )
-    return 0
+    statuses = [str(s.get("exit_status")) for s in results.values()]
+    for stop in ("terminated", "interrupted"):
+        if stop in statuses:
+            return run_exit_status(stop)
+    if any(s.startswith("error") for s in statuses):
+        return EXIT_FAILED  # a run failed (its directory holds what it wrote)
+    return EXIT_COMPLETED  # every run carried out, whatever its verdict
+
+
+def _default_out(stem: str) -> Path:
+    """``runs/compare-<scenario>-<timestamp>/`` (with a suffix if it exists)."""
+    base = Path("runs") / f"compare-{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out, k = base, 1
+    while out.exists():
+        k += 1
+        out = Path(f"{base}-{k}")
+    return out
 
 
 def register(sub: Any) -> None:
     """Add ``compare`` to the ``ct-pin`` subcommands."""
-    p = sub.add_parser("compare", help="fly one scenario once per allocator and compare")
+    p = sub.add_parser(
+        "compare",
+        help="fly one scenario once per allocator and compare",
+        epilog=EXIT_STATUS_TEXT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("config", help="scenario YAML")
     p.add_argument(
         "--allocators",
@@ -59,7 +86,19 @@ def register(sub: Any) -> None:
         "(default pinv,weighted_pinv,qp)",
     )
     p.add_argument("--out", help="output directory (default runs/compare-<scenario>-<timestamp>/)")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace --out if it holds an earlier comparison (removed once the new one is "
+        "complete); without it a non-empty --out is refused",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a config field for every allocator's run, e.g. --set duration=10",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--no-plots", action="store_true", help="do not write plots")
     p.add_argument(

@@ -1,24 +1,41 @@
 """The ``ct-pin`` command line: ``run``, ``plot``, ``compare``, ``replay`` and more.
 
 Built as ``main(argv=None)`` over one argument parser so tests call it directly. Bad input (any
-:class:`~ct_pin.errors.CtPinError`) becomes a one-line message on stderr and exit status 2.
+:class:`~ct_pin.errors.CtPinError`) becomes a one-line message on stderr and exit status 2;
+the exit statuses are :data:`~ct_pin.errors.EXIT_STATUS_TEXT` (``docs/reliability.md``).
+SIGTERM stops a run like Ctrl-C (:class:`~ct_pin.errors.Terminated`).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
-from ct_pin.errors import CtPinError
+from ct_pin.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_COMPLETED,
+    EXIT_INTERRUPTED,
+    EXIT_STATUS_TEXT,
+    EXIT_TERMINATED,
+    CtPinError,
+    Terminated,
+    run_exit_status,
+)
 
-EXIT_BAD_INPUT = 2
+
+def _checkout() -> Path:
+    """The source checkout's root (ct_pin/cli/main.py -> the folder holding ct_pin/)."""
+    return Path(__file__).resolve().parents[2]
 
 
 def _repo_configs() -> Path:
-    return Path(__file__).resolve().parent.parent / "configs"
+    return _checkout() / "configs"
 
 
 DEFAULT_CONFIG = _repo_configs() / "paper_triangle.yaml"
@@ -60,75 +77,131 @@ def summary_table(summary: dict[str, Any]) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """Simulate one scenario and write its run directory."""
+    """Simulate one scenario and write its run directory; the exit status says how it ended."""
     from ct_pin.experiments.loading import load_with_overrides
     from ct_pin.sim.run import default_out_dir, run
 
     sc = load_with_overrides(args.config, args.allocator, args.set)
     out = Path(args.out) if args.out else default_out_dir(sc)
+    finish: Callable[[Path], Any] | None = None if args.no_plots else _plots
     on_step = None
     viewer = None
     if args.meshcat:
-        from viz.live import LiveViewer
+        from ct_pin.viz.live import LiveViewer
 
         viewer = LiveViewer(
             rate_hz=args.meshcat_rate, realtime=args.realtime, max_fps=args.meshcat_max_fps
         )
         on_step = viewer
     try:
-        result = run(sc, out, progress=not args.quiet, on_step=on_step)
+        result = run(
+            sc,
+            out,
+            progress=not args.quiet,
+            on_step=on_step,
+            replace=args.force,
+            unique=not args.out,
+            finish=finish,
+        )
     finally:
         if viewer is not None:
             viewer.close()
     print(summary_table(result.summary))
-    if not args.no_plots:
-        _plots(out)
     extra = "" if args.no_plots else ", plots/*.png"
-    print(f"results: {out}/ (summary.json, log.npz, config.yaml{extra})")
-    return 0
+    print(f"results: {result.out_dir}/ (summary.json, log.npz, config.yaml{extra})")
+    return run_exit_status(str(result.summary.get("exit_status")))
 
 
-def _plots(run_dir: Path) -> list[Path]:
-    from viz.plots import plot_run
+def _plots(run_dir: Path, strict: bool = False) -> list[Path]:
+    """Write a run's plots; a failure is a warning (``strict``: bad input stays an error)."""
+    from ct_pin.viz.plots import plot_run
 
     try:
         return plot_run(run_dir)
-    except CtPinError:
-        raise
-    except Exception as exc:  # a plot failure must not lose the run
+    except CtPinError as exc:
+        if strict:
+            raise
         print(f"warning: plots failed: {exc}", file=sys.stderr)
-        return []
+    except Exception as exc:  # a plot failure must not lose the run
+        print(f"warning: plots failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+    return []
+
+
+def _check_run_dir(run_dir: Path) -> None:
+    """A directory ``plot`` and ``replay`` can read (complete, or at least with its log)."""
+    from ct_pin.io import MARKER
+
+    if not (run_dir / "log.npz").is_file():
+        why = ""
+        if (run_dir / MARKER).is_file():
+            text = (run_dir / MARKER).read_text(errors="replace").strip()
+            why = f"; {text}" if text else "; marked INCOMPLETE"
+        raise CtPinError(f"{run_dir}: not a run directory (no log.npz{why})")
+    if (run_dir / MARKER).is_file():
+        print(f"warning: {run_dir} is marked INCOMPLETE", file=sys.stderr)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    """Write the paper's figures for a run directory."""
+    """Write the figures of a run directory (every drone, or ``--drone N``) into its plots/."""
+    from ct_pin.errors import ConfigError
+    from ct_pin.viz.plots import check_format, parse_drone, plot_run
+
     run_dir = Path(args.run_dir)
-    if not (run_dir / "log.npz").is_file():
-        raise CtPinError(f"{run_dir}: not a run directory (no log.npz)")
-    files = _plots(run_dir)
-    for f in files:
+    _check_run_dir(run_dir)
+    drone = parse_drone(args.drone)
+    fmt = check_format(args.format)
+    if not (args.dpi > 0 and args.dpi < 10_000):
+        raise ConfigError(f"--dpi {args.dpi}: must be a positive number of dots per inch")
+    for f in plot_run(run_dir, drone=drone, fmt=fmt, dpi=args.dpi):
         print(f)
-    return 0
+    return EXIT_COMPLETED
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay recorded runs in meshcat, or export a self-contained HTML file."""
-    from viz.replay import replay
+    from ct_pin.viz.replay import replay
 
     dirs = [Path(d) for d in args.run_dirs]
     for d in dirs:
-        if not (d / "log.npz").is_file():
-            raise CtPinError(f"{d}: not a run directory (no log.npz)")
-    where = replay(dirs, html=Path(args.html) if args.html else None, wait=not args.no_wait)
+        _check_run_dir(d)
+    if args.video:
+        from ct_pin.errors import ConfigError
+        from ct_pin.viz.video import DEFAULT_VIDEO_FPS, export_video
+
+        if args.html:
+            raise ConfigError("--video and --html: one at a time")
+        try:
+            w, h = (int(x) for x in args.size.lower().split("x"))
+        except ValueError:
+            raise ConfigError(f"--size {args.size!r}: must be WIDTHxHEIGHT, e.g. 960x540") from None
+        video = export_video(
+            dirs,
+            Path(args.video),
+            fps=DEFAULT_VIDEO_FPS if args.fps is None else args.fps,
+            speed=args.speed,
+            size=(w, h),
+        )
+        print(f"{video.path} ({video.frames} frames, {video.fps:g} fps, {video.speed:g}x)")
+        return EXIT_COMPLETED
+    html = Path(args.html) if args.html else None
+    if html is not None:  # an unwritable --html fails now, not after building the scene
+        from ct_pin.errors import OutputError
+        from ct_pin.io import make_dirs
+
+        make_dirs(html.parent)
+        if html.is_dir():
+            raise OutputError(f"{html}: is a directory; --html takes a file name", str(html))
+    fps = {} if args.fps is None else {"fps": args.fps}
+    where = replay(dirs, html=html, wait=not args.no_wait, **fps)
     print(where)
-    return 0
+    return EXIT_COMPLETED
 
 
 def _extra_commands() -> list[Any]:
     """``register(subparsers)`` functions of the subcommands that live in their own modules."""
-    from ct_pin.cli import compare, make_urdf
+    from ct_pin.cli import compare, export, make_urdf
 
-    commands = [compare.register, make_urdf.register]
+    commands = [compare.register, make_urdf.register, export.register]
     try:
         from ct_pin.cli import sweep
     except ImportError:  # the sweep module needs dask (an optional extra)
@@ -143,14 +216,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """Run ``benchmarks/bench.py`` of the source checkout with the remaining arguments."""
     import importlib.util
 
-    script = Path(__file__).resolve().parent.parent / "benchmarks" / "bench.py"
+    script = _checkout() / "benchmarks" / "bench.py"
     if not script.is_file():
         raise CtPinError(f"{script}: not found (the benchmark ships with the source checkout)")
     spec = importlib.util.spec_from_file_location("ct_pin_bench", script)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    return int(module.main([a for a in args.bench_args if a != "--"]))
+    argv0 = sys.argv[0]
+    sys.argv[0] = "ct-pin bench"  # the benchmark's own parser names itself after argv[0]
+    try:
+        return int(module.main([a for a in args.bench_args if a != "--"]))
+    finally:
+        sys.argv[0] = argv0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -158,10 +236,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="ct-pin",
         description="Cooperative transport of an offset-CG payload by rigidly attached quadrotors.",
+        epilog=EXIT_STATUS_TEXT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    from ct_pin import __version__
+
+    p.add_argument(
+        "--version", action="version", version=f"ct-pin {__version__}", help="print the version"
     )
     sub = p.add_subparsers(dest="command", required=True)
 
-    r = sub.add_parser("run", help="simulate a scenario")
+    r = sub.add_parser(
+        "run",
+        help="simulate a scenario",
+        epilog=EXIT_STATUS_TEXT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     r.add_argument(
         "config",
         nargs="?",
@@ -169,6 +259,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="scenario YAML (default: the paper's)",
     )
     r.add_argument("--out", help="run directory (default runs/<scenario>-<timestamp>/)")
+    r.add_argument(
+        "--force",
+        action="store_true",
+        help="replace --out if it holds an earlier run (it is removed once the new run is "
+        "complete); without it a non-empty --out is refused",
+    )
     r.add_argument(
         "--allocator",
         help="override allocator.type (pinv, weighted_pinv, qp, or a plug-in module:Class)",
@@ -198,7 +294,23 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
 
     pl = sub.add_parser("plot", help="write the paper's figures for a run directory")
-    pl.add_argument("run_dir")
+    pl.add_argument(
+        "run_dir",
+        metavar="RUN_DIR",
+        help="a run directory (what ct-pin run writes: log.npz, summary.json, config.yaml)",
+    )
+    pl.add_argument(
+        "--drone",
+        default="all",
+        metavar="all|N",
+        help="all: every drone, in grids of panels (default); N: drone N's own figures",
+    )
+    pl.add_argument(
+        "--format", default="png", choices=["png", "svg", "pdf"], help="file format (default png)"
+    )
+    pl.add_argument(
+        "--dpi", type=float, default=150.0, help="resolution of PNG figures (default 150)"
+    )
     pl.set_defaults(func=cmd_plot)
 
     rp = sub.add_parser("replay", help="replay runs in the browser (meshcat animation)")
@@ -206,6 +318,26 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--html", help="write a self-contained HTML file instead of serving")
     rp.add_argument(
         "--no-wait", action="store_true", help="do not wait for Enter after opening the viewer"
+    )
+    rp.add_argument(
+        "--video",
+        metavar="FILE.gif|FILE.mp4",
+        help="export the replay as an animated GIF or an MP4 video (needs headless Chromium)",
+    )
+    rp.add_argument(
+        "--fps",
+        type=float,
+        help="with --video, frames per second of video (default 15); else animation frames "
+        "per simulated second (default 30)",
+    )
+    rp.add_argument(
+        "--speed",
+        type=float,
+        help="with --video, simulated seconds per second of video (default 1, or faster for "
+        "a run longer than 20 s, so that its video lasts 20 s)",
+    )
+    rp.add_argument(
+        "--size", default="960x540", help="with --video, frame size WIDTHxHEIGHT in px (even)"
     )
     rp.set_defaults(func=cmd_replay)
 
@@ -220,8 +352,46 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    """SIGTERM handler: stop like Ctrl-C does (results are written, exit status 143)."""
+    raise Terminated
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+    """Entry point; returns the exit status (:data:`~ct_pin.errors.EXIT_STATUS_TEXT`)."""
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return _main(argv)
+    except Terminated:
+        print("ct-pin: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
+    except KeyboardInterrupt:
+        print("ct-pin: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except CtPinError as exc:
+        print(f"ct-pin: error: {_one_line(exc)}", file=sys.stderr)
+        return exc.exit_status
+    except OSError as exc:  # the environment (a file ct-pin did not expect to fail): one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"ct-pin: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    """Parse the arguments and run the subcommand.
+
+    The subcommands' imports happen here, under :func:`main`'s handlers, so that Ctrl-C while
+    they load is one line too.
+    """
     if not _EXTRA_COMMANDS:
         _EXTRA_COMMANDS.extend(_extra_commands())
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -229,14 +399,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv = ["bench", "--", *argv[1:]]
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args))
-    except CtPinError as exc:
-        print(f"ct-pin: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("ct-pin: interrupted", file=sys.stderr)
-        return 130
+    return int(args.func(args))
 
 
 if __name__ == "__main__":

@@ -335,7 +335,7 @@ def run(
         try:
             with deferred_signals():
                 rd.open()
-                write_yaml(rd.work / "config.yaml", scenario_to_dict(sc))
+                write_yaml(rd.work / "config.yaml", scenario_to_dict(sc, relative_to=rd.path))
         except OutputError as exc:  # nothing is kept: name the directory the user asked for
             work = rd.work
             rd.discard()

@@ -128,7 +128,7 @@ def _write_log_dir(run_dir: Path, sc: Scenario, out: Mapping[str, Any]) -> None:
     replaces it. A failed point's directory holds its config and is marked ``INCOMPLETE``.
     """
     with RunDirectory(run_dir, replace=True) as rd:
-        write_yaml(rd.work / "config.yaml", scenario_to_dict(sc))
+        write_yaml(rd.work / "config.yaml", scenario_to_dict(sc, relative_to=rd.path))
         if "summary" in out:
             write_json(rd.work / "summary.json", out["summary"])
         if "log" in out:
