@@ -196,7 +196,10 @@ class Simulation:
             (Flag.DRIFTING, self.faults.drifting),
         ):  # fmt: skip
             self.flags[flag] = int(value)
-        self._noisy = noisy
+        # Draw noise only where some sensor can be noisy: a bias alone needs no draw.
+        self._draws = bool(
+            self.sensors.std.any() or any(f.kind == "sensor_noise" for f in sc.faults)
+        )
         self._drone_plugins: list[Any] | None = None
         if not builtin_controller:
             self._drone_plugins = self._make_controllers(c.type)
@@ -368,7 +371,7 @@ class Simulation:
             self.faults.update(t)
         a = pin.aba(p.model, p.data, q, v, p.tau0, p.fext)
         buf, off, flags, fext = self.buf, self.off, self.flags, p.fext_vector
-        if self._noisy:
+        if self._draws:
             self.rng.standard_normal(out=self.views[Seg.NOISE])
         fast = self._fast
         if fast == ALLOC_PINV:
