@@ -138,13 +138,13 @@ def test_base_and_set_follow_one_merge_rule(tmp_path: Path) -> None:
 
 def test_relative_urdf_of_a_base_is_relative_to_the_base(tmp_path: Path) -> None:
     urdf = (CONFIGS.parent / "urdf" / "paper_triangle.urdf").read_text()
-    _yaml(tmp_path / "shared" / "robots" / "a.urdf", urdf)
-    _yaml(tmp_path / "shared" / "base.yaml", "urdf: robots/a.urdf\n")
-    child = _yaml(tmp_path / "studies" / "child.yaml", "base: ../shared/base.yaml\nduration: 2\n")
-    assert load_scenario(child).urdf_path == tmp_path / "shared" / "robots" / "a.urdf"
+    _yaml(tmp_path / "common" / "robots" / "a.urdf", urdf)
+    _yaml(tmp_path / "common" / "base.yaml", "urdf: robots/a.urdf\n")
+    child = _yaml(tmp_path / "studies" / "child.yaml", "base: ../common/base.yaml\nduration: 2\n")
+    assert load_scenario(child).urdf_path == tmp_path / "common" / "robots" / "a.urdf"
     # the child's own relative urdf is relative to the child
     _yaml(tmp_path / "studies" / "b.urdf", urdf)
-    own = _yaml(tmp_path / "studies" / "own.yaml", "base: ../shared/base.yaml\nurdf: b.urdf\n")
+    own = _yaml(tmp_path / "studies" / "own.yaml", "base: ../common/base.yaml\nurdf: b.urdf\n")
     assert load_scenario(own).urdf_path.resolve() == tmp_path / "studies" / "b.urdf"
 
 
@@ -152,24 +152,24 @@ def test_relative_rules_of_a_base_are_relative_to_the_base(tmp_path: Path) -> No
     from ct_pin.control.fuzzy import load_rule_base, paper_rule_base
 
     table = (CONFIGS / "fuzzy" / "paper_table1.yaml").read_text()
-    _yaml(tmp_path / "shared" / "fuzzy" / "t.yaml", table)
+    _yaml(tmp_path / "common" / "fuzzy" / "t.yaml", table)
     _yaml(
-        tmp_path / "shared" / "base.yaml",
+        tmp_path / "common" / "base.yaml",
         f"urdf: {CONFIGS.parent / 'urdf' / 'paper_triangle.urdf'}\n"
         "controller: {fuzzy: {rules: fuzzy/t.yaml}}\n",
     )
-    child = _yaml(tmp_path / "studies" / "child.yaml", "base: ../shared/base.yaml\n")
+    child = _yaml(tmp_path / "studies" / "child.yaml", "base: ../common/base.yaml\n")
     rules = load_scenario(child).controller.fuzzy.rules
-    assert Path(rules) == tmp_path / "shared" / "fuzzy" / "t.yaml"
+    assert Path(rules) == tmp_path / "common" / "fuzzy" / "t.yaml"
     assert load_rule_base(rules) == paper_rule_base()
     # `paper` is a name, not a path; a child's own relative rules are relative to the child
     paper = _yaml(
         tmp_path / "studies" / "paper.yaml",
-        "base: ../shared/base.yaml\ncontroller: {fuzzy: {rules: paper}}\n",
+        "base: ../common/base.yaml\ncontroller: {fuzzy: {rules: paper}}\n",
     )
     assert load_scenario(paper).controller.fuzzy.rules == "paper"
     mine = _yaml(
         tmp_path / "studies" / "mine.yaml",
-        "base: ../shared/base.yaml\ncontroller: {fuzzy: {rules: t.yaml}}\n",
+        "base: ../common/base.yaml\ncontroller: {fuzzy: {rules: t.yaml}}\n",
     )
     assert load_scenario(mine).controller.fuzzy.rules == "t.yaml"  # next to mine.yaml
