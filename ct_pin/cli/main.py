@@ -9,6 +9,7 @@ SIGTERM stops a run like Ctrl-C (:class:`~ct_pin.errors.Terminated`).
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -352,9 +353,38 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _in_finalizer(frame: FrameType | None) -> bool:
+    """Whether the interrupted code runs inside a ``__del__``.
+
+    Python would swallow an exception raised there and print "Exception ignored" with a
+    traceback, and the signal would be lost.
+    """
+    while frame is not None:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _redeliver_later(signum: int) -> None:
+    """Send ``signum`` to this process again in 50 ms, once the finalizer is done."""
+    threading.Timer(0.05, os.kill, (os.getpid(), signum)).start()
+
+
 def _terminate(signum: int, frame: FrameType | None) -> None:
     """SIGTERM handler: stop like Ctrl-C does (results are written, exit status 143)."""
+    if _in_finalizer(frame):
+        _redeliver_later(signum)
+        return
     raise Terminated
+
+
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    """SIGINT handler: Python's own, except inside a finalizer (delivered again after it)."""
+    if _in_finalizer(frame):
+        _redeliver_later(signum)
+        return
+    raise KeyboardInterrupt
 
 
 def _one_line(exc: BaseException) -> str:
@@ -363,9 +393,10 @@ def _one_line(exc: BaseException) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (:data:`~ct_pin.errors.EXIT_STATUS_TEXT`)."""
-    previous = None
+    previous = previous_int = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
+        previous_int = signal.signal(signal.SIGINT, _interrupt)
     try:
         return _main(argv)
     except Terminated:
@@ -384,6 +415,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
 
 
 def _main(argv: Sequence[str] | None) -> int:
