@@ -16,7 +16,6 @@ import io
 import json
 import os
 import select
-import shutil
 import subprocess
 import tempfile
 import time
@@ -27,40 +26,15 @@ from typing import Any
 
 import numpy as np
 
+from ct_pin.viz.video import CHROMIUM_FLAGS, find_chromium
 from tests.conftest import WAIT_BUDGET_S
 
-CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome")
-
-BASE_FLAGS = (
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--no-default-browser-check",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--disable-extensions",
-    "--disable-domain-reliability",
-    "--metrics-recording-only",
-    "--mute-audio",
-    "--hide-scrollbars",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-)
+# The product's headless-browser flags (ct_pin.viz.video, the replay's video export), plus one
+# that keeps metrics off for the tests' network logs.
+BASE_FLAGS = (*CHROMIUM_FLAGS, "--metrics-recording-only")
 
 
 BROWSER_INITIATOR = "not an origin"
-
-
-def find_chromium() -> str | None:
-    """Path of a Chromium executable on PATH, or None."""
-    for name in CHROMIUM_NAMES:
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
 
 
 @dataclass
