@@ -134,7 +134,7 @@ def load_replay_run(run_dir: str | Path) -> ReplayRun:
         raise CtPinError(f"{d / 'config.yaml'}: corrupt: urdf must be a path, got {urdf!r}")
     from ct_pin.model.urdf import AssemblyModel
 
-    am = AssemblyModel(urdf)
+    am = AssemblyModel(urdf, urdf_args=config.get("urdf_args") or None)
     rotors = config.get("rotors") or {}
     try:
         thrust_min = float(rotors.get("thrust_min", 0.0))

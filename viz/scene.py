@@ -4,8 +4,10 @@ One assembly lives under one meshcat path, its *run root* (``/meshcat/ct_pin/liv
 view, ``/meshcat/ct_pin/run_<k>`` in a replay)::
 
     <root>/assembly                      moves with the payload frame B (T_world_payload)
-    <root>/assembly/urdf/visuals/...     URDF visuals (payload mesh, hector quadrotors), loaded
-                                         by Pinocchio's MeshcatVisualizer, fixed in B
+    <root>/assembly/urdf/visuals/...     the model file's visuals (every payload link's,
+                                         hector quadrotors), loaded by Pinocchio's
+                                         MeshcatVisualizer from AssemblyModel.visual_model(),
+                                         fixed in B
     <root>/assembly/cg                   payload CG marker (black sphere at r_G in B)
     <root>/assembly/rotors/drone_<i>/rotor_<k>
                                          a disc per rotor, coloured by closeness to its bounds
@@ -50,7 +52,7 @@ import meshcat.transformations as mtf
 import numpy as np
 import pinocchio as pin
 
-from ct_pin.model.urdf import AssemblyModel, package_dirs
+from ct_pin.model.urdf import AssemblyModel
 from ct_pin.spatial import FloatArray, rotation_from_quat_xyzw
 
 #: Scene root of everything ct-pin draws (below meshcat's own ``/meshcat``).
@@ -573,13 +575,9 @@ class AssemblyScene:
         from pinocchio.visualize import MeshcatVisualizer
 
         am = self.am
-        urdf_dir = str(am.urdf_path.resolve().parent)
-        geom = pin.buildGeomFromUrdf(
-            am.model,
-            str(am.urdf_path),
-            pin.GeometryType.VISUAL,
-            package_dirs=[*package_dirs(), urdf_dir],
-        )
+        # Every link's visuals (each payload link, each drone) at its placement in B, from the
+        # URDF, the expanded xacro or the MJCF file alike.
+        geom = am.visual_model()
         asm = vis["assembly"]
         mv = MeshcatVisualizer(am.model, None, geom)
         mv.initViewer(viewer=asm)

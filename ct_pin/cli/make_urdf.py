@@ -9,6 +9,8 @@ Examples::
         --point-mass 0.1 0.55 0.1 0 --mount 0,0 --mount 0.2,0 --mount 0.2,0.6 --mount 0,0.6 \
         --out urdf/l.urdf
     ct-pin make-urdf --preset box --size 0.4 0.4 --height 0.2 --mass 0.3 --out urdf/box.urdf
+    ct-pin make-urdf --preset rectangle --size 0.6 0.4 --mass 0.3 --ballast 0.15 0.12 0.06 -0.02 \
+        --out urdf/plate_ballast.urdf
     ct-pin make-urdf --vertices 0,0 0.5,0 0.4,0.3 0,0.4 --density 2700 --thickness 0.003 \
         --mounts boundary --drones 4 --out urdf/quad.urdf
     ct-pin make-urdf --from-yaml urdf/shapes/rectangle_4.yaml --out urdf/rectangle_4.urdf
@@ -58,6 +60,7 @@ _OPTION_OF_KEY = {
     "density": "--density",
     "cg": "--cg",
     "point_masses": "--point-mass",
+    "ballast": "--ballast",
     "mounts": "--mounts/--mount",
     "drones": "--drones",
     "boundary_start": "--boundary-start",
@@ -80,6 +83,7 @@ _SHAPE_DESTS = (
     "density",
     "cg",
     "point_mass",
+    "ballast",
     "mounts",
     "mount",
     "drones",
@@ -132,6 +136,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         metavar=("M", "X", "Y", "Z"),
         help="add a point mass M (kg) at (X, Y, Z) (m, outline coordinates); repeatable",
+    )
+    m.add_argument(
+        "--ballast",
+        type=float,
+        nargs=4,
+        action="append",
+        metavar=("M", "X", "Y", "Z"),
+        help="add a ballast mass M (kg) at (X, Y, Z) (m, outline coordinates) as a link of its "
+        "own (ballast_<k>), fixed to the payload; repeatable",
     )
     d = p.add_argument_group("drones")
     d.add_argument(
@@ -219,6 +232,8 @@ def shape_dict_from_args(args: argparse.Namespace) -> dict[str, Any]:
             data[key] = v
     if args.point_mass:
         data["point_masses"] = [{"mass": pm[0], "position": list(pm[1:])} for pm in args.point_mass]
+    if args.ballast:
+        data["ballast"] = [{"mass": b[0], "position": list(b[1:])} for b in args.ballast]
     if args.mount:
         if args.mounts is not None:
             raise ShapeError("give --mounts or --mount points, not both", None, "--mount")

@@ -167,6 +167,9 @@ class PlateSpec:
             payload's r_G.
         point_masses: extra point masses; the payload's CG and inertia then combine the prism
             and the points exactly (parallel-axis theorem, products of inertia included).
+        ballast: point masses written as links of their own (``ballast_<k>``, each fixed to
+            the payload link at its position): the same mass properties as ``point_masses``,
+            reached through the loader's merge of the payload's rigid subtree.
     """
 
     vertices: tuple[tuple[float, float], ...]
@@ -174,6 +177,7 @@ class PlateSpec:
     mass: float = 0.2
     cg_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     point_masses: tuple[PointMass, ...] = ()
+    ballast: tuple[PointMass, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -278,13 +282,30 @@ def parallel_axis(mass: float, r: FloatArray) -> FloatArray:
     return np.asarray(mass * (float(r @ r) * np.eye(3) - np.outer(r, r)), dtype=np.float64)
 
 
-def payload_mass_properties(plate: PlateSpec) -> MassProperties:
-    """Mass, CG (in B) and inertia about the CG of a plate payload and its point masses.
+def _with_points(
+    mass: float, com: FloatArray, inertia: FloatArray, points: Sequence[PointMass]
+) -> MassProperties:
+    """A body (kg, CoM in B (m), inertia about the CoM (kg m^2)) combined with point masses.
+
+    ``M = m + sum m_k``, ``c = (m r + sum m_k p_k) / M``,
+    ``I_c = I + P(m, r - c) + sum P(m_k, p_k - c)`` with ``P`` :func:`parallel_axis`.
+    """
+    masses = np.array([mass] + [pm.mass for pm in points], dtype=np.float64)
+    where = np.vstack([com] + [np.array(pm.position, float) for pm in points])
+    M = float(masses.sum())
+    c = (masses[:, None] * where).sum(axis=0) / M
+    total = inertia.copy()
+    for m, p in zip(masses, where, strict=True):
+        total += parallel_axis(float(m), p - c)
+    return MassProperties(M, c, 0.5 * (total + total.T))
+
+
+def payload_link_mass_properties(plate: PlateSpec) -> MassProperties:
+    """Mass, CG (in B) and inertia about the CG of the ``payload`` link: prism + point masses.
 
     Without point masses: the plate's mass, ``cg_offset`` and the uniform prism's inertia about
-    its centroid, exactly as given. With point masses: the exact combination
-    ``M = m_p + sum m_k``, ``c = (m_p r_p + sum m_k p_k) / M``,
-    ``I_c = I_p + P(m_p, r_p - c) + sum P(m_k, p_k - c)`` with ``P`` :func:`parallel_axis`.
+    its centroid, exactly as given. With point masses: their exact combination
+    (:func:`parallel_axis`). The ``ballast`` links are not part of this link.
     """
     verts = np.asarray(plate.vertices, dtype=np.float64)
     _, centroid = polygon_area_centroid(verts)
@@ -292,14 +313,20 @@ def payload_mass_properties(plate: PlateSpec) -> MassProperties:
     c_plate = np.array(plate.cg_offset, dtype=np.float64)
     if not plate.point_masses:
         return MassProperties(float(plate.mass), c_plate, I_plate)
-    masses = np.array([plate.mass] + [pm.mass for pm in plate.point_masses], dtype=np.float64)
-    points = np.vstack([c_plate] + [np.array(pm.position, float) for pm in plate.point_masses])
-    M = float(masses.sum())
-    c = (masses[:, None] * points).sum(axis=0) / M
-    inertia = I_plate.copy()
-    for m, p in zip(masses, points, strict=True):
-        inertia += parallel_axis(float(m), p - c)
-    return MassProperties(M, c, 0.5 * (inertia + inertia.T))
+    return _with_points(float(plate.mass), c_plate, I_plate, plate.point_masses)
+
+
+def payload_mass_properties(plate: PlateSpec) -> MassProperties:
+    """Mass, CG (in B) and inertia about the CG of the whole payload (link and ballast links).
+
+    The ``payload`` link and its ``ballast`` links, as :class:`ct_pin.model.urdf.AssemblyModel`
+    merges them. Without ballast this is :func:`payload_link_mass_properties`; with ballast,
+    the link and the ballast point masses combined exactly (:func:`parallel_axis`).
+    """
+    link = payload_link_mass_properties(plate)
+    if not plate.ballast:
+        return link
+    return _with_points(link.mass, link.com, link.inertia, plate.ballast)
 
 
 def triangle_from_sides(l1: float, l2: float, l3: float) -> FloatArray:
@@ -568,6 +595,11 @@ def _per_drone(spec: AssemblySpec) -> tuple[tuple[DroneSpec, ...], list[str]]:
     return drones, rpys
 
 
+def _point_mass_radius(mass: float) -> float:
+    """Radius (m) of the steel sphere that draws a point mass of ``mass`` (kg)."""
+    return float((3.0 * mass / (4.0 * math.pi * POINT_MASS_DENSITY)) ** (1.0 / 3.0))
+
+
 def assembly_urdf(spec: AssemblySpec, mesh_filename: str | None) -> str:
     """Render the URDF text of an assembly (see docs/urdf.md for the convention).
 
@@ -579,7 +611,7 @@ def assembly_urdf(spec: AssemblySpec, mesh_filename: str | None) -> str:
     area, _ = polygon_area_centroid(verts)
     if area <= 0:
         raise ValueError("polygon vertices must be counter-clockwise with positive area")
-    mp = payload_mass_properties(plate)
+    mp = payload_link_mass_properties(plate)
     inertia = mp.inertia
     drones, rpys = _per_drone(spec)
     out = [
@@ -605,17 +637,39 @@ def assembly_urdf(spec: AssemblySpec, mesh_filename: str | None) -> str:
             "    </visual>",
         ]
     for pm in plate.point_masses:
-        radius = (3.0 * pm.mass / (4.0 * math.pi * POINT_MASS_DENSITY)) ** (1.0 / 3.0)
         out += [
             "    <visual>",
             f'      <origin xyz="{_fmt(pm.position)}" rpy="0 0 0"/>',
             "      <geometry>",
-            f'        <sphere radius="{radius:.6g}"/>',
+            f'        <sphere radius="{_point_mass_radius(pm.mass):.6g}"/>',
             "      </geometry>",
             '      <material name="point_mass"><color rgba="0.3 0.3 0.35 1"/></material>',
             "    </visual>",
         ]
     out.append("  </link>")
+    # Ballast: a link of its own per point mass, fixed to the payload at its position (its
+    # frame is the point, so its <inertial> is a mass with zero rotational inertia).
+    for k, pm in enumerate(plate.ballast, start=1):
+        out += [
+            f'  <joint name="ballast_{k}_joint" type="fixed">',
+            '    <parent link="payload"/>',
+            f'    <child link="ballast_{k}"/>',
+            f'    <origin xyz="{_fmt(pm.position)}" rpy="0 0 0"/>',
+            "  </joint>",
+            f'  <link name="ballast_{k}">',
+            "    <inertial>",
+            '      <origin xyz="0 0 0" rpy="0 0 0"/>',
+            f'      <mass value="{pm.mass:.15g}"/>',
+            '      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>',
+            "    </inertial>",
+            "    <visual>",
+            "      <geometry>",
+            f'        <sphere radius="{_point_mass_radius(pm.mass):.6g}"/>',
+            "      </geometry>",
+            '      <material name="point_mass"><color rgba="0.3 0.3 0.35 1"/></material>',
+            "    </visual>",
+            "  </link>",
+        ]
     for i, (mount, drone, rpy) in enumerate(zip(spec.mounts, drones, rpys, strict=True), start=1):
         L = drone.arm_length
         s = L / HECTOR_ARM_M
@@ -735,6 +789,8 @@ class ShapeSpec:
         density: kg/m^3; mass = density x area x depth.
         cg_offset: prism CG relative to the geometric centre (m), shape (3,).
         point_masses: point masses added to the prism (positions in outline coordinates).
+        ballast: point masses written as links of their own, fixed to the payload (positions
+            in outline coordinates).
         mounts: ``vertices`` (one drone per outline vertex; for a box, the top-face corners),
             ``boundary`` (``n_drones`` evenly spaced along the outline from
             ``boundary_start``) or ``list`` (``mount_points``).
@@ -767,6 +823,7 @@ class ShapeSpec:
     density: float | None = None
     cg_offset: Vec3 = (0.0, 0.0, 0.0)
     point_masses: tuple[PointMass, ...] = ()
+    ballast: tuple[PointMass, ...] = ()
     mounts: MountMode = "vertices"
     mount_points: tuple[tuple[float, ...], ...] = ()
     n_drones: int = 0
@@ -1011,10 +1068,14 @@ def build_assembly(shape: ShapeSpec) -> AssemblySpec:
             None,
             "mount_rpy",
         )
-    point_masses = tuple(
-        PointMass(pm.mass, (pm.position[0] - c3[0], pm.position[1] - c3[1], pm.position[2]))
-        for pm in shape.point_masses
-    )
+
+    def in_B(points: tuple[PointMass, ...]) -> tuple[PointMass, ...]:
+        return tuple(
+            PointMass(pm.mass, (pm.position[0] - c3[0], pm.position[1] - c3[1], pm.position[2]))
+            for pm in points
+        )
+
+    point_masses = in_B(shape.point_masses)
     plate = PlateSpec(
         vertices=tuple((float(x), float(y)) for x, y in verts),
         thickness=float(shape.depth),
@@ -1025,6 +1086,7 @@ def build_assembly(shape: ShapeSpec) -> AssemblySpec:
             float(shape.cg_offset[2]),
         ),
         point_masses=point_masses,
+        ballast=in_B(shape.ballast),
     )
     return AssemblySpec(
         name=shape.name,
@@ -1072,6 +1134,7 @@ SHAPE_KEYS: dict[str, str] = {
     "density": "prism density (kg/m^3)",
     "cg": "prism CG offset from the geometric centre [x, y, z] (m)",
     "point_masses": "list of {mass: kg, position: [x, y, z] m}",
+    "ballast": "list of {mass: kg, position: [x, y, z] m}, each written as a link of its own",
     "mounts": "vertices, boundary, or a list of [x, y] / [x, y, z] (m)",
     "drones": "number of drones",
     "boundary_start": "boundary: first mount as a fraction of the perimeter, [0, 1)",
@@ -1164,6 +1227,7 @@ class _ShapeFile:
     density: float | None = None
     cg: Vec3 | None = None
     point_masses: tuple[_PointMassFile, ...] | None = None
+    ballast: tuple[_PointMassFile, ...] | None = None
     mounts: Literal["vertices", "boundary"] | tuple[_MountPoint, ...] | None = None
     drones: Annotated[int, Range(ge=1)] | None = None
     boundary_start: float | None = None
@@ -1218,6 +1282,8 @@ class _ShapeFile:
             kw["cg_offset"] = self.cg
         if self.point_masses is not None:
             kw["point_masses"] = tuple(PointMass(p.mass, p.position) for p in self.point_masses)
+        if self.ballast is not None:
+            kw["ballast"] = tuple(PointMass(p.mass, p.position) for p in self.ballast)
         if isinstance(self.mounts, str):
             kw["mounts"] = self.mounts
         elif self.mounts is not None:
