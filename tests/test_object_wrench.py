@@ -29,12 +29,20 @@ def _reference(
     psi: float,
     dt: float,
     rdot_or: np.ndarray,
+    rdot_goal: np.ndarray | None = None,
+    rddot_goal: np.ndarray | None = None,
 ) -> Reference:
-    """One :func:`reference_step`; ``rdot_or`` is the integrator state (updated)."""
+    """One :func:`reference_step`; ``rdot_or`` is the integrator state (updated).
+
+    ``rdot_goal``, ``rddot_goal``: the desired velocity and acceleration (default 0).
+    """
     acc, vel, eta_or, alpha, s_o, e_o = (np.empty(k) for k in (3, 3, 3, 3, 6, 3))
+    v_d = np.zeros(3) if rdot_goal is None else rdot_goal
+    a_d = np.zeros(3) if rddot_goal is None else rddot_goal
     reference_step(
-        st.eta, st.R_world_body, st.r_o, st.rdot_o, st.omega, goal, psi, dt, rm.params,
-        rm.inertia_inv_body, rm.integral, rdot_or, acc, vel, eta_or, alpha, s_o, e_o,
+        st.eta, st.R_world_body, st.r_o, st.rdot_o, st.omega, goal, psi, v_d, a_d, dt,
+        rm.params, rm.inertia_inv_body, rm.integral, rdot_or, acc, vel, eta_or, alpha, s_o,
+        e_o,
     )  # fmt: skip
     return Reference(acc, vel, eta_or, alpha, np.zeros(3), s_o, e_o)
 
@@ -130,7 +138,8 @@ def test_compiled_reference_matches_the_oracle() -> None:
             q = pin.SE3ToXYZQUAT(pin.SE3(R, rng.normal(size=3)))
             st = object_state(q, rng.normal(size=6), 0.0)
             goal, psi = rng.normal(size=3), float(rng.normal(scale=3.0))  # yaw wraps too
-            ra = _reference(rm, st, goal, psi, 1e-3, rdot_or)
-            rb = oracle.update(st, goal, psi, 1e-3)
+            v_d, a_d = rng.normal(size=3), rng.normal(size=3)  # a moving goal (trajectory)
+            ra = _reference(rm, st, goal, psi, 1e-3, rdot_or, v_d, a_d)
+            rb = oracle.update(st, goal, psi, 1e-3, v_d, a_d)
             for f in ("rddot_or", "rdot_or", "eta_or", "alpha_or", "omega_or", "s_o", "e_o"):
                 np.testing.assert_allclose(getattr(ra, f), getattr(rb, f), rtol=1e-12, atol=1e-12)

@@ -1,11 +1,15 @@
 """Object reference model, eq. 14-19.
 
-Every drone can run this itself: it uses only the broadcast object state, the goal and static
-knowledge, and it is deterministic, so all drones hold the same reference. The run loop computes
-it once per control step (:func:`reference_step`) and hands the same result to each drone.
+Every drone can run this itself: it uses only the broadcast object state, the desired
+trajectory and static knowledge, and it is deterministic, so all drones hold the same reference.
+The run loop computes it once per control step (:func:`reference_step`) and hands the same
+result to each drone.
 
-Eq. 14 ``rddot_or = kp e_o + kd (rdot_goal - rdot_o)``; the reference velocity is its integral
-(``integral``, from 0) or ``Lambda e_o`` (``lambda``), see ``docs/design.md`` section 4.2;
+Eq. 14 with the desired trajectory ``r_o^d(t), rdot_o^d(t), rddot_o^d(t)`` and its acceleration
+fed forward, ``rddot_or = rddot_o^d + kp e_o + kd (rdot_o^d - rdot_o)`` (a fixed goal: the two
+desired terms are zero, the paper's eq. 14; a trajectory: ``ct_pin.control.trajectory``,
+``docs/trajectories.md``); the reference velocity is its integral (``integral``, from 0) or
+``rdot_o^d + Lambda e_o`` (``lambda``), see ``docs/design.md`` section 4.2;
 eq. 15-17 the reference orientation from the horizontal reference acceleration at the goal yaw;
 eq. 18 the reference angular acceleration ``alpha = I_o^-1 (kp_eta d_eta - kd_eta omega)`` with
 ``I_o`` in world axes; eq. 19 ``s_o = [rdot_o - rdot_or; omega - omega_or]``, ``omega_or = 0``.
@@ -53,7 +57,7 @@ class ReferenceModel:
         kp_eta, kd_eta: eq. 18 gains per axis, shape (3,).
         inertia_cg_body: payload inertia about its CG in B axes (kg m^2), (3, 3).
         reference_velocity: ``integral`` (rdot_or = integral of rddot_or, from 0) or ``lambda``
-            (rdot_or = Lambda e_o).
+            (rdot_or = rdot_o^d + Lambda e_o).
         lam: Lambda per axis (1/s), shape (3,).
         gravity: g (m/s^2).
 
@@ -97,8 +101,10 @@ def reference_step(
     r_o: np.ndarray,  # (3,) broadcast position, world (m)
     rdot_o: np.ndarray,  # (3,) broadcast velocity, world (m/s)
     omega: np.ndarray,  # (3,) broadcast angular velocity, world (rad/s)
-    r_goal: np.ndarray,  # (3,) goal position, world (m)
-    psi_goal: float,  # goal yaw (rad)
+    r_goal: np.ndarray,  # (3,) desired position r_o^d, world (m)
+    psi_goal: float,  # desired yaw (rad)
+    rdot_goal: np.ndarray,  # (3,) desired velocity rdot_o^d, world (m/s); 0: a fixed goal
+    rddot_goal: np.ndarray,  # (3,) desired acceleration rddot_o^d, world (m/s^2), fed forward
     dt: float,  # control period (s)
     params: np.ndarray,  # (16,) kp(3) kd(3) kp_eta(3) kd_eta(3) lam(3) g
     inertia_inv_body: np.ndarray,  # (3, 3) payload inertia about the CG, B axes, inverted
@@ -111,18 +117,22 @@ def reference_step(
     s_o: np.ndarray,  # (6,) out
     e_o: np.ndarray,  # (3,) out
 ) -> None:
-    """Eq. 14-19 for one control step (the goal velocity is zero: a fixed goal)."""
+    """Eq. 14-19 for one control step.
+
+    With zero desired velocity and acceleration (a fixed goal) every result is bit-identical
+    to the paper's eq. 14 ``kp e_o - kd rdot_o`` (``kd (0 - v) = -(kd v)`` and ``x + 0 = x``).
+    """
     g = params[15]
     for k in range(3):
         e = r_goal[k] - r_o[k]
-        a = params[k] * e - params[3 + k] * rdot_o[k]
+        a = params[k] * e + params[3 + k] * (rdot_goal[k] - rdot_o[k]) + rddot_goal[k]
         acc[k] = a
         e_o[k] = e
-        if integral:
+        if integral:  # from rest at t = 0: the sum of rddot_goal dt follows rdot_goal
             rdot_or_state[k] += a * dt
             vel[k] = rdot_or_state[k]
         else:
-            vel[k] = params[12 + k] * e
+            vel[k] = params[12 + k] * e + rdot_goal[k]
     s, c = math.sin(psi_goal), math.cos(psi_goal)
     eta_or[0] = (acc[0] * s - acc[1] * c) / g
     eta_or[1] = (acc[0] * c + acc[1] * s) / g

@@ -58,8 +58,32 @@ def sensor_to_body(s: FtSensors, w_sensor: FloatArray) -> FloatArray:
     return np.concatenate([f, t], axis=1)
 
 
+def trajectory_numpy(
+    pieces: FloatArray, t: float
+) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    """The desired trajectory at t from its pieces, with ``numpy.polynomial`` (the package's
+    evaluator is a compiled Horner loop with a bisection): ``(r_d, rdot_d, rddot_d, psi_d)``.
+
+    The piece is the last that starts at or before t (``searchsorted``), its local time
+    clipped to the piece (``ct_pin.control.trajectory``).
+    """
+    from numpy.polynomial import polynomial as P  # noqa: N812 - numpy's own idiom
+
+    i = max(int(np.searchsorted(pieces[:, 0], t, side="right")) - 1, 0)
+    tau = float(np.clip(t - pieces[i, 0], 0.0, pieces[i, 1]))
+    coef = pieces[i, 2:].reshape(4, -1)
+    x = np.array([P.polyval(tau, c) for c in coef])
+    v = np.array([P.polyval(tau, P.polyder(c)) for c in coef])
+    a = np.array([P.polyval(tau, P.polyder(c, 2)) for c in coef])
+    return x[:3], v[:3], a[:3], float(x[3])
+
+
 class OracleReference:
-    """Eq. 14-19 in numpy, with its own integrator state."""
+    """Eq. 14-19 in numpy, with its own integrator state.
+
+    Eq. 14 with the desired trajectory: ``rddot_or = rddot_d + kp e_o + kd (rdot_d - rdot_o)``;
+    ``lambda``: ``rdot_or = rdot_d + Lambda e_o`` (a fixed goal: ``rdot_d = rddot_d = 0``).
+    """
 
     def __init__(self, model: ReferenceModel) -> None:
         p = model.params
@@ -72,15 +96,23 @@ class OracleReference:
         self.rdot_or = np.zeros(3)
 
     def update(
-        self, state: ObjectState, r_goal: FloatArray, psi_goal: float, dt: float
+        self,
+        state: ObjectState,
+        r_goal: FloatArray,
+        psi_goal: float,
+        dt: float,
+        rdot_goal: FloatArray | None = None,
+        rddot_goal: FloatArray | None = None,
     ) -> Reference:
+        v_d = np.zeros(3) if rdot_goal is None else np.asarray(rdot_goal)
+        a_d = np.zeros(3) if rddot_goal is None else np.asarray(rddot_goal)
         e_o = r_goal - state.r_o
-        rddot = self.kp * e_o + self.kd * (np.zeros(3) - state.rdot_o)  # eq. 14
+        rddot = self.kp * e_o + self.kd * (v_d - state.rdot_o) + a_d  # eq. 14
         if self.integral:
             self.rdot_or = self.rdot_or + rddot * dt
             rdot_or = self.rdot_or
         else:
-            rdot_or = self.lam * e_o
+            rdot_or = self.lam * e_o + v_d
         s, c = math.sin(psi_goal), math.cos(psi_goal)
         ax, ay = float(rddot[0]), float(rddot[1])
         eta_or = np.array([(ax * s - ay * c) / self.g, (ax * c + ay * s) / self.g, psi_goal])
