@@ -1,0 +1,1 @@
+"""On-line estimation of the payload's mass, CG and inertia (``docs/estimation.md``)."""
