@@ -62,7 +62,7 @@ def record(urdf: Path, heavy: bool, steps: int) -> tuple[AssemblyGeometry, Alloc
     for _ in range(steps):
         sim.step()
     geometry = AssemblyModel(urdf).geometry
-    return geometry, allocation_limits(sc, sim.controllers), calls
+    return geometry, allocation_limits(sc, sim.controllers, sim.geometry), calls
 
 
 def time_solver(

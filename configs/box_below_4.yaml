@@ -19,6 +19,10 @@ rotors:
 controller:
   type: fuzzy
   reference_velocity: integral
+  # The gains below hold for this URDF's 0.8 kg payload; another payload mass (another URDF,
+  # or belief.payload_mass) rescales them (docs/controller.md, "Gain scaling").
+  gain_scaling: payload
+  reference_mass: 0.8   # kg
   # feedforward, not paper: this payload's CG moment is carried by force differences between
   # drones, which eq. 26 as written amplifies by k_pz (m_i + m_o/n) = 4.8x; with the qp
   # allocator the paper law then drifts away (docs/shapes.md). Both allocators fly with this.

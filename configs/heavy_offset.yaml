@@ -19,6 +19,10 @@ rotors:
 controller:
   type: fuzzy
   thrust_law: feedforward
+  # The gains below are tuned for this 1.5 kg payload; another payload mass (another URDF, or
+  # belief.payload_mass) rescales them (docs/controller.md, "Gain scaling").
+  gain_scaling: payload
+  reference_mass: 1.5   # kg
   gains:
     kp: [0.6, 0.6, 0.6]
     kd: [1.6, 1.6, 1.6]
@@ -29,4 +33,4 @@ allocator:
   type: pinv
   force_weight: 1.0
   torque_weight: 100.0   # weighted_pinv and qp; pinv is eq. 21-22 exactly
-  margin: 0.5
+

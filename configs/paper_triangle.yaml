@@ -19,6 +19,7 @@ rotors:
 controller:
   type: fuzzy
   reference_velocity: integral
+  gain_scaling: none   # the paper's exact numbers, whatever the payload
   thrust_law: paper
   gains:
     kp: [0.05, 0.1, 0.1]

@@ -20,6 +20,10 @@ rotors:
 controller:
   type: fuzzy
   reference_velocity: integral
+  # The gains below hold for this URDF's 0.2 kg payload; another payload mass (another URDF,
+  # or belief.payload_mass) rescales them (docs/controller.md, "Gain scaling").
+  gain_scaling: payload
+  reference_mass: 0.2   # kg
   thrust_law: paper
   # Each drone low-pass filters its own F/T reading (not in the paper): with 0.1 N / 0.01 N m
   # sensor noise it keeps the contact-wrench error under 0.01 N / 0.001 N m (docs/controller.md).

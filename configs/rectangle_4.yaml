@@ -19,6 +19,10 @@ rotors:
 controller:
   type: fuzzy
   reference_velocity: integral
+  # The gains below hold for this URDF's 0.5 kg payload; another payload mass (another URDF,
+  # or belief.payload_mass) rescales them (docs/controller.md, "Gain scaling").
+  gain_scaling: payload
+  reference_mass: 0.5   # kg
   thrust_law: paper
   gains:
     kp: [0.6, 0.6, 0.6]

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ct_pin.config.scenario import Scenario, replace_field
+from ct_pin.config.scenario import Scenario, check_thrust_law, replace_field
 from ct_pin.config.scenario import load_scenario as _load_file
 from ct_pin.errors import ConfigError
 from ct_pin.experiments.loading import load_with_overrides
@@ -59,11 +59,12 @@ def load_scenario(
         ConfigError: naming the file and the field, for anything the scenario does not accept.
     """
     if isinstance(overrides, Mapping):
-        sc = _load_file(path)
+        sc = _load_file(path, check=False)
         if allocator:
             sc = replace_field(sc, "allocator.type", allocator)
         for key, value in overrides.items():
             sc = replace_field(sc, key, value)
+        check_thrust_law(sc)
         return sc
     return load_with_overrides(path, allocator, list(overrides))
 

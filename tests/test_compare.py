@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ct_pin.cli.main import main
@@ -41,7 +42,30 @@ def test_compare_writes_table_json_and_plots(
     assert data["qp"]["saturated_fraction"] == 0.0
     table = (out / "comparison.md").read_text()
     assert "| exit status |" in table and "`qp`" in table and "| exit status |" in printed
+    # the verdicts apart: pinv flipped; the others ran to the end, not yet within 5 cm
+    counts = "runs: 3; completed 2 (converged 0), diverged 1, failed 0"
+    assert counts in printed and counts in table
+    assert not data["qp"]["converged"] and data["qp"]["final_position_error_m"] > 0.05
+    # pinv asked the rotors for more than they have; the QP met no bound, so it flew
+    # weighted_pinv's trajectory to round-off (two solvers of one problem), and the table says
+    # so; pinv's differs
+    assert data["pinv"]["max_bound_violation_N"] > 0.0 and data["pinv"]["bound_active_fraction"]
+    assert data["qp"]["bound_active_fraction"] == 0.0
+    q_qp, q_w = (np.load(out / name / "log.npz")["q"] for name in ("qp", "weighted_pinv"))
+    np.testing.assert_allclose(q_qp, q_w, rtol=0, atol=1e-12)
+    assert data["qp"]["same_trajectory_as"] == "weighted_pinv"
+    assert "same_trajectory_as" not in data["pinv"] | data["weighted_pinv"]
+    assert "no bound became active: qp = weighted_pinv (identical trajectories" in table
+    assert "static hover (LP over every rotor thrust): feasible" in printed
     assert (out / "plots" / "comparison.png").stat().st_size > 10_000
+    from ct_pin.viz.plots import figure_comparison
+
+    runs = {name: out / name for name in data}
+    fig = figure_comparison(runs, {"qp": "weighted_pinv"})
+    labels = [ln.get_label() for ln in fig.axes[0].get_lines()]
+    assert any(lb.startswith("qp (completed) = weighted_pinv") for lb in labels), labels
+    envelope = data["qp"]["tracking_envelope_m"]
+    assert f"tracking envelope {envelope:.3g} m (diverged beyond)" in labels
     # one offline page with every allocator's run: larger than the replay of one run alone
     from ct_pin.viz.replay import replay
 

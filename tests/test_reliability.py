@@ -144,7 +144,9 @@ def test_each_fault_leaves_a_complete_run_directory(tmp_path: Path, fault: dict)
     sc = replace_field(load_scenario(TUNED), "duration", 1.0)
     sc = replace_field(sc, "faults", [fault])
     sc = replace_field(sc, "fault_detection", {"inform_allocator": True, "delay": 0.05})
-    sc = replace_field(sc, "allocator.type", "qp")
+    sc = replace_field(
+        replace_field(sc, "allocator.type", "qp"), "controller.thrust_law", "feedforward"
+    )
     summary = _check_run_dir(run(sc, tmp_path).out_dir or tmp_path)
     assert any(fault["kind"] in e["event"] for e in summary["fault_events"])
     if fault["kind"] == "sensor_dropout":
@@ -159,6 +161,7 @@ def test_faults_act_on_the_plant_and_the_allocator() -> None:
     EFFECTIVENESS segment the plant's motors read, and the compiled QP in the step (and the
     allocator called from Python) then gives drone 3 no thrust."""
     sc = replace_field(load_scenario(TUNED), "allocator.type", "qp")
+    sc = replace_field(sc, "controller.thrust_law", "feedforward")
     sc = replace_field(sc, "faults", [{"kind": "drone_lost", "at": 0.01, "drone": 3}])
     sc = replace_field(sc, "fault_detection", {"inform_allocator": True, "delay": 0.02})
     sim = Simulation(sc)
@@ -251,6 +254,7 @@ def test_crash_keeps_the_run_and_says_why(tmp_path: Path, monkeypatch: pytest.Mo
     # a QP with daqp: an allocator the loop calls from Python between the compiled stages
     sc = replace_field(load_scenario(TUNED), "duration", 1.0)
     sc = replace_field(sc, "allocator", {"type": "qp", "solver": "daqp"})
+    sc = replace_field(sc, "controller.thrust_law", "feedforward")
     with pytest.raises(SimulationError, match="solver exploded"):
         run(sc, tmp_path)
     assert calls["n"] == 201

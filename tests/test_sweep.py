@@ -60,7 +60,7 @@ def _tiny(tmp: Path) -> Path:
         {
             "name": "tiny",
             "base": TUNED,
-            "set": {"duration": 1.5},
+            "set": {"duration": 1.5, "controller.thrust_law": "feedforward"},
             "grid": {
                 "allocator.type": ["pinv", "qp"],
                 "case": {
@@ -154,6 +154,15 @@ def test_interrupt_resume_every_point_once_and_equal_to_a_lone_run(tmp_path: Pat
     report = (out / "report.md").read_text()
     assert "| `pinv` | 3 | 0 | 0% |" in report
     assert "error: UrdfError" in report
+    # completed, converged (within 5 cm at the end) and diverged apart, from the rows
+    pinv = [r for r in rows if r["allocator.type"] == "pinv"]
+    completed = sum(r["status"] == "completed" for r in pinv)
+    converged = sum(
+        r["status"] == "completed" and r["final_position_error_m"] <= 0.05 for r in pinv
+    )
+    diverged = sum(r["status"].startswith("diverged") for r in pinv)
+    assert (completed, converged, diverged) == (1, 0, 1)  # 1.5 s is too short to settle
+    assert f"| `pinv` | 3 | 0 | 0% | - | - | {completed} | {converged} | {diverged} | 1 |" in report
 
 
 # ---------------------------------------------------------------------------- validation

@@ -101,6 +101,9 @@ def test_shipped_shapes_regenerate_byte_identical(tmp_path: Path, name: str) -> 
 def test_shipped_configs_repeat_no_geometry(name: str) -> None:
     cfg = yaml.safe_load((ROOT / "configs" / f"{name}.yaml").read_text())
     assert cfg["urdf"] == f"../urdf/{name}.urdf"
+    # controller.reference_mass is a tuning parameter (the payload the gains were tuned for,
+    # docs/controller.md), not the geometry: it stays when the URDF changes
+    cfg.get("controller", {}).pop("reference_mass", None)
     flat = yaml.safe_dump(cfg)
     for key in ("mass", "cg", "inertia", "mount", "vertices", "size", "radius", "drones"):
         assert key not in flat

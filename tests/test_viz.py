@@ -39,6 +39,8 @@ def _scenario(duration: float, allocator: str | None = None) -> Any:
     sc = replace_field(load_scenario(TUNED), "duration", duration)
     if allocator:
         sc = replace_field(sc, "allocator.type", allocator)
+        if allocator != "pinv":  # the unequal-share allocators need the feedforward thrust law
+            sc = replace_field(sc, "controller.thrust_law", "feedforward")
     return sc
 
 

@@ -17,6 +17,7 @@ from ct_pin.errors import (
 from ct_pin.experiments.compare import (
     DEFAULT_ALLOCATORS,
     compare,
+    comparison_notes,
     comparison_table,
 )
 
@@ -46,6 +47,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         replay=args.replay,
     )
     print(comparison_table(results))
+    for line in comparison_notes(results):
+        print(line)
     if args.replay:
         print(f"side-by-side replay: {out / 'replay.html'}")
     print(

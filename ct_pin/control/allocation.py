@@ -50,6 +50,8 @@ if TYPE_CHECKING:  # imported where used: they cost ~30 MB and pinv runs never n
 
 __all__ = [
     "ALLOCATORS",
+    "HEADROOM_SHARE_ABOVE",
+    "HEADROOM_SHARE_BELOW",
     "STATUSES",
     "STRUCTURED",
     "AllocationLimits",
@@ -60,6 +62,7 @@ __all__ = [
     "WeightedPinvAllocator",
     "available_qp_solvers",
     "build_allocation_qp",
+    "derived_margin",
     "make_allocator",
     "pinv_allocate",
 ]
@@ -125,8 +128,10 @@ class AllocationLimits:
     Attributes:
         thrust_min: lowest thrust one rotor can produce (N).
         thrust_max: highest thrust one rotor can produce (N), > thrust_min and > 0.
-        margin: the QP keeps every rotor inside ``[thrust_min + margin, thrust_max - margin]``
-            (N, >= 0, less than half the thrust range) so attitude control keeps authority.
+        margin: the QP keeps every rotor inside ``[thrust_min + margin_below, thrust_max -
+            margin]`` (N, >= 0; the two together less than the thrust range) so the drones'
+            own feedback keeps authority (:func:`derived_margin`).
+        margin_below: the margin above ``thrust_min`` (N, >= 0); None: the same as ``margin``.
         drag_coefficient: rotor drag torque per unit thrust (m, >= 0).
         torque_max: bound on each component of each drone's contact torque, payload axes
             (N m, >= 0), or None for no bound. QP only.
@@ -147,6 +152,7 @@ class AllocationLimits:
     thrust_min: float
     thrust_max: float
     margin: float = 0.0
+    margin_below: float | None = None
     drag_coefficient: float = 0.016
     torque_max: float | None = None
     lateral_force_max: float | None = None
@@ -154,6 +160,11 @@ class AllocationLimits:
     torque_weight: float = 1.0
     slack_weight: float = 1e6
     solver: str = "structured"
+
+    @property
+    def lower_margin(self) -> float:
+        """The margin above ``thrust_min`` (N): ``margin_below``, or ``margin`` when None."""
+        return self.margin if self.margin_below is None else self.margin_below
 
     def __post_init__(self) -> None:
         _check_finite("thrust_min", self.thrust_min, None)
@@ -164,13 +175,22 @@ class AllocationLimits:
                 f"got {self.thrust_max!r}"
             )
         _check_finite("margin", self.margin, 0.0, low_open=False)
-        half_range = 0.5 * (self.thrust_max - self.thrust_min)
-        if not self.margin < half_range:
-            raise AllocationError(
-                f"AllocationLimits.margin must be in [0, {half_range:g}) N (half the thrust range "
-                f"[{self.thrust_min:g}, {self.thrust_max:g}]) so the thrust box is non-empty, "
-                f"got {self.margin!r}"
-            )
+        if self.margin_below is None:
+            half_range = 0.5 * (self.thrust_max - self.thrust_min)
+            if not self.margin < half_range:
+                raise AllocationError(
+                    f"AllocationLimits.margin must be in [0, {half_range:g}) N (half the thrust "
+                    f"range [{self.thrust_min:g}, {self.thrust_max:g}]) so the thrust box is "
+                    f"non-empty, got {self.margin!r}"
+                )
+        else:
+            _check_finite("margin_below", self.margin_below, 0.0, low_open=False)
+            if not self.margin + self.margin_below < self.thrust_max - self.thrust_min:
+                raise AllocationError(
+                    f"AllocationLimits.margin + margin_below ({self.margin!r} + "
+                    f"{self.margin_below!r}) must be less than the thrust range "
+                    f"[{self.thrust_min:g}, {self.thrust_max:g}] so the thrust box is non-empty"
+                )
         _check_finite("drag_coefficient", self.drag_coefficient, 0.0, low_open=False)
         if self.torque_max is not None:
             _check_finite("torque_max", self.torque_max, 0.0, low_open=False)
@@ -235,6 +255,40 @@ class AllocationResult:
             feasible=True,
             solve_time_s=solve_time_s,
         )
+
+
+#: Shares of the static hover headroom a derived margin may take, above and below
+#: (:func:`derived_margin`).
+HEADROOM_SHARE_ABOVE = 1.0 / 3.0
+HEADROOM_SHARE_BELOW = 0.95
+
+
+def derived_margin(
+    allowance: float, headroom_above: float, headroom_below: float
+) -> tuple[float, float]:
+    """The QP's thrust margins (N), above and below, when the scenario does not fix them.
+
+    A margin is what the drones' own feedback may add to a rotor beyond the QP's plan
+    (``allowance``, :meth:`DroneControllers.feedback_thrust_allowance
+    <ct_pin.control.drone.DroneControllers.feedback_thrust_allowance>`), but never more than a
+    share of the static hover headroom on that side (``headroom_above = thrust_max - min max
+    t``, ``headroom_below = max min t - thrust_min``, N, from
+    :func:`ct_pin.model.feasibility.hover_feasibility`). The shares differ because the plan
+    itself needs room above hover and hardly any below: every manoeuvre (a climb, the tilt
+    that makes a lateral force, ``1 / cos`` of it) raises the thrusts, so above hover the plan
+    keeps 2/3 of the headroom (:data:`HEADROOM_SHARE_ABOVE`), while below it the feedback gets
+    nearly all of it (:data:`HEADROOM_SHARE_BELOW`). Measured on a 1.5 kg plate
+    (``docs/allocation.md``, "Margin"): with 0.66 N of headroom above, a 0.5 N margin left the
+    qp 0.16 m off, 0.22 N flies to 0.8 mm; with rotors that cannot idle below 2.3 N (0.54 N of
+    headroom below), 0.18 N diverges and 0.5 N flies to 2 um. With no headroom (hover
+    infeasible) a margin is 0.
+
+    Returns:
+        ``(margin, margin_below)``: below ``thrust_max`` and above ``thrust_min`` (N).
+    """
+    above = min(allowance, HEADROOM_SHARE_ABOVE * headroom_above)
+    below = min(allowance, HEADROOM_SHARE_BELOW * headroom_below)
+    return float(max(0.0, above)), float(max(0.0, below))
 
 
 def available_qp_solvers() -> list[str]:
@@ -345,10 +399,16 @@ class _AllocationModel:
         """Number of QP variables."""
         return 6 * self.n + 6
 
-    def thrust_box(self, effectiveness: FloatArray, margin: float) -> tuple[FloatArray, FloatArray]:
-        """Per-rotor thrust bounds (N), each shape (4n,), scaled by rotor effectiveness."""
+    def thrust_box(
+        self, effectiveness: FloatArray, margin: float, margin_below: float | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Per-rotor thrust bounds (N), each shape (4n,), scaled by rotor effectiveness.
+
+        ``margin`` below ``thrust_max``, ``margin_below`` (None: ``margin``) above ``thrust_min``.
+        """
         eff = effectiveness.ravel()
-        lo = eff * (self.limits.thrust_min + margin)
+        below = margin if margin_below is None else margin_below
+        lo = eff * (self.limits.thrust_min + below)
         hi = eff * (self.limits.thrust_max - margin)
         return lo, hi
 
@@ -428,7 +488,7 @@ def build_allocation_qp(
                     lo - C z_B <= A_blk F <= hi - C z_B            (G x <= h, both sides)
                     |tau_ij| <= torque_max, |f_ix|, |f_iy| <= lateral_force_max   (lb, ub)
 
-    with ``z_B = R^T e_z``, ``lo, hi = effectiveness * (thrust_min + margin, thrust_max -
+    with ``z_B = R^T e_z``, ``lo, hi = effectiveness * (thrust_min + margin_below, thrust_max -
     margin)`` and ``s`` the normalised slack penalty (``docs/allocation.md``).
 
     Args:
@@ -450,7 +510,7 @@ def build_allocation_qp(
     model = _AllocationModel(geometry, limits)
     eff = np.ones((model.n, 4)) if effectiveness is None else _check_health(effectiveness, model.n)
     R = np.asarray(R_world_body, dtype=np.float64)
-    lo, hi = model.thrust_box(eff, limits.margin)
+    lo, hi = model.thrust_box(eff, limits.margin, limits.lower_margin)
     wrench_body = _to_body(R, np.asarray(wrench_world_at_cg, dtype=np.float64))
     return model.problem(wrench_body, R[2].copy(), lo, hi, with_slack)
 
@@ -799,7 +859,9 @@ class QpAllocator(Allocator):
             ]
 
     def _health_changed(self) -> None:
-        self._lo, self._hi = self._model.thrust_box(self._effectiveness, self.limits.margin)
+        self._lo, self._hi = self._model.thrust_box(
+            self._effectiveness, self.limits.margin, self.limits.lower_margin
+        )
         if self._kernel is not None:
             self._kernel.set_thrust_box(self._lo, self._hi)
 

@@ -23,6 +23,7 @@ Per drone, one control step:
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
@@ -30,6 +31,7 @@ import numpy as np
 
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.control.fuzzy import FuzzyRuleBase, FuzzySurface, surface_lookup
+from ct_pin.control.gains import controller_gains
 from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.mixer import mixer_matrix
@@ -71,12 +73,16 @@ class DroneControllers:
         self.cfg = cfg
         g = geometry.gravity
         self.g = g
-        gains = cfg.gains
-        self.K = np.asarray(gains.K)
-        self.Omega = np.asarray(gains.Omega)
-        self.Psi = np.asarray(gains.Psi)
+        if payload_mass_belief is not None:
+            geometry = dataclasses.replace(geometry, payload_mass=payload_mass_belief, _cache={})
+        # The gains for the believed payload: as written (gain_scaling: none) or rescaled from
+        # the reference payload (payload; ct_pin/control/gains.py, docs/controller.md).
+        gains = self.gain_set = controller_gains(cfg, geometry)
+        self.K = gains.K
+        self.Omega = gains.Omega
+        self.Psi = gains.Psi
         self.kpz = gains.kpz
-        self.m_o = geometry.payload_mass if payload_mass_belief is None else payload_mass_belief
+        self.m_o = geometry.payload_mass
         self.m_i = geometry.drone_masses
         self.m_share = self.m_i + self.m_o / self.n
         self.d_body = geometry.d_body_cg_mounts  # (n, 3)
@@ -85,13 +91,13 @@ class DroneControllers:
         self.thrust_min, self.thrust_max = thrust_min, thrust_max
         fz = cfg.fuzzy
         self.theta_max = np.deg2rad(fz.theta_max_deg)
-        self.kp_att = np.asarray(cfg.attitude.kp)
-        self.kd_att = np.asarray(cfg.attitude.kd)
-        self.force_scale = fz.force_scale or (self.m_o / self.n) * g * self.theta_max
+        self.kp_att = gains.kp_att
+        self.kd_att = gains.kd_att
+        self.force_scale = gains.force_scale or (self.m_o / self.n) * g * self.theta_max
         # Torque scale per axis (roll, pitch): kp_att theta_max, so u_tau passes through the
         # FL's identity-like Z column and the PD returns u_tau as torque at zero angle error.
-        self.torque_scale = (
-            np.full(2, fz.torque_scale) if fz.torque_scale else self.kp_att[:2] * self.theta_max
+        self.torque_scale = np.where(
+            gains.torque_scale > 0, gains.torque_scale, self.kp_att[:2] * self.theta_max
         )
         self.rule_base = rule_base
         self.z_offset = self.m_o * self.g / self.n
@@ -125,6 +131,21 @@ class DroneControllers:
                 self.kd_att,
             ]
         )
+
+    def feedback_thrust_allowance(self) -> float:
+        """The most a drone's attitude loop adds to one rotor's thrust beyond its plan (N).
+
+        The FL's pitch and roll demands are bounded by ``theta_max`` times the surface's
+        largest output, so at zero attitude error the PD asks at most ``kp_att theta_max
+        max|FL|`` on each axis; the mixer turns that into per-rotor thrust (the largest row
+        sum over the roll and pitch columns, over all drones). The allocator keeps this much
+        of each rotor's range free where the hover headroom allows (:func:`derived_margin
+        <ct_pin.control.allocation.derived_margin>`).
+        """
+        fl_max = float(np.max(np.abs(self.surface_values))) if self.cfg.type == "fuzzy" else 1.0
+        torque = self.kp_att[:2] * self.theta_max * fl_max  # (2,) N m, roll and pitch
+        per_rotor = np.abs(self.mixers[:, :, 1:3]) @ torque  # (n, 4) N
+        return float(per_rotor.max())
 
     def filter_gain(self, dt: float) -> float:
         """The F/T low-pass filter's gain per control period ``dt`` (s); 0 without a filter."""

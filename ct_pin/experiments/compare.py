@@ -2,7 +2,11 @@
 
 Writes ``OUT/<allocator>/`` (a full run directory each; a plug-in ``module:Class`` in
 ``OUT/Class/``), ``comparison.json`` (allocator name ->
-that run's summary), ``comparison.md`` (the table) and overlay plots in ``OUT/plots/``. ``OUT``
+that run's summary), ``comparison.md`` (the table, then the notes of :func:`comparison_notes`:
+how many runs completed, converged and diverged, the static hover feasibility of the assembly
+and what each unconstrained allocator asks at hover, and which allocators flew identical
+trajectories, :func:`same_trajectories`; such a run's summary in ``comparison.json`` has
+``same_trajectory_as``) and overlay plots in ``OUT/plots/``. ``OUT``
 is one transaction like a run directory (:class:`~ct_pin.io.RunDirectory`): built aside, moved
 into place at the end, marked ``INCOMPLETE`` when a run is missing or was interrupted. The
 command line is :mod:`ct_pin.cli.compare`.
@@ -14,6 +18,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ct_pin.errors import RunFailedError
 from ct_pin.experiments.loading import load_with_overrides
 from ct_pin.io import RunDirectory, deferred_signals, write_json, write_text
@@ -22,11 +28,14 @@ DEFAULT_ALLOCATORS = ("pinv", "weighted_pinv", "qp")
 
 COLUMNS: list[tuple[str, str]] = [
     ("exit_status", "exit status"),
+    ("converged", "converged (5 cm at the end)"),
     ("settle_time_s", "settle time [s]"),
     ("final_position_error_m", "final error [m]"),
     ("max_tilt_rad", "max tilt [deg]"),
     ("peak_rotor_thrust_N", "peak thrust / limit [N]"),
     ("saturated_fraction", "saturated fraction"),
+    ("bound_active_fraction", "steps with a thrust bound active"),
+    ("max_bound_violation_N", "largest implied thrust outside the box [N]"),
     ("contact_wrench_rms_error_last_5s", "contact RMS err (N, N m)"),
     ("allocation_time_s", "alloc time mean / max [us]"),
 ]
@@ -51,6 +60,8 @@ def _cell(key: str, s: dict[str, Any]) -> str:
         return f"{mean * 1e6:.1f} / {peak * 1e6:.1f}"
     if v is None:
         return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)
@@ -63,6 +74,147 @@ def comparison_table(results: dict[str, dict[str, Any]]) -> str:
     for key, label in COLUMNS:
         lines.append(f"| {label} | " + " | ".join(_cell(key, results[n]) for n in names) + " |")
     return "\n".join(lines)
+
+
+def verdict_counts(results: dict[str, dict[str, Any]]) -> dict[str, int]:
+    """How many runs completed, converged, diverged, failed or were stopped.
+
+    ``converged`` counts completed runs that ended within the settle tolerance (a subset of
+    ``completed``); every run is in exactly one of ``completed``, ``diverged``, ``failed``
+    (``error: ...``) and ``stopped`` (interrupted or terminated).
+    """
+    statuses = [str(s.get("exit_status")) for s in results.values()]
+    return {
+        "runs": len(statuses),
+        "completed": sum(st == "completed" for st in statuses),
+        "converged": sum(
+            st == "completed" and bool(s.get("converged"))
+            for st, s in zip(statuses, results.values(), strict=True)
+        ),
+        "diverged": sum(st.startswith("diverged") for st in statuses),
+        "failed": sum(st.startswith("error") for st in statuses),
+        "stopped": sum(st in ("interrupted", "terminated") for st in statuses),
+    }
+
+
+#: Two runs flew the same trajectory when their logged times are equal and their poses (``q``:
+#: position in m, quaternion) differ by at most this. Two solvers of one problem differ by
+#: round-off (about 1e-15); an allocation that differs in one step moves the pose far more.
+SAME_TRAJECTORY_ATOL = 1e-9
+
+
+def same_trajectories(logs: dict[str, dict[str, np.ndarray]]) -> dict[str, str]:
+    """Which runs flew the trajectory of an earlier one (:data:`SAME_TRAJECTORY_ATOL`).
+
+    Args:
+        logs: allocator name -> its log (``t``, ``q`` at least), in the comparison's order.
+
+    Returns:
+        Allocator name -> the first earlier allocator whose trajectory it flew (only those
+        that flew one).
+    """
+    same: dict[str, str] = {}
+    names = list(logs)
+    for j, b in enumerate(names):
+        for a in names[:j]:
+            if a in same:  # compare with the first of each group only
+                continue
+            la, lb = logs[a], logs[b]
+            if (
+                la["t"].shape == lb["t"].shape
+                and np.array_equal(la["t"], lb["t"])
+                and np.allclose(la["q"], lb["q"], rtol=0.0, atol=SAME_TRAJECTORY_ATOL)
+            ):
+                same[b] = a
+                break
+    return same
+
+
+def _groups(results: dict[str, dict[str, Any]]) -> list[list[str]]:
+    """Groups of allocators that flew one trajectory (``same_trajectory_as``)."""
+    groups: dict[str, list[str]] = {}
+    for name, s in results.items():
+        first = s.get("same_trajectory_as")
+        if first in results:
+            groups.setdefault(str(first), [str(first)]).append(name)
+    return list(groups.values())
+
+
+def _demand_line(name: str, d: dict[str, Any], t_min: float, t_max: float) -> str:
+    where = "inside the box" if d["within_box"] else ""
+    if d["above_box_N"] > 0:
+        where = f"{d['above_box_N']:.3f} N above the box"
+    if d["below_box_N"] > 0:
+        where += (" and " if where else "") + f"{d['below_box_N']:.3f} N below the box"
+    return (
+        f"at level hover `{name}` asks rotor thrusts in [{d['min_thrust_N']:.3f}, "
+        f"{d['max_thrust_N']:.3f}] N: {where} [{t_min:g}, {t_max:g}] N"
+    )
+
+
+def comparison_notes(results: dict[str, dict[str, Any]]) -> list[str]:
+    """The lines under the table: verdict counts, hover feasibility, identical flights."""
+    if not results:
+        return []
+    c = verdict_counts(results)
+    lines = [
+        f"runs: {c['runs']}; completed {c['completed']} (converged {c['converged']}), "
+        f"diverged {c['diverged']}, failed {c['failed']}"
+        + (f", stopped {c['stopped']}" if c["stopped"] else "")
+    ]
+    laws = {name: s.get("thrust_law") for name, s in results.items() if s.get("thrust_law")}
+    if len(set(laws.values())) > 1:
+        lines.append(
+            "thrust laws: "
+            + ", ".join(f"{name} {law}" for name, law in laws.items())
+            + " (the paper law gives every drone m_o/n of the weight and fights an allocation "
+            "of unequal shares: docs/allocation.md section 6)"
+        )
+    feas = next((s["feasibility"] for s in results.values() if s.get("feasibility")), None)
+    if feas is not None and "hover" in feas:
+        h = feas["hover"]
+        lo, hi = h["thrust_min_N"], h["thrust_max_N"]
+        if h["min_max_thrust_N"] is None:
+            lines.append(
+                f"static hover (LP over every rotor thrust): infeasible: no thrusts >= {lo:g} N "
+                "hold the assembly level"
+            )
+        else:
+            lines.append(
+                "static hover (LP over every rotor thrust): "
+                + ("feasible" if h["feasible"] else "infeasible")
+                + f": the smallest possible largest rotor thrust is {h['min_max_thrust_N']:.3f} N "
+                f"of {hi:g} N (headroom {h['headroom_above']:.1%}), the largest possible "
+                f"smallest {h['max_min_thrust_N']:.3f} N (headroom {h['headroom_below']:.1%} "
+                f"above {lo:g} N)"
+            )
+        for name, d in feas["allocators_at_hover"].items():
+            lines.append(_demand_line(name, d, lo, hi))
+    for group in _groups(results):
+        if (
+            "qp" in group
+            and "weighted_pinv" in group
+            and results["qp"].get("bound_active_fraction") == 0.0
+        ):
+            others = [g for g in group if g not in ("qp", "weighted_pinv")]
+            lines.append(
+                "no bound became active: qp = weighted_pinv (identical trajectories, poses "
+                f"within {SAME_TRAJECTORY_ATOL:g})"
+                + (f", and = {' = '.join(others)}" if others else "")
+            )
+        else:
+            lines.append(
+                f"identical trajectories: {' = '.join(group)} (poses within "
+                f"{SAME_TRAJECTORY_ATOL:g})"
+            )
+    return lines
+
+
+def comparison_report(results: dict[str, dict[str, Any]]) -> str:
+    """``comparison.md``: the title, the table and the notes."""
+    title = next(iter(results.values()))["scenario"]
+    notes = "".join(f"- {line}\n" for line in comparison_notes(results))
+    return f"# {title}: allocators compared\n\n{comparison_table(results)}\n\n{notes}"
 
 
 def run_dir_name(allocator: str) -> str:
@@ -107,39 +259,46 @@ def compare(
     from ct_pin.sim.run import run
 
     scenarios = {
-        name: load_with_overrides(str(config), name, overrides or []) for name in allocators
+        # an allocator the scenario's paper thrust law cannot fly gets the feedforward law
+        # (docs/allocation.md section 6); comparison.md says so
+        name: load_with_overrides(str(config), name, overrides or [], adapt_thrust_law=True)
+        for name in allocators
     }
     rd = RunDirectory(out, replace=replace, kind="comparison")
     work = rd.open()
     results: dict[str, dict[str, Any]] = {}
     runs: dict[str, Path] = {}
+    logs: dict[str, dict[str, np.ndarray]] = {}  # times and poses, to find identical flights
     stopped: BaseException | None = None
     try:
         for name, sc in scenarios.items():
             run_dir = work / run_dir_name(name)
             try:
-                summary = run(sc, run_dir, progress=progress).summary
+                result = run(sc, run_dir, progress=progress)
+                summary = result.summary
+                logs[name] = {"t": result.log["t"], "q": result.log["q"]}
             except RunFailedError as exc:  # its run directory holds what it could write
                 if exc.summary is None:
                     raise
                 summary = exc.summary
+            summary["thrust_law"] = sc.controller.thrust_law
             results[name] = summary
             runs[name] = run_dir
             # Keep what is done so far if a later allocator is interrupted or fails.
             write_json(work / "comparison.json", results)
             if summary["exit_status"] in ("interrupted", "terminated"):
                 break
+        same_as = same_trajectories(logs)
+        for name, first in same_as.items():
+            results[name]["same_trajectory_as"] = first
         if results:
-            write_text(
-                work / "comparison.md",
-                f"# {next(iter(results.values()))['scenario']}: allocators compared\n\n"
-                f"{comparison_table(results)}\n",
-            )
+            write_json(work / "comparison.json", results)
+            write_text(work / "comparison.md", comparison_report(results))
         if plots and results:
             from ct_pin.viz.plots import plot_comparison
 
             try:
-                plot_comparison(runs, work / "plots")
+                plot_comparison(runs, work / "plots", same_as=same_as)
             except Exception as exc:  # a plot failure must not lose the comparison
                 print(f"warning: comparison plot failed: {exc}", file=sys.stderr)
         if replay and results:

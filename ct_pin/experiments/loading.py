@@ -8,7 +8,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from ct_pin.config.scenario import Scenario, load_scenario, replace_field
+from ct_pin.config.scenario import (
+    Scenario,
+    check_thrust_law,
+    load_scenario,
+    replace_field,
+    thrust_law_conflict,
+)
 from ct_pin.errors import ConfigError, CtPinError
 from ct_pin.io import parse_yaml
 
@@ -19,7 +25,10 @@ def _short(text: str) -> str:
 
 
 def load_with_overrides(
-    config: str | Path, allocator: str | None = None, overrides: Sequence[str] = ()
+    config: str | Path,
+    allocator: str | None = None,
+    overrides: Sequence[str] = (),
+    adapt_thrust_law: bool = False,
 ) -> Scenario:
     """Load a scenario YAML, then set ``allocator.type`` and each ``FIELD=VALUE`` override.
 
@@ -28,12 +37,14 @@ def load_with_overrides(
         allocator: ``allocator.type`` to use instead of the file's, or None to keep it.
         overrides: ``FIELD=VALUE`` items, the field a dotted path (``controller.gains.kp``) and
             the value parsed as YAML (``duration=5``, ``sensors.force_bias=[0, 0, 1]``).
+        adapt_thrust_law: fly ``thrust_law: feedforward`` where the scenario's ``paper`` law
+            cannot fly the allocator (``compare`` does, and says so) instead of refusing.
 
     Raises:
         CtPinError: an item without ``=`` or with a value that is not YAML.
         ConfigError: the file, or a field or value it does not accept.
     """
-    sc = load_scenario(config)
+    sc = load_scenario(config, check=False)
     if allocator:
         sc = replace_field(sc, "allocator.type", allocator)
     for item in overrides:
@@ -47,4 +58,7 @@ def load_with_overrides(
                 f"--set {key}: cannot parse value {_short(value)}: {' '.join(exc.detail.split())}"
             ) from None
         sc = replace_field(sc, key, parsed)
+    if adapt_thrust_law and thrust_law_conflict(sc) is not None:
+        sc = replace_field(sc, "controller.thrust_law", "feedforward")
+    check_thrust_law(sc)
     return sc

@@ -132,6 +132,17 @@ def _report_axes(spec: SweepSpec, points: list[Point]) -> list[_Axis]:
     return axes
 
 
+def _converged(row: Mapping[str, Any]) -> bool:
+    """Whether a row's run completed within the settle tolerance at its end.
+
+    ``summary.json: converged``; for rows of older runs, whether a settle time exists.
+    """
+    summary = row.get("summary") or {}
+    if "converged" in summary:
+        return bool(summary["converged"])
+    return row["status"] == "completed" and row.get("settle_time_s") is not None
+
+
 def _stats(rows: Sequence[Mapping[str, Any]], max_err: float) -> dict[str, Any]:
     n = len(rows)
     succ = [r for r in rows if is_success(r["status"], r.get("final_position_error_m"), max_err)]
@@ -146,6 +157,8 @@ def _stats(rows: Sequence[Mapping[str, Any]], max_err: float) -> dict[str, Any]:
         "settle_p90": float(np.percentile(settle, 90)) if settle.size else None,
         "errors": errors,
         "diverged": diverged,
+        "completed": sum(1 for r in rows if r["status"] == "completed"),
+        "converged": sum(1 for r in rows if _converged(r)),
     }
 
 
@@ -187,17 +200,22 @@ def write_report(spec: SweepSpec, out_dir: str | Path, points: list[Point] | Non
         f"is below {me * 100:.3g} cm. Settle time: last time the error exceeded 5 cm, over the "
         "successful runs.",
         "",
+        "Every run is counted once as completed (ran to its end), diverged (stopped by a "
+        "divergence check: tilt, ground, tracking envelope, workspace; `docs/reliability.md`) "
+        "or an error; **converged** = completed and within 5 cm of the goal at the end.",
+        "",
         f"## Per {' / '.join(spec.group_by)}",
         "",
-        "| group | runs | successes | rate | settle median [s] | settle p90 [s] | diverged "
-        "| errors |",
-        "|---|---|---|---|---|---|---|---|",
+        "| group | runs | successes | rate | settle median [s] | settle p90 [s] | completed "
+        "| converged | diverged | errors |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for g in gnames:
         s = _stats(groups[g], me)
         lines.append(
             f"| `{g}` | {s['n']} | {s['success']} | {s['rate']:.0%} | {_fmt_s(s['settle_median'])}"
-            f" | {_fmt_s(s['settle_p90'])} | {s['diverged']} | {s['errors']} |"
+            f" | {_fmt_s(s['settle_p90'])} | {s['completed']} | {s['converged']} "
+            f"| {s['diverged']} | {s['errors']} |"
         )
     lines.append("")
     axes = _report_axes(spec, pts)

@@ -1,0 +1,247 @@
+"""Gains that scale with the payload (``controller.gain_scaling``; ``docs/controller.md``).
+
+The gains a scenario writes (``controller.gains``, ``controller.attitude``, the FL scales) are
+tuned for one payload. With ``gain_scaling: payload`` they are read as the gains for a
+*reference payload*: the believed payload (same shape, same CG, same mass distribution) at the
+mass ``controller.reference_mass``. :func:`payload_scaled_gains` rescales them to the payload
+the controllers believe in (the derivation and the measurements are in ``docs/controller.md``,
+"Gain scaling"). Two factors:
+
+- ``rho_m = m_o / m_ref``, the believed payload mass over the reference mass;
+- ``rho_J[k] = J_kk / J_ref,kk`` per body axis (roll, pitch, yaw), ``J`` the whole assembly's
+  rotational inertia about its CG (payload and drones), which the drones' attitude PDs turn.
+
+The rule:
+
+- **Everything that forms the FL's inputs is homogeneous of degree one in m_o.** Every gain
+  that makes a force or a torque demand (``K`` in N s/m and N m s/rad, eq. 18's ``k_p,eta``
+  and ``k_d,eta``, an explicit FL force or torque scale) is multiplied by ``rho_m``; every gain
+  that turns a wrench back into a velocity or an acceleration (``Omega``, ``Psi``, ``k_pz`` in
+  1/kg) is divided by it. The demands themselves (eq. 20: ``m_o`` times the reference
+  acceleration, and the CG moment ``m_o g x r_G``) are proportional to ``m_o``, and the
+  automatic FL scales ``(m_o/n) g theta_max`` and ``kp_att theta_max`` are too. So for the same
+  motion every drone's FL sees the same normalised inputs, at the same operating point of
+  Table 1 (which is nonlinear and not odd-symmetric, so the operating point matters), and
+  commands the same tilt.
+- **The attitude PD**: ``kp_att`` times ``rho_m`` (it must stay ``t_s / theta_max``, so that
+  the PD returns the torque demand as torque, now that the torque demands grow with ``m_o``);
+  ``kd_att`` times ``sqrt(rho_m rho_J)``, which keeps the damping ratio
+  ``n kd / (2 sqrt(n kp J))`` of the inner loop on the assembly inertia.
+- ``k_p``, ``k_d`` (eq. 14) and ``Lambda`` are accelerations and velocities per metre of
+  error: they are kept.
+
+Every function here is pure: the rule can be evaluated again whenever the belief changes (an
+on-line estimate of the payload's mass, CG and inertia), from the same reference gains. At the
+reference payload every factor is exactly 1, so the gains are the written ones, bit for bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ct_pin.config.scenario import ControllerConfig
+from ct_pin.errors import ConfigError
+from ct_pin.model.geometry import AssemblyGeometry
+from ct_pin.spatial import FloatArray, skew
+
+__all__ = [
+    "ControllerGains",
+    "PayloadScales",
+    "assembly_inertia_cg",
+    "controller_gains",
+    "payload_scaled_gains",
+    "payload_scales",
+    "scale_gains",
+]
+
+
+def _vec(x: object, n: int) -> FloatArray:
+    a = np.array(x, dtype=np.float64).reshape(n)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Every gain of the reference model and the drone controllers, SI units.
+
+    Attributes:
+        kp: eq. 14 position gain per world axis (1/s^2), shape (3,).
+        kd: eq. 14 velocity gain (1/s), shape (3,).
+        kp_eta: eq. 18 orientation gain per axis (roll, pitch, yaw) (N m/rad), shape (3,).
+        kd_eta: eq. 18 angular-rate gain (N m s/rad), shape (3,).
+        lam: reference-velocity gain Lambda (1/s), shape (3,).
+        kpz: eq. 26 vertical gain (1/kg: m/s^2 per N).
+        K: eq. 24 feedback gain, ``[force (N s/m); torque (N m s/rad)]``, shape (6,).
+        Omega: eq. 23 contact-error gain, ``[(m/s)/N; (rad/s)/(N m)]``, shape (6,).
+        Psi: eq. 23 contact-error integral gain, ``[(m/s)/(N s); (rad/s)/(N m s)]``, (6,).
+        kp_att: attitude PD per body axis (roll, pitch, yaw) (N m/rad), shape (3,).
+        kd_att: attitude PD (N m s/rad), shape (3,).
+        force_scale: FL force input scale (N); 0 means auto, ``(m_o/n) g theta_max``.
+        torque_scale: FL torque input scale per axis (roll, pitch) (N m), shape (2,); 0 means
+            auto, ``kp_att theta_max``.
+    """
+
+    kp: FloatArray
+    kd: FloatArray
+    kp_eta: FloatArray
+    kd_eta: FloatArray
+    lam: FloatArray
+    kpz: float
+    K: FloatArray
+    Omega: FloatArray
+    Psi: FloatArray
+    kp_att: FloatArray
+    kd_att: FloatArray
+    force_scale: float
+    torque_scale: FloatArray
+
+    def __post_init__(self) -> None:
+        for name, n in (
+            ("kp", 3), ("kd", 3), ("kp_eta", 3), ("kd_eta", 3), ("lam", 3), ("K", 6),
+            ("Omega", 6), ("Psi", 6), ("kp_att", 3), ("kd_att", 3), ("torque_scale", 2),
+        ):  # fmt: skip
+            object.__setattr__(self, name, _vec(getattr(self, name), n))
+        object.__setattr__(self, "kpz", float(self.kpz))
+        object.__setattr__(self, "force_scale", float(self.force_scale))
+
+    @classmethod
+    def from_config(cls, cfg: ControllerConfig) -> ControllerGains:
+        """The gains exactly as a controller configuration writes them (no scaling)."""
+        g, a, fz = cfg.gains, cfg.attitude, cfg.fuzzy
+
+        def v(x: tuple[float, ...]) -> FloatArray:
+            return np.array(x, dtype=np.float64)
+
+        return cls(
+            kp=v(g.kp), kd=v(g.kd), kp_eta=v(g.kp_eta), kd_eta=v(g.kd_eta), lam=v(g.lam),
+            kpz=g.kpz, K=v(g.K), Omega=v(g.Omega), Psi=v(g.Psi), kp_att=v(a.kp),
+            kd_att=v(a.kd), force_scale=fz.force_scale,
+            torque_scale=v((fz.torque_scale, fz.torque_scale)),
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class PayloadScales:
+    """The factors of the rule: believed payload over reference payload.
+
+    Attributes:
+        mass: ``rho_m = m_o / m_ref`` (1).
+        inertia: ``rho_J = J_kk / J_ref,kk`` per body axis (roll, pitch, yaw), shape (3,), J the
+            assembly's rotational inertia about its CG.
+    """
+
+    mass: float
+    inertia: FloatArray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mass", float(self.mass))
+        object.__setattr__(self, "inertia", _vec(self.inertia, 3))
+
+
+def assembly_inertia_cg(
+    payload_mass: float,
+    p_body_cg: FloatArray,
+    payload_inertia_cg: FloatArray,
+    geometry: AssemblyGeometry,
+) -> FloatArray:
+    """The whole assembly's rotational inertia about its own CG, B axes (kg m^2), (3, 3).
+
+    The payload (``payload_mass`` in kg, CG ``p_body_cg`` in B in m, inertia about that CG in
+    B axes ``payload_inertia_cg``) plus ``geometry``'s drones (their masses, CoMs and
+    inertias); ``geometry``'s own payload is not used. Parallel-axis theorem,
+    ``I_c + m (|r|^2 1 - r r^T)`` for each body, r from the assembly CG to the body's CoM.
+    """
+    bodies: list[tuple[float, FloatArray, FloatArray]] = [
+        (payload_mass, np.asarray(p_body_cg, float), np.asarray(payload_inertia_cg, float))
+    ]
+    for d in geometry.drones:
+        R = d.R_body_sensor
+        bodies.append(
+            (d.mass, d.p_body_sensor + R @ d.p_sensor_com, R @ d.inertia_sensor_com @ R.T)
+        )
+    total = sum(m for m, _, _ in bodies)
+    cg = sum(m * c for m, c, _ in bodies) / total
+    J = np.zeros((3, 3))
+    for m, c, Ic in bodies:
+        r_hat = skew(c - cg)
+        J += Ic - m * r_hat @ r_hat
+    return J
+
+
+def payload_scales(geometry: AssemblyGeometry, reference_mass: float) -> PayloadScales:
+    """The factors of the rule for the payload ``geometry`` describes (the believed one).
+
+    The reference payload is that payload at ``reference_mass`` (kg): same CG, inertia about
+    the CG scaled by ``reference_mass / m_o`` (same mass distribution). At ``m_o ==
+    reference_mass`` both factors are exactly 1.
+
+    Raises:
+        ConfigError: ``reference_mass`` or the payload mass not a positive number.
+    """
+    m_o = float(geometry.payload_mass)
+    m_ref = float(reference_mass)
+    if not (np.isfinite(m_ref) and m_ref > 0.0):
+        raise ConfigError(
+            f"must be a positive payload mass (kg) with gain_scaling: payload, got {m_ref!r}",
+            field="controller.reference_mass",
+        )
+    if not (np.isfinite(m_o) and m_o > 0.0):
+        raise ConfigError(
+            f"gain_scaling: payload needs a positive believed payload mass, got {m_o!r} kg",
+            field="controller.gain_scaling",
+        )
+    c = geometry.p_body_cg
+    I_o = geometry.payload_inertia_cg
+    J = assembly_inertia_cg(m_o, c, I_o, geometry)
+    J_ref = assembly_inertia_cg(m_ref, c, I_o * (m_ref / m_o), geometry)
+    return PayloadScales(mass=m_o / m_ref, inertia=np.diag(J) / np.diag(J_ref))
+
+
+def scale_gains(reference: ControllerGains, scales: PayloadScales) -> ControllerGains:
+    """The rule itself: ``reference`` gains rescaled by ``scales`` (see the module docstring).
+
+    ``K``, ``kp_eta``, ``kd_eta``, ``kp_att`` and the FL scales times ``rho_m``; ``Omega``,
+    ``Psi`` and ``kpz`` divided by ``rho_m``; ``kd_att`` times ``sqrt(rho_m rho_J)`` per axis;
+    ``kp``, ``kd``, ``lam`` unchanged. An automatic FL scale (0) stays automatic: the
+    automatic values already follow the believed payload and the scaled ``kp_att``.
+    """
+    rm = scales.mass
+    r = reference
+    return ControllerGains(
+        kp=r.kp, kd=r.kd, lam=r.lam,
+        kp_eta=r.kp_eta * rm, kd_eta=r.kd_eta * rm,
+        kpz=r.kpz / rm,
+        K=r.K * rm, Omega=r.Omega / rm, Psi=r.Psi / rm,
+        kp_att=r.kp_att * rm, kd_att=r.kd_att * np.sqrt(rm * scales.inertia),
+        force_scale=r.force_scale * rm, torque_scale=r.torque_scale * rm,
+    )  # fmt: skip
+
+
+def payload_scaled_gains(
+    reference: ControllerGains, geometry: AssemblyGeometry, reference_mass: float
+) -> ControllerGains:
+    """The gains for the believed payload in ``geometry``, from gains tuned at ``reference_mass``.
+
+    Args:
+        reference: the gains tuned for the reference payload (kg, m, s units as in
+            :class:`ControllerGains`).
+        geometry: the believed assembly: payload mass (kg), CG (m, B) and inertia about the CG
+            (kg m^2, B axes), drone masses and inertias, mounts.
+        reference_mass: the payload mass the reference gains were tuned for (kg).
+    """
+    return scale_gains(reference, payload_scales(geometry, reference_mass))
+
+
+def controller_gains(cfg: ControllerConfig, geometry: AssemblyGeometry) -> ControllerGains:
+    """The gains a scenario's controllers use for the believed ``geometry``.
+
+    ``gain_scaling: none``: the configuration's numbers unchanged. ``payload``:
+    :func:`payload_scaled_gains` with ``controller.reference_mass``.
+    """
+    written = ControllerGains.from_config(cfg)
+    if cfg.gain_scaling == "none":
+        return written
+    return payload_scaled_gains(written, geometry, cfg.reference_mass)

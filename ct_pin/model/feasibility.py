@@ -1,0 +1,278 @@
+"""Static hover feasibility: can the rotors hold the assembly level within their thrust bounds?
+
+The yardstick for every allocator (``docs/allocation.md``, "Feasibility"). An allocator can
+only do as well as the best split of the weight over all 4n rotors; this module computes that
+split as a linear program over the 4n rotor thrusts, with no allocator in between.
+
+At level hover (``R_world_body = I``; the balance does not depend on yaw) the rotor wrenches,
+moved to the payload CG in payload axes B, must cancel the weight of the whole assembly
+(payload at its CG, each drone at its own CoM)::
+
+    H t = -w_gravity,        H = [H_1 ... H_n] (6 x 4n),  t = [t_1; ...; t_n] (N)
+    H_i = [[R_BS, 0], [hat(p_i - r_G) R_BS, R_BS]] B_i     (rotor thrusts -> wrench at the CG)
+
+``B_i`` is the drone's rotor wrench matrix in its sensor frame S
+(:func:`ct_pin.model.mixer.rotor_wrench_matrix`: thrust along each rotor axis, arm moment,
+drag torque ``-spin c t`` about the axis), ``R_BS`` its mount rotation and ``p_i`` its mount
+point, so a tilted or yawed mount is handled exactly. Rotor k of drone i produces thrusts in
+``e_ik [thrust_min, thrust_max]`` (``e`` its effectiveness, 1 healthy, 0 dead).
+
+Two LPs (``scipy.optimize.linprog``, HiGHS) answer the question:
+
+- the smallest possible largest thrust ``min_t max_k t_k / e_k`` with ``t_k >= e_k thrust_min``
+  (the thrust limit the rotors would need); hover is feasible iff it is <= ``thrust_max``;
+- the largest possible smallest thrust ``max_t min_k t_k / e_k`` with ``t_k <= e_k thrust_max``
+  (the lower limit the rotors could tolerate); feasible iff it is >= ``thrust_min``.
+
+The two verdicts agree by construction (each is "the box ``e [thrust_min, thrust_max]`` holds
+a balancing t"); the headrooms say by how much, as fractions of ``thrust_max``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ct_pin.model.geometry import AssemblyGeometry
+from ct_pin.model.mixer import rotor_wrench_matrix
+from ct_pin.spatial import FloatArray, skew
+
+__all__ = [
+    "HoverFeasibility",
+    "gravity_wrench_at_cg",
+    "hover_feasibility",
+    "rotor_wrench_matrix_at_cg",
+]
+
+#: Relative tolerance of the verdict: the LPs are solved to about 1e-9 N, so a minimal largest
+#: thrust within this fraction of ``thrust_max`` of it counts as feasible.
+FEASIBILITY_TOL = 1e-7
+
+
+@dataclass(frozen=True)
+class HoverFeasibility:
+    """Whether level hover can be held within the rotor bounds, and with how much headroom.
+
+    Attributes:
+        feasible: some rotor thrusts in ``e [thrust_min, thrust_max]`` hold the assembly level
+            with zero net wrench.
+        min_max_thrust: the smallest possible largest rotor thrust (N; per unit effectiveness
+            when a rotor is weakened), lower bounds respected; ``inf`` if no thrusts above
+            ``thrust_min`` balance the weight (the CG lies outside what the rotors can hold).
+        max_min_thrust: the largest possible smallest rotor thrust (N, per unit effectiveness),
+            upper bounds respected; ``-inf`` if no thrusts below ``thrust_max`` balance it.
+        thrust_min: the lower rotor bound (N).
+        thrust_max: the upper rotor bound (N).
+        headroom_above: ``(thrust_max - min_max_thrust) / thrust_max``: the fraction of the
+            upper limit left over at the best split (negative: infeasible).
+        headroom_below: ``(max_min_thrust - thrust_min) / thrust_max``: how far the best split
+            stays above the lower limit, as a fraction of the upper limit (negative:
+            infeasible).
+        thrusts_min_max: the rotor thrusts (N) of the min-max split, shape (n, 4); NaN when
+            there is none.
+        total_weight: the weight of payload and drones (N).
+    """
+
+    feasible: bool
+    min_max_thrust: float
+    max_min_thrust: float
+    thrust_min: float
+    thrust_max: float
+    headroom_above: float
+    headroom_below: float
+    thrusts_min_max: FloatArray
+    total_weight: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The verdict as JSON-ready data (``summary.json: feasibility.hover``).
+
+        Infinite values (no balancing thrusts at all) become None.
+        """
+
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return {
+            "feasible": self.feasible,
+            "min_max_thrust_N": num(self.min_max_thrust),
+            "max_min_thrust_N": num(self.max_min_thrust),
+            "thrust_min_N": self.thrust_min,
+            "thrust_max_N": self.thrust_max,
+            "headroom_above": num(self.headroom_above),
+            "headroom_below": num(self.headroom_below),
+            "total_weight_N": self.total_weight,
+        }
+
+    def describe(self) -> str:
+        """One line: the verdict and its numbers."""
+        if not math.isfinite(self.min_max_thrust):
+            return (
+                "static hover: infeasible: no rotor thrusts >= "
+                f"{self.thrust_min:g} N balance the {self.total_weight:.3g} N weight about the CG"
+            )
+        verdict = "feasible" if self.feasible else "infeasible"
+        return (
+            f"static hover: {verdict}: smallest possible largest rotor thrust "
+            f"{self.min_max_thrust:.3f} N of {self.thrust_max:g} N (headroom "
+            f"{self.headroom_above:.1%}), largest possible smallest {self.max_min_thrust:.3f} N "
+            f"above {self.thrust_min:g} N (headroom {self.headroom_below:.1%})"
+        )
+
+
+def _with_payload(
+    geometry: AssemblyGeometry, payload_mass: float | None, p_body_cg: npt.ArrayLike | None
+) -> tuple[float, FloatArray]:
+    mass = geometry.payload_mass if payload_mass is None else float(payload_mass)
+    cg = geometry.p_body_cg if p_body_cg is None else np.asarray(p_body_cg, dtype=np.float64)
+    if not (math.isfinite(mass) and mass >= 0.0) or cg.shape != (3,):
+        raise ValueError(f"payload mass must be >= 0 and CG a 3-vector, got {mass!r}, {cg!r}")
+    return mass, cg
+
+
+def rotor_wrench_matrix_at_cg(
+    geometry: AssemblyGeometry, drag_coefficient: float, p_body_cg: npt.ArrayLike | None = None
+) -> FloatArray:
+    """Map from all rotor thrusts to their wrench about the payload CG, payload axes B.
+
+    Args:
+        geometry: the assembly (mounts, mount rotations, rotor layouts).
+        drag_coefficient: rotor drag torque per unit thrust (m).
+        p_body_cg: the CG in B (m), shape (3,); None: the geometry's.
+
+    Returns:
+        H, shape (6, 4n): ``wrench_body_at_cg = H @ t`` with ``t`` drone by drone, rotor 1-4.
+    """
+    cg = geometry.p_body_cg if p_body_cg is None else np.asarray(p_body_cg, dtype=np.float64)
+    H = np.zeros((6, 4 * geometry.n))
+    for i, drone in enumerate(geometry.drones):
+        B = rotor_wrench_matrix(drone, drag_coefficient)  # at the sensor origin, S axes
+        R = drone.R_body_sensor
+        f_body = R @ B[:3]
+        H[:3, 4 * i : 4 * i + 4] = f_body
+        H[3:, 4 * i : 4 * i + 4] = R @ B[3:] + skew(drone.p_body_sensor - cg) @ f_body
+    return H
+
+
+def gravity_wrench_at_cg(
+    geometry: AssemblyGeometry,
+    payload_mass: float | None = None,
+    p_body_cg: npt.ArrayLike | None = None,
+) -> FloatArray:
+    """The weight of payload and drones as one wrench about the payload CG, level (B = W axes).
+
+    Args:
+        geometry: the assembly (drone masses and CoMs).
+        payload_mass: m_o (kg); None: the geometry's.
+        p_body_cg: the payload CG in B (m); None: the geometry's.
+
+    Returns:
+        ``[f; tau]`` (N, N m), shape (6,): the payload's weight acts at the CG (no moment),
+        each drone's at its CoM ``p_i + R_BS c_i``.
+    """
+    mass, cg = _with_payload(geometry, payload_mass, p_body_cg)
+    g = geometry.gravity
+    w = np.zeros(6)
+    w[2] = -mass * g
+    for drone in geometry.drones:
+        down = np.array([0.0, 0.0, -drone.mass * g])
+        p_com = drone.p_body_sensor + drone.R_body_sensor @ drone.p_sensor_com
+        w[2] += down[2]
+        w[3:] += np.cross(p_com - cg, down)
+    return w
+
+
+def _linprog(
+    c: FloatArray,
+    A_ub: FloatArray,
+    A_eq: FloatArray,
+    b_eq: FloatArray,
+    bounds: list[tuple[float | None, float | None]],
+) -> FloatArray | None:
+    """``scipy.optimize.linprog`` with HiGHS; the solution, or None if the LP is infeasible."""
+    from scipy.optimize import linprog
+
+    res = linprog(
+        c, A_ub=A_ub, b_ub=np.zeros(A_ub.shape[0]), A_eq=A_eq, b_eq=b_eq, bounds=bounds,
+        method="highs",
+    )  # fmt: skip
+    return np.asarray(res.x, dtype=np.float64) if res.status == 0 else None
+
+
+def hover_feasibility(
+    geometry: AssemblyGeometry,
+    thrust_min: float,
+    thrust_max: float,
+    drag_coefficient: float,
+    effectiveness: npt.ArrayLike | None = None,
+    *,
+    payload_mass: float | None = None,
+    p_body_cg: npt.ArrayLike | None = None,
+) -> HoverFeasibility:
+    """Can level hover be held with every rotor thrust in ``e [thrust_min, thrust_max]``?
+
+    See the module docstring for the LPs.
+
+    Args:
+        geometry: the assembly (drones, rotor layouts, mounts, masses).
+        thrust_min: lowest thrust of a healthy rotor (N).
+        thrust_max: highest thrust of a healthy rotor (N), > thrust_min and > 0.
+        drag_coefficient: rotor drag torque per unit thrust (m).
+        effectiveness: per rotor in [0, 1], shape (n, 4); None: all healthy.
+        payload_mass: the payload mass (kg); None: the geometry's.
+        p_body_cg: the payload CG in B (m), shape (3,); None: the geometry's.
+
+    Returns:
+        The verdict, the min-max and max-min thrusts and the headrooms.
+
+    Raises:
+        ValueError: bounds not ordered, or effectiveness of the wrong shape or outside [0, 1].
+    """
+    n4 = 4 * geometry.n
+    if not (math.isfinite(thrust_min) and math.isfinite(thrust_max) and thrust_max > 0):
+        raise ValueError(f"rotor bounds must be finite, thrust_max > 0, got {thrust_max!r}")
+    if not thrust_max > thrust_min:
+        raise ValueError(f"thrust_max ({thrust_max!r}) must exceed thrust_min ({thrust_min!r})")
+    e = (
+        np.ones(n4)
+        if effectiveness is None
+        else np.asarray(effectiveness, dtype=np.float64).reshape(-1)
+    )
+    if e.shape != (n4,) or not np.all((e >= 0.0) & (e <= 1.0)):
+        raise ValueError(f"effectiveness must be ({geometry.n}, 4) values in [0, 1], got {e!r}")
+    mass, cg = _with_payload(geometry, payload_mass, p_body_cg)
+    H = rotor_wrench_matrix_at_cg(geometry, drag_coefficient, cg)
+    w = gravity_wrench_at_cg(geometry, mass, cg)
+    # Variables x = [t (4n); s]. A_eq x = -w: the rotors cancel the weight.
+    A_eq = np.hstack([H, np.zeros((6, 1))])
+    b_eq = -w
+    # min s  s.t.  t_k - e_k s <= 0,  t_k >= e_k thrust_min
+    A_ub = np.hstack([np.eye(n4), -e[:, None]])
+    cost = np.zeros(n4 + 1)
+    cost[-1] = 1.0
+    lower: list[tuple[float | None, float | None]] = [(ek * thrust_min, None) for ek in e]
+    x_up = _linprog(cost, A_ub, A_eq, b_eq, [*lower, (None, None)])
+    # max s  s.t.  e_k s - t_k <= 0,  t_k <= e_k thrust_max
+    upper: list[tuple[float | None, float | None]] = [(None, ek * thrust_max) for ek in e]
+    x_down = _linprog(-cost, -A_ub, A_eq, b_eq, [*upper, (None, None)])
+    min_max = float(x_up[-1]) if x_up is not None else math.inf
+    max_min = float(x_down[-1]) if x_down is not None else -math.inf
+    tol = FEASIBILITY_TOL * thrust_max
+    return HoverFeasibility(
+        feasible=bool(min_max <= thrust_max + tol),
+        min_max_thrust=min_max,
+        max_min_thrust=max_min,
+        thrust_min=float(thrust_min),
+        thrust_max=float(thrust_max),
+        headroom_above=(thrust_max - min_max) / thrust_max,
+        headroom_below=(max_min - thrust_min) / thrust_max,
+        thrusts_min_max=(
+            x_up[:n4].reshape(geometry.n, 4)
+            if x_up is not None
+            else np.full((geometry.n, 4), np.nan)
+        ),
+        total_weight=float(-w[2]),
+    )

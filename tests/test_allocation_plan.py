@@ -1,0 +1,143 @@
+"""The QP's plan against what the drones fly: thrust law, derived margins, the named cases.
+
+Issue: a QP allocation inside its box lost to clipping, and qp with the paper thrust law ran
+away. The causes (docs/allocation.md, "Thrust law" and "Margin") and what fixes them:
+
+- the ``paper`` law gives every drone ``m_o / n`` of the weight whatever the allocation: an
+  allocator that plans unequal vertical shares is refused with it, at load, in one line;
+- a fixed 0.5 N margin ate a plate's hover headroom: the derived margins leave the plan room;
+- the named cases of ``configs/allocation/`` fly as the README says.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ct_pin.config.scenario import (
+    ControllerConfig,
+    load_scenario,
+    replace_field,
+    thrust_law_conflict,
+)
+from ct_pin.control.allocation import (
+    HEADROOM_SHARE_ABOVE,
+    HEADROOM_SHARE_BELOW,
+    derived_margin,
+)
+from ct_pin.control.drone import DroneControllers
+from ct_pin.control.fuzzy import paper_rule_base
+from ct_pin.control.reference import Reference
+from ct_pin.errors import ConfigError
+from ct_pin.experiments.loading import load_with_overrides
+from ct_pin.model.urdf import AssemblyModel
+from ct_pin.signals import object_state
+from ct_pin.sim.run import build, run
+from tests import stage_calls as calls
+from tests.conftest import CONFIGS
+
+TUNED = CONFIGS / "paper_triangle_tuned.yaml"
+CASES = CONFIGS / "allocation"
+
+
+# ------------------------------------------------------------------------ thrust law
+@pytest.mark.parametrize("allocator", ["weighted_pinv", "qp"])
+def test_the_paper_law_with_an_unequal_share_allocator_is_refused_in_one_line(
+    allocator: str, tmp_path: Path
+) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"base: {TUNED}\nallocator: {{type: {allocator}}}\n")
+    with pytest.raises(ConfigError) as err:
+        load_scenario(bad)
+    message = str(err.value)
+    assert "\n" not in message
+    assert str(bad) in message and "controller.thrust_law" in message
+    assert "feedforward" in message
+    # the same scenario built in Python is refused when the run is built
+    sc = replace_field(load_scenario(TUNED), "allocator.type", allocator)
+    with pytest.raises(ConfigError, match=r"controller\.thrust_law"):
+        build(sc)
+
+
+def test_overrides_that_fix_the_thrust_law_are_applied_before_the_check() -> None:
+    sc = load_with_overrides(TUNED, "qp", ["controller.thrust_law=feedforward"])
+    assert thrust_law_conflict(sc) is None
+    # compare flies such an allocator with the feedforward law instead of refusing
+    adapted = load_with_overrides(TUNED, "qp", [], adapt_thrust_law=True)
+    assert adapted.controller.thrust_law == "feedforward"
+    kept = load_with_overrides(TUNED, "pinv", [], adapt_thrust_law=True)
+    assert kept.controller.thrust_law == "paper"
+
+
+# ------------------------------------------------------------------------ margins
+def test_derived_margin_is_the_allowance_capped_by_a_share_of_the_headroom() -> None:
+    rng = np.random.default_rng(3)
+    for allowance, up, down in rng.uniform(-1.0, 4.0, size=(200, 3)):
+        above, below = derived_margin(allowance, up, down)
+        assert above == pytest.approx(max(0.0, min(allowance, HEADROOM_SHARE_ABOVE * up)))
+        assert below == pytest.approx(max(0.0, min(allowance, HEADROOM_SHARE_BELOW * down)))
+        # the plan keeps part of each headroom: the margin box still holds the hover
+        assert above <= max(0.0, up) and below <= max(0.0, down)
+
+
+def test_the_feedback_allowance_bounds_what_the_attitude_loop_adds(
+    paper_model: AssemblyModel,
+) -> None:
+    """At zero attitude error and rate, drone_step's rotor thrusts differ from the collective's
+    equal split by at most the allowance, and by exactly it at the FL's corner (largest output
+    on both axes)."""
+    cfg = dataclasses.replace(ControllerConfig(), thrust_law="feedforward")
+    c = DroneControllers(paper_model.geometry, cfg, paper_rule_base(), 0.0, 1e3, 0.016)
+    allowance = c.feedback_thrust_allowance()
+    st = object_state(np.array([0, 0, 0, 0, 0, 0, 1.0]), np.zeros(6), 0.0)
+    ref = Reference(*(np.zeros(3),) * 5, np.zeros(6), np.zeros(3))
+    n = paper_model.n
+    worst = 0.0
+    corners = list(itertools.product([-3.0, 3.0], repeat=4))  # beyond +-1: the FL saturates
+    rng = np.random.default_rng(0)
+    demands = [np.array(x) for x in corners] + list(rng.uniform(-3, 3, size=(200, 4)))
+    for d in demands:
+        F = np.zeros((n, 6))
+        F[:, 2] = 5.0
+        # FL inputs [pitch force, roll force, pitch torque, roll torque] = u[0, 1, 4, 3] scaled
+        F[:, 0], F[:, 1] = d[0] / c.fl_scale[0], d[1] / c.fl_scale[1]
+        F[:, 4], F[:, 3] = d[2] / c.fl_scale[2], d[3] / c.fl_scale[3]
+        out = calls.step(c, st, ref, F, F, np.zeros((n, 6)), 1e-3)
+        thrust = out["thrust"]
+        spread = np.abs(thrust - thrust.mean(axis=1, keepdims=True)).max()
+        assert spread <= allowance * (1 + 1e-9)
+        worst = max(worst, spread)
+    assert worst == pytest.approx(allowance, rel=1e-6)
+
+
+# ------------------------------------------------------------------------ named cases
+def _fly(config: Path, allocator: str) -> dict:
+    sc = load_scenario(config)
+    return run(replace_field(sc, "allocator.type", allocator)).summary
+
+
+def test_upper_bound_case_qp_does_no_worse_than_clipping() -> None:
+    """configs/allocation/upper_bound.yaml: qp within 2 cm at 30 s, no worse than clipped
+    weighted_pinv, and with far fewer saturated steps (its plan is what flies)."""
+    qp = _fly(CASES / "upper_bound.yaml", "qp")
+    clipped = _fly(CASES / "upper_bound.yaml", "weighted_pinv")
+    assert qp["exit_status"] == "completed"
+    assert qp["final_position_error_m"] < 0.02
+    assert qp["final_position_error_m"] <= clipped["final_position_error_m"]
+    assert clipped["saturated_fraction"] > 0.9  # a rotor at its bound all along
+    assert qp["saturated_fraction"] < 0.5 * clipped["saturated_fraction"]
+
+
+def test_lower_bound_case_qp_flies_where_clipping_tips_over() -> None:
+    """configs/allocation/lower_bound.yaml: clipped weighted_pinv diverges; qp flies to 2 cm
+    and its rotors stay inside [thrust_min, thrust_max] without clipping in 99 % of steps."""
+    qp = _fly(CASES / "lower_bound.yaml", "qp")
+    clipped = _fly(CASES / "lower_bound.yaml", "weighted_pinv")
+    assert clipped["exit_status"].startswith("diverged")
+    assert qp["exit_status"] == "completed"
+    assert qp["final_position_error_m"] < 0.02
+    assert qp["saturated_fraction"] < 0.01

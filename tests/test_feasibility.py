@@ -1,0 +1,251 @@
+"""Static hover feasibility (ct_pin.model.feasibility): the LP against closed forms, an
+independent QP bisection, the allocators' own static model, and physically equal geometries."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ct_pin.config.scenario import load_scenario
+from ct_pin.control.allocation import AllocationLimits, make_allocator
+from ct_pin.model.feasibility import (
+    gravity_wrench_at_cg,
+    hover_feasibility,
+    rotor_wrench_matrix_at_cg,
+)
+from ct_pin.model.geometry import AssemblyGeometry, DroneGeometry
+from ct_pin.sim.run import allocator_hover_demand, feasibility_report
+from ct_pin.spatial import rotation_zxy
+from tests.conftest import CONFIGS
+
+G = 9.81
+ARM = 0.12
+PLUS = np.array([[ARM, 0, 0], [0, ARM, 0], [-ARM, 0, 0], [0, -ARM, 0]], dtype=float)
+SPINS = np.array([-1.0, 1.0, -1.0, 1.0])
+UP = np.tile([0.0, 0.0, 1.0], (4, 1))
+
+
+def drone(
+    i: int,
+    p_body: np.ndarray,
+    mass: float = 1.0,
+    R_body_sensor: np.ndarray | None = None,
+    rotors: np.ndarray = PLUS,
+    axes: np.ndarray = UP,
+    p_com: np.ndarray | None = None,
+) -> DroneGeometry:
+    return DroneGeometry(
+        name=f"drone_{i + 1}",
+        mass=mass,
+        p_body_sensor=np.asarray(p_body, dtype=float),
+        R_body_sensor=np.eye(3) if R_body_sensor is None else R_body_sensor,
+        p_sensor_com=np.zeros(3) if p_com is None else p_com,
+        inertia_sensor_com=np.diag([0.01, 0.01, 0.02]),
+        p_sensor_rotors=rotors,
+        axis_sensor_rotors=axes,
+        rotor_spin=SPINS,
+    )
+
+
+def rectangle(
+    half_x: float, half_y: float, payload_mass: float, cg: tuple[float, ...]
+) -> AssemblyGeometry:
+    mounts = np.array([[1, 1, 0], [-1, 1, 0], [-1, -1, 0], [1, -1, 0]]) * [half_x, half_y, 0]
+    return AssemblyGeometry(
+        payload_mass=payload_mass,
+        p_body_cg=np.array(cg, dtype=float),
+        payload_inertia_cg=np.diag([0.01, 0.01, 0.02]),
+        drones=tuple(drone(i, m) for i, m in enumerate(mounts)),
+        gravity=G,
+    )
+
+
+def random_geometry(rng: np.random.Generator, n: int, planar: bool = False) -> AssemblyGeometry:
+    """n drones on a jittered circle, random yaws, masses and CoM offsets, CG near the centre.
+
+    ``planar``: mounts in one plane and CoMs straight below or above them (no lateral offset).
+    """
+    ang = np.sort(rng.uniform(0, 2 * np.pi, n)) + np.linspace(0, 0.5, n)
+    r = rng.uniform(0.3, 0.7, n)
+    lateral = 0.0 if planar else 1.0
+    drones = tuple(
+        drone(
+            i,
+            np.array(
+                [r[i] * np.cos(ang[i]), r[i] * np.sin(ang[i]), lateral * rng.uniform(-0.02, 0.02)]
+            ),
+            mass=float(rng.uniform(0.6, 1.4)),
+            R_body_sensor=rotation_zxy(float(rng.uniform(-np.pi, np.pi)), 0.0, 0.0),
+            p_com=np.array([*(lateral * rng.uniform(-0.01, 0.01, 2)), rng.uniform(-0.05, 0.05)]),
+        )
+        for i in range(n)
+    )
+    return AssemblyGeometry(
+        payload_mass=float(rng.uniform(0.2, 2.0)),
+        p_body_cg=np.array([*rng.uniform(-0.08, 0.08, 2), 0.0]),
+        payload_inertia_cg=np.eye(3) * 0.05,
+        drones=drones,
+        gravity=G,
+    )
+
+
+def test_symmetric_square_needs_an_equal_share_per_rotor() -> None:
+    geo = rectangle(0.3, 0.3, 0.8, (0.0, 0.0, 0.0))
+    weight = (0.8 + 4 * 1.0) * G
+    f = hover_feasibility(geo, 0.0, 8.0, drag_coefficient=0.016)
+    assert f.feasible
+    assert f.total_weight == pytest.approx(weight, rel=1e-12)
+    assert f.min_max_thrust == pytest.approx(weight / 16, rel=1e-9)
+    assert f.max_min_thrust == pytest.approx(weight / 16, rel=1e-9)
+    assert f.headroom_above == pytest.approx((8.0 - weight / 16) / 8.0, rel=1e-9)
+    assert f.headroom_below == pytest.approx(weight / 16 / 8.0, rel=1e-9)
+    np.testing.assert_allclose(f.thrusts_min_max, weight / 16, rtol=1e-9)
+
+
+@pytest.mark.parametrize("cg_x", [0.05, 0.1, -0.15])
+def test_offset_cg_on_a_rectangle_is_the_lever_balance(cg_x: float) -> None:
+    """Rotor axes vertical, no drag: the weight's moment about y is all the LP must add.
+
+    With rotor x positions symmetric about the centre and x_max = a + L the largest, any split
+    with max t <= s has deficits d = s - t >= 0 with sum d = 16 s - W and
+    sum d x = -W x_G >= -x_max sum d, so s >= W (1 + |x_G| / x_max) / 16, attained by lowering
+    only the two outermost rotors on the light side; the max-min mirrors it.
+    """
+    a, m_o, m_d = 0.4, 1.0, 1.0
+    geo = rectangle(a, 0.25, m_o, (cg_x, 0.0, 0.0))
+    weight = (m_o + 4 * m_d) * G
+    x_g = m_o * cg_x / (m_o + 4 * m_d)  # the assembly's CG, drones on their mounts
+    x_max = a + ARM
+    assert weight * abs(x_g) / x_max / 2 < weight / 16  # the closed form's premise
+    f = hover_feasibility(geo, 0.0, 8.0, drag_coefficient=0.0)
+    assert f.min_max_thrust == pytest.approx(weight / 16 * (1 + abs(x_g) / x_max), rel=1e-9)
+    assert f.max_min_thrust == pytest.approx(weight / 16 * (1 - abs(x_g) / x_max), rel=1e-9)
+    # the split balances the weight: total thrust and the lever about the centre
+    t = f.thrusts_min_max.ravel()
+    x = np.concatenate([d.p_body_sensor[0] + PLUS[:, 0] for d in geo.drones])
+    assert t.sum() == pytest.approx(weight, rel=1e-9)
+    assert t @ x == pytest.approx(weight * x_g, rel=1e-7, abs=1e-9)
+
+
+def test_an_infeasible_hover_is_reported_infeasible() -> None:
+    geo = rectangle(0.3, 0.3, 0.8, (0.0, 0.0, 0.0))
+    weight = (0.8 + 4.0) * G
+    # rotors too weak: 5 % short of an equal share
+    weak = hover_feasibility(geo, 0.0, 0.95 * weight / 16, drag_coefficient=0.016)
+    assert not weak.feasible
+    assert weak.headroom_above == pytest.approx(1 - 1 / 0.95, rel=1e-9) and weak.headroom_above < 0
+    assert weak.max_min_thrust < weak.thrust_min  # the other LP agrees
+    # lower bound too high: every rotor must give at least 5 % more than an equal share
+    floor = hover_feasibility(geo, 1.05 * weight / 16, 8.0, drag_coefficient=0.016)
+    assert not floor.feasible and floor.headroom_below < 0
+    # CG far outside the mounts: no thrusts >= 0 hold it level, at any thrust limit
+    far = rectangle(0.3, 0.3, 3.0, (2.0, 0.0, 0.0))
+    out = hover_feasibility(far, 0.0, 1e6, drag_coefficient=0.016)
+    assert not out.feasible and out.min_max_thrust == math.inf
+    assert out.to_dict()["min_max_thrust_N"] is None and "infeasible" in out.describe()
+    # a dead drone on the far side of an offset CG
+    geo = rectangle(0.3, 0.3, 2.0, (0.2, 0.0, 0.0))
+    healthy = hover_feasibility(geo, 0.0, 8.0, 0.016)
+    eff = np.ones((4, 4))
+    eff[0] = eff[3] = 0.0  # both +x drones lost: the CG lies beyond the remaining mounts
+    lost = hover_feasibility(geo, 0.0, 8.0, 0.016, eff)
+    assert healthy.feasible and not lost.feasible
+
+
+def test_min_max_agrees_with_an_independent_qp_bisection() -> None:
+    """Bisection on the thrust limit s, each step a daqp feasibility QP of the same balance."""
+    from qpsolvers import solve_qp
+
+    rng = np.random.default_rng(7)
+    for n in (3, 4, 5):
+        geo = random_geometry(rng, n)
+        H = rotor_wrench_matrix_at_cg(geo, 0.016)
+        b = -gravity_wrench_at_cg(geo)
+        f = hover_feasibility(geo, 0.5, 20.0, 0.016)
+
+        def holds(s: float, H: np.ndarray = H, b: np.ndarray = b) -> bool:
+            k = H.shape[1]
+            x = solve_qp(
+                np.eye(k), np.zeros(k), A=H, b=b, lb=np.full(k, 0.5), ub=np.full(k, s),
+                solver="daqp",
+            )  # fmt: skip
+            return x is not None and bool(np.abs(H @ x - b).max() < 1e-8)
+
+        lo, hi = 0.5, 20.0
+        assert holds(hi)
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if holds(mid) else (mid, hi)
+        assert f.feasible
+        assert f.min_max_thrust == pytest.approx(hi, abs=1e-6)
+        # and the LP's own split balances the weight within its bounds
+        t = f.thrusts_min_max.ravel()
+        np.testing.assert_allclose(H @ t, b, atol=1e-8)
+        assert t.min() >= 0.5 - 1e-9 and t.max() <= f.min_max_thrust + 1e-9
+
+
+def test_the_balance_is_the_allocators_static_model() -> None:
+    """The allocators' implied thrusts at hover (their own A_i, C_i) balance the LP's weight
+    with the LP's rotor wrenches, and no allocator beats the LP's min-max.
+
+    Planar mounts: the pseudo-inverses then ask no lateral contact force at hover, which a
+    level quadrotor cannot make (their least-squares thrusts would drop it).
+    """
+    rng = np.random.default_rng(3)
+    for n in (3, 4):
+        geo = random_geometry(rng, n, planar=True)
+        H = rotor_wrench_matrix_at_cg(geo, 0.016)
+        w = gravity_wrench_at_cg(geo)
+        f = hover_feasibility(geo, 0.0, 20.0, 0.016)
+        F_o = np.array([0.0, 0.0, geo.payload_mass * G, 0.0, 0.0, 0.0])
+        for name in ("pinv", "weighted_pinv"):
+            limits = AllocationLimits(0.0, 20.0, torque_weight=100.0, drag_coefficient=0.016)
+            t = make_allocator(name, geo, limits).allocate(np.eye(3), F_o).rotor_thrusts
+            np.testing.assert_allclose(H @ t.ravel(), -w, atol=1e-9)
+            assert t.max() >= f.min_max_thrust - 1e-9
+            assert t.min() <= f.max_min_thrust + 1e-9
+
+
+def test_rotated_mounts_give_the_same_answer() -> None:
+    """A drone described through a yawed, or upside-down, sensor frame with the same rotors in
+    the payload frame is the same assembly: the LP must not change."""
+    geo = rectangle(0.35, 0.25, 1.2, (0.07, -0.04, 0.0))
+    ref = hover_feasibility(geo, 0.0, 8.0, 0.016)
+    rotated = []
+    for i, d in enumerate(geo.drones):
+        R = (
+            rotation_zxy(0.7 * (i + 1), 0.0, 0.0)
+            if i % 2
+            else np.diag([1.0, -1.0, -1.0])  # sensor z down: 180 deg about x
+        )
+        # the same rotors in B: p_S = R^T p_B and a_S = R^T a_B, as rows (p_B rows) @ R
+        rotated.append(drone(i, d.p_body_sensor, d.mass, R, rotors=PLUS @ R, axes=UP @ R))
+    # the thrust axes are the same in B, so the same spins (about those axes) keep the drag
+    geo2 = AssemblyGeometry(geo.payload_mass, geo.p_body_cg, geo.payload_inertia_cg, tuple(rotated))
+    np.testing.assert_allclose(
+        rotor_wrench_matrix_at_cg(geo2, 0.016), rotor_wrench_matrix_at_cg(geo, 0.016), atol=1e-12
+    )
+    got = hover_feasibility(geo2, 0.0, 8.0, 0.016)
+    assert got.min_max_thrust == pytest.approx(ref.min_max_thrust, rel=1e-9)
+    assert got.max_min_thrust == pytest.approx(ref.max_min_thrust, rel=1e-9)
+
+
+def test_heavy_offset_report() -> None:
+    """The shipped heavy payload: hover is feasible; pinv's split leaves the box, weighted_pinv's
+    does not, and neither asks less of its busiest rotor than the LP."""
+    from ct_pin.model.urdf import AssemblyModel
+
+    sc = load_scenario(CONFIGS / "heavy_offset.yaml")
+    am = AssemblyModel(sc.urdf_path)
+    rep = feasibility_report(sc, am)
+    hover = rep["hover"]
+    assert hover["feasible"] and hover["min_max_thrust_N"] < sc.rotors.thrust_max
+    demand = rep["allocators_at_hover"]
+    assert not demand["pinv"]["within_box"] and demand["weighted_pinv"]["within_box"]
+    for d in demand.values():
+        assert d["max_thrust_N"] >= hover["min_max_thrust_N"] - 1e-9
+        assert d["min_thrust_N"] <= hover["max_min_thrust_N"] + 1e-9
+    pinv = allocator_hover_demand(sc, am.geometry, "pinv")
+    assert pinv["below_box_N"] == pytest.approx(sc.rotors.thrust_min - pinv["min_thrust_N"])
