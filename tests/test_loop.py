@@ -42,6 +42,9 @@ def _fault(**kw: Any) -> dict[str, Any]:
     return kw  # a fault as the YAML writes it
 
 
+#: The thrust law every unequal-share allocator needs (``check_thrust_law``).
+FF = {"controller__thrust_law": "feedforward"}
+
 CASES: dict[str, dict[str, Any]] = {
     "tuned (paper law, FT filter)": {},
     "feedforward, noise, bias, delay, motor lag, 2 substeps": {
@@ -57,18 +60,43 @@ CASES: dict[str, dict[str, Any]] = {
         "controller__type": "linear",
         "controller__reference_velocity": "lambda",
         "allocator__type": "weighted_pinv",
+        "controller__thrust_law": "feedforward",
         "controller__ft_filter_time_constant": 0.0,
     },
     "semi-implicit Euler": {"integrator": "euler"},
-    "qp, daqp from Python": {"allocator__type": "qp", "allocator__solver": "daqp"},
-    "qp, osqp from Python": {"allocator__type": "qp", "allocator__solver": "osqp"},
+    "qp, daqp from Python": {**FF, "allocator__type": "qp", "allocator__solver": "daqp"},
+    "qp, osqp from Python": {**FF, "allocator__type": "qp", "allocator__solver": "osqp"},
     "qp, structured, compiled in the step": {
+        **FF,
         "allocator__type": "qp",
         "allocator__solver": "structured",
     },
     "believed payload differs from the URDF": {
         "belief__payload_mass": 1.2,
         "belief__cg_error": (0.02, -0.01, 0.0),
+    },
+    # a reference trajectory within the 1 s (goal first: it must equal the last waypoint)
+    "trajectory, min snap, a dwell, yaw": {
+        "goal__position": (0.4, 0.3, 0.6),
+        "trajectory__kind": "min_snap",
+        "trajectory__waypoints": [
+            {"position": [0.2, 0.1, 0.3], "duration": 0.35, "dwell": 0.1},
+            {"position": [0.3, 0.3, 0.5], "yaw": 0.2, "duration": 0.3},
+            {"position": [0.4, 0.3, 0.6], "duration": 0.2},
+        ],
+    },
+    "trajectory, min jerk through waypoints, lambda reference, qp from Python": {
+        "goal__position": (0.2, -0.1, 0.4),
+        **FF,
+        "controller__reference_velocity": "lambda",
+        "allocator__type": "qp",
+        "allocator__solver": "daqp",
+        "trajectory__max_speed": 1.0,
+        "trajectory__max_acceleration": 4.0,
+        "trajectory__waypoints": [
+            {"position": [0.1, 0.1, 0.2]},
+            {"position": [0.2, -0.1, 0.4]},
+        ],
     },
 }
 
@@ -80,7 +108,7 @@ FAULTS: dict[str, tuple[dict[str, Any], tuple[dict[str, Any], ...]]] = {
         (_fault(kind="rotor_stuck", at=0.2, duration=0.3, drone=2, rotor=3, thrust=1.0),),
     ),
     "drone lost, qp informed": (
-        {"allocator__type": "qp", "fault_detection__inform_allocator": True,
+        {**FF, "allocator__type": "qp", "fault_detection__inform_allocator": True,
          "fault_detection__delay": 0.05},
         (_fault(kind="drone_lost", at=0.3, drone=3),),
     ),
@@ -155,7 +183,7 @@ def test_divergence_stops_like_the_oracle() -> None:
 
 def test_a_crash_inside_the_loop_keeps_the_log(tmp_path: Any, monkeypatch: Any) -> None:
     """A stage raising mid-run: SimulationError, and the run directory has log and summary."""
-    sc = _tuned(1.0, allocator__type="qp", allocator__solver="daqp")
+    sc = _tuned(1.0, allocator__type="qp", allocator__solver="daqp", **FF)
     calls = {"n": 0}
     original = Simulation._allocate
 

@@ -220,7 +220,7 @@ def _mount_offsets(config: dict[str, Any]) -> np.ndarray | None:
     try:
         from ct_pin.model.urdf import AssemblyModel
 
-        am = AssemblyModel(config["urdf"])
+        am = AssemblyModel(config["urdf"], urdf_args=config.get("urdf_args") or None)
         return np.array([d.p_body_sensor for d in am.geometry.drones])
     except Exception:
         return None
@@ -419,29 +419,38 @@ def _time_grid(
 
 # ---------------------------------------------------------------------------- payload
 def figure_payload_position(log: dict[str, np.ndarray], summary: dict[str, Any]) -> Any:
-    """The payload-frame origin's x, y, z against the goal (m, world): the paper's main result."""
+    """The payload-frame origin's x, y, z against the goal (m, world): the paper's main result.
+
+    With a reference trajectory (``desired_position`` varies in time) the desired line is the
+    trajectory ``r_o^d(t)``, and the title gives the tracking error (``summary.json``).
+    """
     t = log["t"]
     goal = np.asarray(log.get("goal", log["position"][-1]), dtype=float).reshape(3)
+    desired = log.get("desired_position")
+    moving = desired is not None and len(t) > 0 and bool(np.any(desired != desired[:1]))
     rows = []
     for k, name in enumerate("xyz"):
-        g = np.full(len(t), goal[k])
+        g = np.asarray(desired)[:, k] if moving else np.full(len(t), goal[k])
+        label = (
+            f"reference {name}(t) -> {goal[k]:g} m" if moving else f"goal {name} = {goal[k]:g} m"
+        )
         rows.append(
             (
                 f"{name} [m]",
-                [
-                    (g, f"goal {name} = {goal[k]:g} m", "desired"),
-                    (log["position"][:, k], name, "actual"),
-                ],
+                [(g, label, "desired"), (log["position"][:, k], name, "actual")],
             )
         )
     fig = _figure((12, 7.5))
     _time_grid(fig, t, rows, zoom=True)
     goal_text = ", ".join(f"{v:g}" for v in goal)
-    _title(
-        fig,
-        f"{summary.get('scenario', '')}: payload position (frame B origin, world) "
-        f"against the goal ({goal_text}) m",
-    )
+    against = f"the goal ({goal_text}) m"
+    tracking = summary.get("tracking_error_m")
+    if moving:
+        against = f"the reference trajectory to ({goal_text}) m"
+        if tracking:
+            against += f"; tracking error RMS {tracking['rms']:.3g} m, max {tracking['max']:.3g} m"
+    scenario = summary.get("scenario", "")
+    _title(fig, f"{scenario}: payload position (frame B origin, world) against {against}")
     return fig
 
 
@@ -887,15 +896,22 @@ def plot_run(
 
 
 # ---------------------------------------------------------------------------- comparison
-def figure_comparison(runs: dict[str, Path]) -> Any:
+def figure_comparison(runs: dict[str, Path], same_as: dict[str, str] | None = None) -> Any:
     """Position error, tilt and peak rotor thrust against time, one line per allocator.
 
-    Each allocator has its own colour, dash pattern, width (widest first) and markers at
-    staggered places, so that two allocators whose lines coincide both show.
+    Each allocator has its own colour, dash pattern, width (widest first, drawn first) and
+    markers at staggered places, so that two allocators whose lines coincide both show. The
+    position panel also shows the tracking envelope (``summary.json: tracking_envelope_m``).
+
+    Args:
+        runs: allocator name -> its run directory, in drawing order.
+        same_as: allocator name -> an earlier allocator whose trajectory it flew (its label
+            then says ``= weighted_pinv``; :func:`ct_pin.experiments.compare.same_trajectories`).
     """
     fig = _figure((10, 9), top=0.45, hspace=0.1)
     axes = fig.subplots(3, 1, sharex=True)
     limit = None
+    envelope_m = None
     for k, (name, d) in enumerate(runs.items()):
         log, summary, _ = load_run(d)
         if len(log["t"]) == 0:
@@ -904,6 +920,9 @@ def figure_comparison(runs: dict[str, Path]) -> Any:
         bins = ENVELOPE_BINS if is_long(t) else None
         style = series_style(k, markers=bins is None)
         label = f"{name} ({summary.get('exit_status', '')})"
+        if same_as and name in same_as:
+            label += f" = {same_as[name]}"
+        envelope_m = summary.get("tracking_envelope_m", envelope_m)
         err = np.linalg.norm(log["position"] - log["goal"], axis=1)
         draw_series(axes[0], t, np.maximum(err, 1e-6), label, style, bins)
         draw_series(axes[1], t, _tilt_deg(log), label, style, bins)
@@ -911,6 +930,12 @@ def figure_comparison(runs: dict[str, Path]) -> Any:
         draw_series(axes[2], t, peak, label, style, bins)
         limit = summary.get("rotor_thrust_max_N", limit)
     axes[0].axhline(0.05, label="5 cm (settled)", **KIND_STYLE["bound"])
+    if envelope_m is not None:
+        axes[0].axhline(
+            envelope_m,
+            label=f"tracking envelope {envelope_m:.3g} m (diverged beyond)",
+            **{**KIND_STYLE["bound"], "linestyle": "--"},
+        )
     axes[0].set_yscale("log")
     axes[0].set_ylabel("position error [m]")
     axes[1].set_ylabel("payload tilt [deg]")
@@ -926,12 +951,18 @@ def figure_comparison(runs: dict[str, Path]) -> Any:
 
 
 def plot_comparison(
-    runs: dict[str, Path], out_dir: Path, *, fmt: str = "png", dpi: float = DEFAULT_DPI
+    runs: dict[str, Path],
+    out_dir: Path,
+    *,
+    fmt: str = "png",
+    dpi: float = DEFAULT_DPI,
+    same_as: dict[str, str] | None = None,
 ) -> list[Path]:
     """Write ``comparison.<fmt>`` (:func:`figure_comparison`) into ``out_dir``."""
     fmt = check_format(fmt)
     make_dirs(out_dir)
-    return [save_figure(figure_comparison(runs), out_dir / f"comparison.{fmt}", fmt, dpi)]
+    fig = figure_comparison(runs, same_as)
+    return [save_figure(fig, out_dir / f"comparison.{fmt}", fmt, dpi)]
 
 
 __all__ = [

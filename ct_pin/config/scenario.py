@@ -60,6 +60,48 @@ class Goal:
 
 
 @dataclass(frozen=True)
+class WaypointConfig:
+    """One waypoint of the reference trajectory (docs/trajectories.md).
+
+    Attributes:
+        position: where the geometric centre passes or stops, world (m).
+        yaw: desired yaw psi_o^d there (rad).
+        dwell: how long the reference holds still at the waypoint (s); 0 means it passes
+            through without stopping (the last waypoint always stops and holds to the end).
+        duration: time of the move from the previous point to this one (s); 0 means the
+            shortest rest-to-rest time within trajectory.max_speed, max_acceleration and
+            max_yaw_rate (docs/trajectories.md).
+    """
+
+    position: Vec3
+    yaw: float = 0.0
+    dwell: NonNeg = 0.0
+    duration: NonNeg = 0.0
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    """A reference trajectory from the initial state through waypoints (none: a fixed goal).
+
+    Attributes:
+        kind: ``min_jerk`` (piecewise quintic) or ``min_snap`` (piecewise 7th order)
+            between stops, docs/trajectories.md.
+        waypoints: the waypoints in order (a list; see ``WaypointConfig``); empty means a
+            fixed goal (``goal``). The last waypoint must equal ``goal``: it is the goal of
+            the settle time and the final error.
+        max_speed: speed limit of derived move durations (m/s).
+        max_acceleration: acceleration limit of derived move durations (m/s^2).
+        max_yaw_rate: yaw-rate limit of derived move durations (rad/s).
+    """
+
+    kind: Literal["min_jerk", "min_snap"] = "min_jerk"
+    waypoints: tuple[WaypointConfig, ...] = ()
+    max_speed: Pos = 0.5
+    max_acceleration: Pos = 0.5
+    max_yaw_rate: Pos = 0.5
+
+
+@dataclass(frozen=True)
 class Rates:
     """Simulation, control and logging rates; each must divide the previous one.
 
@@ -187,7 +229,9 @@ class FuzzyConfig:
 
     Attributes:
         rules: rule-base YAML (relative to the scenario file, or ``paper`` for Table 1).
-        theta_max_deg: output universe: the FL output +-1 maps to +-theta_max (deg).
+        theta_max_deg: edge of the output universe: the FL output +-1 maps to +-theta_max
+            (deg); centroid defuzzification reaches at most 5/6 of it with the paper's
+            rule base, +-12.5 deg at 15 deg (docs/fuzzy.md).
         force_scale: force input scale (N); 0 means auto, ``(m_o/n) g theta_max``.
         torque_scale: torque input scale (N m); 0 means auto, ``kp_att theta_max``.
         grid: surface grid points per input (the loop interpolates the exact Mamdani
@@ -216,6 +260,12 @@ class ControllerConfig:
         fuzzy: FL scaling and surface.
         ft_filter_time_constant: each drone low-pass filters its own F/T reading (first
             order, s); 0 means no filter (the paper's controller).
+        gain_scaling: ``none`` (the gains as written, the paper's) or ``payload`` (the gains
+            as written hold for a payload of ``reference_mass``, same CG and mass
+            distribution, and are rescaled to the believed payload: docs/controller.md,
+            "Gain scaling").
+        reference_mass: the payload mass the written gains are tuned for (kg); required
+            (> 0) with ``gain_scaling: payload``.
     """
 
     type: str = "fuzzy"
@@ -225,9 +275,17 @@ class ControllerConfig:
     attitude: AttitudeConfig = field(default_factory=AttitudeConfig)
     fuzzy: FuzzyConfig = field(default_factory=FuzzyConfig)
     ft_filter_time_constant: NonNeg = 0.0
+    gain_scaling: Literal["none", "payload"] = "none"
+    reference_mass: NonNeg = 0.0
 
     def __post_init__(self) -> None:
         _check_plugin_name("type", self.type, ("fuzzy", "linear"))
+        if self.gain_scaling == "payload" and not self.reference_mass > 0:
+            raise InvalidError(
+                "reference_mass",
+                "must be the payload mass (kg, > 0) the gains are tuned for when "
+                f"gain_scaling is 'payload', got {self.reference_mass:g}",
+            )
 
 
 @dataclass(frozen=True)
@@ -241,7 +299,11 @@ class AllocatorConfig:
         torque_weight: weight of contact torques in the weighted norm (``pinv`` ignores both
             weights; the default 100 makes ``weighted_pinv`` and ``qp`` prefer thrust
             differences across the payload to contact torques).
-        margin: thrust margin kept free for attitude control by the QP's bounds (N).
+        margin: thrust margin the QP's bounds keep free for the drones' own feedback, below
+            thrust_max and above thrust_min (N); null (the default) derives one for each
+            side: what the drones' attitude loops can add per rotor, capped at 1/3 of the
+            static hover headroom above and 0.95 of it below (docs/allocation.md,
+            "Margin").
         torque_max: bound on each contact-torque component (N m); 0 means auto (the FL
             torque universe).
         lateral_force_max: bound on body-x/y contact forces (N); 0 means none.
@@ -255,7 +317,7 @@ class AllocatorConfig:
     type: str = "pinv"
     force_weight: Pos = 1.0
     torque_weight: Pos = 100.0
-    margin: NonNeg = 0.5
+    margin: NonNeg | None = None
     torque_max: NonNeg = 0.0
     lateral_force_max: NonNeg = 0.0
     solver: str = "structured"
@@ -354,14 +416,22 @@ class LimitsConfig:
     Attributes:
         max_tilt_deg: stop when the tilt exceeds this (deg).
         ground_z: stop when the payload's origin falls below this height (m).
+        max_position_error: the tracking envelope: stop when the payload's origin is farther
+            than this from the current goal (m); 0 means auto, the larger of 1 m and twice
+            the initial distance to ``goal.position`` (a converging flight overshoots less
+            than its initial distance; docs/reliability.md, "Verdicts").
         workspace_min: lower corner of the allowed goal box (m).
         workspace_max: upper corner (m).
+        workspace_margin: stop when the payload's origin leaves the workspace box grown by
+            this on every side (m).
     """
 
     max_tilt_deg: Annotated[float, Range(gt=0, le=180)] = 60.0
     ground_z: float = -5.0
+    max_position_error: NonNeg = 0.0
     workspace_min: Vec3 = (-50.0, -50.0, -10.0)
     workspace_max: Vec3 = (50.0, 50.0, 50.0)
+    workspace_margin: NonNeg = 10.0
 
     def __post_init__(self) -> None:
         if any(a >= b for a, b in zip(self.workspace_min, self.workspace_max, strict=True)):
@@ -375,11 +445,13 @@ class Scenario:
     Attributes:
         name: scenario name (used for run directories).
         urdf: the assembly URDF (relative paths are resolved against the scenario file).
+        urdf_args: arguments of a ``*.xacro`` urdf (``<xacro:arg>`` name: value).
         duration: simulated time (s).
         integrator: ``rk4`` or ``euler`` (semi-implicit).
         seed: seed of every random number in the run.
         initial_state: initial payload state.
         goal: goal position and yaw.
+        trajectory: a reference trajectory through waypoints to the goal (none: fixed goal).
         rates: simulation, control and log rates.
         rotors: rotor limits.
         sensors: F/T sensor imperfections.
@@ -393,11 +465,13 @@ class Scenario:
 
     name: str = "scenario"
     urdf: str = schema.path_field("../urdf/paper_triangle.urdf")
+    urdf_args: dict[str, str | int | float | bool] = field(default_factory=dict)
     duration: Pos = 30.0
     integrator: Literal["rk4", "euler"] = "rk4"
     seed: Annotated[int, Range(ge=0)] = 0
     initial_state: InitialState = field(default_factory=InitialState)
     goal: Goal = field(default_factory=Goal)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     rates: Rates = field(default_factory=Rates)
     rotors: RotorConfig = field(default_factory=RotorConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
@@ -427,6 +501,7 @@ class Scenario:
                 )
         _check_name(self.name)
         _check_rotor_limits(self)
+        _check_trajectory(self)
 
     @property
     def urdf_path(self) -> Path:
@@ -468,11 +543,36 @@ def _check_name(name: str) -> None:
         )
 
 
+def _check_trajectory(sc: Scenario) -> None:
+    """The waypoints lie in the workspace, and the last one is the goal."""
+    wps = sc.trajectory.waypoints
+    lim = sc.limits
+    for i, w in enumerate(wps):
+        for axis, (x, lo, hi) in enumerate(
+            zip(w.position, lim.workspace_min, lim.workspace_max, strict=True)
+        ):
+            if not lo <= x <= hi:
+                raise InvalidError(
+                    f"trajectory.waypoints[{i}].position",
+                    f"position[{axis}] = {x:g} lies outside the workspace [{lo:g}, {hi:g}] "
+                    "(limits.workspace_min/max)",
+                )
+    if wps and (tuple(wps[-1].position) != tuple(sc.goal.position) or wps[-1].yaw != sc.goal.yaw):
+        last = wps[-1]
+        raise InvalidError(
+            "goal",
+            f"must equal the last waypoint (trajectory.waypoints[{len(wps) - 1}]: position "
+            f"{list(last.position)}, yaw {last.yaw:g}): with a trajectory the last waypoint is "
+            f"the goal of the settle time and the final error; got position "
+            f"{list(sc.goal.position)}, yaw {sc.goal.yaw:g}",
+        )
+
+
 def _check_rotor_limits(sc: Scenario) -> None:
     """The rotor limits against what other sections ask of them."""
     r, a = sc.rotors, sc.allocator
     half = 0.5 * (r.thrust_max - r.thrust_min)
-    if not a.margin < half:
+    if a.margin is not None and not a.margin < half:
         raise InvalidError(
             "allocator.margin",
             f"must be less than half the rotor thrust range rotors.thrust_min..thrust_max = "
@@ -495,6 +595,43 @@ def _check_rotor_limits(sc: Scenario) -> None:
                 f"a stuck rotor's thrust must be at most rotors.thrust_max = {r.thrust_max:g} N "
                 f"(a rotor cannot give more), got {f.thrust:g}",
             )
+
+
+#: Allocators that plan unequal vertical shares (the CG moment as force differences across the
+#: payload): the ``paper`` thrust law, which gives every drone ``m_o / n`` of the payload's
+#: weight whatever the allocation, fights them (docs/allocation.md, "Thrust law").
+UNEQUAL_SHARE_ALLOCATORS = ("weighted_pinv", "qp")
+
+
+def thrust_law_conflict(sc: Scenario) -> str | None:
+    """Why the scenario's thrust law cannot fly its allocator, or None when it can.
+
+    The ``paper`` law (eq. 26 as written) sets each drone's collective from ``m_o / n`` and
+    applies ``k_pz (m_i + m_o/n)`` to the difference between the allocated vertical force and
+    that equal share: an allocation that puts the CG moment into force differences is
+    amplified ``k_pz (m_i + m_o/n)`` times (about 5x) and the drones' vertical channels fight
+    their torque channels (a pentagon with ``qp`` ran 72 m away in 20 s). ``feedforward``
+    passes the allocated ``F_iz^d`` 1:1 and flies every allocator.
+    """
+    if sc.controller.thrust_law == "paper" and sc.allocator.type in UNEQUAL_SHARE_ALLOCATORS:
+        return (
+            f"'paper' gives every drone m_o/n of the payload's weight, "
+            f"but allocator '{sc.allocator.type}' plans unequal vertical shares and the two "
+            "fight (docs/allocation.md, 'Thrust law'); use controller.thrust_law: feedforward "
+            "(--set controller.thrust_law=feedforward) or allocator pinv"
+        )
+    return None
+
+
+def check_thrust_law(sc: Scenario) -> None:
+    """Raise ConfigError (naming the scenario file) when the thrust law cannot fly the allocator.
+
+    Checked once every override is applied (``load_scenario``, ``load_with_overrides`` and
+    when a run is built), so ``--allocator qp --set controller.thrust_law=feedforward`` works.
+    """
+    reason = thrust_law_conflict(sc)
+    if reason is not None:
+        raise ConfigError(reason, sc.source or "<scenario>", "controller.thrust_law")
 
 
 # ---------------------------------------------------------------------------- loading
@@ -542,18 +679,24 @@ def _resolve_base(p: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     return merged
 
 
-def load_scenario(path: str | Path) -> Scenario:
+def load_scenario(path: str | Path, check: bool = True) -> Scenario:
     """Load a scenario YAML file (optionally built on another with ``base: FILE``).
 
     A file with ``base: other.yaml`` starts from that scenario and overrides the fields it
     gives: a mapping merges field by field (deep merge), a value or a list replaces. Relative
     paths keep meaning the file that wrote them.
 
+    ``check=False`` skips the checks across sections that an override may still fix
+    (:func:`check_thrust_law`); whoever applies the overrides runs them after.
+
     Raises:
         ConfigError: missing/unreadable file, YAML syntax (with its line), or invalid content.
     """
     p = Path(path)
-    return scenario_from_dict(_resolve_base(p), str(p))
+    sc = scenario_from_dict(_resolve_base(p), str(p))
+    if check:
+        check_thrust_law(sc)
+    return sc
 
 
 def _repository_root(path: Path) -> Path | None:

@@ -6,10 +6,11 @@ whole step for n = 3, so the loop keeps them in one flat array ``buf`` and hands
 step ``buf`` with a table of offsets ``off`` (``docs/design.md`` section 5.2).
 
 The table :data:`SEGMENTS` below is the only place that says what lives where: each entry is a
-segment's name, its shape as a function of the drone count ``n`` and the FL surface size ``m``,
-and its meaning. :class:`Seg` numbers the segments in the table's order (the compiled step reads
-``off[Seg.NAME]``, a compile-time constant), and :class:`Layout` computes the offsets for a given
-``n`` and ``m``. Components write their segments in place through :meth:`Layout.view`; a
+segment's name, its shape as a function of the drone count ``n`` and the FL surface size ``m``
+(and, for the trajectory's coefficients, its piece count ``p``), and its meaning. :class:`Seg`
+numbers the segments in the table's order (the compiled step reads ``off[Seg.NAME]``, a
+compile-time constant), and :class:`Layout` computes the offsets for a given ``n``, ``m`` and
+``p``. Components write their segments in place through :meth:`Layout.view`; a
 component never replaces an array the loop holds a view of (it would silently detach).
 
 Integer switches live in a separate ``int64`` array indexed by :class:`Flag`; run statistics in
@@ -24,6 +25,7 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 
+from ct_pin.control.trajectory import PIECE
 from ct_pin.spatial import FloatArray
 
 
@@ -38,14 +40,19 @@ class Stat(enum.IntEnum):
     FILTER_STARTED = enum.auto()  #: 1 once the F/T filters hold a value
     DELAY_STARTED = enum.auto()  #: 1 once a previous reading exists
     MAX_TILT = enum.auto()  #: rad
+    BOUND_STEPS = enum.auto()  #: steps whose allocation asks a rotor for a thrust at or beyond
+    #: the allocator's thrust box (ALLOC_BOX; a QP's active bound, a pinv's violated one)
+    MAX_BOUND_VIOLATION = enum.auto()  #: largest distance (N) of an implied rotor thrust outside
+    #: the physical box EFFECTIVENESS * [thrust_min, thrust_max], over the run
 
 
 #: entries of the STATS segment (a plain int: the compiled step needs a constant)
 N_STATS = len(Stat)
 
-Shape = Callable[[int, int], tuple[int, ...]]
+#: A segment's shape from n and m, or from n, m and the trajectory's piece count p.
+Shape = Callable[[int, int], tuple[int, ...]] | Callable[[int, int, int], tuple[int, ...]]
 
-#: name, shape(n, m), meaning (frames and units); in the order of :class:`Seg`.
+#: name, shape(n, m) (or shape(n, m, p)), meaning (frames and units); in the order of :class:`Seg`.
 SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     # -- static parameters: written once when the loop is built (faults rewrite some in place)
     ("DRONE_INERTIA", lambda n, m: (n, 6, 6), "drone spatial inertia at B's origin, B axes"),
@@ -70,9 +77,14 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("MOTOR", lambda n, m: (3,), "thrust_min (N), thrust_max (N), motor lag gain per step"),
     ("GOAL", lambda n, m: (3,), "goal position, world (m)"),
     ("GOAL_YAW", lambda n, m: (1,), "goal yaw (rad)"),
+    ("TRAJ", lambda n, m, p: (p, PIECE), "trajectory pieces (ct_pin.control.trajectory)"),
     ("DT", lambda n, m: (1,), "control period (s)"),
     ("FT_ALPHA", lambda n, m: (1,), "F/T low-pass gain per control step (0: no filter)"),
-    ("LIMITS", lambda n, m: (2,), "divergence limits: max tilt (rad), ground z (m)"),
+    # LIMITS: max tilt (rad), ground z, max distance from GOAL, workspace lower (3), upper (3) (m)
+    ("LIMITS", lambda n, m: (9,), "divergence limits of state_check (rad, m)"),
+    # implied static thrusts t_i = A_i F_i^B + C_i z_B (docs/allocation.md section 3)
+    ("IMPLIED_THRUST_MAP", lambda n, m: (n, 4, 9), "[A_i (4x6) | C_i (4x3)] per drone"),
+    ("ALLOC_BOX", lambda n, m: (3,), "allocator's thrust box (x EFFECTIVENESS) lo, hi; tol (N)"),
     ("NOISE_STD", lambda n, m: (n, 6), "F/T noise standard deviation, sensor axes"),
     ("BIAS", lambda n, m: (n, 6), "F/T bias, sensor axes (faults write it)"),
     ("DRIFT", lambda n, m: (n, 6), "F/T bias drift per second, sensor axes (faults)"),
@@ -100,6 +112,8 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("REF_ALPHA", lambda n, m: (3,), "reference angular acceleration, eq. 18 (rad/s^2)"),
     ("S_O", lambda n, m: (6,), "velocity error s_o, eq. 19"),
     ("E_O", lambda n, m: (3,), "position error r_goal - r_o (m)"),
+    ("GOAL_VEL", lambda n, m: (3,), "desired velocity rdot_o^d, world (m/s; 0: fixed goal)"),
+    ("GOAL_ACC", lambda n, m: (3,), "desired acceleration rddot_o^d, world (m/s^2)"),
     ("WRENCH_OBJ_DES", lambda n, m: (6,), "F_o^d about the CG, world (N, N m), eq. 20"),
     ("F_DES", lambda n, m: (n, 6), "allocated F_i^d at the mounts, world (N, N m)"),
     ("UNALLOCATED", lambda n, m: (6,), "F_o^d - W F^d, world"),
@@ -115,6 +129,7 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("COLLECTIVE", lambda n, m: (n,), "collective thrust (N)"),
     ("SATURATED", lambda n, m: (n,), "1: a rotor of the drone at a bound"),
     ("HELD", lambda n, m: (n,), "1: the drone's reading was not finite and was held"),
+    ("IMPLIED_THRUST", lambda n, m: (n, 4), "rotor thrusts the allocation implies (static, N)"),
 )
 
 
@@ -143,9 +158,12 @@ class Seg(enum.IntEnum):
     MOTOR = enum.auto()
     GOAL = enum.auto()
     GOAL_YAW = enum.auto()
+    TRAJ = enum.auto()
     DT = enum.auto()
     FT_ALPHA = enum.auto()
     LIMITS = enum.auto()
+    IMPLIED_THRUST_MAP = enum.auto()
+    ALLOC_BOX = enum.auto()
     NOISE_STD = enum.auto()
     BIAS = enum.auto()
     DRIFT = enum.auto()
@@ -171,6 +189,8 @@ class Seg(enum.IntEnum):
     REF_ALPHA = enum.auto()
     S_O = enum.auto()
     E_O = enum.auto()
+    GOAL_VEL = enum.auto()
+    GOAL_ACC = enum.auto()
     WRENCH_OBJ_DES = enum.auto()
     F_DES = enum.auto()
     UNALLOCATED = enum.auto()
@@ -186,6 +206,7 @@ class Seg(enum.IntEnum):
     COLLECTIVE = enum.auto()
     SATURATED = enum.auto()
     HELD = enum.auto()
+    IMPLIED_THRUST = enum.auto()
 
 
 class Flag(enum.IntEnum):
@@ -200,6 +221,7 @@ class Flag(enum.IntEnum):
     LINEAR = enum.auto()  #: 1: the linear map in the FL's place
     FEEDFORWARD = enum.auto()  #: 1: the feedforward thrust law; 0: the paper's
     DRIFTING = enum.auto()  #: 1: a sensor bias drifts (DRIFT)
+    TRAJECTORY = enum.auto()  #: 1: GOAL, GOAL_YAW, GOAL_VEL, GOAL_ACC follow TRAJ in time
 
 
 #: Values of ``flags[Flag.ALLOCATION]``: the compiled (weighted) pseudo-inverse, an allocator
@@ -212,11 +234,12 @@ if [name for name, _, _ in SEGMENTS] != [s.name for s in Seg]:  # pragma: no cov
 
 
 class Layout:
-    """Offsets of every segment for ``n`` drones and an ``m`` x ``m`` FL surface.
+    """Offsets of every segment for ``n`` drones, an ``m`` x ``m`` FL surface, ``p`` pieces.
 
     Args:
         n: number of drones.
         m: FL surface grid size (2 when the controller has no surface).
+        p: pieces of the reference trajectory (0: a fixed goal).
 
     Attributes:
         off: offset of each segment in the packed array, int64, indexed by :class:`Seg`, and
@@ -224,9 +247,12 @@ class Layout:
         size: length of the packed array.
     """
 
-    def __init__(self, n: int, m: int) -> None:
-        self.n, self.m = n, m
-        self.shapes = {Seg[name]: shape(n, m) for name, shape, _ in SEGMENTS}
+    def __init__(self, n: int, m: int, p: int = 0) -> None:
+        self.n, self.m, self.p = n, m, p
+        self.shapes = {
+            Seg[name]: shape(*(n, m, p)[: shape.__code__.co_argcount])
+            for name, shape, _ in SEGMENTS
+        }
         # one entry more than segments: off[s + 1] ends segment s, off[-1] is the total size
         self.off = np.zeros(len(Seg) + 1, dtype=np.int64)
         size = 0

@@ -26,13 +26,16 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ct_pin.config.scenario import Scenario
+from ct_pin.config.scenario import Scenario, check_thrust_law
 from ct_pin.control.allocation import (
+    BOUND_TOL,
     STRUCTURED,
     AllocationLimits,
     PinvAllocator,
     QpAllocator,
     WeightedPinvAllocator,
+    _AllocationModel,
+    derived_margin,
     make_allocator,
 )
 from ct_pin.control.drone import DroneControllers
@@ -41,7 +44,9 @@ from ct_pin.control.interfaces import DroneKnowledge, DroneObservation
 from ct_pin.control.object_wrench import ObjectWrench
 from ct_pin.control.plugins import BUILTIN_CONTROLLERS, load_plugin
 from ct_pin.control.reference import Reference, ReferenceModel
+from ct_pin.control.trajectory import from_config as trajectory_from_config
 from ct_pin.errors import ConfigError
+from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.urdf import AssemblyModel
 from ct_pin.plant.dynamics import Motors, Plant, RotorParams
@@ -64,14 +69,42 @@ def load_rules(sc: Scenario) -> FuzzyRuleBase:
     return load_rule_base(p)
 
 
-def allocation_limits(sc: Scenario, controllers: DroneControllers) -> AllocationLimits:
-    """Allocator limits from the scenario; torque bound auto = the FL torque universe."""
+def allocation_margin(
+    sc: Scenario, geo: AssemblyGeometry, controllers: DroneControllers
+) -> tuple[float, float]:
+    """The QP's thrust margins (N), above and below: ``allocator.margin``, or derived when null.
+
+    Derived (:func:`~ct_pin.control.allocation.derived_margin`) from the drones' feedback
+    allowance and the static hover headroom of the believed payload (``geo``).
+    """
+    a, r = sc.allocator, sc.rotors
+    if a.margin is not None:
+        return float(a.margin), float(a.margin)
+    if a.type in ("pinv", "weighted_pinv"):
+        return 0.0, 0.0  # only the QP keeps a margin; skip the LPs
+    hover = hover_feasibility(geo, r.thrust_min, r.thrust_max, r.drag_coefficient)
+    return derived_margin(
+        controllers.feedback_thrust_allowance(),
+        r.thrust_max - hover.min_max_thrust,
+        hover.max_min_thrust - r.thrust_min,
+    )
+
+
+def allocation_limits(
+    sc: Scenario, controllers: DroneControllers, geo: AssemblyGeometry
+) -> AllocationLimits:
+    """Allocator limits from the scenario; torque bound auto = the FL torque universe.
+
+    ``geo``: the geometry the allocator believes in (for a derived margin).
+    """
     a = sc.allocator
     torque_max = a.torque_max or float(np.min(controllers.torque_scale))
+    margin, margin_below = allocation_margin(sc, geo, controllers)
     return AllocationLimits(
         thrust_min=sc.rotors.thrust_min,
         thrust_max=sc.rotors.thrust_max,
-        margin=a.margin,
+        margin=margin,
+        margin_below=margin_below,
         drag_coefficient=sc.rotors.drag_coefficient,
         torque_max=torque_max if a.type == "qp" else None,
         lateral_force_max=a.lateral_force_max or None,
@@ -80,6 +113,24 @@ def allocation_limits(sc: Scenario, controllers: DroneControllers) -> Allocation
         slack_weight=a.slack_weight,
         solver=a.solver,
     )
+
+
+#: The tracking envelope's default radius (``limits.max_position_error: 0``): the larger of
+#: this distance (m) and :data:`ENVELOPE_FACTOR` times the initial distance to the goal.
+ENVELOPE_MIN_M = 1.0
+ENVELOPE_FACTOR = 2.0
+
+
+def tracking_envelope(sc: Scenario) -> float:
+    """The largest distance of the payload from its current goal before a run diverges (m).
+
+    ``limits.max_position_error``, or by default ``max(ENVELOPE_MIN_M, ENVELOPE_FACTOR *
+    |goal.position - initial_state.position|)`` (``docs/reliability.md``, "Verdicts").
+    """
+    if sc.limits.max_position_error > 0.0:
+        return float(sc.limits.max_position_error)
+    d0 = float(np.linalg.norm(np.subtract(sc.goal.position, sc.initial_state.position)))
+    return max(ENVELOPE_MIN_M, ENVELOPE_FACTOR * d0)
 
 
 def belief_geometry(
@@ -114,8 +165,9 @@ class Simulation:
     """
 
     def __init__(self, sc: Scenario, model: AssemblyModel | None = None) -> None:
+        check_thrust_law(sc)  # a Scenario built in Python skips the loaders' check
         self.sc = sc
-        am = self.am = model or AssemblyModel(sc.urdf_path)
+        am = self.am = model or AssemblyModel.from_scenario(sc)
         n = self.n = am.n
         # What the controllers believe (model mismatch); the plant always uses the URDF.
         geo, belief_inertia = belief_geometry(sc, am.geometry)
@@ -128,7 +180,11 @@ class Simulation:
             geo, c, rules, r.thrust_min, r.thrust_max, r.drag_coefficient
         )
         m = self.controllers.surface_values.shape[0]
-        L = self.layout = Layout(n, m)
+        ini = sc.initial_state
+        # the reference trajectory (None: a fixed goal), evaluated in the compiled step
+        self.trajectory = trajectory_from_config(sc.trajectory, ini.position, ini.euler_zxy[2])
+        pieces = 0 if self.trajectory is None else self.trajectory.pieces.shape[0]
+        L = self.layout = Layout(n, m, pieces)
         buf = self.buf = L.allocate()
         self.off = L.off
         V = self._v = lambda seg: L.view(buf, seg)
@@ -152,10 +208,11 @@ class Simulation:
                 s.force_noise_std, s.torque_noise_std, s.force_bias, s.torque_bias, s.delay_steps
             ),
         )
-        g = c.gains
+        # The same gains as the drones': as written, or rescaled to the believed payload.
+        g = self.controllers.gain_set
         self.reference = ReferenceModel(
-            np.array(g.kp), np.array(g.kd), np.array(g.kp_eta), np.array(g.kd_eta),
-            geo.payload_inertia_cg, c.reference_velocity, np.array(g.lam), geo.gravity,
+            g.kp, g.kd, g.kp_eta, g.kd_eta,
+            geo.payload_inertia_cg, c.reference_velocity, g.lam, geo.gravity,
         )  # fmt: skip
         self.object_wrench = ObjectWrench(am, belief_inertia)
         self.allocator: Any = self._make_allocator(sc, geo)
@@ -193,7 +250,7 @@ class Simulation:
             (Flag.N, n), (Flag.M, m), (Flag.ALLOCATION, alloc), (Flag.NOISY, noisy),
             (Flag.DELAY, s.delay_steps > 0), (Flag.INTEGRAL, self.reference.integral),
             (Flag.LINEAR, c.type == "linear"), (Flag.FEEDFORWARD, c.thrust_law == "feedforward"),
-            (Flag.DRIFTING, self.faults.drifting),
+            (Flag.DRIFTING, self.faults.drifting), (Flag.TRAJECTORY, self.trajectory is not None),
         ):  # fmt: skip
             self.flags[flag] = int(value)
         # Draw noise only where some sensor can be noisy: a bias alone needs no draw.
@@ -227,7 +284,7 @@ class Simulation:
 
     # ------------------------------------------------------------------ construction
     def _make_allocator(self, sc: Scenario, geo: AssemblyGeometry) -> Any:
-        limits = allocation_limits(sc, self.controllers)
+        limits = allocation_limits(sc, self.controllers, geo)
         if ":" not in sc.allocator.type:
             return make_allocator(sc.allocator.type, geo, limits)
         cls = load_plugin(sc.allocator.type, "allocator.type", sc.source)
@@ -279,9 +336,49 @@ class Simulation:
             (Seg.SURFACE_RANGE, c.surface_range), (Seg.B_JOINT, self.plant.B_joint),
             (Seg.GOAL, self.goal), (Seg.GOAL_YAW, sc.goal.yaw), (Seg.DT, self.control_dt),
             (Seg.FT_ALPHA, c.filter_gain(self.control_dt)),
-            (Seg.LIMITS, (math.radians(sc.limits.max_tilt_deg), sc.limits.ground_z)),
+            (Seg.LIMITS, self._limits()), (Seg.IMPLIED_THRUST_MAP, self._implied_thrust_map()),
+            (Seg.ALLOC_BOX, self._alloc_box()),
         ):  # fmt: skip
             L.write(buf, seg, value)
+        if self.trajectory is not None:  # its pieces; the desired state at t = 0 until a step
+            L.write(buf, Seg.TRAJ, self.trajectory.pieces)
+            r_d, v_d, a_d, psi_d = self.trajectory.at(0.0)
+            for seg, value in ((Seg.GOAL, r_d), (Seg.GOAL_YAW, psi_d), (Seg.GOAL_VEL, v_d),
+                               (Seg.GOAL_ACC, a_d)):  # fmt: skip
+                L.write(buf, seg, value)
+
+    def _limits(self) -> FloatArray:
+        """``LIMITS``: tilt, ground, tracking envelope, workspace grown by its margin.
+
+        Keeps the envelope's radius as ``envelope_m`` (m; ``summary.json: tracking_envelope_m``).
+        """
+        lim = self.sc.limits
+        self.envelope_m = tracking_envelope(self.sc)
+        lo = np.array(lim.workspace_min) - lim.workspace_margin
+        hi = np.array(lim.workspace_max) + lim.workspace_margin
+        return np.r_[math.radians(lim.max_tilt_deg), lim.ground_z, self.envelope_m, lo, hi]
+
+    def _implied_thrust_map(self) -> FloatArray:
+        """``IMPLIED_THRUST_MAP``: ``[A_i | C_i]`` of the allocation model (docs/allocation.md).
+
+        The allocator's own model where it has one, else (plug-ins) one built from the
+        believed geometry and the scenario's limits.
+        """
+        model = getattr(self.allocator, "_model", None)
+        if not isinstance(model, _AllocationModel):
+            limits = allocation_limits(self.sc, self.controllers, self.geometry)
+            model = _AllocationModel(self.geometry, limits)
+        return np.concatenate([model.A3, model.C.reshape(self.n, 4, 3)], axis=2)
+
+    def _alloc_box(self) -> FloatArray:
+        """``ALLOC_BOX``: the allocator's thrust box (the QP keeps its margin) and tolerance."""
+        r = self.sc.rotors
+        limits = getattr(self.allocator, "limits", None)
+        above = below = 0.0
+        if self.sc.allocator.type == "qp" and isinstance(limits, AllocationLimits):
+            above, below = limits.margin, limits.lower_margin
+        tol = BOUND_TOL * (r.thrust_max - r.thrust_min)
+        return np.array([r.thrust_min + below, r.thrust_max - above, tol])
 
     def hover_thrusts(self) -> FloatArray:
         """Per-rotor thrust if every rotor carried an equal share of the total weight (n, 4)."""
@@ -490,4 +587,8 @@ class Simulation:
             ),
             thrusts=w[Seg.THRUST_CMD],
             alloc_time=self._alloc_time,
+            desired_position=w[Seg.GOAL],
+            desired_velocity=w[Seg.GOAL_VEL],
+            desired_acceleration=w[Seg.GOAL_ACC],
+            desired_yaw=float(w[Seg.GOAL_YAW][0]),
         )

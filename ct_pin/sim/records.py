@@ -63,6 +63,14 @@ class StepRecord:
     out: DroneOutputs
     thrusts: FloatArray
     alloc_time: float
+    desired_position: FloatArray
+    """r_o^d, world (m), (3,): the goal, or the trajectory now."""
+    desired_velocity: FloatArray
+    """rdot_o^d, world (m/s), (3,) (zero for a fixed goal)."""
+    desired_acceleration: FloatArray
+    """rddot_o^d, world (m/s^2), (3,) (zero for a fixed goal)."""
+    desired_yaw: float
+    """psi_o^d (rad)."""
 
 
 @dataclass(frozen=True)
@@ -197,7 +205,31 @@ LOG_ARRAYS: dict[str, LogArray] = {
         "",
         "drone i's F/T reading was not finite and its last valid one was used",
     ),
-    "goal": LogArray(("axis",), "m", "world", "B's origin", "goal position"),
+    "desired_position": LogArray(
+        (_T, "axis"),
+        "m",
+        "world",
+        "B's origin",
+        "desired position r_o^d(t) of eq. 14: the goal, or the reference trajectory",
+    ),
+    "desired_velocity": LogArray(
+        (_T, "axis"),
+        "m/s",
+        "world",
+        "B's origin",
+        "desired velocity rdot_o^d(t) of eq. 14 (0 for a fixed goal)",
+    ),
+    "desired_acceleration": LogArray(
+        (_T, "axis"),
+        "m/s^2",
+        "world",
+        "B's origin",
+        "desired acceleration rddot_o^d(t), fed forward in eq. 14 (0 for a fixed goal)",
+    ),
+    "desired_yaw": LogArray((_T,), "rad", "", "", "desired yaw psi_o^d(t) of eq. 15-17"),
+    "goal": LogArray(
+        ("axis",), "m", "world", "B's origin", "goal position (a trajectory's last waypoint)"
+    ),
 }
 
 #: Component names along each dimension (``drone`` is numbered 1..n, ``time`` is ``t``).
@@ -272,7 +304,9 @@ class RunLog:
     ``ft_des`` / ``ft_meas`` / ``ft_true`` (T, n, 6) contact wrenches at mounts, world;
     ``u`` (T, n, 6) eq. 24 inputs; ``fl_inputs`` (T, n, 4); ``attitude_des`` (T, n, 2)
     [phi^d theta^d]; ``rddot_z_des`` (T, n); ``thrust`` (T, n, 4) N commanded; ``alloc_time``
-    (T,) s; ``saturated`` (T, n) bool; ``ft_held`` (T, n) bool. :data:`LOG_ARRAYS` gives each one's
+    (T,) s; ``saturated`` (T, n) bool; ``ft_held`` (T, n) bool; ``desired_position``,
+    ``desired_velocity``, ``desired_acceleration`` (T, 3) and ``desired_yaw`` (T,), the desired
+    trajectory of eq. 14 (the goal and zeros without one). :data:`LOG_ARRAYS` gives each one's
     dimensions, unit, frame and point; :meth:`arrays` adds ``_meta``, that description as JSON.
     """
 
@@ -303,6 +337,10 @@ class RunLog:
             "alloc_time": np.zeros(c),
             "saturated": np.zeros((c, n), dtype=bool),
             "ft_held": np.zeros((c, n), dtype=bool),
+            "desired_position": np.zeros((c, 3)),
+            "desired_velocity": np.zeros((c, 3)),
+            "desired_acceleration": np.zeros((c, 3)),
+            "desired_yaw": np.zeros(c),
         }
 
     def append(self, r: StepRecord) -> None:
@@ -333,6 +371,10 @@ class RunLog:
         a["alloc_time"][i] = r.alloc_time
         a["saturated"][i] = r.out.saturated
         a["ft_held"][i] = r.out.ft_held
+        a["desired_position"][i] = r.desired_position
+        a["desired_velocity"][i] = r.desired_velocity
+        a["desired_acceleration"][i] = r.desired_acceleration
+        a["desired_yaw"][i] = r.desired_yaw
         self.i += 1
 
     def arrays(self) -> dict[str, np.ndarray]:

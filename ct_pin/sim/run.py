@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from ct_pin.config.scenario import Scenario, scenario_to_dict
+from ct_pin.control.allocation import AllocationLimits, make_allocator
 from ct_pin.errors import (
     AllocationError,
     ConfigError,
@@ -40,6 +41,8 @@ from ct_pin.io import (
     write_yaml,
 )
 from ct_pin.jit import CompileWatch
+from ct_pin.model.feasibility import hover_feasibility
+from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.urdf import AssemblyModel
 from ct_pin.sim import step as S  # noqa: N812
 from ct_pin.sim.layout import Stat
@@ -54,6 +57,8 @@ class ExitStatus(enum.StrEnum):
     TILT_LIMIT = "diverged: tilt beyond limit"
     NON_FINITE = "diverged: non-finite state"
     BELOW_GROUND = "diverged: payload below the ground plane"
+    ENVELOPE = "diverged: payload left the tracking envelope"
+    WORKSPACE = "diverged: payload left the workspace"
     INTERRUPTED = "interrupted"
     TERMINATED = "terminated"
     ERROR = "error"
@@ -85,7 +90,15 @@ def summarize(
     status: ExitStatus,
     wall_time: float,
 ) -> dict[str, Any]:
-    """Compute ``summary.json`` from a run's log and per-step statistics."""
+    """Compute ``summary.json`` from a run's log and per-step statistics.
+
+    The verdict is three facts apart: ``exit_status`` (``completed`` or why the run stopped),
+    ``converged`` (completed and within :data:`SETTLE_TOLERANCE_M` of the goal at the end,
+    the condition of a settle time) and, from ``exit_status``, whether it diverged.
+    ``bound_active_fraction`` is the fraction of steps whose allocation asked a rotor for a
+    thrust at or beyond the allocator's box, ``max_bound_violation_N`` the farthest it asked
+    outside the physical box (``Stat.BOUND_STEPS``, ``Stat.MAX_BOUND_VIOLATION``).
+    """
     t = log["t"]
     goal = np.array(sc.goal.position)
     err = np.linalg.norm(log["position"] - goal, axis=1) if len(t) else np.array([np.nan])
@@ -102,6 +115,10 @@ def summarize(
     df = (log["ft_true"] - log["ft_des"])[last] if len(t) else np.zeros((0, n, 6))
     rms_f = float(np.sqrt(np.mean(np.sum(df[..., :3] ** 2, axis=-1)))) if df.size else None
     rms_t = float(np.sqrt(np.mean(np.sum(df[..., 3:] ** 2, axis=-1)))) if df.size else None
+    tracking: dict[str, float] | None = None  # |r_o - r_o^d(t)| over the run (trajectories)
+    if sc.trajectory.waypoints and len(t):
+        e_path = np.linalg.norm(log["position"] - log["desired_position"], axis=1)
+        tracking = {"rms": float(np.sqrt(np.mean(e_path**2))), "max": float(e_path.max())}
     return {
         "scenario": sc.name,
         "allocator": sc.allocator.type,
@@ -111,13 +128,18 @@ def summarize(
         "duration_s": sim_time,
         "requested_duration_s": sc.duration,
         "exit_status": str(status),
+        "converged": settle is not None,
         "final_position_error_m": final_err,
         "settle_time_s": settle,
+        "tracking_error_m": tracking,
+        "tracking_envelope_m": float(stats["envelope_m"]),
         "max_abs_yaw_rad": float(stats["max_abs_yaw"]),
         "max_tilt_rad": float(stats["max_tilt"]),
         "peak_rotor_thrust_N": float(stats["peak_thrust"]),
         "rotor_thrust_max_N": sc.rotors.thrust_max,
         "saturated_fraction": float(stats["saturated_steps"] / max(stats["steps"], 1)),
+        "bound_active_fraction": float(stats["bound_steps"] / max(stats["steps"], 1)),
+        "max_bound_violation_N": float(stats["max_bound_violation"]),
         "contact_wrench_rms_error_last_5s": {"force_N": rms_f, "torque_Nm": rms_t},
         "allocation_time_s": {
             "mean": float(stats["alloc_time_sum"] / max(stats["steps"], 1)),
@@ -126,6 +148,59 @@ def summarize(
         "ft_readings_held": int(stats["ft_held"]),
         "wall_time_s": wall_time,
         "real_time_factor": sim_time / wall_time if wall_time > 0 else None,
+    }
+
+
+#: The allocators whose demand at level hover :func:`allocator_hover_demand` reports: the
+#: unconstrained ones (the QP's answer is within its box, or the LP says it cannot be).
+HOVER_DEMAND_ALLOCATORS = ("pinv", "weighted_pinv")
+
+
+def allocator_hover_demand(sc: Scenario, geometry: AssemblyGeometry, name: str) -> dict[str, Any]:
+    """The rotor thrusts an allocator asks at level hover, against the rotor box.
+
+    The allocator (built with the scenario's rotor bounds, drag and weights) splits the payload's
+    weight ``F_o^d = [0, 0, m_o g, 0, 0, 0]`` (about the CG, world axes) at ``R = I``; its implied
+    static thrusts (``docs/allocation.md`` section 3) carry the drones' weights too.
+
+    Returns:
+        ``max_thrust_N``, ``min_thrust_N``, how far the largest lies above ``thrust_max`` and
+        the smallest below ``thrust_min`` (N, 0 when inside) and ``within_box``.
+    """
+    r, a = sc.rotors, sc.allocator
+    limits = AllocationLimits(
+        thrust_min=r.thrust_min, thrust_max=r.thrust_max, drag_coefficient=r.drag_coefficient,
+        force_weight=a.force_weight, torque_weight=a.torque_weight,
+    )  # fmt: skip
+    wrench_world_at_cg = np.array([0.0, 0.0, geometry.payload_mass * geometry.gravity, 0, 0, 0])
+    thrusts = make_allocator(name, geometry, limits).allocate(np.eye(3), wrench_world_at_cg)
+    t = thrusts.rotor_thrusts
+    above = max(0.0, float(t.max()) - r.thrust_max)
+    below = max(0.0, r.thrust_min - float(t.min()))
+    return {
+        "max_thrust_N": float(t.max()),
+        "min_thrust_N": float(t.min()),
+        "above_box_N": above,
+        "below_box_N": below,
+        "within_box": above == 0.0 and below == 0.0,
+    }
+
+
+def feasibility_report(sc: Scenario, model: AssemblyModel) -> dict[str, Any]:
+    """``summary.json: feasibility``: static level hover of the true assembly, once per run.
+
+    ``hover``: the LP yardstick (:func:`ct_pin.model.feasibility.hover_feasibility`) with the
+    scenario's rotor bounds; ``allocators_at_hover``: what the unconstrained allocators ask
+    (:func:`allocator_hover_demand`). Both use the URDF's payload, not a ``belief:``.
+    """
+    r = sc.rotors
+    geo = model.geometry
+    hover = hover_feasibility(geo, r.thrust_min, r.thrust_max, r.drag_coefficient)
+    return {
+        "hover": hover.to_dict(),
+        "allocators_at_hover": {
+            name: allocator_hover_demand(sc, geo, name) for name in HOVER_DEMAND_ALLOCATORS
+        },
     }
 
 
@@ -234,6 +309,8 @@ _EXIT_BY_CODE = {
     S.CHECK_NON_FINITE: ExitStatus.NON_FINITE,
     S.CHECK_TILT: ExitStatus.TILT_LIMIT,
     S.CHECK_BELOW_GROUND: ExitStatus.BELOW_GROUND,
+    S.CHECK_ENVELOPE: ExitStatus.ENVELOPE,
+    S.CHECK_WORKSPACE: ExitStatus.WORKSPACE,
 }
 
 
@@ -326,7 +403,7 @@ def run(
             missing.
     """
     target = Path(out_dir) if out_dir is not None else None
-    am = model or AssemblyModel(sc.urdf_path)
+    am = model or AssemblyModel.from_scenario(sc)
     check_fits(sc, am.n, target)
     sim = build(sc, am)  # bad input fails here, before anything is written
     rd: RunDirectory | None = None
@@ -395,6 +472,9 @@ def _fly(
         "peak_thrust": float(st[Stat.PEAK_THRUST]),
         "ft_held": int(st[Stat.HELD]),
         "max_tilt": float(st[Stat.MAX_TILT]),
+        "bound_steps": int(st[Stat.BOUND_STEPS]),
+        "max_bound_violation": float(st[Stat.MAX_BOUND_VIOLATION]),
+        "envelope_m": sim.envelope_m,
         "alloc_time_sum": sim.alloc_time_sum,
         "alloc_time_max": sim.alloc_time_max,
     }
@@ -416,6 +496,10 @@ def _fly(
     summary["compile_time_s"] = compiling.seconds
     summary["fault_events"] = [{"t": e.t, "event": e.description} for e in sim.faults.events]
     summary["loop"] = sim.describe()
+    try:  # a diagnostic: it must never cost the run its results
+        summary["feasibility"] = feasibility_report(sc, sim.am)
+    except Exception as exc:
+        summary["feasibility"] = {"error": f"{type(exc).__name__}: {exc}"}
     if crash is not None:
         summary["exit_status"] = f"{ExitStatus.ERROR}: {type(crash).__name__}: {crash}"
     out = _write_results(rd, summary, arrays, finish) if rd is not None else None
@@ -487,9 +571,11 @@ __all__ = [
     "RunResult",
     "Simulation",
     "SimulationError",
+    "allocator_hover_demand",
     "build",
     "check_fits",
     "default_out_dir",
+    "feasibility_report",
     "log_bytes",
     "run",
     "summarize",

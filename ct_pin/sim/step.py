@@ -24,7 +24,8 @@ Stages, in order (paper equations in brackets):
 7. each drone's reading:           :func:`ct_pin.control.drone.process_readings`
 8. each drone [23-26], FL, mixer:  :func:`ct_pin.control.drone.drone_step`
 9. motors, faults, joint wrench:   :func:`ct_pin.plant.dynamics.apply_thrusts`
-10. statistics and the divergence check (:func:`record_statistics`, :func:`state_check`).
+10. statistics, the allocation's implied thrusts and the divergence check
+    (:func:`record_statistics`, :func:`record_allocation`, :func:`state_check`).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from ct_pin.control.drone import clip_rotor_commands, drone_step, process_readin
 from ct_pin.control.object_wrench import object_wrench
 from ct_pin.control.qp_structured import STATUS_NON_FINITE, allocate_world
 from ct_pin.control.reference import reference_step
+from ct_pin.control.trajectory import PIECE, trajectory_at
 from ct_pin.jit import njit
 from ct_pin.plant.dynamics import apply_thrusts
 from ct_pin.plant.sensors import measure_readings, sensor_wrenches
@@ -46,6 +48,7 @@ from ct_pin.sim.layout import Flag, Seg, Stat
 
 #: Divergence codes of :func:`state_check`.
 CHECK_OK, CHECK_NON_FINITE, CHECK_TILT, CHECK_BELOW_GROUND = 0, 1, 2, 3
+CHECK_ENVELOPE, CHECK_WORKSPACE = 4, 5
 
 
 @njit(cache=True, fastmath=False)
@@ -63,7 +66,13 @@ def sense(
     off: np.ndarray,  # its segment offsets
     flags: np.ndarray,  # int64 switches (Flag)
 ) -> None:
-    """Stages 1-5: object state, true and measured F/T wrenches, reference, F_o^d."""
+    """Stages 1-5: object state, true and measured F/T wrenches, reference, F_o^d.
+
+    With a trajectory (``Flag.TRAJECTORY``) the reference model's desired position, yaw,
+    velocity and acceleration (``GOAL``, ``GOAL_YAW``, ``GOAL_VEL``, ``GOAL_ACC``) are first
+    evaluated from ``TRAJ`` at this step's time ``STATS[STEPS] * DT`` (the steps taken before
+    this one); otherwise they keep the fixed goal and zeros.
+    """
     n = flags[Flag.N]
     R = _s(buf, off, Seg.R).reshape((3, 3))
     eta, vel, omega = _s(buf, off, Seg.ETA), _s(buf, off, Seg.VEL), _s(buf, off, Seg.OMEGA)
@@ -96,8 +105,16 @@ def sense(
                 bias[i, k] += drift[i, k] * dt
     acc, ref_vel = _s(buf, off, Seg.REF_ACC), _s(buf, off, Seg.REF_VEL)
     alpha = _s(buf, off, Seg.REF_ALPHA)
+    goal, goal_yaw = _s(buf, off, Seg.GOAL), _s(buf, off, Seg.GOAL_YAW)
+    goal_vel, goal_acc = _s(buf, off, Seg.GOAL_VEL), _s(buf, off, Seg.GOAL_ACC)
+    if flags[Flag.TRAJECTORY]:
+        traj = _s(buf, off, Seg.TRAJ)
+        goal_yaw[0] = trajectory_at(
+            traj.reshape((traj.shape[0] // PIECE, PIECE)), stats[Stat.STEPS] * dt, goal,
+            goal_vel, goal_acc,
+        )  # fmt: skip
     reference_step(
-        eta, R, q[0:3], vel, omega, _s(buf, off, Seg.GOAL), _s(buf, off, Seg.GOAL_YAW)[0],
+        eta, R, q[0:3], vel, omega, goal, goal_yaw[0], goal_vel, goal_acc,
         dt, _s(buf, off, Seg.REF_PARAMS),
         _s(buf, off, Seg.INERTIA_INV_BODY).reshape((3, 3)), flags[Flag.INTEGRAL] != 0,
         _s(buf, off, Seg.RDOT_OR), acc, ref_vel, _s(buf, off, Seg.REF_ETA), alpha,
@@ -190,6 +207,7 @@ def _actuate(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np.ndarr
         cmd, _s(buf, off, Seg.SATURATED), _s(buf, off, Seg.ETA)[2],
         _s(buf, off, Seg.STATS),
     )  # fmt: skip
+    record_allocation(buf, off, flags)
 
 
 @njit(cache=True, fastmath=False)
@@ -303,11 +321,54 @@ def record_statistics(
 
 
 @njit(cache=True, fastmath=False)
+def record_allocation(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> None:
+    """This step's implied rotor thrusts of the allocation, and their bound statistics.
+
+    Whatever allocated ``F_DES`` (compiled, Python or a plug-in), the static thrusts it asks of
+    drone i's rotors are ``t_i = A_i F_i^B + C_i z_B`` with ``F_i^B`` its contact wrench in B
+    axes and ``z_B = R^T e_z`` (``IMPLIED_THRUST_MAP``; ``docs/allocation.md`` section 3).
+    They go to ``IMPLIED_THRUST`` (N). ``STATS[BOUND_STEPS]`` counts the steps with a thrust
+    within ``ALLOC_BOX[2]`` of, or beyond, the allocator's box ``EFFECTIVENESS * ALLOC_BOX[:2]``;
+    ``STATS[MAX_BOUND_VIOLATION]`` keeps the largest distance (N) of a thrust outside the
+    physical box ``EFFECTIVENESS * MOTOR[:2]``. A non-finite allocation counts in neither.
+    """
+    n = flags[Flag.N]
+    R = _s(buf, off, Seg.R).reshape((3, 3))
+    fdes = _s(buf, off, Seg.F_DES).reshape((n, 6))
+    T = _s(buf, off, Seg.IMPLIED_THRUST_MAP).reshape((n, 4, 9))
+    eff = _s(buf, off, Seg.EFFECTIVENESS).reshape((n, 4))
+    out = _s(buf, off, Seg.IMPLIED_THRUST).reshape((n, 4))
+    box, motor = _s(buf, off, Seg.ALLOC_BOX), _s(buf, off, Seg.MOTOR)
+    stats = _s(buf, off, Seg.STATS)
+    at_bound = False
+    worst = 0.0
+    for i in range(n):
+        for k in range(4):
+            t = 0.0
+            for a in range(3):  # [R^T f; R^T tau; R^T e_z] component a, times its columns
+                fa = R[0, a] * fdes[i, 0] + R[1, a] * fdes[i, 1] + R[2, a] * fdes[i, 2]
+                ta = R[0, a] * fdes[i, 3] + R[1, a] * fdes[i, 4] + R[2, a] * fdes[i, 5]
+                t += T[i, k, a] * fa + T[i, k, 3 + a] * ta + T[i, k, 6 + a] * R[2, a]
+            out[i, k] = t
+            e = eff[i, k]
+            if t >= e * box[1] - box[2] or t <= e * box[0] + box[2]:
+                at_bound = True
+            beyond = max(t - e * motor[1], e * motor[0] - t)
+            if beyond > worst:
+                worst = beyond
+    if at_bound:
+        stats[Stat.BOUND_STEPS] += 1.0
+    if worst > stats[Stat.MAX_BOUND_VIOLATION]:
+        stats[Stat.MAX_BOUND_VIOLATION] = worst
+
+
+@njit(cache=True, fastmath=False)
 def state_check(q: np.ndarray, v: np.ndarray, buf: np.ndarray, off: np.ndarray) -> int:
     """The divergence checks on the state after a step: a ``CHECK_*`` code.
 
-    ``LIMITS`` = [max tilt (rad), ground z (m)]; the tilt's running maximum goes to
-    ``STATS[MAX_TILT]``. ``cos(tilt) = R[2, 2] = 1 - 2 (qx^2 + qy^2)``.
+    ``LIMITS`` = [max tilt (rad), ground z (m), max distance of B's origin from ``GOAL`` (m),
+    workspace lower corner (3), upper corner (3) (m)], in the order checked; the tilt's
+    running maximum goes to ``STATS[MAX_TILT]``. ``cos(tilt) = R[2, 2] = 1 - 2 (qx^2 + qy^2)``.
     """
     s = 0.0
     for k in range(7):
@@ -326,4 +387,14 @@ def state_check(q: np.ndarray, v: np.ndarray, buf: np.ndarray, off: np.ndarray) 
         return CHECK_TILT
     if q[2] < limits[1]:
         return CHECK_BELOW_GROUND
+    # The tracking envelope: distance from the current goal (GOAL; a trajectory moves it).
+    goal = _s(buf, off, Seg.GOAL)
+    e2 = 0.0
+    for k in range(3):
+        e2 += (q[k] - goal[k]) ** 2
+    if e2 > limits[2] * limits[2]:
+        return CHECK_ENVELOPE
+    for k in range(3):
+        if q[k] < limits[3 + k] or q[k] > limits[6 + k]:
+            return CHECK_WORKSPACE
     return CHECK_OK

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 from ct_pin.config.scenario import Scenario
-from ct_pin.control.allocation import AllocationLimits, QpAllocator, make_allocator
+from ct_pin.control.allocation import BOUND_TOL, AllocationLimits, QpAllocator, make_allocator
 from ct_pin.control.reference import Reference
-from ct_pin.sim.loop import Simulation, allocation_limits
+from ct_pin.sim.loop import Simulation, allocation_limits, tracking_envelope
 from ct_pin.sim.records import DroneOutputs, RunLog, StepRecord
 from ct_pin.spatial import FloatArray
 from tests.oracles.stages import (
@@ -29,6 +29,7 @@ from tests.oracles.stages import (
     object_wrench_rnea,
     sensor_to_body,
     to_world,
+    trajectory_numpy,
     true_wrenches,
 )
 
@@ -112,13 +113,16 @@ def run_oracle(sc: Scenario, qp_solver: str | None = None) -> OracleRun:
     ow_inertia = sim.object_wrench.inertia
     gravity = sim.am.model.gravity
     if sc.allocator.type == "qp":
-        limits: AllocationLimits = allocation_limits(sc, c)
+        limits: AllocationLimits = allocation_limits(sc, c, sim.geometry)
         solver = qp_solver or ("daqp" if limits.solver == "structured" else limits.solver)
         allocator: Any = QpAllocator(sim.geometry, _with_solver(limits, solver))
         K_body = None
     else:
         allocator = None
-        K_body = make_allocator(sc.allocator.type, sim.geometry, allocation_limits(sc, c)).K_body
+        pinv_allocator = make_allocator(
+            sc.allocator.type, sim.geometry, allocation_limits(sc, c, sim.geometry)
+        )
+        K_body = pinv_allocator.K_body
     informed = np.ones((n, 4))
     rng = np.random.default_rng(sc.seed)
     s = sim.sensors
@@ -130,7 +134,16 @@ def run_oracle(sc: Scenario, qp_solver: str | None = None) -> OracleRun:
     decim = max(1, round(sc.rates.control_hz / sc.rates.log_hz))
     log = RunLog(n, steps // decim + 2)
     max_tilt_rad = math.radians(sc.limits.max_tilt_deg)
-    stats = {"steps": 0, "saturated_steps": 0, "peak": 0.0, "held": 0, "max_tilt": 0.0}
+    envelope = tracking_envelope(sc)
+    ws_lo = np.array(sc.limits.workspace_min) - sc.limits.workspace_margin
+    ws_hi = np.array(sc.limits.workspace_max) + sc.limits.workspace_margin
+    r = sc.rotors
+    # the QP's own box keeps its margins; the pseudo-inverses report against the physical box
+    above = allocator.limits.margin if allocator is not None else 0.0
+    below = allocator.limits.lower_margin if allocator is not None else 0.0
+    box_tol = BOUND_TOL * (r.thrust_max - r.thrust_min)
+    stats = {"steps": 0, "saturated_steps": 0, "peak": 0.0, "held": 0, "max_tilt": 0.0,
+             "bound_steps": 0, "max_bound_violation": 0.0}  # fmt: skip
     exit_reason = "completed"
     rec = None
     for k in range(steps):
@@ -154,14 +167,26 @@ def run_oracle(sc: Scenario, qp_solver: str | None = None) -> OracleRun:
         F_meas = to_world(R, reading)
         if sc.sensors.delay_steps:
             previous, F_meas = F_meas, (F_meas if previous is None else previous)
-        ref = ref_model.update(state, sim.goal, sc.goal.yaw, dt)
+        r_d, v_d, a_d, psi_d = sim.goal, np.zeros(3), np.zeros(3), sc.goal.yaw
+        if sim.trajectory is not None:  # the desired trajectory at the k-th control period
+            r_d, v_d, a_d, psi_d = trajectory_numpy(sim.trajectory.pieces, k * dt)
+        ref = ref_model.update(state, r_d, psi_d, dt, v_d, a_d)
         F_o = object_wrench_rnea(ow_inertia, gravity, q, R, ref)
         unallocated = np.zeros(6)
         if allocator is None:
             F_des = pinv_world(R, F_o, K_body)
+            implied = pinv_allocator.allocate(R, F_o).rotor_thrusts
         else:
             res = allocator.allocate(R, F_o)
             F_des, unallocated = res.wrenches_world, res.unallocated_world
+            implied = res.rotor_thrusts
+        # the implied thrusts against the allocator's box and the physical one (true health)
+        at = (implied >= eff * (r.thrust_max - above) - box_tol) | (
+            implied <= eff * (r.thrust_min + below) + box_tol
+        )
+        stats["bound_steps"] += bool(at.any())
+        beyond = np.maximum(implied - eff * r.thrust_max, eff * r.thrust_min - implied)
+        stats["max_bound_violation"] = max(stats["max_bound_violation"], float(beyond.max()))
         F_used, held = drones.readings(F_des, F_meas)
         out = drones.step(state, ref, F_des, F_used, dt)
         for _ in range(sc.substeps):
@@ -179,7 +204,8 @@ def run_oracle(sc: Scenario, qp_solver: str | None = None) -> OracleRun:
             F_true=F_true,
             out=DroneOutputs(out["thrust"], out["u"], out["fl_inputs"], out["attitude_des"],
                              out["rddot_z_des"], out["collective"], out["saturated"], held),
-            thrusts=out["thrust"], alloc_time=0.0,
+            thrusts=out["thrust"], alloc_time=0.0, desired_position=r_d, desired_velocity=v_d,
+            desired_acceleration=a_d, desired_yaw=psi_d,
         )  # fmt: skip
         if k % decim == 0:
             log.append(rec)
@@ -195,6 +221,12 @@ def run_oracle(sc: Scenario, qp_solver: str | None = None) -> OracleRun:
             break
         if qn[2] < sc.limits.ground_z:
             exit_reason = "diverged: payload below the ground plane"
+            break
+        if np.linalg.norm(qn[:3] - r_d) > envelope:  # from this step's goal (GOAL)
+            exit_reason = "diverged: payload left the tracking envelope"
+            break
+        if np.any(qn[:3] < ws_lo) or np.any(qn[:3] > ws_hi):
+            exit_reason = "diverged: payload left the workspace"
             break
     if rec is not None and (log.i == 0 or log.a["t"][log.i - 1] != rec.t):
         log.append(rec)
