@@ -41,6 +41,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+# Speeds are those of the full-speed kernels (ct_pin/jit.py, "two tiers"), never the quick tier
+# a first run compiles; the cold-start timings below run the tiers as a user meets them.
+os.environ.setdefault("CT_PIN_JIT", "full")
 
 from ct_pin.config.scenario import Scenario, load_scenario, replace_field  # noqa: E402
 from ct_pin.model.shapes import polygon_plate_shape, write_shape  # noqa: E402
@@ -241,12 +244,14 @@ def paper_run_rss() -> dict[str, float]:
 
 
 def cold_start() -> dict[str, float]:
-    """Wall time (s) of a newcomer's first commands, with no numba cache, then again warm.
+    """Wall time (s) of a newcomer's first commands, with no cache at all, then again warm.
 
-    Each command runs in a fresh process with ``NUMBA_CACHE_DIR`` pointing at an empty folder
-    (the first run compiles what its scenario uses), then once more with that cache filled:
-    ``ct-pin run`` of the tuned preset (30 s simulated, plots included) and ``ct-pin compare``
-    of its three allocators.
+    Each command runs in a fresh process with ``CT_PIN_CACHE_DIR`` pointing at an empty folder
+    (no numba cache, no FL surface): the first run compiles what its scenario uses at the quick
+    tier and starts the background build of the full tier (``ct_pin/jit.py``); once that has
+    finished (its READY marker), the command runs again, warm: ``ct-pin run`` of the tuned
+    preset (30 s simulated, plots included) and ``ct-pin compare`` of its three allocators.
+    Also the background build's own wall time.
     """
     exe = str(Path(sys.executable).with_name("ct-pin"))
     tuned = str(TUNED)
@@ -256,9 +261,17 @@ def cold_start() -> dict[str, float]:
     }
     out: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "numba-cache")}
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "CT_PIN_"))}
+        env["CT_PIN_CACHE_DIR"] = str(Path(tmp) / "cache")
+        full = Path(tmp) / "cache" / "numba" / "full"
         for label, cmd in commands.items():
             for phase in ("cold", "warm"):
+                if phase == "warm":  # the full tier, once the background build is done
+                    t_wait = time.perf_counter()
+                    while not list(full.glob("READY-*")) and time.perf_counter() - t_wait < 900:
+                        time.sleep(0.5)
+                    if label.startswith("run"):
+                        out["full-tier build after the first run"] = time.perf_counter() - t_wait
                 target = Path(tmp) / f"{label.replace(' ', '_')}-{phase}"
                 t0 = time.perf_counter()
                 subprocess.run([*cmd, "--out", str(target)], env=env, check=True,
@@ -268,6 +281,10 @@ def cold_start() -> dict[str, float]:
                 out[f"{label}, {phase}, compile"] = sum(
                     json.loads(p.read_text()).get("compile_time_s") or 0.0 for p in summaries
                 )
+            if label.startswith("run"):  # the compare's cold run meets an empty cache again
+                import shutil
+
+                shutil.rmtree(Path(tmp) / "cache", ignore_errors=True)
     return out
 
 
@@ -511,7 +528,8 @@ def markdown(r: dict[str, Any]) -> str:
         c = r["cold_start_s"]
         lines += [
             "",
-            "A newcomer's first commands [s of wall time] (no numba cache, then warm):",
+            "A newcomer's first commands [s of wall time] (no cache at all: quick-tier kernels;"
+            " then warm, once the background build of the full tier is done):",
             "",
         ]
         lines += ["| command | cold | of which compiling | warm |", "|---|---|---|---|"]
@@ -519,6 +537,11 @@ def markdown(r: dict[str, Any]) -> str:
             lines.append(
                 f"| `ct-pin {label.split()[0]}` ({label}) | {c[f'{label}, cold']:.1f} | "
                 f"{c[f'{label}, cold, compile']:.1f} | {c[f'{label}, warm']:.1f} |"
+            )
+        if "full-tier build after the first run" in c:
+            lines.append(
+                f"\nThe background build of the full tier finished "
+                f"{c['full-tier build after the first run']:.0f} s after the first run ended."
             )
         lines.append("")
     if r.get("meshcat"):

@@ -8,19 +8,105 @@ stages and the numpy test oracles agree to round-off.
 The first run after an install or an edit compiles what its scenario uses (the step functions
 it calls and their callees); :class:`CompileWatch` tells the user so and measures the time it
 takes, which a run reports apart from its real-time factor.
+
+**Two tiers** (``docs/performance.md``, "Cold start"). LLVM's optimisation is most of a compile:
+at numba's default level 3 the tuned preset's step takes about 36 s to compile, at level 1
+about 19 s, and runs about 1.6x slower. So a process that finds no complete level-3 cache for
+the current sources (a fresh install, or an edited source) compiles at level 1 into a cache of
+its own (the *quick* tier) and, when it exits having compiled, starts one detached low-priority
+process (``python -m ct_pin.sim.warm``) that compiles every kernel at level 3 into the *full*
+tier's cache and marks it complete; later processes use that. Both caches live under
+``CT_PIN_CACHE_DIR`` (default ``$XDG_CACHE_HOME/ct-pin`` or ``~/.cache/ct-pin``), outside the
+checkout, so they survive a reinstall; numba re-validates every entry against its source file.
+``CT_PIN_JIT=full`` or ``quick`` forces a tier; a ``NUMBA_OPT`` or ``NUMBA_CACHE_DIR`` the user
+set is respected as it is (no tiers). This has to run before numba is first imported.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from types import TracebackType
 
-from numba import njit
-from numba.core import event
+#: Optimisation level of the quick tier (numba's ``NUMBA_OPT``; the full tier keeps numba's 3).
+QUICK_OPT = 1
+PACKAGE = Path(__file__).resolve().parent
 
-__all__ = ["CompileWatch", "njit"]
+
+def cache_root() -> Path | None:
+    """ct-pin's cache folder (``CT_PIN_CACHE_DIR``; None when set empty: no caches)."""
+    root = os.environ.get("CT_PIN_CACHE_DIR")
+    if root is None:
+        root = str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ct-pin")
+    return Path(root) if root else None
+
+
+def source_stamp() -> str:
+    """What a complete full-tier cache was built from: a hash of the sources and versions.
+
+    Every ct-pin source file's path, size and modification time, and the Python and numba
+    versions.
+    """
+    import importlib.metadata
+
+    h = hashlib.sha256(f"{sys.version}|{importlib.metadata.version('numba')}".encode())
+    for f in sorted(PACKAGE.rglob("*.py")):
+        st = f.stat()
+        h.update(f"{f.relative_to(PACKAGE)}|{st.st_size}|{st.st_mtime_ns}".encode())
+    return h.hexdigest()[:24]
+
+
+def _ready_marker(root: Path) -> Path:
+    return root / "numba" / "full" / f"READY-{source_stamp()}"
+
+
+def _select_tier() -> str:
+    """``full``, ``quick`` or ``user`` (the user's own numba settings), and set numba's env."""
+    if "NUMBA_OPT" in os.environ or "NUMBA_CACHE_DIR" in os.environ:
+        return "user"
+    root = cache_root()
+    if root is None:
+        return "user"
+    forced = os.environ.get("CT_PIN_JIT", "")
+    if forced in ("full", "quick"):
+        tier = forced
+    else:
+        try:
+            tier = "full" if _ready_marker(root).is_file() else "quick"
+        except OSError:
+            tier = "full"
+    os.environ["NUMBA_CACHE_DIR"] = str(root / "numba" / tier)
+    if tier == "quick":
+        os.environ["NUMBA_OPT"] = str(QUICK_OPT)
+    if "numba" in sys.modules:  # imported before us: make it read the settings again
+        import numba.core.config
+
+        numba.core.config.reload_config()
+    return tier
+
+
+#: The tier of this process: ``full`` (numba's level 3, the complete cache), ``quick`` (level
+#: :data:`QUICK_OPT` while the full cache is being built) or ``user`` (numba as configured).
+TIER = _select_tier()
+
+from numba import njit  # noqa: E402 - after the tier's settings
+from numba.core import event  # noqa: E402
+
+__all__ = [
+    "QUICK_OPT",
+    "TIER",
+    "CompileWatch",
+    "cache_root",
+    "njit",
+    "source_stamp",
+    "start_warm_up",
+]
 
 
 class _Listener(event.Listener):
@@ -45,6 +131,7 @@ class _Listener(event.Listener):
             dt = time.perf_counter() - loc.t0
             for watch in list(getattr(loc, "watches", ())):
                 watch.seconds += dt
+            _compiled_quick()
 
 
 _LISTENER = _Listener()
@@ -87,3 +174,46 @@ class CompileWatch:
         tb: TracebackType | None,
     ) -> None:
         _LISTENER.local.watches.remove(self)
+
+
+# ------------------------------------------------------------------------ the full tier
+_WARM_UP_REGISTERED = False
+
+
+def _compiled_quick() -> None:
+    """After a quick-tier compile: build the full tier when this process exits (once)."""
+    global _WARM_UP_REGISTERED
+    if TIER != "quick" or _WARM_UP_REGISTERED or os.environ.get("CT_PIN_JIT") == "quick":
+        return
+    _WARM_UP_REGISTERED = True
+    import atexit
+
+    atexit.register(start_warm_up)
+
+
+def start_warm_up() -> subprocess.Popen[bytes] | None:
+    """Start the detached full-tier build (``python -m ct_pin.sim.warm``) unless one runs.
+
+    Low priority, its output in ``<cache>/numba/warm-up.log``; returns the process (None when
+    another build holds the lock or there is no cache folder).
+    """
+    root = cache_root()
+    if root is None:
+        return None
+    folder = root / "numba"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        lock = folder / "warm-up.lock"
+        if lock.exists() and time.time() - lock.stat().st_mtime < 900:
+            return None  # another build started less than 15 min ago
+        lock.write_text(str(os.getpid()))
+        log = open(folder / "warm-up.log", "wb")  # the child keeps it open
+    except OSError:
+        return None
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_OPT", "NUMBA_CACHE_DIR")}
+    env["CT_PIN_JIT"] = "full"
+    return subprocess.Popen(
+        [sys.executable, "-m", "ct_pin.sim.warm"],
+        env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+        start_new_session=True, preexec_fn=lambda: os.nice(10),
+    )  # fmt: skip

@@ -5,6 +5,10 @@ from pathlib import Path
 
 import pytest
 
+# The suite checks results, never speed: it compiles at the quick tier (ct_pin/jit.py) and never
+# starts the background build of the full one. Set before ct_pin (and numba) is imported.
+os.environ.setdefault("CT_PIN_JIT", "quick")
+
 from ct_pin.model.urdf import AssemblyModel
 
 ROOT = Path(__file__).resolve().parent.parent

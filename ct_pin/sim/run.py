@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ct_pin import jit
 from ct_pin.config.scenario import Scenario, scenario_to_dict
 from ct_pin.control.allocation import AllocationLimits, make_allocator
 from ct_pin.errors import (
@@ -355,9 +356,14 @@ def _compile_notice(sc: Scenario, bar: Any) -> Callable[[], None] | None:
         return None
 
     def notice() -> None:
+        quick = (
+            "; quick kernels now, full-speed ones built in the background after this run"
+            if jit.TIER == "quick"
+            else ""
+        )
         bar.write(
             f"{sc.name}: compiling the control step for this scenario (first run after an "
-            "install or an edit; cached for later runs) ...",
+            f"install or an edit; cached for later runs{quick}) ...",
             file=sys.stderr,
         )
 
@@ -494,6 +500,7 @@ def _fly(
     arrays["goal"] = sim.goal
     summary = summarize(sc, n, arrays, stats, status, wall)
     summary["compile_time_s"] = compiling.seconds
+    summary["compile_tier"] = jit.TIER  # docs/performance.md, "Cold start"
     summary["fault_events"] = [{"t": e.t, "event": e.description} for e in sim.faults.events]
     summary["loop"] = sim.describe()
     try:  # a diagnostic: it must never cost the run its results

@@ -1,0 +1,46 @@
+"""The full tier's build: every kernel a built-in scenario can call, compiled at numba's level 3.
+
+Started detached by :func:`ct_pin.jit.start_warm_up` when a quick-tier process exits
+(``docs/performance.md``, "Cold start"); ``python -m ct_pin.sim.warm`` runs it by hand.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from ct_pin import jit
+from ct_pin.config.scenario import Scenario, replace_field
+from ct_pin.model.shapes import paper_triangle_spec, write_assembly
+from ct_pin.sim.loop import Simulation
+
+
+def warm_up() -> None:
+    """Compile every kernel a built-in scenario can call at the full tier, then mark it done.
+
+    The paper triangle's step with the pseudo-inverse, with the structured QP, and in parts
+    around a Python allocator (the kernels' types do not depend on the assembly); the READY
+    marker names the sources it was built from.
+    """
+    root = jit.cache_root()
+    if root is None or jit.TIER != "full":
+        raise SystemExit(f"the full tier needs a cache folder and CT_PIN_JIT=full ({jit.TIER})")
+    stamp = jit.source_stamp()
+    with tempfile.TemporaryDirectory() as tmp:  # needs no checkout: the generator's URDF
+        urdf = write_assembly(paper_triangle_spec(), Path(tmp) / "paper_triangle.urdf")
+        base = replace_field(replace_field(Scenario(), "urdf", str(urdf)), "duration", 0.01)
+        ff = replace_field(base, "controller.thrust_law", "feedforward")
+        qp = replace_field(ff, "allocator.type", "qp")
+        for sc in (base, qp, replace_field(qp, "allocator.solver", "daqp")):
+            Simulation(sc).compile()
+    folder = root / "numba" / "full"
+    for old in folder.glob("READY-*"):
+        old.unlink(missing_ok=True)
+    if stamp == jit.source_stamp():  # no source changed while compiling
+        (folder / f"READY-{stamp}").write_text(time.strftime("%Y-%m-%dT%H:%M:%S"))
+    (root / "numba" / "warm-up.lock").unlink(missing_ok=True)
+
+
+if __name__ == "__main__":
+    warm_up()

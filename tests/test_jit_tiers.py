@@ -1,0 +1,74 @@
+"""The two compile tiers of ct_pin/jit.py: which one a process picks, and the warm-up's lock.
+
+Each case is a fresh interpreter (the tier is chosen when ct_pin.jit is first imported), with
+its own empty cache folder; nothing here compiles a kernel.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+PROBE = (
+    "import json, os, ct_pin.jit as j, numba.core.config as c; "
+    "print(json.dumps({'tier': j.TIER, 'opt': int(c.OPT), 'cache': c.CACHE_DIR, "
+    "'stamp': j.source_stamp()}))"
+)
+
+
+def _probe(env_extra: dict[str, str]) -> dict[str, object]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "CT_PIN_"))}
+    env.update(env_extra)
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, check=True
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_no_complete_full_cache_means_the_quick_tier(tmp_path: Path) -> None:
+    got = _probe({"CT_PIN_CACHE_DIR": str(tmp_path)})
+    assert got["tier"] == "quick"
+    assert got["opt"] == 1
+    assert got["cache"] == str(tmp_path / "numba" / "quick")
+
+
+def test_a_ready_marker_for_these_sources_means_the_full_tier(tmp_path: Path) -> None:
+    stamp = _probe({"CT_PIN_CACHE_DIR": str(tmp_path)})["stamp"]
+    full = tmp_path / "numba" / "full"
+    full.mkdir(parents=True)
+    (full / "READY-0123456789abcdef01234567").write_text("")  # other sources: ignored
+    assert _probe({"CT_PIN_CACHE_DIR": str(tmp_path)})["tier"] == "quick"
+    (full / f"READY-{stamp}").write_text("")
+    got = _probe({"CT_PIN_CACHE_DIR": str(tmp_path)})
+    assert got["tier"] == "full"
+    assert got["opt"] == 3
+    assert got["cache"] == str(full)
+
+
+def test_forced_tiers_and_the_users_own_numba_settings(tmp_path: Path) -> None:
+    assert _probe({"CT_PIN_CACHE_DIR": str(tmp_path), "CT_PIN_JIT": "full"})["tier"] == "full"
+    mine = str(tmp_path / "mine")
+    got = _probe({"CT_PIN_CACHE_DIR": str(tmp_path), "NUMBA_CACHE_DIR": mine})
+    assert got["tier"] == "user" and got["cache"] == mine and got["opt"] == 3
+    got = _probe({"CT_PIN_CACHE_DIR": ""})  # caches off
+    assert got["tier"] == "user"
+
+
+def test_one_warm_up_at_a_time(tmp_path: Path) -> None:
+    """A fresh lock (another build running) stops a second build from starting."""
+    code = (
+        "import ct_pin.jit as j; p = j.start_warm_up(); print('started' if p else 'skipped'); "
+        "p and p.kill()"
+    )
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "CT_PIN_"))}
+    env["CT_PIN_CACHE_DIR"] = str(tmp_path)
+    (tmp_path / "numba").mkdir()
+    (tmp_path / "numba" / "warm-up.lock").write_text("1")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "skipped"
+    (tmp_path / "numba" / "warm-up.lock").unlink()
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "started"
