@@ -57,6 +57,8 @@ SUMMARY_ROWS = [
     ("duration_s", "simulated time [s]"),
     ("final_position_error_m", "final position error [m]"),
     ("settle_time_s", "settle time (5 cm) [s]"),
+    ("converged", "converged (5 cm at the end)"),
+    ("tracking_error_m", "tracking error along the path [m]"),
     ("max_tilt_rad", "max tilt [rad]"),
     ("max_abs_yaw_rad", "max |yaw| [rad]"),
     ("peak_rotor_thrust_N", "peak rotor thrust [N]"),

@@ -63,6 +63,7 @@ __all__ = [
     "available_qp_solvers",
     "build_allocation_qp",
     "derived_margin",
+    "implied_thrust_map",
     "make_allocator",
     "pinv_allocate",
 ]
@@ -463,6 +464,17 @@ class _AllocationModel:
         A[6 : 6 + 4 * self.n, :n6] = self.A_blk
         A[6 + 4 * self.n + np.arange(nb), self.box_index] = 1.0
         return spa.csc_matrix(A)
+
+
+def implied_thrust_map(geometry: AssemblyGeometry, limits: AllocationLimits) -> FloatArray:
+    """``[A_i | C_i]`` per drone, shape (n, 4, 9): rotor thrusts implied by a contact wrench.
+
+    Drone i's static rotor thrusts are ``t_i = A_i F_i^B + C_i z_B`` (N) for its contact wrench
+    ``F_i^B`` (payload axes, at its mount) and world up in payload axes ``z_B = R^T e_z``
+    (section 3 of ``docs/allocation.md``); the same map every built-in allocator uses.
+    """
+    model = _AllocationModel(geometry, limits)
+    return np.concatenate([model.A3, model.C.reshape(geometry.n, 4, 3)], axis=2)
 
 
 def _to_body(R_world_body: FloatArray, wrench_world: FloatArray) -> FloatArray:

@@ -34,8 +34,8 @@ from ct_pin.control.allocation import (
     PinvAllocator,
     QpAllocator,
     WeightedPinvAllocator,
-    _AllocationModel,
     derived_margin,
+    implied_thrust_map,
     make_allocator,
 )
 from ct_pin.control.drone import DroneControllers
@@ -364,11 +364,10 @@ class Simulation:
         The allocator's own model where it has one, else (plug-ins) one built from the
         believed geometry and the scenario's limits.
         """
-        model = getattr(self.allocator, "_model", None)
-        if not isinstance(model, _AllocationModel):
+        limits = getattr(self.allocator, "limits", None)
+        if not isinstance(limits, AllocationLimits):
             limits = allocation_limits(self.sc, self.controllers, self.geometry)
-            model = _AllocationModel(self.geometry, limits)
-        return np.concatenate([model.A3, model.C.reshape(self.n, 4, 3)], axis=2)
+        return implied_thrust_map(self.geometry, limits)
 
     def _alloc_box(self) -> FloatArray:
         """``ALLOC_BOX``: the allocator's thrust box (the QP keeps its margin) and tolerance."""
