@@ -2,7 +2,8 @@
 
     python benchmarks/allocation_envelope.py [--masses N] [--offsets N] [--jobs 2]
         [--geometries rectangle triangle] [--thrust-max 5] [--duration 30] [--set FIELD=VALUE]
-        [--gain-scaling preset|none] [--cache FILE] [--report FILE] [--figures DIR] [--no-cases]
+        [--gain-scaling preset|none] [--rules PATH] [--cache FILE] [--report FILE] [--figures DIR]
+        [--no-cases]
 
 Two geometries, each flown from its shipped preset (gains, ``controller.gain_scaling`` as the
 preset sets it, rates, goal (1, 1, 1) m; ``--gain-scaling none`` flies the gains as written):
@@ -37,6 +38,11 @@ one figure per geometry (default ``docs/allocation_envelope_<geometry>.png``, wi
 allocator, colour = flies / completed off / diverged, with the 5 %-headroom feasibility
 boundary (solid) and the plain feasibility boundary (dashed) drawn as contours of the LP on a
 fine grid. At most ``--jobs`` runs at once (default 2).
+
+``--rules PATH`` flies every run (maps and named cases) with that FL rule base instead of the
+preset's (Table 1), for example ``configs/fuzzy/odd_symmetric.yaml``. The rule base's content
+enters the cache keys, and the figures and the report take ``_<file stem>`` before their
+extension (``docs/allocation_envelope_rectangle_odd_symmetric.png``).
 """
 
 from __future__ import annotations
@@ -59,6 +65,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ct_pin.config.scenario import replace_field
+from ct_pin.control.fuzzy import load_rule_base, rule_base_to_dict
 from ct_pin.experiments.loading import load_with_overrides
 from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
@@ -236,26 +243,41 @@ def fly(job: dict[str, Any]) -> dict[str, Any]:
         sc = replace_field(sc, "duration", float(job["duration"]))
     if job.get("unscaled"):
         sc = replace_field(sc, "controller.gain_scaling", "none")
+    if job.get("rules"):
+        sc = replace_field(sc, "controller.fuzzy.rules", job["rules"])
     return {"key": job["key"], **_numbers(run(sc).summary)}
+
+
+def rules_path(args: argparse.Namespace) -> str | None:
+    """The ``--rules`` file as an absolute path (None: the presets' own rule base)."""
+    return None if args.rules is None else str(Path(args.rules).resolve())
+
+
+def _with_rules(settings: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
+    """Add the ``--rules`` rule base's content (not its path) to a cache tag's settings; the
+    presets' own rule base adds nothing, so the tags of earlier results stay valid."""
+    path = rules_path(args)
+    if path is None:
+        return settings
+    return {**settings, "rules": rule_base_to_dict(load_rule_base(path))}
 
 
 def settings_tag(args: argparse.Namespace) -> str:
     """A short hash of everything besides the grid point that a map's run depends on."""
-    text = json.dumps(
-        {
-            "duration": args.duration,
-            "thrust_max": args.thrust_max,
-            "sets": args.set,
-            "gain_scaling": args.gain_scaling,
-        },
-        sort_keys=True,
-    )
+    settings = {
+        "duration": args.duration,
+        "thrust_max": args.thrust_max,
+        "sets": args.set,
+        "gain_scaling": args.gain_scaling,
+    }
+    text = json.dumps(_with_rules(settings, args), sort_keys=True)
     return hashlib.sha1(text.encode()).hexdigest()[:10]
 
 
 def cases_tag(args: argparse.Namespace) -> str:
-    """A short hash of what a named case's run depends on besides its file (the --set list)."""
-    return hashlib.sha1(json.dumps({"sets": args.set}).encode()).hexdigest()[:10]
+    """A short hash of what a named case's run depends on besides its file (--set, --rules)."""
+    text = json.dumps(_with_rules({"sets": args.set}, args), sort_keys=True)
+    return hashlib.sha1(text.encode()).hexdigest()[:10]
 
 
 def point_key(label: str, mass: float, offset: float, allocator: str, tag: str) -> str:
@@ -555,6 +577,7 @@ def build_map(
                     "key": k, "preset": str(CONFIGS / geo.preset), "allocator": a,
                     "urdf": str(urdf), "thrust_max": args.thrust_max, "duration": args.duration,
                     "sets": list(args.set), "unscaled": args.gain_scaling == "none",
+                    "rules": rules_path(args),
                 })  # fmt: skip
     shape = (len(masses), len(offsets))
     m = MapResult(geo, masses, offsets, edge, hr,
@@ -576,8 +599,9 @@ def fill(m: MapResult, cache: Cache, tag: str) -> None:
                 m.statuses[a][i][j] = res["exit_status"]
 
 
-def case_jobs(tag: str, sets: Iterable[str]) -> list[dict[str, Any]]:
-    """Every named case of configs/allocation/ with every allocator, as written."""
+def case_jobs(tag: str, sets: Iterable[str], rules: str | None = None) -> list[dict[str, Any]]:
+    """Every named case of configs/allocation/ with every allocator, as written (with the
+    rule base ``rules`` when given)."""
     jobs = []
     for case in CASES:
         path = CONFIGS / "allocation" / f"{case}.yaml"
@@ -585,13 +609,16 @@ def case_jobs(tag: str, sets: Iterable[str]) -> list[dict[str, Any]]:
             continue
         for a in ALLOCATORS:
             jobs.append({"key": case_key(case, a, tag), "preset": str(path), "allocator": a,
-                         "sets": list(sets)})  # fmt: skip
+                         "sets": list(sets), "rules": rules})  # fmt: skip
     return jobs
 
 
 def suffix_of(args: argparse.Namespace) -> str:
-    """The figures' and report's name suffix: none for the preset gains."""
-    return "_unscaled" if args.gain_scaling == "none" else ""
+    """The figures' and report's name suffix: none for the preset gains and rule base."""
+    suffix = "_unscaled" if args.gain_scaling == "none" else ""
+    if args.rules is not None:
+        suffix += f"_{Path(args.rules).stem}"
+    return suffix
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -611,11 +638,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="change a field of every run (as ct-pin run --set)")  # fmt: skip
+    ap.add_argument(
+        "--rules",
+        default=None,
+        metavar="PATH",
+        help="FL rule base YAML for every run (default: the presets' own, Table 1), e.g. "
+        "configs/fuzzy/odd_symmetric.yaml",
+    )
     ap.add_argument("--cache", default=str(ROOT / "benchmarks/results/allocation_envelope.json"))
     ap.add_argument(
         "--report",
         default=None,
-        help="Markdown report (default benchmarks/results/allocation_envelope[_unscaled].md)",
+        help="Markdown report (default benchmarks/results/allocation_envelope[_unscaled][_STEM].md)",
     )
     ap.add_argument("--figures", default=str(ROOT / "docs"), help="folder of the figures")
     ap.add_argument("--no-cases", action="store_true", help="skip the named cases")
@@ -632,7 +666,7 @@ def main(argv: list[str] | None = None) -> int:
             maps.append(m)
             jobs += js
         if not args.no_cases:
-            jobs += case_jobs(cases_tag(args), args.set)
+            jobs += case_jobs(cases_tag(args), args.set, rules_path(args))
         todo = sum(j["key"] not in cache for j in jobs)
         sys.stdout.write(f"{todo} runs to fly ({len(cache.data)} cached results)\n")
         run_jobs(jobs, cache, args.jobs)
@@ -641,6 +675,7 @@ def main(argv: list[str] | None = None) -> int:
         f"--offsets {args.offsets} --thrust-max {args.thrust_max:g} --duration {args.duration:g}"
         + (" --gain-scaling none" if args.gain_scaling == "none" else "")
         + "".join(f" --set {s}" for s in args.set)
+        + (f" --rules {args.rules}" if args.rules is not None else "")
         + "`.",
         "",
     ]
