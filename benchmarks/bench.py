@@ -263,12 +263,15 @@ def cold_start() -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "CT_PIN_"))}
         env["CT_PIN_CACHE_DIR"] = str(Path(tmp) / "cache")
-        full = Path(tmp) / "cache" / "numba" / "full"
+        numba_dir = Path(tmp) / "cache" / "numba"
         for label, cmd in commands.items():
             for phase in ("cold", "warm"):
                 if phase == "warm":  # the full tier, once the background build is done
                     t_wait = time.perf_counter()
-                    while not list(full.glob("READY-*")) and time.perf_counter() - t_wait < 900:
+                    while (
+                        not list(numba_dir.glob("full-*/READY"))
+                        and time.perf_counter() - t_wait < 900
+                    ):
                         time.sleep(0.5)
                     if label.startswith("run"):
                         out["full-tier build after the first run"] = time.perf_counter() - t_wait

@@ -47,23 +47,30 @@ def cache_root() -> Path | None:
     return Path(root) if root else None
 
 
-def source_stamp() -> str:
+def source_stamp(package: Path | None = None) -> str:
     """What a complete full-tier cache was built from: a hash of the sources and versions.
 
     Every ct-pin source file's path, size and modification time, and the Python and numba
-    versions.
+    versions. ``package``: the source folder (default ct-pin's own).
     """
     import importlib.metadata
 
     h = hashlib.sha256(f"{sys.version}|{importlib.metadata.version('numba')}".encode())
-    for f in sorted(PACKAGE.rglob("*.py")):
+    root = PACKAGE if package is None else package
+    for f in sorted(root.rglob("*.py")):
         st = f.stat()
-        h.update(f"{f.relative_to(PACKAGE)}|{st.st_size}|{st.st_mtime_ns}".encode())
+        h.update(f"{f.relative_to(root)}|{st.st_size}|{st.st_mtime_ns}".encode())
     return h.hexdigest()[:24]
 
 
-def _ready_marker(root: Path) -> Path:
-    return root / "numba" / "full" / f"READY-{source_stamp()}"
+def tier_folder(root: Path, tier: str, stamp: str) -> Path:
+    """Numba's cache folder of ``tier`` for the sources ``stamp`` (:func:`source_stamp`).
+
+    One folder per state of the sources: numba re-checks a cached function against its own
+    file only, so a kernel that inlines a stage from another file (``step_pinv`` calls
+    ``drone_step``) would otherwise be reused stale after an edit to that file.
+    """
+    return root / "numba" / f"{tier}-{stamp}"
 
 
 def _select_tier() -> str:
@@ -74,14 +81,15 @@ def _select_tier() -> str:
     if root is None:
         return "user"
     forced = os.environ.get("CT_PIN_JIT", "")
+    try:
+        stamp = source_stamp()
+    except OSError:
+        return "user"
     if forced in ("full", "quick"):
         tier = forced
     else:
-        try:
-            tier = "full" if _ready_marker(root).is_file() else "quick"
-        except OSError:
-            tier = "full"
-    os.environ["NUMBA_CACHE_DIR"] = str(root / "numba" / tier)
+        tier = "full" if (tier_folder(root, "full", stamp) / "READY").is_file() else "quick"
+    os.environ["NUMBA_CACHE_DIR"] = str(tier_folder(root, tier, stamp))
     if tier == "quick":
         os.environ["NUMBA_OPT"] = str(QUICK_OPT)
     if "numba" in sys.modules:  # imported before us: make it read the settings again
@@ -106,6 +114,7 @@ __all__ = [
     "njit",
     "source_stamp",
     "start_warm_up",
+    "tier_folder",
 ]
 
 

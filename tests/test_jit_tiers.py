@@ -32,20 +32,40 @@ def test_no_complete_full_cache_means_the_quick_tier(tmp_path: Path) -> None:
     got = _probe({"CT_PIN_CACHE_DIR": str(tmp_path)})
     assert got["tier"] == "quick"
     assert got["opt"] == 1
-    assert got["cache"] == str(tmp_path / "numba" / "quick")
+    assert got["cache"] == str(tmp_path / "numba" / f"quick-{got['stamp']}")
 
 
 def test_a_ready_marker_for_these_sources_means_the_full_tier(tmp_path: Path) -> None:
     stamp = _probe({"CT_PIN_CACHE_DIR": str(tmp_path)})["stamp"]
-    full = tmp_path / "numba" / "full"
-    full.mkdir(parents=True)
-    (full / "READY-0123456789abcdef01234567").write_text("")  # other sources: ignored
+    other = tmp_path / "numba" / "full-0123456789abcdef01234567"  # other sources: ignored
+    other.mkdir(parents=True)
+    (other / "READY").write_text("")
     assert _probe({"CT_PIN_CACHE_DIR": str(tmp_path)})["tier"] == "quick"
-    (full / f"READY-{stamp}").write_text("")
+    full = tmp_path / "numba" / f"full-{stamp}"
+    full.mkdir()
+    (full / "READY").write_text("")
     got = _probe({"CT_PIN_CACHE_DIR": str(tmp_path)})
     assert got["tier"] == "full"
     assert got["opt"] == 3
     assert got["cache"] == str(full)
+
+
+def test_an_edited_source_gets_a_cache_of_its_own(tmp_path: Path) -> None:
+    """numba checks a cached kernel against its own file only; the stamp covers every file."""
+    import ct_pin.jit as jit
+
+    pkg = tmp_path / "pkg"
+    (pkg / "control").mkdir(parents=True)
+    (pkg / "step.py").write_text("# calls drone_step\n")
+    callee = pkg / "control" / "drone.py"
+    callee.write_text("# drone_step\n")
+    before = jit.source_stamp(pkg)
+    st = callee.stat()
+    os.utime(callee, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))
+    assert jit.source_stamp(pkg) != before  # only the callee changed
+    os.utime(callee, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert jit.source_stamp(pkg) == before
+    assert jit.tier_folder(tmp_path, "quick", before).name == f"quick-{before}"
 
 
 def test_forced_tiers_and_the_users_own_numba_settings(tmp_path: Path) -> None:

@@ -6,6 +6,7 @@ Started detached by :func:`ct_pin.jit.start_warm_up` when a quick-tier process e
 
 from __future__ import annotations
 
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -21,7 +22,8 @@ def warm_up() -> None:
 
     The paper triangle's step with the pseudo-inverse, with the structured QP, and in parts
     around a Python allocator (the kernels' types do not depend on the assembly); the READY
-    marker names the sources it was built from.
+    marker sits in the folder of the sources it was built from; the caches of earlier sources are
+    removed.
     """
     root = jit.cache_root()
     if root is None or jit.TIER != "full":
@@ -34,11 +36,12 @@ def warm_up() -> None:
         qp = replace_field(ff, "allocator.type", "qp")
         for sc in (base, qp, replace_field(qp, "allocator.solver", "daqp")):
             Simulation(sc).compile()
-    folder = root / "numba" / "full"
-    for old in folder.glob("READY-*"):
-        old.unlink(missing_ok=True)
     if stamp == jit.source_stamp():  # no source changed while compiling
-        (folder / f"READY-{stamp}").write_text(time.strftime("%Y-%m-%dT%H:%M:%S"))
+        (jit.tier_folder(root, "full", stamp) / "READY").write_text(time.strftime("%FT%T"))
+        keep = {jit.tier_folder(root, t, stamp).name for t in ("full", "quick")}
+        for old in (root / "numba").glob("*-*"):  # the caches of earlier sources
+            if old.is_dir() and old.name not in keep:
+                shutil.rmtree(old, ignore_errors=True)
     (root / "numba" / "warm-up.lock").unlink(missing_ok=True)
 
 
