@@ -410,6 +410,41 @@ class BeliefConfig:
 
 
 @dataclass(frozen=True)
+class EstimationConfig:
+    """On-line estimation of the payload's mass and CG in the run loop (docs/estimation.md).
+
+    Attributes:
+        type: ``none`` (no estimator), ``centralised`` (one reference estimator on every
+            drone's reading) or ``decentralised`` (one per drone, its own reading only).
+        law: what a decentralised estimator assumes of the readings it cannot see:
+            ``like_me`` (the others miss their allocated wrench as it does) or ``share``
+            (the wrenches follow the allocation).
+        parameters: what is fitted: ``mass_cg_xy`` (m and the horizontal CG), ``mass_cg``
+            (m and the CG) or ``all`` (m, CG and the inertia); the rest keeps the belief.
+        rate_hz: how often the estimates are solved, logged as new and fed back (Hz); a
+            divisor of ``rates.control_hz``. Samples are accumulated every control step.
+        forgetting: forgetting factor per sample, in (0, 1] (1: none).
+        feed_back: the controllers use the estimates as their belief of the payload (object
+            wrench, allocation, drones' CG levers, gain scaling); needs a ``pinv`` or
+            ``weighted_pinv`` allocator.
+        per_drone_belief: with ``feed_back`` and a decentralised bank, each drone flies on
+            its own estimate (its own object wrench and rows of its own allocation); false:
+            every drone flies on the mean of the drones' estimates (which needs them
+            communicated: not decentralised feedback; docs/estimation.md section 6).
+        start_time: first sample (s).
+    """
+
+    type: Literal["none", "centralised", "decentralised"] = "none"
+    law: Literal["like_me", "share"] = "like_me"
+    parameters: Literal["mass_cg_xy", "mass_cg", "all"] = "mass_cg_xy"
+    rate_hz: Pos = 10.0
+    forgetting: Annotated[float, Range(gt=0, le=1)] = 1.0
+    feed_back: bool = False
+    per_drone_belief: bool = False
+    start_time: NonNeg = 0.0
+
+
+@dataclass(frozen=True)
 class LimitsConfig:
     """When a run is stopped as diverged, and the workspace goals must lie in.
 
@@ -461,6 +496,7 @@ class Scenario:
         faults: injected faults (a list; see ``FaultConfig``).
         fault_detection: whether the allocator learns of rotor faults, and how late.
         belief: the controllers' belief of the payload (model mismatch).
+        estimation: on-line estimation of the payload's mass and CG (and its feedback).
     """
 
     name: str = "scenario"
@@ -481,6 +517,7 @@ class Scenario:
     faults: tuple[FaultConfig, ...] = ()
     fault_detection: FaultDetection = field(default_factory=FaultDetection)
     belief: BeliefConfig = field(default_factory=BeliefConfig)
+    estimation: EstimationConfig = field(default_factory=EstimationConfig)
     source: str = schema.internal_field("")
     """The file it was loaded from (not a YAML key)."""
 
@@ -502,6 +539,7 @@ class Scenario:
         _check_name(self.name)
         _check_rotor_limits(self)
         _check_trajectory(self)
+        _check_estimation(self)
 
     @property
     def urdf_path(self) -> Path:
@@ -565,6 +603,29 @@ def _check_trajectory(sc: Scenario) -> None:
             f"{list(last.position)}, yaw {last.yaw:g}): with a trajectory the last waypoint is "
             f"the goal of the settle time and the final error; got position "
             f"{list(sc.goal.position)}, yaw {sc.goal.yaw:g}",
+        )
+
+
+#: The allocators whose matrices ``feed_back`` recomputes from the estimated CG.
+FEEDBACK_ALLOCATORS = ("pinv", "weighted_pinv")
+
+
+def _check_estimation(sc: Scenario) -> None:
+    """``estimation.rate_hz`` divides the control rate; ``feed_back`` has a pinv allocator."""
+    e = sc.estimation
+    every = sc.rates.control_hz / e.rate_hz
+    if not (every >= 1.0 and abs(every - round(every)) < 1e-9):
+        raise InvalidError(
+            "estimation.rate_hz",
+            f"must divide rates.control_hz = {sc.rates.control_hz:g} Hz (the estimates are "
+            f"solved every k-th control step), got {e.rate_hz:g}",
+        )
+    if e.feed_back and e.type != "none" and sc.allocator.type not in FEEDBACK_ALLOCATORS:
+        raise InvalidError(
+            "estimation.feed_back",
+            f"needs allocator.type {' or '.join(FEEDBACK_ALLOCATORS)} (their matrices are "
+            f"recomputed from the estimated CG); allocator {sc.allocator.type!r} keeps the "
+            "grasp matrix of the initial belief (docs/estimation.md, section 6)",
         )
 
 

@@ -66,6 +66,9 @@ __all__ = [
     "implied_thrust_map",
     "make_allocator",
     "pinv_allocate",
+    "pinv_up_allocate",
+    "tilt_frames",
+    "tilted_mount_shift",
 ]
 
 #: Values of :attr:`AllocationResult.status`.
@@ -329,6 +332,8 @@ class _AllocationModel:
     T_pinv: FloatArray = field(init=False)  # (4n, 6) A_blk @ pinv
     T_wpinv: FloatArray = field(init=False)  # (4n, 6) A_blk @ wpinv
     slack_penalty: float = field(init=False)  # diagonal of P for e
+    shift_pinv: FloatArray = field(init=False)  # (6n, 9) tilted mounts' shift, unit weights
+    shift_wpinv: FloatArray = field(init=False)  # (6n, 9) the same, weighted
     box_index: np.ndarray = field(init=False)  # indices of F^B with a constant box bound
     box_bound: FloatArray = field(init=False)  # their (symmetric) bounds
 
@@ -373,6 +378,8 @@ class _AllocationModel:
             self.A_blk[4 * i : 4 * i + 4, 6 * i : 6 * i + 6] = self.A3[i]
         self.T_pinv = self.A_blk @ self.pinv
         self.T_wpinv = self.A_blk @ self.wpinv
+        self.shift_pinv = tilted_mount_shift(geometry, self.W, self.pinv, np.ones(6 * n))
+        self.shift_wpinv = tilted_mount_shift(geometry, self.W, self.wpinv, self.weights)
 
         # Slack penalty normalised by the weakest direction of G = W M^-1 W^T (G is the same in
         # every frame), so slack_weight means the same for any geometry and weights: with no
@@ -428,7 +435,9 @@ class _AllocationModel:
         """Build the QP for one step as a dense :class:`qpsolvers.Problem`.
 
         With the slack: variables ``[F^B; e]``, ``W_B F + e = F_o^B``; without it: variables
-        ``F^B``, ``W_B F = F_o^B`` (infeasible when the bounds cannot meet the demand).
+        ``F^B``, ``W_B F = F_o^B`` (infeasible when the bounds cannot meet the demand). With
+        tilted mounts the cost is the weighted distance from the shift
+        (:meth:`shift`): ``1/2 (F - s)^T P (F - s)``.
         """
         import qpsolvers
 
@@ -437,6 +446,7 @@ class _AllocationModel:
         offset = self.C @ up_body
         P = np.diag(self.p_diag()[:nv])
         q = np.zeros(nv)
+        q[:n6] = -self.weights * self.shift(wrench_body, up_body)
         G_thr = np.zeros((4 * self.n, nv))
         G_thr[:, :n6] = self.A_blk
         G = np.vstack([G_thr, -G_thr])
@@ -449,6 +459,15 @@ class _AllocationModel:
         lb[self.box_index] = -self.box_bound
         ub[self.box_index] = self.box_bound
         return qpsolvers.Problem(P, q, G, h, A, wrench_body.copy(), lb, ub)
+
+    def shift(self, wrench_body: FloatArray, up_body: FloatArray) -> FloatArray:
+        """The tilted mounts' shift of the weighted allocation (6n,), zero for level mounts.
+
+        ``shift_wpinv [F_o^B; z_B]`` (:func:`tilted_mount_shift`): in the null space of W, so
+        the QP in ``F - shift`` has the same equality and, with no bound active, the
+        solution ``wpinv F_o^B + shift``.
+        """
+        return np.asarray(self.shift_wpinv @ np.concatenate([wrench_body, up_body]))
 
     def constraint_matrix(self, with_slack: bool) -> spa.csc_matrix:
         """OSQP's constant ``A``: rows ``[equality (6); thrusts (4n); boxes]``."""
@@ -475,6 +494,79 @@ def implied_thrust_map(geometry: AssemblyGeometry, limits: AllocationLimits) -> 
     """
     model = _AllocationModel(geometry, limits)
     return np.concatenate([model.A3, model.C.reshape(geometry.n, 4, 3)], axis=2)
+
+
+#: A mount counts as tilted when its thrust axis leaves the payload's z by more than this
+#: (the x and y components of ``R_BS e_z``); below it the drone is allocated as level.
+TILT_TOL = 1e-12
+
+
+def tilt_frames(geometry: AssemblyGeometry) -> FloatArray:
+    """Each drone's mount tilt frame M (rotation B <- M), shape (n, 3, 3).
+
+    The smallest rotation taking the payload's ``e_z`` to the drone's thrust axis ``a = R_BS
+    e_z`` (no twist about it): :func:`ct_pin.control.drone.tilt_frame`, the frame the drone's
+    controller reads its demands in. Identity for level and only yawed mounts.
+    """
+    from ct_pin.control.drone import tilt_frame
+
+    out = np.zeros((geometry.n, 3, 3))
+    for i, drone in enumerate(geometry.drones):
+        a = drone.R_body_sensor[:, 2]
+        if abs(a[0]) <= TILT_TOL and abs(a[1]) <= TILT_TOL:
+            out[i] = np.eye(3)
+        else:
+            tilt_frame(float(a[0]), float(a[1]), float(a[2]), out[i])
+    return out
+
+
+def tilted_mount_shift(
+    geometry: AssemblyGeometry, W: FloatArray, K: FloatArray, weights: FloatArray
+) -> FloatArray:
+    """The shift that makes an allocation ``F = K F_o^B`` feasible for tilted mounts, (6n, 9).
+
+    A drone thrusts only along its own axis ``a_i`` (payload axes); its controller turns the
+    components of its rotor force demand ``r_i = f_i + m_i g z_B`` (contact force plus its own
+    weight, ``z_B = R^T e_z``) across its mount tilt frame M_i (:func:`tilt_frames`) into a
+    tilt of the shared attitude. The plan asks of each tilted drone the tilt request a level
+    drone would get from the same allocation, ``P (R_M^T r_i) = P r_i^level`` (P: the x and y
+    rows), with ``r_i^level = K_i F_o^B + m_i g z_B``: at hover the request is ~0 and the
+    rotor force lies along ``a_i``, as the rotors can make it. The shifted allocation
+    ``F = K F_o^B + shift [F_o^B; z_B]`` keeps ``W F = F_o^B`` exactly (the shift lies in the
+    null space of W) and meets those 2 equalities per tilted drone in least squares (exactly
+    when they are compatible, e.g. mounts canted symmetrically), with the least weighted norm
+    ``shift^T diag(weights) shift``. All mounts level: zero, and every allocation is as before.
+
+    Args:
+        geometry: the assembly.
+        W: the grasp matrix in B (6, 6n).
+        K: the allocator's (weighted) pseudo-inverse (6n, 6).
+        weights: the cost weights of F's components (6n,).
+    """
+    n = geometry.n
+    Rm = tilt_frames(geometry)
+    tilted = [i for i in range(n) if not np.array_equal(Rm[i], np.eye(3))]
+    shift = np.zeros((6 * n, 9))
+    if not tilted:
+        return shift
+    # E F = the tilt requests of the tilted drones (M's x, y rows of each force), G = E - P
+    E = np.zeros((2 * len(tilted), 6 * n))
+    G = np.zeros_like(E)
+    for j, i in enumerate(tilted):
+        E[2 * j : 2 * j + 2, 6 * i : 6 * i + 3] = Rm[i].T[:2]
+        G[2 * j : 2 * j + 2, 6 * i : 6 * i + 3] = Rm[i].T[:2] - np.eye(3)[:2]
+    # r^level = K F_o^B + [m_i g z_B; 0] per drone, as a map of [F_o^B; z_B]
+    r_level = np.zeros((6 * n, 9))
+    r_level[:, :6] = K
+    for i, drone in enumerate(geometry.drones):
+        r_level[6 * i : 6 * i + 3, 6:] = drone.mass * geometry.gravity * np.eye(3)
+    # F = K F_o + Z y with Z an H-orthonormal basis of null(W): E Z y = -G r^level
+    h_isqrt = 1.0 / np.sqrt(weights)
+    _, sv, vt = np.linalg.svd(W * h_isqrt)
+    rank = int(np.sum(sv > 1e-12 * sv[0]))
+    Z = h_isqrt[:, None] * vt[rank:].T
+    y = np.linalg.pinv(E @ Z, rcond=1e-9) @ (-G @ r_level)
+    return np.asarray(Z @ y, dtype=np.float64)
 
 
 def _to_body(R_world_body: FloatArray, wrench_world: FloatArray) -> FloatArray:
@@ -612,18 +704,30 @@ class _PinvBase(Allocator):
         n = m.n
         K = m.wpinv if self._use_weights else m.pinv
         T = m.T_wpinv if self._use_weights else m.T_pinv
+        shift = m.shift_wpinv if self._use_weights else m.shift_pinv
+        C = m.C
+        if shift.any():  # tilted mounts (tilted_mount_shift); level mounts keep K as it is
+            K = K + shift[:, :6]
+            T = m.A_blk @ K
+            C = C + m.A_blk @ shift[:, 6:]
         # rows: F^B (6n), t (4n), -t (4n)
         self._M = np.zeros((14 * n, 9))
         self._M[: 6 * n, :6] = K
+        self._M[: 6 * n, 6:] = shift[:, 6:]
         self._M[6 * n : 10 * n, :6] = T
-        self._M[6 * n : 10 * n, 6:] = m.C
+        self._M[6 * n : 10 * n, 6:] = C
         self._M[10 * n :] = -self._M[6 * n : 10 * n]
         #: the body-frame (weighted) pseudo-inverse (6n, 6) that :func:`pinv_allocate` applies
+        #: (with tilted mounts, shifted: :func:`tilted_mount_shift`)
         self.K_body: FloatArray = np.ascontiguousarray(K)
+        #: the allocation's part per unit world-up vector ``z_B = R^T e_z`` (6n, 3): zero
+        #: unless a mount is tilted (:func:`pinv_up_allocate` adds it)
+        self.K_up_body: FloatArray = np.ascontiguousarray(shift[:, 6:])
         self._buf = np.zeros((3, 3))
         self._buf[2, 2] = 1.0
         self._box_index = m.box_index
         self._box_bound = m.box_bound * (1.0 + 1e-9) + 1e-12
+        self._tilted = bool(shift.any())
         self._health_changed()
 
     def _health_changed(self) -> None:
@@ -647,6 +751,8 @@ class _PinvBase(Allocator):
         wrenches_world = np.empty((n, 6))
         pinv_allocate(R, np.ascontiguousarray(wrench_world_at_cg, dtype=np.float64), self.K_body,
                       wrenches_world)  # fmt: skip
+        if self._tilted:
+            pinv_up_allocate(R, self.K_up_body, wrenches_world)
         # the implied rotor thrusts (diagnostics): [t; -t] = M[6n:] [F_o^B; z_B]
         buf = self._buf
         buf[:2] = np.reshape(wrench_world_at_cg, (2, 3))
@@ -815,6 +921,7 @@ class QpAllocator(Allocator):
         self._kernel: KernelData | None = None
         super().__init__(geometry, limits)
         m = self._model
+        self._tilted = bool(m.shift_wpinv.any())
         if limits.torque_max == 0.0:
             force_grasp = m.W.reshape(6, m.n, 6)[:, :, :3].reshape(6, 3 * m.n)
             rank = int(np.linalg.matrix_rank(force_grasp))
@@ -848,6 +955,7 @@ class QpAllocator(Allocator):
                 m.slack_penalty,
                 self._bound_tol,
                 WRENCH_TOL,
+                m.shift_wpinv if self._tilted else None,
             )
             self._kernel_info = np.zeros(4, dtype=np.int64)
             self._kernel_call = qp_kernel.allocate_world
@@ -877,10 +985,19 @@ class QpAllocator(Allocator):
         if self._kernel is not None:
             self._kernel.set_thrust_box(self._lo, self._hi)
 
-    def _update_bounds(self, wrench_body: FloatArray, up_body: FloatArray) -> None:
-        offset = self._model.C @ up_body
+    def _update_bounds(
+        self, wrench_body: FloatArray, up_body: FloatArray, shift: FloatArray | None = None
+    ) -> None:
+        """The persistent solvers' bounds for ``x = F - shift`` (tilted mounts; else F)."""
+        m = self._model
+        offset = m.C @ up_body
         self._l[:6] = wrench_body
         self._u[:6] = wrench_body
+        if shift is not None:
+            offset = offset + m.A_blk @ shift
+            rows_box = slice(6 + 4 * m.n, None)
+            self._l[rows_box] = -m.box_bound - shift[m.box_index]
+            self._u[rows_box] = m.box_bound - shift[m.box_index]
         self._l[self._rows_thr] = self._lo - offset
         self._u[self._rows_thr] = self._hi - offset
 
@@ -948,11 +1065,16 @@ class QpAllocator(Allocator):
             return self._failure(R, np.zeros(6), np.array([0.0, 0.0, 1.0]), t0, "non-finite input")
         wrench_body = _to_body(R, wrench_world)
         up_body = R[2].copy()
-        self._update_bounds(wrench_body, up_body)
+        # tilted mounts: the persistent solvers solve for F - shift (the fresh qpsolvers
+        # problem for F itself, with the shift in its cost)
+        shift = m.shift(wrench_body, up_body) if self._tilted else None
+        self._update_bounds(wrench_body, up_body, shift)
         tol = WRENCH_TOL * max(1.0, float(np.linalg.norm(wrench_body)))
 
         x, detail = self._solve(wrench_body, up_body, with_slack=False, persistent=self._hard)
         if x is not None and x.shape == (n6,) and np.all(np.isfinite(x)):
+            if shift is not None and self._hard is not None:
+                x = x + shift
             x = self._clip_box(x)
             thrusts = self._thrusts(x, up_body)
             residual = wrench_body - m.W @ x
@@ -967,13 +1089,14 @@ class QpAllocator(Allocator):
             details.append(f"with slack: {detail}")
             if x is None or x.shape != (n6 + 6,) or not np.all(np.isfinite(x)):
                 continue
-            F_body = self._clip_box(x[:n6])
+            F_body = x[:n6] + shift if shift is not None and soft is not None else x[:n6]
+            F_body = self._clip_box(F_body)
             thrusts = self._thrusts(F_body, up_body)
             if not self._within_bounds(thrusts):
                 details[-1] += " (bounds violated)"
                 continue
             if self._hard is not None:
-                self._hard.restart_from(F_body)
+                self._hard.restart_from(F_body if shift is None else F_body - shift)
             residual = wrench_body - m.W @ F_body  # the truth, whatever the solver's e says
             status = "best_effort" if np.linalg.norm(residual) > tol else "ok"
             return self._result(R, F_body, residual, thrusts, status, t0, "; ".join(details))
@@ -1052,6 +1175,9 @@ class QpAllocator(Allocator):
             R, up_body = np.eye(3), np.array([0.0, 0.0, 1.0])
         F_body = m.wpinv @ wrench_body
         thrusts = m.T_wpinv @ wrench_body + m.C @ up_body
+        if self._tilted:
+            F_body = F_body + m.shift(wrench_body, up_body)
+            thrusts = self._thrusts(F_body, up_body)
         residual_body = wrench_body - m.W @ F_body
         return self._result(R, F_body, residual_body, thrusts, "solver_failed", t0, detail)
 
@@ -1102,3 +1228,28 @@ def pinv_allocate(
         for r in range(3):
             out[i, r] = R[r, 0] * yb[0] + R[r, 1] * yb[1] + R[r, 2] * yb[2]
             out[i, 3 + r] = R[r, 0] * yb[3] + R[r, 1] * yb[4] + R[r, 2] * yb[5]
+
+
+@njit(cache=True, fastmath=False)
+def pinv_up_allocate(
+    R: np.ndarray,  # (3, 3) broadcast R_world_body
+    K_up: np.ndarray,  # (6n, 3) the allocation per unit world up in B axes (K_up_body)
+    out: np.ndarray,  # (n, 6) F_i^d at the mounts, world (N, N m), added to in place
+) -> None:
+    """Add tilted mounts' part ``F_i^B += K_up_i z_B``, ``z_B = R^T e_z``, rotated to world.
+
+    After :func:`pinv_allocate`; ``K_up`` is zero (and this adds nothing) unless a mount is
+    tilted (:func:`tilted_mount_shift`).
+    """
+    n = out.shape[0]
+    yb = np.empty(6)
+    for i in range(n):
+        for r in range(6):
+            yb[r] = (
+                K_up[6 * i + r, 0] * R[2, 0]
+                + K_up[6 * i + r, 1] * R[2, 1]
+                + (K_up[6 * i + r, 2] * R[2, 2])
+            )
+        for r in range(3):
+            out[i, r] += R[r, 0] * yb[0] + R[r, 1] * yb[1] + R[r, 2] * yb[2]
+            out[i, 3 + r] += R[r, 0] * yb[3] + R[r, 1] * yb[4] + R[r, 2] * yb[5]

@@ -210,7 +210,13 @@ def drone_step(
     cb = np.empty(3)
     torque = np.empty(3)
     wc = np.empty(4)
+    Rt = np.empty((3, 3))  # a tilted drone's mount tilt frame M, payload axes
+    mf = np.empty(3)  # its rotor force demand in M axes
+    mt = np.empty(3)  # its torque demand in M axes
     for i in range(n):
+        # the drone's thrust axis a = R_BS e_z in payload axes; tilted: a_x or a_y nonzero
+        a0, a1, a2 = R_body_sensor[i, 0, 2], R_body_sensor[i, 1, 2], R_body_sensor[i, 2, 2]
+        tilted = a0 != 0.0 or a1 != 0.0
         # --- W_i^T s_o = [s_lin + s_ang x d_i; s_ang]: (s_ang_B x d_B) rotated to world
         d0, d1, d2 = d_body[i, 0], d_body[i, 1], d_body[i, 2]
         cb[0] = wb1 * d2 - wb2 * d1
@@ -225,8 +231,25 @@ def drone_step(
             eta_F[i, k] += dF * dt
             u[k] = F_des[i, k] - K[k] * WTs[k] + KO[k] * dF + KP[k] * eta_F[i, k]
             u_out[i, k] = u[k]
-        # --- FL FT-FC (pitch; roll mirrored)
-        x = (u[0] * fs_p, u[1] * fs_r, u[4] * ts_p, u[3] * ts_r)
+        # --- eq. 26 and the thrust law
+        rz = kpz * (u[2] - z_off)
+        rz_out[i] = rz
+        if feedforward:
+            fdz = F_des[i, 2]
+            coll = m_i[i] * (g + rddot_or_z) + fdz + (m_share[i] * kpz) * (u[2] - fdz)
+        else:
+            coll = m_share[i] * (g + rz)
+        # --- FL FT-FC (pitch; roll mirrored), in the drone's mount tilt frame M (tilted mounts)
+        if tilted:
+            tilt_frame(a0, a1, a2, Rt)
+            # the rotor force demand (the lateral contact force demand, the vertical force the
+            # thrust law asks of the rotors) and the torque demand, world axes read as M axes
+            for r in range(3):
+                mf[r] = Rt[0, r] * u[0] + Rt[1, r] * u[1] + Rt[2, r] * coll
+                mt[r] = Rt[0, r] * u[3] + Rt[1, r] * u[4] + Rt[2, r] * u[5]
+            x = (mf[0] * fs_p, mf[1] * fs_r, mt[1] * ts_p, mt[0] * ts_r)
+        else:
+            x = (u[0] * fs_p, u[1] * fs_r, u[4] * ts_p, u[3] * ts_r)
         for k in range(4):
             v = x[k]
             fl_in_out[i, k] = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
@@ -240,22 +263,28 @@ def drone_step(
             orr = surface_lookup(surface, lo, hi, inv_h, fl_in_out[i, 1], fl_in_out[i, 3])
         phi_d = -theta_max * orr
         theta_d = theta_max * op
+        if tilted:  # the tilt about M's x and y axes, as the payload's roll and pitch
+            phi_m, theta_m = phi_d, theta_d
+            phi_d = Rt[0, 0] * phi_m + Rt[0, 1] * theta_m
+            theta_d = Rt[1, 0] * phi_m + Rt[1, 1] * theta_m
         att_out[i, 0] = phi_d
         att_out[i, 1] = theta_d
-        # --- eq. 26 and the thrust law
-        rz = kpz * (u[2] - z_off)
-        rz_out[i] = rz
-        if feedforward:
-            fdz = F_des[i, 2]
-            coll = m_i[i] * (g + rddot_or_z) + fdz + (m_share[i] * kpz) * (u[2] - fdz)
+        if tilted:  # the demand along the own thrust axis (M's z), tilt-compensated
+            coll = mf[2] / tilt
         else:
-            coll = m_share[i] * (g + rz)
-        coll /= tilt
+            coll /= tilt
         coll_out[i] = coll
         # --- attitude PD (body axes), yaw demand fed forward, into sensor axes, mixer
         torque[0] = kp_att[0] * (phi_d - phi) - kd_att[0] * ob0
         torque[1] = kp_att[1] * (theta_d - theta) - kd_att[1] * ob1
-        torque[2] = kp_att[2] * yaw_err - kd_att[2] * ob2 + R[2, 2] * u[5]
+        if tilted:  # the torque demand about the drone's own thrust axis, fed forward along it
+            torque[2] = kp_att[2] * yaw_err - kd_att[2] * ob2
+            ff = R[2, 2] * mt[2]
+            torque[0] += ff * a0
+            torque[1] += ff * a1
+            torque[2] += ff * a2
+        else:
+            torque[2] = kp_att[2] * yaw_err - kd_att[2] * ob2 + R[2, 2] * u[5]
         wc[0] = coll
         for r in range(3):
             wc[1 + r] = (
@@ -271,6 +300,27 @@ def drone_step(
                 + mixers[i, k, 3] * wc[3]
             )
     clip_rotor_commands(thrust_out, tmin, tmax, sat_out)
+
+
+@njit(cache=True, fastmath=False)
+def tilt_frame(a0: float, a1: float, a2: float, out: np.ndarray) -> None:
+    """The mount tilt frame M of a drone whose thrust axis is ``a`` (payload axes, unit).
+
+    ``out`` (3, 3) is written with the smallest rotation B <- M that takes ``e_z`` to ``a``
+    (about ``e_z x a``, by ``acos(a_z)``; no twist about the axis): M's z is the thrust axis,
+    its x and y are the payload's x and y tilted with it. ``a = e_z`` (a level or only yawed
+    mount) gives the identity. Needs ``a_z > -1`` (not upside down).
+    """
+    h = 1.0 / (1.0 + a2)
+    out[0, 0] = 1.0 - a0 * a0 * h
+    out[0, 1] = -a0 * a1 * h
+    out[0, 2] = a0
+    out[1, 0] = -a0 * a1 * h
+    out[1, 1] = 1.0 - a1 * a1 * h
+    out[1, 2] = a1
+    out[2, 0] = -a0
+    out[2, 1] = -a1
+    out[2, 2] = a2
 
 
 @njit(cache=True, fastmath=False)

@@ -29,13 +29,19 @@ definite and only a drone's contradictory own rows make the problem infeasible.
 
 Layout of the arrays (built by :func:`make_kernel_data`; n drones, m rows per drone):
 
-- ``rows`` (n, m, 11): per row ``[c (6) | offset per unit up vector (3) | 1/|c| | box index]``:
+- ``rows`` (n, m, 20): per row ``[c (6) | offset per unit up vector (3) | 1/|c| | box index |
+  shift offset per unit b (6) | per unit up vector (3)]``:
   rows 0-3 are the rotor thrusts (``c = A_i[k]``, offset ``C_i[k]`` in N), the rest unit rows
   of the simple boxes (offset 0; box index = the bounded component 0-5 of ``F_i``, -1 for
   thrust rows).
 - ``limits`` (n, m, 2): ``[lo, hi]`` before the weight offset (N for thrust rows, N or N m for
   boxes); thrust rows hold the health-scaled margin box.
-- ``drone`` (n, 15): ``[d_i (3, m, CG to mount, B axes) | h_i (6) | 1 / h_i (6)]``.
+- ``drone`` (n, 69): ``[d_i (3, m, CG to mount, B axes) | h_i (6) | 1 / h_i (6) | S_i (54)]``,
+  ``S_i`` (6 x 9, row-major) the tilted mounts' shift: the solver solves for ``x_i`` and
+  returns ``F_i = x_i + S_i [b; up]`` (``params[0, P_SHIFTED]`` = 1; zero and unused when
+  every mount is level; ``ct_pin.control.allocation.tilted_mount_shift``). ``W S = 0``, so
+  the coupling equalities are the same for x; each row's bounds are offset by
+  ``c^T S_i [b; up]`` (``rows`` columns 11-19).
 - ``params`` (13, 6): row 0 slack penalty, bound tolerance (N), wrench tolerance, pivot
   floor, ``max diag G`` (the ``P_*`` columns); rows 1-6 ``G = W H^-1 W^T``, rows 7-12 its
   Cholesky factor.
@@ -93,8 +99,9 @@ __all__ = [
 ]
 
 # ----------------------------------------------------------------------------- layout
-ROW_COLS = 11  # c (6), offset per unit up vector (3), 1/|c|, box component (-1: thrust row)
-DRONE_COLS = 15  # d (3), h (6), 1/h (6)
+ROW_COLS = 20  # c (6), offset per unit up vector (3), 1/|c|, box component (-1: thrust row),
+# the tilted mounts' shift's offset per unit wrench (6) and per unit up vector (3)
+DRONE_COLS = 69  # d (3), h (6), 1/h (6), the tilted mounts' shift S_i (6 x 9, row-major)
 # ws_f rows (each 6 wide) per drone
 _F = 0  # primal F_i
 _U = 1  # multipliers of the working set
@@ -123,6 +130,7 @@ P_BOUND_TOL = 1  # absolute thrust bound tolerance (N): BOUND_TOL * (thrust_max 
 P_WRENCH_TOL = 2  # relative wrench tolerance (WRENCH_TOL)
 P_PIV_TOL = 3  # hard stage: the Schur complement counts as singular below this pivot
 P_G_SCALE = 4  # max diag G
+P_SHIFTED = 5  # 1.0: some mount is tilted, F = x + S [b; up] (the shift columns are used)
 PARAM_ROWS = 13
 
 #: Return values of :func:`allocate_body` (the :data:`ct_pin.control.allocation.STATUSES` index).
@@ -964,8 +972,15 @@ def _stage(
 
 # ----------------------------------------------------------------------------- entry points
 @njit(cache=True, fastmath=False)
-def _prepare(rows: np.ndarray, limits: np.ndarray, ws_b: np.ndarray, up_body: np.ndarray) -> float:
-    """Bounds of this call, ``limits - offset . up``, into ws_b.
+def _prepare(
+    rows: np.ndarray,
+    limits: np.ndarray,
+    ws_b: np.ndarray,
+    up_body: np.ndarray,
+    b: np.ndarray,
+    shifted: bool,
+) -> float:
+    """Bounds of this call, ``limits - offset . up`` (and the shift's offset), into ws_b.
 
     Returns the absolute feasibility tolerance of the rows (N, or N m for torque boxes).
     """
@@ -975,6 +990,10 @@ def _prepare(rows: np.ndarray, limits: np.ndarray, ws_b: np.ndarray, up_body: np
     for i in range(n):
         for r in range(m):
             off = rows[i, r, 6] * u0 + rows[i, r, 7] * u1 + rows[i, r, 8] * u2
+            if shifted:
+                for c in range(6):
+                    off += rows[i, r, 11 + c] * b[c]
+                off += rows[i, r, 17] * u0 + rows[i, r, 18] * u1 + rows[i, r, 19] * u2
             lo = limits[i, r, 0] - off
             hi = limits[i, r, 1] - off
             ws_b[i, 0, r] = lo
@@ -1019,6 +1038,20 @@ def _thrusts_residual(
 
 
 @njit(cache=True, fastmath=False)
+def _add_shift(
+    drone: np.ndarray, i: int, b: np.ndarray, up_body: np.ndarray, F_out: np.ndarray
+) -> None:
+    """``F_out[i] += S_i [b; up]``: the tilted mounts' shift of drone i (payload axes)."""
+    for r in range(6):
+        o = 15 + 9 * r
+        t = drone[i, o + 6] * up_body[0] + drone[i, o + 7] * up_body[1]
+        t += drone[i, o + 8] * up_body[2]
+        for c in range(6):
+            t += drone[i, o + c] * b[c]
+        F_out[i, r] += t
+
+
+@njit(cache=True, fastmath=False)
 def _collect(
     rows: np.ndarray,
     limits: np.ndarray,
@@ -1030,8 +1063,9 @@ def _collect(
     res_out: np.ndarray,
     thr_out: np.ndarray,
     bound_tol: float,
+    shifted: bool,
 ) -> bool:
-    """The solution in ws_f, simple boxes clipped, into F_out; thrusts; ``b - W F``.
+    """The solution in ws_f plus the shift, boxes clipped, into F_out; thrusts; ``b - W F``.
 
     Returns True if every thrust is within its margin box to ``bound_tol``.
     """
@@ -1042,6 +1076,8 @@ def _collect(
     for i in range(n):
         for c in range(6):
             F_out[i, c] = ws_f[i, _F, c]
+        if shifted:
+            _add_shift(drone, i, b, up_body, F_out)
         for r in range(4, m):
             comp = int(rows[i, r, 10])
             if comp >= 0:
@@ -1092,7 +1128,8 @@ def allocate_body(
     ws_f, ws_i, ws_b, scr = work
     n = rows.shape[0]
     b = wrench_body
-    tol_base = _prepare(rows, limits, ws_b, up_body)
+    shifted = params[0, P_SHIFTED] != 0.0
+    tol_base = _prepare(rows, limits, ws_b, up_body, b, shifted)
     bound_tol = params[0, P_BOUND_TOL]
     tol_w = params[0, P_WRENCH_TOL] * max(1.0, _norm6(b))
     info[0] = 0
@@ -1121,7 +1158,9 @@ def allocate_body(
         info[2 * stage + 1] = code
         if code != _OK:
             continue
-        within = _collect(rows, limits, drone, ws_f, b, up_body, F_out, res_out, thr_out, bound_tol)
+        within = _collect(
+            rows, limits, drone, ws_f, b, up_body, F_out, res_out, thr_out, bound_tol, shifted
+        )
         exact = _norm6(res_out) <= tol_w
         if within and (soft or exact):
             if not soft:
@@ -1145,6 +1184,8 @@ def allocate_body(
         _wt_mul(drone[i, 0:3], mu, q)
         for c in range(6):
             F_out[i, c] = drone[i, 9 + c] * q[c]
+        if shifted:
+            _add_shift(drone, i, b, up_body, F_out)
         _thrusts_residual(rows, limits, drone, i, up_body, F_out, res_out, thr_out, bound_tol)
     return STATUS_SOLVER_FAILED
 
@@ -1170,9 +1211,9 @@ def allocate_world(
     """:func:`allocate_body` in world axes, into the outputs of ``AllocationResult``.
 
     Args:
-        rows: constraint rows (n, m, 11), see the module docstring.
+        rows: constraint rows (n, m, 20), see the module docstring.
         limits: row bounds before offsets (n, m, 2).
-        drone: mount vectors and weights (n, 15).
+        drone: mount vectors, weights and shifts (n, 69).
         params: scalars, G and its Cholesky factor (13, 6).
         ws_f: per-drone solver state (n, 23, 6).
         ws_i: working sets (n, 8), int64.
@@ -1269,7 +1310,7 @@ def solve_stage(
     rows, limits, drone, params = model
     ws_f, ws_i, ws_b, scr = work
     n = rows.shape[0]
-    tol_base = _prepare(rows, limits, ws_b, np.zeros(3))
+    tol_base = _prepare(rows, limits, ws_b, np.zeros(3), b, False)
     slot = _SLOT_SOFT if soft else _SLOT_HARD
     code, steps = _stage(
         soft, b, rows, drone, params, ws_f, ws_i, ws_b, scr, tol_base, slot, not refactor
@@ -1288,9 +1329,9 @@ class KernelData:
     """Model and workspace arrays of the compiled allocation (see the module docstring).
 
     Attributes:
-        rows: (n, m, 11) constraint rows, thrust offsets, inverse norms, box components.
+        rows: (n, m, 20) constraint rows, thrust offsets, inverse norms, box components, shifts.
         limits: (n, m, 2) row bounds before the weight offset (N; N m for torque boxes).
-        drone: (n, 15) mount vectors (m, B axes), cost weights and their inverses.
+        drone: (n, 69) mount vectors (m, B axes), cost weights, their inverses, shifts.
         params: (13, 6) scalars, ``G`` and its Cholesky factor.
         ws_f: (n, 23, 6) per-drone solver state.
         ws_i: (n, 8) int64 working sets (the warm start).
@@ -1349,6 +1390,7 @@ def make_kernel_data(
     slack_penalty: float,
     bound_tol: float,
     wrench_tol: float,
+    shift: FloatArray | None = None,
 ) -> KernelData:
     """Pack the allocation model for the compiled solver.
 
@@ -1364,6 +1406,9 @@ def make_kernel_data(
         slack_penalty: cost weight s of the soft stage's slack.
         bound_tol: absolute tolerance on the thrust bounds (N).
         wrench_tol: relative tolerance on the unallocated wrench.
+        shift: the tilted mounts' shift (6n, 9) of ``F = x + shift [b; up]``
+            (:func:`ct_pin.control.allocation.tilted_mount_shift`, in the null space of W), or
+            None (every mount level): the solver then solves for x, the bounds offset by it.
 
     Returns:
         The arrays, with a zero thrust box (set it with :meth:`KernelData.set_thrust_box`).
@@ -1401,7 +1446,11 @@ def make_kernel_data(
     rows[:, :, 9] = 1.0 / norms
     h = np.asarray(weights, dtype=np.float64).reshape(n, 6)
     d = np.asarray(d_body, dtype=np.float64).reshape(n, 3)
-    drone = np.ascontiguousarray(np.hstack([d, h, 1.0 / h]))
+    S = np.zeros((n, 6, 9)) if shift is None else np.asarray(shift, dtype=np.float64)
+    S = S.reshape(n, 6, 9)
+    drone = np.ascontiguousarray(np.hstack([d, h, 1.0 / h, S.reshape(n, 54)]))
+    # the shift's offsets of each row: c^T S_i (the row's normal times the drone's shift)
+    rows[:, :, 11:20] = np.einsum("nmc,ncj->nmj", rows[:, :, :6], S)
     G = np.zeros((6, 6))
     for i in range(n):
         Wi = np.eye(6)
@@ -1413,6 +1462,7 @@ def make_kernel_data(
     params[0, P_WRENCH_TOL] = wrench_tol
     params[0, P_G_SCALE] = float(np.max(np.diag(G)))
     params[0, P_PIV_TOL] = 1e-10 * params[0, P_G_SCALE]
+    params[0, P_SHIFTED] = 1.0 if shift is not None and np.any(S) else 0.0
     params[1:7] = G
     params[7:13] = np.linalg.cholesky(G)
     return KernelData(

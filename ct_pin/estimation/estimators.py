@@ -251,8 +251,9 @@ class _Rls:
             float(np.max(np.linalg.norm([d.p_body_sensor for d in geometry.drones], axis=1))), 1e-3
         )
         m0 = geometry.payload_mass
-        scale = np.array([m0, *([m0 * L] * 3), *([m0 * L * L] * 6)])
-        self.scale = scale[free]
+        #: the size of every parameter of theta (kg, kg m, kg m^2), (10,)
+        self.scale_full = np.array([m0, *([m0 * L] * 3), *([m0 * L * L] * 6)])
+        self.scale = self.scale_full[free]
         self.row_scale = np.array([1.0, 1.0, 1.0, 1 / L, 1 / L, 1 / L])
         self.forgetting = float(forgetting)
         self.prior_weight = float(prior_weight)

@@ -66,6 +66,7 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("OBJ_CG", lambda n, m: (3,), "believed CG in B (m)"),
     ("GRAVITY_VEC", lambda n, m: (3,), "gravity, world (m/s^2)"),
     ("PINV", lambda n, m: (6 * n, 6), "body-frame (weighted) pseudo-inverse of the grasp matrix"),
+    ("PINV_UP", lambda n, m: (6 * n, 3), "tilted mounts: allocation per unit up vector R^T e_z"),
     ("D_BODY", lambda n, m: (n, 3), "believed CG -> mount i, B axes (m)"),
     ("MIXERS", lambda n, m: (n, 4, 4), "[collective, torques] -> rotor thrusts per drone"),
     ("M_I", lambda n, m: (n,), "drone masses (kg)"),
@@ -130,6 +131,23 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("SATURATED", lambda n, m: (n,), "1: a rotor of the drone at a bound"),
     ("HELD", lambda n, m: (n,), "1: the drone's reading was not finite and was held"),
     ("IMPLIED_THRUST", lambda n, m: (n, 4), "rotor thrusts the allocation implies (static, N)"),
+    # -- on-line payload estimation (ct_pin.estimation.online; estimation: in the scenario);
+    #    k = n estimators (a centralised one uses row 0), theta = [m, m r_G, I_o] (10,)
+    ("EST_SCALE", lambda n, m: (10,), "size of each parameter of theta (kg, kg m, kg m^2)"),
+    ("EST_ROW_SCALE", lambda n, m: (6,), "row weights of the regressor: 1 (N), 1 / L (1/m)"),
+    ("EST_CONFIG", lambda n, m: (2,), "forgetting factor per sample, prior weight"),
+    ("EST_THETA_BELIEF", lambda n, m: (n, 10), "each estimator's prior theta (the belief)"),
+    ("EST_INFO", lambda n, m: (n, 10, 10), "information matrix sum Y^T Y (scaled parameters)"),
+    ("EST_VEC", lambda n, m: (n, 10), "information vector sum Y^T b (scaled parameters)"),
+    ("EST_THETA", lambda n, m: (n, 10), "each estimator's last solved theta"),
+    ("EST_EXCITATION", lambda n, m: (n, 2), "condition number, smallest eigenvalue of EST_INFO"),
+    ("EST_SAMPLES", lambda n, m: (n,), "samples accumulated per estimator"),
+    ("EST_SHARE", lambda n, m: (n, 6, 6), "share law: A_i, B's origin -> mount i, B axes"),
+    # -- per-drone beliefs (decentralised feed_back): drone i's object wrench and allocation
+    ("BELIEF_OBJ_INERTIA", lambda n, m: (n, 6, 6), "drone i's believed spatial inertia at B"),
+    ("BELIEF_OBJ_CG", lambda n, m: (n, 3), "drone i's believed CG in B (m)"),
+    ("BELIEF_PINV_ROWS", lambda n, m: (n, 6, 6), "rows 6i..6i+5 of drone i's own PINV"),
+    ("BELIEF_WRENCH_OBJ_DES", lambda n, m: (n, 6), "drone i's F_o^d about its CG, world"),
 )
 
 
@@ -147,6 +165,7 @@ class Seg(enum.IntEnum):
     OBJ_CG = enum.auto()
     GRAVITY_VEC = enum.auto()
     PINV = enum.auto()
+    PINV_UP = enum.auto()
     D_BODY = enum.auto()
     MIXERS = enum.auto()
     M_I = enum.auto()
@@ -207,6 +226,20 @@ class Seg(enum.IntEnum):
     SATURATED = enum.auto()
     HELD = enum.auto()
     IMPLIED_THRUST = enum.auto()
+    EST_SCALE = enum.auto()
+    EST_ROW_SCALE = enum.auto()
+    EST_CONFIG = enum.auto()
+    EST_THETA_BELIEF = enum.auto()
+    EST_INFO = enum.auto()
+    EST_VEC = enum.auto()
+    EST_THETA = enum.auto()
+    EST_EXCITATION = enum.auto()
+    EST_SAMPLES = enum.auto()
+    EST_SHARE = enum.auto()
+    BELIEF_OBJ_INERTIA = enum.auto()
+    BELIEF_OBJ_CG = enum.auto()
+    BELIEF_PINV_ROWS = enum.auto()
+    BELIEF_WRENCH_OBJ_DES = enum.auto()
 
 
 class Flag(enum.IntEnum):
@@ -222,6 +255,12 @@ class Flag(enum.IntEnum):
     FEEDFORWARD = enum.auto()  #: 1: the feedforward thrust law; 0: the paper's
     DRIFTING = enum.auto()  #: 1: a sensor bias drifts (DRIFT)
     TRAJECTORY = enum.auto()  #: 1: GOAL, GOAL_YAW, GOAL_VEL, GOAL_ACC follow TRAJ in time
+    ESTIMATION = enum.auto()  #: an ct_pin.estimation.online.EST_* law (0: no estimation)
+    EST_PARAMS = enum.auto()  #: fitted parameters: the first p of theta (3, 4 or 10)
+    EST_START = enum.auto()  #: the control step of the first sample
+    EST_EVERY = enum.auto()  #: control steps between solves (control_hz / rate_hz)
+    BELIEFS = enum.auto()  #: 1: each drone allocates from its own belief (BELIEF_*)
+    TILTED = enum.auto()  #: 1: a mount is tilted; the pseudo-inverse adds PINV_UP
 
 
 #: Values of ``flags[Flag.ALLOCATION]``: the compiled (weighted) pseudo-inverse, an allocator

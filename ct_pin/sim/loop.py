@@ -53,6 +53,7 @@ from ct_pin.plant.dynamics import Motors, Plant, RotorParams
 from ct_pin.plant.sensors import FtNoise, FtSensors
 from ct_pin.signals import ObjectState
 from ct_pin.sim import step as S  # noqa: N812 - the compiled step
+from ct_pin.sim.estimation import OnlineEstimation
 from ct_pin.sim.faults import FaultInjector, FaultTargets
 from ct_pin.sim.layout import ALLOC_PINV, ALLOC_PYTHON, ALLOC_QP, Flag, Layout, Seg, Stat
 from ct_pin.sim.records import DroneOutputs, StepRecord
@@ -251,6 +252,7 @@ class Simulation:
             (Flag.DELAY, s.delay_steps > 0), (Flag.INTEGRAL, self.reference.integral),
             (Flag.LINEAR, c.type == "linear"), (Flag.FEEDFORWARD, c.thrust_law == "feedforward"),
             (Flag.DRIFTING, self.faults.drifting), (Flag.TRAJECTORY, self.trajectory is not None),
+            (Flag.TILTED, self.tilted),
         ):  # fmt: skip
             self.flags[flag] = int(value)
         # Draw noise only where some sensor can be noisy: a bias alone needs no draw.
@@ -265,6 +267,13 @@ class Simulation:
         )
         self.views: dict[Seg, FloatArray] = {seg: V(seg) for seg in Seg}
         self.stats = self.views[Seg.STATS]
+        # on-line payload estimation (estimation:), and its feedback after each step
+        self.estimation = OnlineEstimation(self) if sc.estimation.type != "none" else None
+        self._after_step = (
+            self.estimation.after_step
+            if self.estimation is not None and sc.estimation.feed_back
+            else None
+        )
         self.qp_status = 0
         # Allocation times exist only for an allocator called from Python.
         self.alloc_time_sum = 0.0 if alloc == ALLOC_PYTHON else math.nan
@@ -323,14 +332,20 @@ class Simulation:
         L, buf, sc = self.layout, self.buf, self.sc
         s, c, ref, ow = self.sensors, self.controllers, self.reference, self.object_wrench
         pinv = getattr(self.allocator, "K_body", None)
+        pinv_up = getattr(self.allocator, "K_up_body", 0.0)
         if pinv is None:  # a QP's fallback, and a placeholder for Python allocators
             pinv = self.allocator._model.wpinv if isinstance(self.allocator, QpAllocator) else 0
+            if isinstance(self.allocator, QpAllocator):  # tilted mounts: the shifted fallback
+                shift = self.allocator._model.shift_wpinv
+                pinv, pinv_up = pinv + shift[:, :6], shift[:, 6:]
+        self.tilted = bool(np.any(pinv_up))
         for seg, value in (
             (Seg.DRONE_INERTIA, s.inertia), (Seg.DRONE_GRAVITY, s.gravity),
             (Seg.ROTOR_WRENCH, s.rotor), (Seg.P_MOUNT, s.p_mount),
             (Seg.R_BODY_SENSOR, s.R_body_sensor), (Seg.REF_PARAMS, ref.params),
             (Seg.INERTIA_INV_BODY, ref.inertia_inv_body), (Seg.OBJ_INERTIA, ow.spatial_inertia),
             (Seg.OBJ_CG, ow.p_body_cg), (Seg.GRAVITY_VEC, ow.gravity), (Seg.PINV, pinv),
+            (Seg.PINV_UP, pinv_up),
             (Seg.D_BODY, c.d_body), (Seg.MIXERS, c.mixers), (Seg.M_I, c.m_i),
             (Seg.M_SHARE, c.m_share), (Seg.GAINS, c.gains), (Seg.SURFACE, c.surface_values),
             (Seg.SURFACE_RANGE, c.surface_range), (Seg.B_JOINT, self.plant.B_joint),
@@ -422,6 +437,7 @@ class Simulation:
             "step_pinv": (*args, fext),
             "step_qp": (*args, fext, *qp),
             "state_check": (q, v, self.buf, self.off),
+            "estimate_payload": args,
         }
 
     def compile_plan(self) -> list[tuple[str, tuple[Any, ...]]]:
@@ -443,7 +459,8 @@ class Simulation:
                 if self._drone_plugins is None
                 else ["prepare_readings", "apply_commands"]
             )
-            entries = ["sense", *allocate, *drones]
+            estimate = ["estimate_payload"] if self.estimation is not None else []
+            entries = ["sense", *allocate, *estimate, *drones]
         return [(name, calls[name]) for name in [*entries, "state_check"]]
 
     def compile(self) -> None:
@@ -485,12 +502,16 @@ class Simulation:
                 self.qp_status = S.allocate_qp(buf, off, flags, *self._qp)
             else:
                 self._allocate()
+            if flags[Flag.ESTIMATION]:
+                S.estimate_payload(q, v, a, buf, off, flags)
             if self._drone_plugins is None:
                 S.control_drones(buf, off, flags, fext)
             else:
                 S.prepare_readings(buf, off, flags)
                 self._control(t)
                 S.apply_commands(buf, off, flags, fext)
+        if self._after_step is not None:
+            self._after_step()
         p.integrate()
         for _ in range(self._extra_substeps):
             p.apply_command(self.views[Seg.THRUST_CMD])
@@ -554,6 +575,7 @@ class Simulation:
         """
         V = self.views
         w = {seg: x.copy() for seg, x in V.items()} if copy else V
+        est = self.estimation
         return StepRecord(
             t=self.t,
             q=self._q,
@@ -590,4 +612,6 @@ class Simulation:
             desired_velocity=w[Seg.GOAL_VEL],
             desired_acceleration=w[Seg.GOAL_ACC],
             desired_yaw=float(w[Seg.GOAL_YAW][0]),
+            estimate_theta=None if est is None else w[Seg.EST_THETA][: est.k],
+            estimate_condition=None if est is None else w[Seg.EST_EXCITATION][: est.k, 0],
         )

@@ -71,6 +71,11 @@ class StepRecord:
     """rddot_o^d, world (m/s^2), (3,) (zero for a fixed goal)."""
     desired_yaw: float
     """psi_o^d (rad)."""
+    estimate_theta: FloatArray | None = None
+    """Each payload estimator's last solved ``theta = [m, m r_G, I_o]``, (k, 10) (k = 1 for a
+    centralised estimator, n for a decentralised bank); None without ``estimation:``."""
+    estimate_condition: FloatArray | None = None
+    """Their information matrices' condition numbers, (k,); None without ``estimation:``."""
 
 
 @dataclass(frozen=True)
@@ -232,6 +237,32 @@ LOG_ARRAYS: dict[str, LogArray] = {
     ),
 }
 
+#: The arrays an ``estimation:`` section adds to ``log.npz`` (absent without one). A centralised
+#: estimator's one estimate fills every drone column.
+ESTIMATE_LOG_ARRAYS: dict[str, LogArray] = {
+    "estimate_mass": LogArray(
+        (_T, _N),
+        "kg",
+        "",
+        "",
+        "drone i's estimate of the payload mass (the last solve; docs/estimation.md)",
+    ),
+    "estimate_cg": LogArray(
+        (_T, _N, "axis"),
+        "m",
+        "B",
+        "B's origin",
+        "drone i's estimate of the payload CG r_G",
+    ),
+    "estimate_condition": LogArray(
+        (_T, _N),
+        "1",
+        "",
+        "",
+        "condition number of drone i's information matrix (inf: a direction unexcited)",
+    ),
+}
+
 #: Component names along each dimension (``drone`` is numbered 1..n, ``time`` is ``t``).
 LOG_COORDS: dict[str, tuple[str, ...] | tuple[int, ...]] = {
     "axis": ("x", "y", "z"),
@@ -253,15 +284,19 @@ COMPONENT_UNITS: dict[str, tuple[str, ...]] = {
 LOG_FORMAT_VERSION = 1
 
 
-def log_meta(n: int) -> dict[str, object]:
-    """The description :data:`LOG_ARRAYS` / :data:`LOG_COORDS` as plain data, for ``n`` drones."""
+def log_meta(n: int, estimates: bool = False) -> dict[str, object]:
+    """The description :data:`LOG_ARRAYS` / :data:`LOG_COORDS` as plain data, for ``n`` drones.
+
+    ``estimates``: the log holds :data:`ESTIMATE_LOG_ARRAYS` too.
+    """
+    arrays = {**LOG_ARRAYS, **(ESTIMATE_LOG_ARRAYS if estimates else {})}
     return {
         "format": "ct-pin log",
         "version": LOG_FORMAT_VERSION,
         "n_drones": n,
         "coords": {"drone": list(range(1, n + 1)), **{k: list(v) for k, v in LOG_COORDS.items()}},
         "component_units": {k: list(v) for k, v in COMPONENT_UNITS.items()},
-        "arrays": {k: {**asdict(v), "dims": list(v.dims)} for k, v in LOG_ARRAYS.items()},
+        "arrays": {k: {**asdict(v), "dims": list(v.dims)} for k, v in arrays.items()},
     }
 
 
@@ -280,13 +315,14 @@ def log_format_table() -> str:
     """:data:`LOG_ARRAYS` as the Markdown table of ``docs/log-format.md`` (a test keeps them equal).
 
     Shapes are written with T (samples) and n (drones); units, frames and points as described.
+    The last rows, :data:`ESTIMATE_LOG_ARRAYS`, exist only in a run with ``estimation:``.
     """
     size = {"time": "T", "drone": "n"} | {k: str(len(v)) for k, v in LOG_COORDS.items()}
     rows = [
         "| array | shape | dimensions | unit | frame | point | meaning |",
         "|---|---|---|---|---|---|---|",
     ]
-    for name, a in LOG_ARRAYS.items():
+    for name, a in {**LOG_ARRAYS, **ESTIMATE_LOG_ARRAYS}.items():
         shape = "(" + ", ".join(size[d] for d in a.dims) + ("," if len(a.dims) == 1 else "") + ")"
         unit = a.unit or "bool"
         cells = [f"`{name}`", shape, ", ".join(a.dims), unit, a.frame or "-", a.point or "-"]
@@ -310,10 +346,11 @@ class RunLog:
     dimensions, unit, frame and point; :meth:`arrays` adds ``_meta``, that description as JSON.
     """
 
-    def __init__(self, n: int, capacity: int) -> None:
+    def __init__(self, n: int, capacity: int, estimates: bool = False) -> None:
         c = capacity
         self.n = n
         self.i = 0
+        self.estimates = estimates
         self.a: dict[str, np.ndarray] = {
             "t": np.zeros(c),
             "q": np.zeros((c, 7)),
@@ -342,6 +379,10 @@ class RunLog:
             "desired_acceleration": np.zeros((c, 3)),
             "desired_yaw": np.zeros(c),
         }
+        if estimates:  # ESTIMATE_LOG_ARRAYS
+            self.a["estimate_mass"] = np.zeros((c, n))
+            self.a["estimate_cg"] = np.zeros((c, n, 3))
+            self.a["estimate_condition"] = np.zeros((c, n))
 
     def append(self, r: StepRecord) -> None:
         """Store one record (silently ignores records past the capacity)."""
@@ -375,10 +416,16 @@ class RunLog:
         a["desired_velocity"][i] = r.desired_velocity
         a["desired_acceleration"][i] = r.desired_acceleration
         a["desired_yaw"][i] = r.desired_yaw
+        if self.estimates and r.estimate_theta is not None:
+            theta = r.estimate_theta  # (k, 10), broadcast over the drones when k = 1
+            a["estimate_mass"][i] = theta[:, 0]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                a["estimate_cg"][i] = theta[:, 1:4] / theta[:, :1]
+            a["estimate_condition"][i] = r.estimate_condition
         self.i += 1
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The filled part of every array, and ``_meta`` (:func:`log_meta` as JSON bytes)."""
         out = {k: v[: self.i] for k, v in self.a.items()}
-        out["_meta"] = encode_meta(log_meta(self.n))
+        out["_meta"] = encode_meta(log_meta(self.n, self.estimates))
         return out

@@ -242,7 +242,7 @@ def log_bytes(sc: Scenario, n: int) -> int:
     """
     steps = round(sc.duration * sc.rates.control_hz)
     decim = max(1, round(sc.rates.control_hz / sc.rates.log_hz))
-    per_sample = sum(a.nbytes for a in RunLog(n, 1).a.values())
+    per_sample = sum(a.nbytes for a in RunLog(n, 1, sc.estimation.type != "none").a.values())
     return (steps // decim + 2) * per_sample
 
 
@@ -446,7 +446,7 @@ def _fly(
     control_hz = sc.rates.control_hz
     steps = round(sc.duration * control_hz)
     decim = max(1, round(control_hz / sc.rates.log_hz))
-    log = RunLog(n, steps // decim + 2)
+    log = RunLog(n, steps // decim + 2, sim.estimation is not None)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -503,6 +503,8 @@ def _fly(
     summary["compile_tier"] = jit.TIER  # docs/performance.md, "Cold start"
     summary["fault_events"] = [{"t": e.t, "event": e.description} for e in sim.faults.events]
     summary["loop"] = sim.describe()
+    if sim.estimation is not None:  # docs/estimation.md section 6
+        summary["estimation"] = sim.estimation.report(arrays, sim.am.geometry)
     try:  # a diagnostic: it must never cost the run its results
         summary["feasibility"] = feasibility_report(sc, sim.am)
     except Exception as exc:

@@ -21,6 +21,9 @@ Stages, in order (paper equations in brackets):
 5. object wrench [20]:             :func:`ct_pin.control.object_wrench.object_wrench`
 6. allocation [21-22]:             :func:`ct_pin.control.allocation.pinv_allocate` or
                                    :func:`ct_pin.control.qp_structured.allocate_world`
+                                   (per-drone beliefs: each drone's own F_o^d and its rows)
+6b. payload estimation (optional): :func:`ct_pin.estimation.online.bank_sample` and, at the
+                                   estimation rate, :func:`ct_pin.estimation.online.bank_solve`
 7. each drone's reading:           :func:`ct_pin.control.drone.process_readings`
 8. each drone [23-26], FL, mixer:  :func:`ct_pin.control.drone.drone_step`
 9. motors, faults, joint wrench:   :func:`ct_pin.plant.dynamics.apply_thrusts`
@@ -34,12 +37,13 @@ import math
 
 import numpy as np
 
-from ct_pin.control.allocation import pinv_allocate
+from ct_pin.control.allocation import pinv_allocate, pinv_up_allocate
 from ct_pin.control.drone import clip_rotor_commands, drone_step, process_readings
 from ct_pin.control.object_wrench import object_wrench
 from ct_pin.control.qp_structured import STATUS_NON_FINITE, allocate_world
 from ct_pin.control.reference import reference_step
 from ct_pin.control.trajectory import PIECE, trajectory_at
+from ct_pin.estimation.online import EST_CENTRALISED, bank_sample, bank_solve
 from ct_pin.jit import njit
 from ct_pin.plant.dynamics import apply_thrusts
 from ct_pin.plant.sensors import measure_readings, sensor_wrenches
@@ -129,14 +133,88 @@ def sense(
 
 @njit(cache=True, fastmath=False)
 def allocate_pinv(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> None:
-    """Stage 6 with the precomputed (weighted) pseudo-inverse (``PINV``)."""
+    """Stage 6 with the precomputed (weighted) pseudo-inverse (``PINV``).
+
+    With per-drone beliefs (``Flag.BELIEFS``, decentralised estimation fed back) drone i
+    computes its own F_o^d (eq. 20 with ``BELIEF_OBJ_INERTIA[i]``, ``BELIEF_OBJ_CG[i]``, into
+    ``BELIEF_WRENCH_OBJ_DES[i]``) and applies its own rows ``BELIEF_PINV_ROWS[i]`` of its own
+    pseudo-inverse; ``UNALLOCATED`` is then 0 by definition.
+    """
     n = flags[Flag.N]
+    if flags[Flag.BELIEFS]:
+        _allocate_beliefs(buf, off, n)
+        return
     pinv_allocate(
         _s(buf, off, Seg.R).reshape((3, 3)), _s(buf, off, Seg.WRENCH_OBJ_DES),
         _s(buf, off, Seg.PINV).reshape((6 * n, 6)),
         _s(buf, off, Seg.F_DES).reshape((n, 6)),
     )  # fmt: skip
+    if flags[Flag.TILTED]:  # tilted mounts: the allocation's part per unit up vector
+        pinv_up_allocate(
+            _s(buf, off, Seg.R).reshape((3, 3)), _s(buf, off, Seg.PINV_UP).reshape((6 * n, 3)),
+            _s(buf, off, Seg.F_DES).reshape((n, 6)),
+        )  # fmt: skip
     _s(buf, off, Seg.UNALLOCATED)[:] = 0.0
+
+
+@njit(cache=True, fastmath=False)
+def _allocate_beliefs(buf: np.ndarray, off: np.ndarray, n: int) -> None:
+    """Each drone's F_i^d from its own belief (see :func:`allocate_pinv`)."""
+    R = _s(buf, off, Seg.R).reshape((3, 3))
+    ref_vel, acc = _s(buf, off, Seg.REF_VEL), _s(buf, off, Seg.REF_ACC)
+    alpha, gvec = _s(buf, off, Seg.REF_ALPHA), _s(buf, off, Seg.GRAVITY_VEC)
+    inertia = _s(buf, off, Seg.BELIEF_OBJ_INERTIA).reshape((n, 6, 6))
+    cg = _s(buf, off, Seg.BELIEF_OBJ_CG).reshape((n, 3))
+    rows = _s(buf, off, Seg.BELIEF_PINV_ROWS).reshape((n, 6, 6))
+    fod = _s(buf, off, Seg.BELIEF_WRENCH_OBJ_DES).reshape((n, 6))
+    fdes = _s(buf, off, Seg.F_DES).reshape((n, 6))
+    one = np.empty((1, 6))
+    for i in range(n):
+        object_wrench(R, ref_vel, acc, alpha, inertia[i], cg[i], gvec, fod[i])
+        pinv_allocate(R, fod[i], rows[i], one)
+        fdes[i, :] = one[0]
+    _s(buf, off, Seg.UNALLOCATED)[:] = 0.0
+
+
+@njit(cache=True, fastmath=False)
+def estimate_payload(
+    q: np.ndarray,  # (7,) free-flyer configuration
+    v: np.ndarray,  # (6,) local velocity
+    a: np.ndarray,  # (6,) local acceleration under the thrusts now acting (pin.aba)
+    buf: np.ndarray,
+    off: np.ndarray,
+    flags: np.ndarray,
+) -> None:
+    """Stage 6b: this step's sample for every payload estimator, and their solve at the rate.
+
+    From control step ``Flag.EST_START`` on (``STATS[STEPS]`` counts the steps before this
+    one) every step adds a sample (``F_MEAS``, ``F_DES`` after the allocation); every
+    ``Flag.EST_EVERY``-th sample solves into ``EST_THETA`` and ``EST_EXCITATION``.
+    """
+    n = flags[Flag.N]
+    k = int(_s(buf, off, Seg.STATS)[Stat.STEPS]) - flags[Flag.EST_START]
+    if k < 0:
+        return
+    law, p = flags[Flag.ESTIMATION], flags[Flag.EST_PARAMS]
+    scale, row_scale = _s(buf, off, Seg.EST_SCALE), _s(buf, off, Seg.EST_ROW_SCALE)
+    config = _s(buf, off, Seg.EST_CONFIG)
+    belief = _s(buf, off, Seg.EST_THETA_BELIEF).reshape((n, 10))
+    info = _s(buf, off, Seg.EST_INFO).reshape((n, 10, 10))
+    vec = _s(buf, off, Seg.EST_VEC).reshape((n, 10))
+    bank_sample(
+        q, v, a, law, p, _s(buf, off, Seg.GRAVITY_VEC), _s(buf, off, Seg.P_MOUNT).reshape((n, 3)),
+        _s(buf, off, Seg.F_MEAS).reshape((n, 6)), _s(buf, off, Seg.F_DES).reshape((n, 6)),
+        flags[Flag.BELIEFS] != 0, _s(buf, off, Seg.BELIEF_WRENCH_OBJ_DES).reshape((n, 6)),
+        _s(buf, off, Seg.BELIEF_OBJ_CG).reshape((n, 3)),
+        _s(buf, off, Seg.EST_SHARE).reshape((n, 6, 6)), scale, row_scale, config[0], belief,
+        info, vec, _s(buf, off, Seg.EST_SAMPLES),
+    )  # fmt: skip
+    if (k + 1) % flags[Flag.EST_EVERY] == 0:
+        bank_solve(
+            1 if law == EST_CENTRALISED else n, p, scale, config[1], belief, info, vec,
+            _s(buf, off, Seg.EST_THETA).reshape((n, 10)),
+            _s(buf, off, Seg.EST_EXCITATION).reshape((n, 2)),
+        )  # fmt: skip
 
 
 @njit(cache=True, fastmath=False)
@@ -172,6 +250,8 @@ def allocate_qp(
     )  # fmt: skip
     if status == STATUS_NON_FINITE:
         pinv_allocate(R, fod, _s(buf, off, Seg.PINV).reshape((6 * n, 6)), fdes)
+        if flags[Flag.TILTED]:
+            pinv_up_allocate(R, _s(buf, off, Seg.PINV_UP).reshape((6 * n, 3)), fdes)
         unalloc[:] = 0.0
     return status
 
@@ -262,6 +342,8 @@ def step_pinv(
     """A whole control step with the pseudo-inverse and the built-in drone controllers."""
     sense(q, v, a, buf, off, flags)
     allocate_pinv(buf, off, flags)
+    if flags[Flag.ESTIMATION]:
+        estimate_payload(q, v, a, buf, off, flags)
     control_drones(buf, off, flags, fext)
 
 
@@ -292,6 +374,8 @@ def step_qp(
         buf, off, flags, rows, limits, drone, params, ws_f, ws_i, ws_b, scratch, thrusts,
         active, info,
     )  # fmt: skip
+    if flags[Flag.ESTIMATION]:
+        estimate_payload(q, v, a, buf, off, flags)
     control_drones(buf, off, flags, fext)
     return status
 

@@ -48,10 +48,14 @@ def bilinear(values: FloatArray, lo: float, hi: float, x: FloatArray, y: FloatAr
     return (1 - t) * ((1 - s) * v00 + s * v01) + t * ((1 - s) * v10 + s * v11)
 
 
-def pinv_world(R: FloatArray, wrench_world: FloatArray, K_body: FloatArray) -> FloatArray:
-    """``F_i^W = blockdiag(R, R) K_i blockdiag(R, R)^T F_o^W`` (n, 6)."""
+def pinv_world(
+    R: FloatArray, wrench_world: FloatArray, K_body: FloatArray, K_up: FloatArray | None = None
+) -> FloatArray:
+    """``F_i^W = blockdiag(R, R) (K_i blockdiag(R, R)^T F_o^W + K_up_i R^T e_z)`` (n, 6)."""
     Rb = np.kron(np.eye(2), R)
     F_body = K_body @ (Rb.T @ wrench_world)
+    if K_up is not None:  # tilted mounts
+        F_body = F_body + K_up @ R[2]
     return (F_body.reshape(-1, 3) @ R.T).reshape(-1, 6)
 
 
@@ -116,13 +120,15 @@ def run_oracle(sc: Scenario, qp_solver: str | None = None) -> OracleRun:
         limits: AllocationLimits = allocation_limits(sc, c, sim.geometry)
         solver = qp_solver or ("daqp" if limits.solver == "structured" else limits.solver)
         allocator: Any = QpAllocator(sim.geometry, _with_solver(limits, solver))
-        K_body = None
+        K_body = K_up = None
     else:
         allocator = None
         pinv_allocator = make_allocator(
             sc.allocator.type, sim.geometry, allocation_limits(sc, c, sim.geometry)
         )
-        K_body = pinv_allocator.K_body
+        K_body = getattr(pinv_allocator, "K_body", None)
+        K_up = getattr(pinv_allocator, "K_up_body", None)  # tilted mounts
+        K_up = K_up if K_up is not None and np.any(K_up) else None
     informed = np.ones((n, 4))
     rng = np.random.default_rng(sc.seed)
     s = sim.sensors
@@ -174,7 +180,8 @@ def run_oracle(sc: Scenario, qp_solver: str | None = None) -> OracleRun:
         F_o = object_wrench_rnea(ow_inertia, gravity, q, R, ref)
         unallocated = np.zeros(6)
         if allocator is None:
-            F_des = pinv_world(R, F_o, K_body)
+            assert K_body is not None
+            F_des = pinv_world(R, F_o, K_body, K_up)
             implied = pinv_allocator.allocate(R, F_o).rotor_thrusts
         else:
             res = allocator.allocate(R, F_o)

@@ -161,6 +161,16 @@ class OracleDrones:
         self.alpha = c.filter_gain(control_dt)
         self.fl = fl or (lambda a, b: mamdani_exact(c.rule_base, a, b))
         self.minus_hat_d = np.vstack([-skew(d) for d in c.d_body])  # (3n, 3)
+        # each drone's mount tilt frame M: the rotation about e_z x a by the angle between
+        # e_z and the thrust axis a = R_BS e_z, by Pinocchio's exponential map
+        self.tilt = np.tile(np.eye(3), (n, 1, 1))
+        for i in range(n):
+            a = c.R_body_sensor[i][:, 2]
+            axis = np.cross([0.0, 0.0, 1.0], a)
+            if np.linalg.norm(axis) > 0:
+                angle = math.atan2(np.linalg.norm(axis), a[2])
+                self.tilt[i] = pin.exp3(axis / np.linalg.norm(axis) * angle)
+        self.tilted = ~np.all(self.tilt == np.eye(3), axis=(1, 2))
 
     def readings(self, F_des: FloatArray, F_meas: FloatArray) -> tuple[FloatArray, np.ndarray]:
         bad = ~np.isfinite(F_meas).all(axis=1)
@@ -186,7 +196,19 @@ class OracleDrones:
         dF = F_des - F_used
         self.eta_F = self.eta_F + dF * dt
         u = F_des - c.K * (WTs - c.Omega * dF - c.Psi * self.eta_F)  # eq. 23-24
-        X = np.clip(u[:, [0, 1, 4, 3]] * c.fl_scale, -1.0, 1.0)
+        rz = c.kpz * (u[:, 2] - c.z_offset)  # eq. 26
+        if c.cfg.thrust_law == "paper":
+            coll = c.m_share * (c.g + rz)
+        else:
+            f_dz = F_des[:, 2]
+            coll = c.m_i * (c.g + ref.rddot_or[2]) + f_dz + c.m_share * c.kpz * (u[:, 2] - f_dz)
+        # tilted mounts: the rotor force demand (u_f's lateral components, the vertical force
+        # the thrust law asks) and the torque demand in the drone's tilt frame M
+        v_force = np.stack([u[:, 0], u[:, 1], coll], axis=1)
+        m_force = np.einsum("nji,nj->ni", self.tilt, v_force)
+        m_torque = np.einsum("nji,nj->ni", self.tilt, u[:, 3:])
+        fl_u = np.where(self.tilted[:, None], np.concatenate([m_force, m_torque], axis=1), u)
+        X = np.clip(fl_u[:, [0, 1, 4, 3]] * c.fl_scale, -1.0, 1.0)
         if c.cfg.type == "linear":
             pitch = np.clip(X[:, 0] + X[:, 2], -1, 1)
             roll = np.clip(X[:, 1] + X[:, 3], -1, 1)
@@ -194,21 +216,23 @@ class OracleDrones:
             pitch = np.asarray(self.fl(X[:, 0], X[:, 2]))
             roll = np.asarray(self.fl(X[:, 1], X[:, 3]))
         att = np.stack([-c.theta_max * roll, c.theta_max * pitch], axis=1)
-        rz = c.kpz * (u[:, 2] - c.z_offset)  # eq. 26
+        # a tilt about M's x and y axes, as the payload's roll and pitch
+        att_b = np.einsum("nij,nj->ni", self.tilt[:, :2, :2], att)
+        att = np.where(self.tilted[:, None], att_b, att)
         phi, theta, psi = state.eta
         tilt = max(math.cos(phi) * math.cos(theta), 0.5)
-        if c.cfg.thrust_law == "paper":
-            coll = c.m_share * (c.g + rz)
-        else:
-            f_dz = F_des[:, 2]
-            coll = c.m_i * (c.g + ref.rddot_or[2]) + f_dz + c.m_share * c.kpz * (u[:, 2] - f_dz)
-        coll = coll / tilt
+        # tilted mounts: the demand along the own thrust axis (M's z)
+        coll = np.where(self.tilted, m_force[:, 2], coll) / tilt
         err = np.zeros((n, 3))
         err[:, 0] = att[:, 0] - phi
         err[:, 1] = att[:, 1] - theta
         err[:, 2] = -((psi + math.pi) % (2 * math.pi) - math.pi)
         torque_b = c.kp_att * err - c.kd_att * (state.omega @ R)
-        torque_b[:, 2] += R[2, 2] * u[:, 5]
+        level_ff = np.where(self.tilted, 0.0, R[2, 2] * u[:, 5])
+        torque_b[:, 2] += level_ff
+        # tilted mounts: the torque demand about the own thrust axis, fed forward along it
+        axis_ff = np.where(self.tilted, R[2, 2] * m_torque[:, 2], 0.0)
+        torque_b += axis_ff[:, None] * c.R_body_sensor[:, :, 2]
         torque_s = np.einsum("nji,nj->ni", c.R_body_sensor, torque_b)
         wc = np.concatenate([coll[:, None], torque_s], axis=1)
         thrust = np.einsum("nij,nj->ni", c.mixers, wc)

@@ -1,0 +1,256 @@
+"""On-line payload estimation in the run loop: the bank's segments, its feedback, its report.
+
+The scenario's ``estimation:`` section (``docs/estimation.md`` section 6) turns on a bank of
+estimators in the compiled step (:func:`ct_pin.sim.step.estimate_payload`, the arithmetic in
+:mod:`ct_pin.estimation.online`). This module writes the bank's parameters into the packed
+state, and at the estimation rate, with ``feed_back``, rewrites the believed payload that the
+step uses from the estimates:
+
+- **shared belief** (centralised; a decentralised bank without ``per_drone_belief``, and what
+  the drones share with it: the mean of the drones' estimates): ``OBJ_INERTIA`` and
+  ``OBJ_CG`` (eq. 20), ``PINV`` (the grasp matrix about the believed CG), ``D_BODY`` and
+  ``M_SHARE`` (the drones' CG levers and shares), ``GAINS`` and ``REF_PARAMS`` (the gains,
+  rescaled with ``gain_scaling: payload``; the automatic FL force scale and eq. 26's offset
+  follow the mass in any case);
+- **per-drone beliefs** (decentralised, ``per_drone_belief``): drone i's ``BELIEF_OBJ_INERTIA[i]``,
+  ``BELIEF_OBJ_CG[i]`` and ``BELIEF_PINV_ROWS[i]`` (its own F_o^d and its own rows of its own
+  allocation), and its rows of ``D_BODY`` and ``M_SHARE``. The drone controllers' gain vector
+  and the reference model are one shared vector in the compiled step, so they follow the mean.
+
+The payload's rotational inertia about its CG stays the initial belief's (``INERTIA_INV_BODY``
+is not rewritten); only the mass and the CG are fed back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+import pinocchio as pin
+
+from ct_pin.config.scenario import Scenario
+from ct_pin.control.drone import DroneControllers
+from ct_pin.control.reference import ReferenceModel
+from ct_pin.estimation.estimators import CONDITION_LIMIT, _Rls, share_maps
+from ct_pin.estimation.offline import EstimateHistory, identifiability_report
+from ct_pin.estimation.online import (
+    EST_CENTRALISED,
+    EST_LIKE_ME,
+    EST_SHARE,
+    PARAMETER_COUNT,
+)
+from ct_pin.model.geometry import AssemblyGeometry
+from ct_pin.model.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
+from ct_pin.sim.layout import Flag, Seg
+from ct_pin.spatial import FloatArray
+
+
+class _Loop(Protocol):
+    """What the bank needs of :class:`ct_pin.sim.loop.Simulation` (no import: no cycle)."""
+
+    sc: Scenario
+    n: int
+    geometry: AssemblyGeometry
+    controllers: DroneControllers
+    flags: np.ndarray
+    _v: Callable[[Seg], FloatArray]
+
+
+#: Tolerances of the summary's time to converge: relative mass, CG distance (m).
+CONVERGED_MASS, CONVERGED_CG_M = 0.05, 0.01
+#: A solve is fed back only when some estimate moved by more than this since the last
+#: feedback: relative mass, CG distance (m). Rebuilding the belief costs about 1 ms in Python
+#: (mostly the gains' rebuild), so once the estimates settle the feedback stops costing.
+FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M = 1e-3, 1e-4
+
+
+class OnlineEstimation:
+    """The in-loop estimator bank of a :class:`~ct_pin.sim.loop.Simulation`.
+
+    Args:
+        sim: the simulation, with its parameters written (``PINV`` holds the allocation).
+
+    Attributes:
+        k: estimators in the bank (1 centralised, n decentralised).
+        every: control steps between solves.
+        feedbacks: how many times the belief was rewritten (solves whose estimates moved by
+            more than :data:`FEEDBACK_MASS_TOL` or :data:`FEEDBACK_CG_TOL_M`).
+    """
+
+    def __init__(self, sim: _Loop) -> None:
+        cfg = self.cfg = sim.sc.estimation
+        self.sim = sim
+        n = self.n = sim.n
+        geo = self.geometry = sim.geometry  # the initial belief (the estimators' prior)
+        V = sim._v
+        self.law = {"centralised": EST_CENTRALISED}.get(
+            cfg.type, EST_LIKE_ME if cfg.law == "like_me" else EST_SHARE
+        )
+        self.k = 1 if self.law == EST_CENTRALISED else n
+        rls = _Rls(geo, cfg.parameters, cfg.forgetting, 0.0)
+        control_hz = sim.sc.rates.control_hz
+        self.every = round(control_hz / cfg.rate_hz)
+        self.start = math.ceil(cfg.start_time * control_hz - 1e-9)
+        V(Seg.EST_SCALE)[:] = rls.scale_full
+        V(Seg.EST_ROW_SCALE)[:] = rls.row_scale
+        V(Seg.EST_CONFIG)[:] = (cfg.forgetting, 0.0)
+        V(Seg.EST_THETA_BELIEF)[:] = rls.theta_belief
+        V(Seg.EST_THETA)[:] = rls.theta_belief
+        V(Seg.EST_EXCITATION)[:] = (math.inf, 0.0)
+        self.K_body = np.array(V(Seg.PINV))
+        V(Seg.EST_SHARE)[:] = share_maps(geo, self.K_body)
+        for i in range(n):  # per-drone beliefs start at the shared one
+            V(Seg.BELIEF_OBJ_INERTIA)[i] = V(Seg.OBJ_INERTIA)
+            V(Seg.BELIEF_OBJ_CG)[i] = V(Seg.OBJ_CG)
+            V(Seg.BELIEF_PINV_ROWS)[i] = self.K_body[6 * i : 6 * i + 6]
+        self.beliefs = cfg.feed_back and cfg.per_drone_belief and self.law != EST_CENTRALISED
+        for flag, value in (
+            (Flag.ESTIMATION, self.law), (Flag.EST_PARAMS, PARAMETER_COUNT[cfg.parameters]),
+            (Flag.EST_START, self.start), (Flag.EST_EVERY, self.every),
+            (Flag.BELIEFS, self.beliefs),
+        ):  # fmt: skip
+            sim.flags[flag] = int(value)
+        a = sim.sc.allocator
+        self._weights = (
+            np.tile(np.repeat([a.force_weight, a.torque_weight], 3).astype(np.float64), n)
+            if a.type == "weighted_pinv"
+            else None
+        )
+        self.views = {seg: V(seg) for seg in Seg}
+        self.feedbacks = 0
+        self._fed_mass = np.full(self.k, geo.payload_mass)
+        self._fed_cg = np.tile(geo.p_body_cg, (self.k, 1))
+        self._steps = 0
+        self._next = self.start + self.every
+
+    # ------------------------------------------------------------------ reading the bank
+    def estimates(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Each estimator's last solved mass (kg, (k,)), CG in B (m, (k, 3)), condition (k,)."""
+        theta = self.views[Seg.EST_THETA][: self.k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cg = theta[:, 1:4] / theta[:, :1]
+        return theta[:, 0].copy(), cg, self.views[Seg.EST_EXCITATION][: self.k, 0].copy()
+
+    # ------------------------------------------------------------------ feedback
+    def after_step(self) -> None:
+        """Called once per control step: feeds the estimates back when a solve was due."""
+        self._steps += 1
+        if self._steps >= self._next:
+            self._next += self.every
+            self.feed_back()
+
+    def _believed(self, mass: float, p_body_cg: FloatArray) -> AssemblyGeometry:
+        return dataclasses.replace(
+            self.geometry, payload_mass=float(mass), p_body_cg=np.array(p_body_cg), _cache={}
+        )
+
+    def _allocation(self, geo: AssemblyGeometry) -> FloatArray:
+        """The allocator's body-frame (weighted) pseudo-inverse about ``geo``'s CG, (6n, 6)."""
+        W = grasp_matrix(geo.d_body_cg_mounts)
+        return (
+            pseudo_inverse(W)
+            if self._weights is None
+            else weighted_pseudo_inverse(W, self._weights)
+        )
+
+    def feed_back(self) -> None:
+        """Rewrite the believed payload the step uses from the last solved estimates."""
+        mass, cg, _ = self.estimates()
+        ok = np.isfinite(mass) & (mass > 0.0) & np.all(np.isfinite(cg), axis=1)
+        if not ok.any():
+            return
+        moved = (np.abs(mass - self._fed_mass) > FEEDBACK_MASS_TOL * self._fed_mass) | (
+            np.linalg.norm(cg - self._fed_cg, axis=1) > FEEDBACK_CG_TOL_M
+        )
+        if not (moved & ok).any():
+            return
+        self._fed_mass[ok], self._fed_cg[ok] = mass[ok], cg[ok]
+        V, sim, n = self.views, self.sim, self.n
+        I_cg = self.geometry.payload_inertia_cg
+        shared = self._believed(float(np.mean(mass[ok])), np.mean(cg[ok], axis=0))
+        V[Seg.OBJ_INERTIA][:] = pin.Inertia(shared.payload_mass, shared.p_body_cg, I_cg).matrix()
+        V[Seg.OBJ_CG][:] = shared.p_body_cg
+        r, c = sim.sc.rotors, sim.sc.controller
+        # the gain vector does not depend on the FL surface: build without copying it
+        ctrl = DroneControllers(
+            shared, dataclasses.replace(c, type="linear"), sim.controllers.rule_base,
+            r.thrust_min, r.thrust_max, r.drag_coefficient,
+        )  # fmt: skip
+        g = ctrl.gain_set
+        ref = ReferenceModel(
+            g.kp, g.kd, g.kp_eta, g.kd_eta, I_cg, c.reference_velocity, g.lam, shared.gravity
+        )
+        V[Seg.GAINS][:] = ctrl.gains
+        V[Seg.REF_PARAMS][:] = ref.params
+        V[Seg.D_BODY][:] = ctrl.d_body
+        V[Seg.M_SHARE][:] = ctrl.m_share
+        V[Seg.PINV][:] = self._allocation(shared)
+        if self.beliefs:
+            m_i = self.geometry.drone_masses
+            for i in np.nonzero(ok)[0]:
+                geo = self._believed(mass[i], cg[i])
+                K = self._allocation(geo)
+                V[Seg.BELIEF_OBJ_INERTIA][i] = pin.Inertia(geo.payload_mass, cg[i], I_cg).matrix()
+                V[Seg.BELIEF_OBJ_CG][i] = cg[i]
+                V[Seg.BELIEF_PINV_ROWS][i] = K[6 * i : 6 * i + 6]
+                V[Seg.D_BODY][i] = geo.d_body_cg_mounts[i]
+                V[Seg.M_SHARE][i] = m_i[i] + mass[i] / n
+                if self.law == EST_SHARE:
+                    V[Seg.EST_SHARE][i] = share_maps(geo, K)[i]
+        elif self.law == EST_SHARE:
+            V[Seg.EST_SHARE][:] = share_maps(shared, V[Seg.PINV])
+        self.feedbacks += 1
+
+    # ------------------------------------------------------------------ the report
+    def report(self, log: dict[str, np.ndarray], truth: AssemblyGeometry) -> dict[str, Any]:
+        """``summary.json: estimation``: final estimates, errors, time to converge, warning.
+
+        Args:
+            log: the run's log arrays (``estimate_mass``, ``estimate_cg``,
+                ``estimate_condition``; a centralised bank's single estimate in every column).
+            truth: the URDF's assembly (the true payload).
+        """
+        cfg = self.cfg
+        k = self.k
+        m_true, c_true = float(truth.payload_mass), truth.p_body_cg
+        out: dict[str, Any] = {
+            "type": cfg.type,
+            "law": cfg.law if cfg.type == "decentralised" else None,
+            "parameters": cfg.parameters,
+            "rate_hz": cfg.rate_hz,
+            "feed_back": cfg.feed_back,
+            "feedbacks": self.feedbacks,
+            "samples": [int(s) for s in self.views[Seg.EST_SAMPLES][:k]],
+            "true_mass_kg": m_true,
+            "true_cg_m": [float(x) for x in c_true],
+        }
+        t = log.get("t")
+        if t is None or len(t) == 0:
+            return out
+        hist = EstimateHistory(
+            t=np.asarray(t),
+            mass=np.asarray(log["estimate_mass"])[:, :k],
+            p_body_cg=np.asarray(log["estimate_cg"])[:, :k],
+            condition=np.asarray(log["estimate_condition"])[:, :k],
+            identifiable=np.asarray(log["estimate_condition"])[:, :k] < CONDITION_LIMIT,
+        )
+        m_end, c_end = hist.mass[-1], hist.p_body_cg[-1]
+        conv = hist.time_to_within(m_true, c_true, CONVERGED_MASS, CONVERGED_CG_M)
+        ident = identifiability_report(hist)
+        out.update(
+            {
+                "final_mass_kg": [float(x) for x in m_end],
+                "final_cg_m": [[float(x) for x in c] for c in c_end],
+                "mass_error_relative": [float(abs(x - m_true) / m_true) for x in m_end],
+                "cg_error_m": [float(np.linalg.norm(c - c_true)) for c in c_end],
+                "converged_within": {"mass_relative": CONVERGED_MASS, "cg_m": CONVERGED_CG_M},
+                "time_to_converge_s": [None if math.isnan(x) else float(x) for x in conv],
+                "final_condition": ident["final_condition"],
+                "identifiable": ident["identifiable"],
+                "warning": ident["warning"],
+            }
+        )
+        return out
