@@ -1,0 +1,236 @@
+"""On-line payload estimation (issue 18 items 4-5): known | believed wrong | estimated.
+
+    python benchmarks/estimation_study.py [--out FILE] [--figure FILE] [--cost-repeats N]
+
+Flies each scenario of ``configs/estimation/`` (``cg_wrong_10cm``, ``mass_wrong_30``,
+``both_wrong``: the tuned preset, feedforward thrust law, the excitation manoeuvre, then the
+transfer) four ways:
+
+- ``known``: the controllers believe the URDF's payload (``belief:`` cleared), no estimation;
+- ``believed wrong``: the scenario's wrong belief, no estimation;
+- ``estimated (decentralised)``: as shipped: each drone estimates from its own F/T reading
+  (``like_me``, mass and horizontal CG); the mean of the drones' estimates is fed back;
+- ``estimated (centralised)``: one reference estimator on every drone's reading (all ten
+  parameters), fed back as the shared belief;
+- ``estimated (decentralised, own belief)``: ``per_drone_belief``: each drone flies on its own
+  estimate (its own object wrench and allocation rows).
+
+Writes a Markdown table (default ``benchmarks/results/estimation_study.md``) and prints it, and
+a figure of each drone's estimate against the truth (default ``docs/estimation_study.png``).
+Then measures the estimator's cost per control step on ``both_wrong``: one Simulation steps
+with the bank on and off in alternating rounds of 5000 steps (``--cost-repeats`` rounds, the
+median), and the Python feedback's rebuilds of the belief are counted and timed (run with
+``CT_PIN_JIT=full``, the default).
+Runs one simulation at a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ct_pin.config.scenario import Scenario, load_scenario, replace_field
+from ct_pin.io import write_text
+from ct_pin.sim.run import RunResult, run
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = ("cg_wrong_10cm", "mass_wrong_30", "both_wrong")
+VARIANTS = (
+    "known",
+    "believed wrong",
+    "estimated (decentralised)",
+    "estimated (centralised)",
+    "estimated (decentralised, own belief)",
+)
+
+
+def variant(sc: Scenario, name: str) -> Scenario:
+    """The scenario flown as one of :data:`VARIANTS`."""
+    if name == "known":
+        sc = replace_field(sc, "belief.payload_mass", 0.0)
+        sc = replace_field(sc, "belief.cg_error", (0.0, 0.0, 0.0))
+        return replace_field(sc, "estimation.type", "none")
+    if name == "believed wrong":
+        return replace_field(sc, "estimation.type", "none")
+    if name == VARIANTS[4]:
+        sc = replace_field(sc, "estimation.type", "decentralised")
+        return replace_field(sc, "estimation.per_drone_belief", True)
+    if name == "estimated (centralised)":
+        sc = replace_field(sc, "estimation.type", "centralised")
+        return replace_field(sc, "estimation.parameters", "all")
+    return replace_field(sc, "estimation.type", "decentralised")
+
+
+def _fmt(x: float | None, spec: str = ".3g") -> str:
+    return "-" if x is None or not np.isfinite(x) else format(x, spec)
+
+
+def row(scenario: str, name: str, res: RunResult) -> str:
+    """One table row: final error, contact-wrench RMS errors, estimate errors, convergence."""
+    s = res.summary
+    rms = s["contact_wrench_rms_error_last_5s"]
+    est = s.get("estimation")
+    if est is None:
+        m_err = c_err = t_conv = "-"
+    else:
+        m_err = _fmt(100 * max(est["mass_error_relative"]), ".2f")
+        c_err = _fmt(1000 * max(est["cg_error_m"]), ".2f")
+        times = est["time_to_converge_s"]
+        t_conv = "never" if any(t is None for t in times) else _fmt(max(times), ".2f")
+    status = "" if s["exit_status"] == "completed" else f" ({s['exit_status']})"
+    cells = [
+        scenario, name, _fmt(s["final_position_error_m"]) + status,
+        _fmt(rms["force_N"]), _fmt(rms["torque_Nm"]), m_err, c_err, t_conv,
+    ]  # fmt: skip
+    return "| " + " | ".join(cells) + " |"
+
+
+HEADER = (
+    "| scenario | payload | final error [m] | contact force RMS error [N] | contact torque "
+    "RMS error [N m] | mass error, worst drone [%] | CG error, worst drone [mm] | time to "
+    "within 5 % and 1 cm, last drone [s] |\n|---|---|---|---|---|---|---|---|"
+)
+
+
+def figure(results: dict[str, dict[str, RunResult]], path: Path) -> None:
+    """Each drone's mass and CG estimate against the truth, per scenario (decentralised, fed
+    back; the centralised estimate dashed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(results), 3, figsize=(13, 3.0 * len(results)), sharex=True)
+    for r, (scenario, runs) in enumerate(results.items()):
+        dec, cen = runs[VARIANTS[2]], runs[VARIANTS[3]]
+        est = dec.summary["estimation"]
+        truth = [est["true_mass_kg"], *est["true_cg_m"][:2]]
+        for c, (label, unit, factor) in enumerate(
+            (("mass", "kg", 1.0), ("CG x", "mm", 1000.0), ("CG y", "mm", 1000.0))
+        ):
+            ax = axes[r, c]
+            for res, style in ((dec, "-"), (cen, "--")):
+                t = res.log["t"]
+                values = res.log["estimate_mass"] if c == 0 else res.log["estimate_cg"][..., c - 1]
+                n = values.shape[1] if res is dec else 1
+                for i in range(n):
+                    who = f"drone {i + 1}" if res is dec else "centralised"
+                    ax.plot(t, factor * values[:, i], style, lw=1, label=who)
+            ax.axhline(factor * truth[c], color="k", lw=0.8, ls=":", label="truth")
+            ax.set_ylabel(f"{label} [{unit}]")
+            ax.set_title(f"{scenario}: {label}", fontsize=9)
+            lo, hi = factor * truth[c] * 0.8, factor * truth[c] * 1.35
+            ax.set_ylim(min(lo, hi), max(lo, hi))
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _bank_cost(sc: Scenario, rounds: int, steps: int = 5000) -> tuple[float, float]:
+    """Median time per control step (s) without and with the bank, toggled on one Simulation.
+
+    The same loop, the same state: only ``flags[Flag.ESTIMATION]`` alternates, so the load
+    of a shared machine hits both alike.
+    """
+    from ct_pin.sim.layout import Flag
+    from ct_pin.sim.loop import Simulation
+
+    sim = Simulation(replace_field(sc, "estimation.feed_back", False))
+    sim.compile()
+    for _ in range(1000):
+        sim.step()
+    law = int(sim.flags[Flag.ESTIMATION])
+    on: list[float] = []
+    off: list[float] = []
+    for _ in range(rounds):
+        for flag, out in ((law, on), (0, off)):
+            sim.flags[Flag.ESTIMATION] = flag
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                sim.step()
+            out.append((time.perf_counter() - t0) / steps)
+    return float(np.median(off)), float(np.median(on))
+
+
+def cost(rounds: int) -> str:
+    """The estimator's cost per control step, as Markdown lines (both_wrong)."""
+    from ct_pin.sim.loop import Simulation
+
+    base = load_scenario(ROOT / "configs" / "estimation" / "both_wrong.yaml")
+    lines = ["| estimator | us per step without | with | overhead |", "|---|---|---|---|"]
+    for label, sc in (
+        ("decentralised bank (3 drones, mass_cg_xy), sample every step, solve at 10 Hz", base),
+        ("centralised (all 10), sample every step, solve at 10 Hz", variant(base, VARIANTS[3])),
+    ):
+        off, on = _bank_cost(sc, rounds)
+        lines.append(
+            f"| {label} | {1e6 * off:.2f} | {1e6 * on:.2f} | {100 * (on / off - 1):+.1f} % |"
+        )
+    res = run(base)  # the feedback: how many rebuilds a flight needs, and what one costs
+    sim = Simulation(base)
+    assert sim.estimation is not None
+    t0 = time.perf_counter()
+    for _ in range(50):
+        sim.estimation._fed_mass[:] = 0.0  # force a rebuild
+        sim.estimation.feed_back()
+    per_call = (time.perf_counter() - t0) / 50
+    n_fb = res.summary["estimation"]["feedbacks"]
+    steps = round(res.summary["duration_s"] * base.rates.control_hz)
+    lines += [
+        "",
+        f"Feedback (Python, at most once per solve): {n_fb} rebuilds of the belief in the "
+        f"{res.summary['duration_s']:g} s flight, {1e6 * per_call:.0f} us each: "
+        f"{1e6 * n_fb * per_call / steps:.2f} us per control step on average.",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/estimation_study.md")
+    ap.add_argument("--figure", type=Path, default=ROOT / "docs/estimation_study.png")
+    ap.add_argument("--cost-repeats", type=int, default=5)
+    args = ap.parse_args(argv)
+    results: dict[str, dict[str, RunResult]] = {}
+    rows = []
+    for scenario in SCENARIOS:
+        sc = load_scenario(ROOT / "configs" / "estimation" / f"{scenario}.yaml")
+        results[scenario] = {}
+        for name in VARIANTS:
+            res = run(variant(sc, name))
+            results[scenario][name] = res
+            rows.append(row(scenario, name, res))
+            print(rows[-1], file=sys.stderr)
+    figure(results, args.figure)
+    parts = [
+        f"Each scenario {load_scenario(ROOT / 'configs/estimation/both_wrong.yaml').duration:g} "
+        "s, the 8.5 s excitation manoeuvre then the transfer to (1, 1, 1) m; the RMS errors "
+        "over the last 5 s, of the true contact wrench against the allocated one.",
+        "",
+        HEADER,
+        *rows,
+    ]
+    if args.cost_repeats > 0:
+        parts += ["", "Cost (both_wrong, median of alternating rounds of 5000 steps):", "",
+                  cost(args.cost_repeats)]  # fmt: skip
+    text = "\n".join(parts) + "\n"
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_text(args.out, text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+__all__: list[Any] = ["main", "variant"]

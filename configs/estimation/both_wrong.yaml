@@ -1,0 +1,21 @@
+# Issue 18's target: the tuned preset (feedforward thrust law) with
+# the mass believed 30 % high and the CG 10 cm off in x,
+# flying the excitation manoeuvre (triangle_excitation.yaml) before the transfer. Each drone
+# estimates the payload from its own F/T reading (like_me law); the mean of the drones'
+# estimates is fed back as the controllers' belief (per_drone_belief: true feeds each drone its
+# own; docs/estimation.md section 6). benchmarks/estimation_study.py flies it known, believed
+# wrong and estimated.
+base: triangle_excitation.yaml
+name: estimation_both_wrong
+duration: 30.0
+rates:
+  log_hz: 100
+belief:
+  payload_mass: 0.26
+  cg_error: [0.1, 0.0, 0.0]
+estimation:
+  type: decentralised
+  law: like_me
+  parameters: mass_cg_xy
+  rate_hz: 10
+  feed_back: true

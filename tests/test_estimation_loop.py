@@ -1,0 +1,160 @@
+"""On-line payload estimation in the run loop (issue 18 items 4-5, docs/estimation.md section 6)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ct_pin.config.scenario import Scenario, load_scenario, replace_field
+from ct_pin.errors import ConfigError
+from ct_pin.estimation.estimators import (
+    CentralisedRLS,
+    PayloadEstimate,
+    PayloadMotion,
+    decentralised_estimators,
+)
+from ct_pin.sim.estimation import OnlineEstimation
+from ct_pin.sim.layout import Seg
+from ct_pin.sim.loop import Simulation
+from ct_pin.sim.run import run
+from tests.conftest import CONFIGS
+
+TUNED = CONFIGS / "paper_triangle_tuned.yaml"
+EXCITATION = CONFIGS / "estimation" / "triangle_excitation.yaml"
+CG_WRONG = CONFIGS / "estimation" / "cg_wrong_10cm.yaml"
+BOTH_WRONG = CONFIGS / "estimation" / "both_wrong.yaml"
+
+
+def _with(sc: Scenario, **fields: Any) -> Scenario:
+    for key, value in fields.items():
+        sc = replace_field(sc, key.replace("__", "."), value)
+    return sc
+
+
+def test_estimation_none_leaves_every_log_array_unchanged() -> None:
+    """No section, ``type: none`` (with other fields set): the same arrays, bit for bit."""
+    sc = _with(load_scenario(TUNED), duration=0.5)
+    absent = run(sc)
+    none = run(_with(sc, estimation__type="none", estimation__feed_back=True,
+                     estimation__rate_hz=50.0))  # fmt: skip
+    assert absent.log.keys() == none.log.keys()
+    assert not any(k.startswith("estimate_") for k in absent.log)
+    for key in absent.log:
+        np.testing.assert_array_equal(absent.log[key], none.log[key], err_msg=key)
+    assert "estimation" not in absent.summary and "estimation" not in none.summary
+
+
+def _fly_by_hand(sc: Scenario, steps: int, offline: list[Any], centralised: bool) -> Simulation:
+    """Step the loop, feeding ``offline`` estimators the same samples (pin.aba's acceleration)."""
+    sim = Simulation(sc)
+    p = sim.plant
+    for _ in range(steps):
+        a = pin.aba(p.model, p.data, p.q, p.v, p.tau0, p.fext).copy()
+        q, v = p.q.copy(), p.v.copy()
+        assert sim.step() == 0
+        V = sim.views
+        motion = PayloadMotion.from_pinocchio(q, v, a)
+        F_meas, F_des = V[Seg.F_MEAS].copy(), V[Seg.F_DES].copy()
+        for i, est in enumerate(offline):
+            est.add(motion, F_meas if centralised else F_meas[i], F_des)
+    return sim
+
+
+@pytest.mark.parametrize(
+    ("kind", "law", "parameters"),
+    [("centralised", "like_me", "all"), ("decentralised", "like_me", "mass_cg_xy"),
+     ("decentralised", "share", "mass_cg")],
+)  # fmt: skip
+def test_in_loop_estimates_equal_the_offline_estimators_on_the_same_samples(
+    kind: str, law: str, parameters: str
+) -> None:
+    """The compiled bank equals ``CentralisedRLS`` / ``DecentralisedEstimator`` fed by hand.
+
+    1.5 s of the excitation manoeuvre at 1 kHz, solved at 100 Hz; the last step solves. The
+    centralised fit of all ten parameters also recovers the URDF's mass and CG (noise-free
+    readings, exact accelerations).
+    """
+    sc = _with(load_scenario(EXCITATION), duration=1.5, estimation__type=kind,
+               estimation__law=law, estimation__parameters=parameters,
+               estimation__rate_hz=100.0)  # fmt: skip
+    probe = Simulation(sc)
+    believed = probe.geometry
+    if kind == "centralised":
+        offline: list[Any] = [CentralisedRLS(believed, parameters)]
+    else:
+        offline = decentralised_estimators(believed, law, probe.views[Seg.PINV], parameters)
+    sim = _fly_by_hand(sc, 1500, offline, kind == "centralised")
+    assert sim.estimation is not None
+    mass, cg, cond = sim.estimation.estimates()
+    for k, est in enumerate(offline):
+        e: PayloadEstimate = est.estimate(1.5)
+        assert mass[k] == pytest.approx(e.mass, rel=1e-10, abs=0)
+        np.testing.assert_allclose(cg[k], e.p_body_cg, rtol=0, atol=1e-10)
+        assert cond[k] == pytest.approx(e.condition, rel=1e-6)
+        assert sim.views[Seg.EST_SAMPLES][k] == e.samples == 1500
+    if kind == "centralised":
+        truth = sim.am.geometry
+        assert abs(mass[0] - truth.payload_mass) < 1e-8
+        np.testing.assert_allclose(cg[0], truth.p_body_cg, rtol=0, atol=1e-8)
+
+
+def test_per_drone_beliefs_that_agree_allocate_as_the_shared_belief(monkeypatch: Any) -> None:
+    """Per-drone object wrenches and allocation rows equal the shared ones while equal.
+
+    With the feedback switched off, ``per_drone_belief`` runs the per-drone allocation stage
+    and the per-drone ``like_me`` sum on beliefs that all equal the shared one: every log
+    array and every estimate equals the shared-belief run's to round-off.
+    """
+    monkeypatch.setattr(OnlineEstimation, "feed_back", lambda self: None)
+    sc = _with(load_scenario(BOTH_WRONG), duration=1.0, rates__log_hz=1000.0)
+    shared, own = run(sc), run(_with(sc, estimation__per_drone_belief=True))
+    assert shared.log.keys() == own.log.keys()
+    for key in shared.log:
+        if key not in ("alloc_time", "_meta"):
+            np.testing.assert_allclose(own.log[key], shared.log[key], rtol=0, atol=1e-11,
+                                       err_msg=key)  # fmt: skip
+    assert own.summary["estimation"]["feedbacks"] == 0
+
+
+def test_decentralised_estimates_converge_with_feedback_on_the_tuned_preset() -> None:
+    """both_wrong (mass 30 % high, CG 10 cm off), feedforward law, the mean fed back.
+
+    The issue's target is 5 % and 1 cm within 10 s of flight. The bound asserted here is that
+    target after 4 s, for every drone, staying within it from the first time on; the measured
+    convergence is 0.7-1.2 s and the estimates end within 0.1 % and 1 mm
+    (docs/estimation.md section 6).
+    """
+    res = run(_with(load_scenario(BOTH_WRONG), duration=4.0))
+    est = res.summary["estimation"]
+    assert res.summary["exit_status"] == "completed"
+    assert max(est["mass_error_relative"]) < 0.05
+    assert max(est["cg_error_m"]) < 0.01
+    assert all(t is not None and t <= 3.0 for t in est["time_to_converge_s"])
+    assert 0 < est["feedbacks"] <= 40 and est["warning"] is None  # at most one per solve
+    # each drone's estimate over time; the drones may disagree while converging
+    assert res.log["estimate_mass"].shape == (len(res.log["t"]), 3)
+    assert res.log["estimate_cg"].shape == (len(res.log["t"]), 3, 3)
+
+
+def test_feed_back_flies_within_twice_the_known_payload_run() -> None:
+    """cg_wrong_10cm over 12 s (the manoeuvre and part of the transfer): fed back, the
+    distance to the goal at the end is within 2x that of the run that knows the payload."""
+    sc = _with(load_scenario(CG_WRONG), duration=12.0)
+    known = run(_with(sc, belief__cg_error=(0.0, 0.0, 0.0), estimation__type="none"))
+    estimated = run(sc)
+    e_known = known.summary["final_position_error_m"]
+    e_est = estimated.summary["final_position_error_m"]
+    assert e_est <= 2.0 * e_known
+
+
+def test_estimation_section_is_validated() -> None:
+    sc = load_scenario(BOTH_WRONG)
+    with pytest.raises(ConfigError, match="rate_hz"):
+        _with(sc, estimation__rate_hz=300.0)
+    with pytest.raises(ConfigError, match="feed_back"):
+        _with(sc, allocator__type="qp")
+    with pytest.raises(ConfigError, match="type"):
+        _with(sc, estimation__type="central")
