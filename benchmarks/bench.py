@@ -344,12 +344,11 @@ def main(argv: list[str] | None = None) -> int:
         run(replace_field(warm, "faults", list(FAULTS)))
         run(replace_field(warm, "allocator.type", EQUAL_SHARE))
         run(replace_field(warm, "controller.type", PD_CONTROLLER))
+        warm_qp = replace_field(  # the QP flies the feedforward law (docs/allocation.md 6)
+            replace_field(warm, "controller.thrust_law", "feedforward"), "allocator.type", "qp"
+        )
         for solver in solvers:  # each QP path's kernels are loaded once, outside the timings
-            run(
-                replace_field(
-                    replace_field(warm, "allocator.type", "qp"), "allocator.solver", solver
-                )
-            )
+            run(replace_field(warm_qp, "allocator.solver", solver))
         for n in sizes:
             print(f"n = {n} ...", flush=True)
             light = (

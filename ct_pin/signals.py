@@ -45,15 +45,8 @@ def object_state(q: FloatArray, v: FloatArray, t: float) -> ObjectState:
 
 
 @njit(cache=True, fastmath=False)
-def object_state_arrays(
-    q: np.ndarray,  # (7,) free-flyer configuration [x y z qx qy qz qw]
-    v: np.ndarray,  # (6,) local spatial velocity [v_B; omega_B]
-    R: np.ndarray,  # (3, 3) out: R_world_body
-    eta: np.ndarray,  # (3,) out: Z-X-Y Euler angles [phi theta psi] (rad)
-    rdot: np.ndarray,  # (3,) out: velocity of B's origin, world (m/s)
-    omega: np.ndarray,  # (3,) out: angular velocity, world (rad/s)
-) -> None:
-    """The broadcast object state from Pinocchio's free-flyer state (``R = Rz Rx Ry``)."""
+def rotation_from_quaternion(q: np.ndarray, R: np.ndarray) -> None:
+    """``R_world_body`` (3, 3, written) from the free-flyer ``q = [x y z qx qy qz qw]``."""
     x, y, z, w = q[3], q[4], q[5], q[6]
     R[0, 0] = 1 - 2 * (y * y + z * z)
     R[0, 1] = 2 * (x * y - z * w)
@@ -64,6 +57,19 @@ def object_state_arrays(
     R[2, 0] = 2 * (x * z - y * w)
     R[2, 1] = 2 * (y * z + x * w)
     R[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@njit(cache=True, fastmath=False)
+def object_state_arrays(
+    q: np.ndarray,  # (7,) free-flyer configuration [x y z qx qy qz qw]
+    v: np.ndarray,  # (6,) local spatial velocity [v_B; omega_B]
+    R: np.ndarray,  # (3, 3) out: R_world_body
+    eta: np.ndarray,  # (3,) out: Z-X-Y Euler angles [phi theta psi] (rad)
+    rdot: np.ndarray,  # (3,) out: velocity of B's origin, world (m/s)
+    omega: np.ndarray,  # (3,) out: angular velocity, world (rad/s)
+) -> None:
+    """The broadcast object state from Pinocchio's free-flyer state (``R = Rz Rx Ry``)."""
+    rotation_from_quaternion(q, R)
     s = min(1.0, max(-1.0, R[2, 1]))
     eta[0] = math.asin(s)
     eta[1] = math.atan2(-R[2, 0], R[2, 2])

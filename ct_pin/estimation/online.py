@@ -25,6 +25,7 @@ import numpy as np
 from ct_pin.estimation.estimators import PARAMETER_SETS, rls_accumulate, rls_solve
 from ct_pin.estimation.regressor import N_PARAMS, body_regressor, wrenches_to_body
 from ct_pin.jit import njit
+from ct_pin.signals import rotation_from_quaternion
 
 #: The bank's law (``flags[Flag.ESTIMATION]``): none, one centralised estimator, one
 #: decentralised estimator per drone with the ``like_me`` or the ``share`` law.
@@ -34,21 +35,6 @@ EST_NONE, EST_CENTRALISED, EST_LIKE_ME, EST_SHARE = 0, 1, 2, 3
 PARAMETER_COUNT = {name: len(idx) for name, idx in PARAMETER_SETS.items()}
 if any(PARAMETER_SETS[k] != tuple(range(v)) for k, v in PARAMETER_COUNT.items()):
     raise RuntimeError("ct_pin.estimation.online: a parameter set is not a prefix of theta")
-
-
-@njit(cache=True, fastmath=False)
-def _rotation(q: np.ndarray, R: np.ndarray) -> None:
-    """``R_world_body`` from the free-flyer ``q = [x y z qx qy qz qw]`` (as ``body_motion``)."""
-    x, y, z, w = q[3], q[4], q[5], q[6]
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - z * w)
-    R[0, 2] = 2 * (x * z + y * w)
-    R[1, 0] = 2 * (x * y + z * w)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - x * w)
-    R[2, 0] = 2 * (x * z - y * w)
-    R[2, 1] = 2 * (y * z + x * w)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
 @njit(cache=True, fastmath=False)
@@ -113,7 +99,7 @@ def bank_sample(
     """
     n = F_meas.shape[0]
     R = np.empty((3, 3))
-    _rotation(q, R)
+    rotation_from_quaternion(q, R)
     w = v[3:6]
     acc = np.empty(3)
     acc[0] = a[0] + w[1] * v[2] - w[2] * v[1]
