@@ -456,7 +456,14 @@ def _fly(
     crash: Exception | None = None
     compiling = CompileWatch(on_first=_compile_notice(sc, bar))
     wall0: float | None = None
+    feasibility: dict[str, Any] = {"error": "not computed (the run was stopped first)"}
     try:
+        # Static, so before the flight, inside this block: a signal that lands during the LP
+        # stops the run like any other, never between the flight and its results.
+        try:  # a diagnostic: it must never cost the run its results
+            feasibility = feasibility_report(sc, sim.am)
+        except Exception as exc:
+            feasibility = {"error": f"{type(exc).__name__}: {exc}"}
         with compiling:
             sim.compile()  # before the clock starts: reported apart (compile_time_s)
         wall0 = time.perf_counter()
@@ -469,49 +476,59 @@ def _fly(
     finally:
         if bar is not None:
             bar.close()
-    wall = time.perf_counter() - wall0 if wall0 is not None else 0.0
-    st = sim.stats
-    stats: dict[str, Any] = {
-        "steps": int(st[Stat.STEPS]),
-        "saturated_steps": int(st[Stat.SATURATED_STEPS]),
-        "max_abs_yaw": float(st[Stat.MAX_ABS_YAW]),
-        "peak_thrust": float(st[Stat.PEAK_THRUST]),
-        "ft_held": int(st[Stat.HELD]),
-        "max_tilt": float(st[Stat.MAX_TILT]),
-        "bound_steps": int(st[Stat.BOUND_STEPS]),
-        "max_bound_violation": float(st[Stat.MAX_BOUND_VIOLATION]),
-        "envelope_m": sim.envelope_m,
-        "alloc_time_sum": sim.alloc_time_sum,
-        "alloc_time_max": sim.alloc_time_max,
-    }
-    # Keep the last step, unless the run stopped inside one (an exception, Ctrl-C): that
-    # step's signals are only partly written, so the log ends at the last logged step.
-    stopped_inside = (ExitStatus.ERROR, ExitStatus.INTERRUPTED, ExitStatus.TERMINATED)
-    if sim.steps_taken > 0 and status not in stopped_inside:
-        rec = sim.record()
-        if log.i == 0 or log.a["t"][log.i - 1] != rec.t:
-            log.append(rec)
-    stats["sim_time"] = sim.plant.t
-    q_end = sim.plant.q
-    stats["final_error"] = (
-        float(np.linalg.norm(q_end[:3] - sim.goal)) if np.all(np.isfinite(q_end)) else float("nan")
-    )
-    arrays = log.arrays()
-    arrays["goal"] = sim.goal
-    summary = summarize(sc, n, arrays, stats, status, wall)
-    summary["compile_time_s"] = compiling.seconds
-    summary["compile_tier"] = jit.TIER  # docs/performance.md, "Cold start"
-    summary["fault_events"] = [{"t": e.t, "event": e.description} for e in sim.faults.events]
-    summary["loop"] = sim.describe()
-    if sim.estimation is not None:  # docs/estimation.md section 6
-        summary["estimation"] = sim.estimation.report(arrays, sim.am.geometry)
-    try:  # a diagnostic: it must never cost the run its results
-        summary["feasibility"] = feasibility_report(sc, sim.am)
-    except Exception as exc:
-        summary["feasibility"] = {"error": f"{type(exc).__name__}: {exc}"}
-    if crash is not None:
-        summary["exit_status"] = f"{ExitStatus.ERROR}: {type(crash).__name__}: {crash}"
-    out = _write_results(rd, summary, arrays, finish) if rd is not None else None
+
+    def results() -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """The run's summary and log arrays (called where a signal waits: see below)."""
+        wall = time.perf_counter() - wall0 if wall0 is not None else 0.0
+        st = sim.stats
+        stats: dict[str, Any] = {
+            "steps": int(st[Stat.STEPS]),
+            "saturated_steps": int(st[Stat.SATURATED_STEPS]),
+            "max_abs_yaw": float(st[Stat.MAX_ABS_YAW]),
+            "peak_thrust": float(st[Stat.PEAK_THRUST]),
+            "ft_held": int(st[Stat.HELD]),
+            "max_tilt": float(st[Stat.MAX_TILT]),
+            "bound_steps": int(st[Stat.BOUND_STEPS]),
+            "max_bound_violation": float(st[Stat.MAX_BOUND_VIOLATION]),
+            "envelope_m": sim.envelope_m,
+            "alloc_time_sum": sim.alloc_time_sum,
+            "alloc_time_max": sim.alloc_time_max,
+        }
+        # Keep the last step, unless the run stopped inside one (an exception, Ctrl-C): that
+        # step's signals are only partly written, so the log ends at the last logged step.
+        stopped_inside = (ExitStatus.ERROR, ExitStatus.INTERRUPTED, ExitStatus.TERMINATED)
+        if sim.steps_taken > 0 and status not in stopped_inside:
+            rec = sim.record()
+            if log.i == 0 or log.a["t"][log.i - 1] != rec.t:
+                log.append(rec)
+        stats["sim_time"] = sim.plant.t
+        q_end = sim.plant.q
+        stats["final_error"] = (
+            float(np.linalg.norm(q_end[:3] - sim.goal))
+            if np.all(np.isfinite(q_end))
+            else float("nan")
+        )
+        arrays = log.arrays()
+        arrays["goal"] = sim.goal
+        summary = summarize(sc, n, arrays, stats, status, wall)
+        summary["compile_time_s"] = compiling.seconds
+        summary["compile_tier"] = jit.TIER  # docs/performance.md, "Cold start"
+        summary["fault_events"] = [{"t": e.t, "event": e.description} for e in sim.faults.events]
+        summary["loop"] = sim.describe()
+        if sim.estimation is not None:  # docs/estimation.md section 6
+            summary["estimation"] = sim.estimation.report(arrays, sim.am.geometry)
+        summary["feasibility"] = feasibility
+        if crash is not None:
+            summary["exit_status"] = f"{ExitStatus.ERROR}: {type(crash).__name__}: {crash}"
+        return summary, arrays
+
+    # The flight is over: from here a signal waits until summary.json and log.npz are
+    # written (_write_results builds them inside its deferred block).
+    if rd is not None:
+        out, summary, arrays = _write_results(rd, results, finish)
+    else:
+        out = None
+        summary, arrays = results()
     if crash is not None:
         raise RunFailedError(
             f"the run stopped with {type(crash).__name__}: {crash}"
@@ -524,18 +541,21 @@ def _fly(
 
 def _write_results(
     rd: RunDirectory,
-    summary: dict[str, Any],
-    arrays: dict[str, np.ndarray],
+    results: Callable[[], tuple[dict[str, Any], dict[str, np.ndarray]]],
     finish: Callable[[Path], None] | None,
-) -> Path:
-    """Write summary.json (small and vital: first), then log.npz; run ``finish``; commit.
+) -> tuple[Path, dict[str, Any], dict[str, np.ndarray]]:
+    """Build the results; write summary.json (small and vital: first), then log.npz; commit.
 
-    Signals wait until the files are written. A file that cannot be written (a full disk) does
-    not stop the others; the directory is then moved into place marked ``INCOMPLETE`` and a
-    :class:`RunFailedError` says, in one line, what is missing.
+    Returns the run directory, the summary and the arrays; ``finish`` (the plots) runs between
+    the writes and the commit. Signals wait until the results are built and the files written:
+    a signal between the flight and its files would otherwise leave the work directory
+    behind. A file that cannot be written (a full disk) does not stop the others; the
+    directory is then moved into place marked ``INCOMPLETE`` and a :class:`RunFailedError`
+    says, in one line, what is missing.
     """
     failed: list[tuple[str, OutputError]] = []
     with deferred_signals():
+        summary, arrays = results()
         for name, write in (
             ("summary.json", lambda p: write_json(p, summary)),
             ("log.npz", lambda p: write_npz(p, arrays)),
@@ -569,7 +589,7 @@ def _write_results(
         )
     if interrupted is not None:
         raise interrupted
-    return out
+    return out, summary, arrays
 
 
 __all__ = [
