@@ -75,6 +75,9 @@ def scenario(urdf: Path, allocator: str, solver: str, seconds: float, heavy: boo
     sc = replace_field(sc, "urdf", str(urdf))
     sc = replace_field(sc, "duration", seconds)
     sc = replace_field(sc, "controller.thrust_law", "feedforward")
+    # The gains as written: the tuned preset's payload scaling is for its own 3 drones and
+    # over-scales an n-drone polygon by about n / 3 (it diverges from n = 12; issue note).
+    sc = replace_field(sc, "controller.gain_scaling", "none")
     sc = replace_field(sc, "allocator.type", allocator)
     sc = replace_field(sc, "allocator.solver", solver)
     if heavy:

@@ -262,9 +262,11 @@ class Simulation:
         self._drone_plugins: list[Any] | None = None
         if not builtin_controller:
             self._drone_plugins = self._make_controllers(c.type)
-        self._fast = (
-            alloc if self._drone_plugins is None and alloc in (ALLOC_PINV, ALLOC_QP) else -1
-        )
+        # A run with on-line estimation steps in parts (the estimation stage between them):
+        # compiling that stage into the whole-step kernels would make every first run pay
+        # for it (docs/performance.md, "Cold start").
+        whole = self._drone_plugins is None and sc.estimation.type == "none"
+        self._fast = alloc if whole and alloc in (ALLOC_PINV, ALLOC_QP) else -1
         self.views: dict[Seg, FloatArray] = {seg: V(seg) for seg in Seg}
         self.stats = self.views[Seg.STATS]
         # on-line payload estimation (estimation:), and its feedback after each step

@@ -6,11 +6,11 @@ order. The run loop (:mod:`ct_pin.sim.loop`) calls, per control step, around Pin
 ``aba`` (before) and the integrator (after):
 
 - :func:`step_pinv` or :func:`step_qp`: the whole step in one call when the allocation and
-  the drones' controllers are built in (the common case);
+  the drones' controllers are built in and nothing is estimated (the common case);
 - otherwise the parts, with a Python allocator or per-drone controller in between:
   :func:`sense` -> allocation (:func:`allocate_pinv`, :func:`allocate_qp` or Python) ->
-  :func:`control_drones` (built-in controllers), or :func:`prepare_readings` -> Python
-  controllers -> :func:`apply_commands`.
+  :func:`estimate_payload` (with ``estimation:``) -> :func:`control_drones` (built-in
+  controllers), or :func:`prepare_readings` -> Python controllers -> :func:`apply_commands`.
 
 Stages, in order (paper equations in brackets):
 
@@ -342,8 +342,6 @@ def step_pinv(
     """A whole control step with the pseudo-inverse and the built-in drone controllers."""
     sense(q, v, a, buf, off, flags)
     allocate_pinv(buf, off, flags)
-    if flags[Flag.ESTIMATION]:
-        estimate_payload(q, v, a, buf, off, flags)
     control_drones(buf, off, flags, fext)
 
 
@@ -374,8 +372,6 @@ def step_qp(
         buf, off, flags, rows, limits, drone, params, ws_f, ws_i, ws_b, scratch, thrusts,
         active, info,
     )  # fmt: skip
-    if flags[Flag.ESTIMATION]:
-        estimate_payload(q, v, a, buf, off, flags)
     control_drones(buf, off, flags, fext)
     return status
 
