@@ -300,7 +300,46 @@ class _Rls:
         )
 
 
-class CentralisedRLS:
+class _RlsEstimator:
+    """What both estimators share: the RLS, the mounts, the work arrays, ``update``/``estimate``.
+
+    A subclass adds one sample in :meth:`add`; :meth:`update` adds and solves.
+    """
+
+    def __init__(
+        self, geometry: AssemblyGeometry, parameters: str, forgetting: float, prior_weight: float
+    ) -> None:
+        self._rls = _Rls(geometry, parameters, forgetting, prior_weight)
+        self.p_body_mounts = np.array([d.p_body_sensor for d in geometry.drones])
+        self._at_mount = np.zeros((geometry.n, 6))
+        self._at_origin = np.zeros(6)
+
+    def add(
+        self,
+        motion: PayloadMotion,
+        wrenches_world: FloatArray,
+        wrenches_des_world: FloatArray | None = None,
+    ) -> None:
+        """Add one sample without solving (:meth:`estimate` solves)."""
+        raise NotImplementedError
+
+    def update(
+        self,
+        t: float,
+        motion: PayloadMotion,
+        wrenches_world: FloatArray,
+        wrenches_des_world: FloatArray | None = None,
+    ) -> PayloadEstimate:
+        """Add one sample (:meth:`add`, whose arguments these are; ``t`` in s) and solve."""
+        self.add(motion, wrenches_world, wrenches_des_world)
+        return self._rls.estimate(t)
+
+    def estimate(self, t: float) -> PayloadEstimate:
+        """The estimate from the samples so far."""
+        return self._rls.estimate(t)
+
+
+class CentralisedRLS(_RlsEstimator):
     """Recursive least squares on the summed contact wrench (a system with communication).
 
     ``sum_i G_i F_i = Y theta``: every drone's reading moved to B's origin and summed, against
@@ -322,28 +361,7 @@ class CentralisedRLS:
         forgetting: float = 1.0,
         prior_weight: float = 0.0,
     ) -> None:
-        self._rls = _Rls(geometry, parameters, forgetting, prior_weight)
-        self.p_body_mounts = np.array([d.p_body_sensor for d in geometry.drones])
-        self._at_mount = np.zeros((geometry.n, 6))
-        self._at_origin = np.zeros(6)
-
-    def update(
-        self,
-        t: float,
-        motion: PayloadMotion,
-        wrenches_world: FloatArray,
-        wrenches_des_world: FloatArray | None = None,
-    ) -> PayloadEstimate:
-        """Add one sample and solve.
-
-        Args:
-            t: time (s).
-            motion: the payload's motion at ``t``.
-            wrenches_world: every drone's contact wrench at its mount, world (N, N m), (n, 6).
-            wrenches_des_world: unused (the interface's allocated wrenches).
-        """
-        self.add(motion, wrenches_world, wrenches_des_world)
-        return self._rls.estimate(t)
+        super().__init__(geometry, parameters, forgetting, prior_weight)
 
     def add(
         self,
@@ -351,16 +369,18 @@ class CentralisedRLS:
         wrenches_world: FloatArray,
         wrenches_des_world: FloatArray | None = None,
     ) -> None:
-        """Add one sample without solving (:meth:`estimate` solves)."""
+        """Add one sample without solving (:meth:`estimate` solves).
+
+        Args:
+            motion: the payload's motion.
+            wrenches_world: every drone's contact wrench at its mount, world (N, N m), (n, 6).
+            wrenches_des_world: unused (the interface's allocated wrenches).
+        """
         wrenches_to_body(
             motion.R_world_body, np.ascontiguousarray(wrenches_world, dtype=np.float64),
             self.p_body_mounts, self._at_mount, self._at_origin,
         )  # fmt: skip
         self._rls.add(self._rls.regressor(motion), self._at_origin)
-
-    def estimate(self, t: float) -> PayloadEstimate:
-        """The estimate from the samples so far."""
-        return self._rls.estimate(t)
 
 
 #: The decentralised laws (``docs/estimation.md`` section 2): what drone i assumes of the
@@ -390,7 +410,7 @@ def share_maps(geometry: AssemblyGeometry, K_body: FloatArray | None = None) -> 
     return np.stack([K[6 * i : 6 * i + 6] @ T_inv for i in range(n)])
 
 
-class DecentralisedEstimator:
+class DecentralisedEstimator(_RlsEstimator):
     """Drone i's estimator: its own F/T reading and the broadcast state, no inter-drone data.
 
     Drone i reads only its own contact wrench F_i. Every drone can compute every drone's
@@ -425,34 +445,12 @@ class DecentralisedEstimator:
     ) -> None:
         if law not in DECENTRALISED_LAWS:
             raise ValueError(f"law must be one of {DECENTRALISED_LAWS}, got {law!r}")
+        super().__init__(geometry, parameters, forgetting, prior_weight)
         self.index = index
         self.law = law
-        self._rls = _Rls(geometry, parameters, forgetting, prior_weight)
         A = share_maps(geometry)[index] if share_map is None else np.asarray(share_map)
         self.share_map = np.ascontiguousarray(A, dtype=np.float64)
-        self.p_body_mounts = np.array([d.p_body_sensor for d in geometry.drones])
         self._assumed = np.zeros((geometry.n, 6))
-        self._at_mount = np.zeros((geometry.n, 6))
-        self._at_origin = np.zeros(6)
-
-    def update(
-        self,
-        t: float,
-        motion: PayloadMotion,
-        wrenches_world: FloatArray,
-        wrenches_des_world: FloatArray | None = None,
-    ) -> PayloadEstimate:
-        """Add one sample and solve.
-
-        Args:
-            t: time (s).
-            motion: the broadcast motion at ``t``.
-            wrenches_world: this drone's own contact wrench at its mount, world (N, N m), (6,).
-            wrenches_des_world: every drone's allocated wrench F^d at its mount, world,
-                (n, 6) (required by ``like_me``).
-        """
-        self.add(motion, wrenches_world, wrenches_des_world)
-        return self._rls.estimate(t)
 
     def add(
         self,
@@ -460,7 +458,14 @@ class DecentralisedEstimator:
         wrenches_world: FloatArray,
         wrenches_des_world: FloatArray | None = None,
     ) -> None:
-        """Add one sample without solving."""
+        """Add one sample without solving (:meth:`estimate` solves).
+
+        Args:
+            motion: the broadcast motion.
+            wrenches_world: this drone's own contact wrench at its mount, world (N, N m), (6,).
+            wrenches_des_world: every drone's allocated wrench F^d at its mount, world,
+                (n, 6) (required by ``like_me``).
+        """
         i = self.index
         own = np.asarray(wrenches_world, dtype=np.float64).reshape(6)
         Y = self._rls.regressor(motion)
@@ -481,10 +486,6 @@ class DecentralisedEstimator:
                 self._at_mount[:1], self._at_origin,
             )  # fmt: skip
             self._rls.add(self.share_map @ Y, self._at_mount[0])
-
-    def estimate(self, t: float) -> PayloadEstimate:
-        """The estimate from the samples so far."""
-        return self._rls.estimate(t)
 
 
 def decentralised_estimators(
