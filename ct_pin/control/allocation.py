@@ -402,6 +402,10 @@ class _AllocationModel:
         self.box_index = np.concatenate(index) if index else np.zeros(0, dtype=np.intp)
         self.box_bound = np.concatenate(bound) if bound else np.zeros(0)
 
+    def thrust_map(self) -> FloatArray:
+        """``[A_i | C_i]`` per drone, shape (n, 4, 9) (:func:`implied_thrust_map`)."""
+        return np.concatenate([self.A3, self.C.reshape(self.n, 4, 3)], axis=2)
+
     @property
     def nv(self) -> int:
         """Number of QP variables."""
@@ -492,8 +496,7 @@ def implied_thrust_map(geometry: AssemblyGeometry, limits: AllocationLimits) -> 
     ``F_i^B`` (payload axes, at its mount) and world up in payload axes ``z_B = R^T e_z``
     (section 3 of ``docs/allocation.md``); the same map every built-in allocator uses.
     """
-    model = _AllocationModel(geometry, limits)
-    return np.concatenate([model.A3, model.C.reshape(geometry.n, 4, 3)], axis=2)
+    return _AllocationModel(geometry, limits).thrust_map()
 
 
 #: A mount counts as tilted when its thrust axis leaves the payload's z by more than this
@@ -647,6 +650,10 @@ class Allocator(abc.ABC):
         self.limits = limits
         self._model = _AllocationModel(geometry, limits)
         self._effectiveness = np.ones((geometry.n, 4))
+
+    def implied_thrust_map(self) -> FloatArray:
+        """This allocator's ``[A_i | C_i]`` per drone, (n, 4, 9) (:func:`implied_thrust_map`)."""
+        return self._model.thrust_map()
 
     @property
     def effectiveness(self) -> FloatArray:

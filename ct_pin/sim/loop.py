@@ -31,6 +31,7 @@ from ct_pin.control.allocation import (
     BOUND_TOL,
     STRUCTURED,
     AllocationLimits,
+    Allocator,
     PinvAllocator,
     QpAllocator,
     WeightedPinvAllocator,
@@ -381,6 +382,8 @@ class Simulation:
         The allocator's own model where it has one, else (plug-ins) one built from the
         believed geometry and the scenario's limits.
         """
+        if isinstance(self.allocator, Allocator):
+            return self.allocator.implied_thrust_map()
         limits = getattr(self.allocator, "limits", None)
         if not isinstance(limits, AllocationLimits):
             limits = allocation_limits(self.sc, self.controllers, self.geometry)
