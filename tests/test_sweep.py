@@ -434,3 +434,42 @@ def test_a_custom_rule_file_is_identified_by_its_content_not_its_path(tmp_path: 
         assert str(tmp_path) not in json.dumps(ident) and "rules_sha256" in ident
         ids.append(ident)
     assert ids[0] == ids[1]
+
+
+def test_the_ctrl_c_traceback_filter_drops_only_distributed_sync_cancel() -> None:
+    """distributed's ``sync`` logs a NameError from its ``cancel`` when Ctrl-C lands early.
+
+    The filter the sweep installs on tornado's logger must drop that record (a user who
+    pressed Ctrl-C would read a traceback) and keep every other error it logs.
+    """
+    import logging
+    import sys
+
+    from ct_pin.experiments.sweep.execute import _SYNC_CANCEL_FILTER
+
+    def record_of(source: str, filename: str) -> logging.LogRecord:
+        namespace: dict[str, Any] = {}
+        exec(compile(source, filename, "exec"), namespace)
+        try:
+            namespace["cancel"]()
+        except Exception:
+            exc_info = sys.exc_info()
+        return logging.LogRecord(
+            "tornado.application",
+            logging.ERROR,
+            filename,
+            1,
+            "Exception in callback",
+            None,
+            exc_info,
+        )
+
+    # the shape of distributed.utils.sync.<locals>.cancel before `future` is bound
+    the_bug = "def cancel():\n    if future is not None:\n        future.cancel()\n"
+    assert not _SYNC_CANCEL_FILTER.filter(record_of(the_bug, "/x/distributed/utils.py"))
+    # the same error in someone else's code, another error in distributed: kept
+    assert _SYNC_CANCEL_FILTER.filter(record_of(the_bug, "/x/mine/utils.py"))
+    other = "def cancel():\n    raise RuntimeError('future')\n"
+    assert _SYNC_CANCEL_FILTER.filter(record_of(other, "/x/distributed/utils.py"))
+    plain = logging.LogRecord("tornado.application", logging.ERROR, "f", 1, "m", None, None)
+    assert _SYNC_CANCEL_FILTER.filter(plain)

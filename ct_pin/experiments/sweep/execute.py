@@ -206,6 +206,32 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+class _DropSyncCancelNameError:
+    """Drop the one traceback distributed's ``sync`` logs when Ctrl-C lands too early.
+
+    ``distributed.utils.sync`` schedules ``cancel()`` on the event loop when a
+    KeyboardInterrupt interrupts its wait; if the wait began before the coroutine bound
+    ``future``, ``cancel`` raises ``NameError`` and tornado logs it with a traceback
+    (distributed 2026.11). Nothing is lost (the run is being cancelled anyway), but a user
+    who pressed Ctrl-C would read a traceback. Only that record is dropped.
+    """
+
+    def filter(self, record: Any) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if not isinstance(exc, NameError) or "'future'" not in str(exc):
+            return True
+        tb = exc.__traceback__
+        while tb is not None and tb.tb_next is not None:
+            tb = tb.tb_next
+        code = tb.tb_frame.f_code if tb is not None else None
+        return not (
+            code is not None and code.co_name == "cancel" and "distributed" in code.co_filename
+        )
+
+
+_SYNC_CANCEL_FILTER = _DropSyncCancelNameError()
+
+
 def _close(client: Any, cluster: Any) -> None:
     with contextlib.suppress(Exception):
         client.close(timeout=10)
@@ -368,8 +394,16 @@ def _execute(
     def task(p: Point) -> dict[str, Any]:
         return make_task(p, logs, cache)
 
+    import logging
+
+    tornado_log = logging.getLogger("tornado.application")
+    tornado_log.addFilter(_SYNC_CANCEL_FILTER)  # removed in the ``finally`` below
     t_start = time.perf_counter()
-    client, cluster, where = _start_client(workers, scheduler)
+    try:
+        client, cluster, where = _start_client(workers, scheduler)
+    except BaseException:
+        tornado_log.removeFilter(_SYNC_CANCEL_FILTER)
+        raise
     sess["backend"] = where
     token = uuid.uuid4().hex[:8]
     futures: dict[str, tuple[Any, Point]] = {}
@@ -454,3 +488,4 @@ def _execute(
         if bar is not None:
             bar.close()
         _close(client, cluster)
+        tornado_log.removeFilter(_SYNC_CANCEL_FILTER)
