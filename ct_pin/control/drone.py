@@ -378,11 +378,15 @@ def process_readings(
             n_held += 1
     if alpha != 0.0:
         if started[0] == 0.0:
-            filtered[:, :] = used
+            for i in range(n):  # loops, not a slice copy (docs/performance.md, "Cold start")
+                for k in range(6):
+                    filtered[i, k] = used[i, k]
             started[0] = 1.0
         else:
             for i in range(n):
                 for k in range(6):
                     filtered[i, k] += alpha * (used[i, k] - filtered[i, k])
-        used[:, :] = filtered
+        for i in range(n):
+            for k in range(6):
+                used[i, k] = filtered[i, k]
     return n_held

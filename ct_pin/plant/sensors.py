@@ -194,8 +194,10 @@ def measure_readings(
             for r in range(3):
                 out[i, r] = R[r, 0] * rd[0] + R[r, 1] * rd[1] + R[r, 2] * rd[2]
                 out[i, 3 + r] = R[r, 0] * rd[3] + R[r, 1] * rd[4] + R[r, 2] * rd[5]
-    else:
-        out[:, :] = F_world
+    else:  # element loops, not ``out[:, :] = F_world`` (docs/performance.md, "Cold start")
+        for i in range(n):
+            for k in range(6):
+                out[i, k] = F_world[i, k]
     for i in range(n):
         if dropout[i] != 0.0:
             for k in range(6):
@@ -208,5 +210,7 @@ def measure_readings(
                     previous[i, k] = out[i, k]
                     out[i, k] = x
         else:
-            previous[:, :] = out
+            for i in range(n):
+                for k in range(6):
+                    previous[i, k] = out[i, k]
             started[0] = 1.0

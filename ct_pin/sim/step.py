@@ -172,7 +172,8 @@ def _allocate_beliefs(buf: np.ndarray, off: np.ndarray, n: int) -> None:
     for i in range(n):
         object_wrench(R, ref_vel, acc, alpha, inertia[i], cg[i], gvec, fod[i])
         pinv_allocate(R, fod[i], rows[i], one)
-        fdes[i, :] = one[0]
+        for k in range(6):  # not ``fdes[i, :] = one[0]`` (docs/performance.md, "Cold start")
+            fdes[i, k] = one[0, k]
     _s(buf, off, Seg.UNALLOCATED)[:] = 0.0
 
 
