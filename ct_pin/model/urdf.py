@@ -53,6 +53,9 @@ if TYPE_CHECKING:
 _DRONE_RE = re.compile(r"^drone_(\d+)$")
 #: Names reserved for a drone's sensor and rotor frames: never part of the payload.
 _DRONE_PART_RE = re.compile(r"^drone_\d+_(ft|rotor_\d+)$")
+#: The one movable joint a payload may have: a prismatic rail carrying a moving mass (its child
+#: link and everything fixed below it; docs/urdf.md, "A moving mass").
+RAIL_JOINT = "payload_rail"
 XACRO_NS = "http://www.ros.org/wiki/xacro"
 #: A xacro argument's value as a scenario gives it (``urdf_args``); passed to xacro as text.
 UrdfArg = str | float | int | bool
@@ -660,6 +663,51 @@ def _merged(tree: _Tree, frame: str, links: list[str]) -> pin.Inertia | None:
 
 
 @dataclass(frozen=True)
+class Rail:
+    """A payload's moving mass: a body on the prismatic joint :data:`RAIL_JOINT`.
+
+    The rail coordinate ``s`` (m) is the mass's displacement along the rail axis from where the
+    file places it (``s = 0``: the joint's ``<origin>``, the position the rigid
+    :attr:`AssemblyModel.model` and the geometry freeze it in).
+
+    Attributes:
+        joint: the joint's name.
+        child: the moving mass's link (with everything fixed below it).
+        model: Pinocchio model of the assembly with the rail free: free-flyer root and the
+            prismatic joint (``nv == 7``, ``nq == 8``; ``q[7]`` is ``s``). The plant's.
+        axis_body: the rail's unit axis in the payload frame B.
+        lower: the joint's lower limit (m), from its ``<limit>``.
+        upper: its upper limit (m).
+        mass: the moving mass (kg).
+        p_body_mass: the moving mass's CoM in B at ``s = 0`` (m).
+        rigid_inertia: spatial inertia of the payload without the moving mass, in B.
+        mass_inertia: spatial inertia of the moving mass at ``s = 0``, in B.
+    """
+
+    joint: str
+    child: str
+    model: pin.Model
+    axis_body: FloatArray
+    lower: float
+    upper: float
+    mass: float
+    p_body_mass: FloatArray
+    rigid_inertia: pin.Inertia
+    mass_inertia: pin.Inertia
+
+    def payload_inertia(self, s: float) -> pin.Inertia:
+        """The whole payload's spatial inertia in B with the mass at rail position ``s`` (m)."""
+        moved = pin.SE3(np.eye(3), s * self.axis_body).act(self.mass_inertia)
+        return self.rigid_inertia + moved
+
+    def payload_cg(self, s: float) -> FloatArray:
+        """The whole payload's CG in B (m) with the mass at ``s`` (m): the true r_G, (3,)."""
+        m_r, m_m = float(self.rigid_inertia.mass), self.mass
+        p_m = self.p_body_mass + s * self.axis_body
+        return (m_r * np.asarray(self.rigid_inertia.lever) + m_m * p_m) / (m_r + m_m)
+
+
+@dataclass(frozen=True)
 class DroneFrames:
     """Pinocchio frame ids and placements of one drone.
 
@@ -687,7 +735,10 @@ class AssemblyModel:
         urdf_path: the file.
         source_format: ``urdf``, ``xacro`` or ``mjcf``.
         name: the robot name.
-        model: Pinocchio model of the whole rigid assembly (free-flyer root, ``nv == 6``).
+        model: Pinocchio model of the whole rigid assembly (free-flyer root, ``nv == 6``); with
+            a rail, the assembly with the moving mass frozen at ``s = 0``.
+        rail: the moving mass (:class:`Rail`, with the plant's 7-DoF model), or None for a
+            rigid payload.
         payload_model: Pinocchio model of the payload alone (for the object wrench, eq. 20).
         geometry: static geometry (pure numpy) for allocation and controllers.
         drone_frames: frame ids and placements per drone.
@@ -710,6 +761,10 @@ class AssemblyModel:
         spath = str(self.urdf_path)
         self.urdf_args = dict(urdf_args or {})
         self._urdf_root: ET.Element | None = None
+        self.rail_joint: _Joint | None = None
+        self.rail_links: tuple[str, ...] = ()
+        self.rail: Rail | None = None
+        full: pin.Model | None = None
         xacro_file = is_xacro(self.urdf_path)
         if self.urdf_args and not xacro_file:
             raise UrdfError(
@@ -760,13 +815,20 @@ class AssemblyModel:
                 model = _pinocchio(
                     lambda: pin.buildModelFromUrdf(spath, pin.JointModelFreeFlyer()), spath
                 )
-            if model.nv != 6:
+            if model.nv != 6 + (self.rail_joint is not None):
                 raise UrdfError("the assembly must be one rigid body (every joint fixed)", spath)
+            if self.rail_joint is not None:  # the plant's model; the rest sees s = 0, frozen
+                full = model
+                jid = full.getJointId(RAIL_JOINT)
+                model = pin.buildReducedModel(full, [jid], pin.neutral(full))
         self.name = tree.name
         self.model = model
         self.model.gravity = pin.Motion(np.array([0, 0, -gravity, 0, 0, 0]))
         self.data = self.model.createData()
         self._assemble(tree, gravity)
+        if full is not None:
+            full.gravity = self.model.gravity
+            self.rail = self._rail(tree, full)
 
     @classmethod
     def from_scenario(cls, sc: Scenario) -> AssemblyModel:
@@ -841,18 +903,42 @@ class AssemblyModel:
                         spath,
                         mount.element,
                     )
+            rails: list[_Joint] = []
             for j in parent_joint.values():
-                if j.type != "fixed":
+                if j.type == "fixed":
+                    continue
+                if j.name != RAIL_JOINT or j.type != "prismatic" or rails:
                     raise UrdfError(
-                        f"joint type is '{j.type}', expected 'fixed' "
-                        "(the assembly must be one rigid body)",
+                        f"joint type is '{j.type}', expected 'fixed': the assembly is one rigid "
+                        f"body, but for at most one prismatic joint named '{RAIL_JOINT}' (a "
+                        "moving mass on a rail, docs/urdf.md)",
                         spath,
                         j.element,
                     )
+                rails.append(j)
+            self.rail_joint = rails[0] if rails else None
 
         # The payload: every link reached from 'payload' without entering a drone.
         payload_links = tree.subtree("payload", stop=lambda c: bool(_DRONE_RE.match(c)))
         in_payload = set(payload_links)
+        rail = self.rail_joint if urdf else None
+        rail_links: list[str] = []
+        if rail is not None:  # the moving mass: the rail's child and everything fixed below it
+            if rail.parent not in in_payload:
+                raise UrdfError(
+                    f"the rail's parent '{rail.parent}' is not part of the payload: the rail "
+                    "must hang on 'payload' or a link fixed to it (docs/urdf.md)",
+                    spath,
+                    rail.element,
+                )
+            rail_links = tree.subtree(rail.child)
+            if not any(tree.links[name].inertia is not None for name in rail_links):
+                raise UrdfError(
+                    f"the moving mass '{rail.child}' needs an <inertial> with a positive mass",
+                    spath,
+                    rail.element,
+                )
+        on_rail = set(rail_links)
         for name in payload_links:
             if _DRONE_PART_RE.match(name):
                 j = parent_joint[name]
@@ -866,6 +952,13 @@ class AssemblyModel:
         drone_links: list[list[str]] = []
         for dn in drone_names:
             mount = parent_joint.get(dn)
+            if mount is not None and mount.parent in on_rail:
+                raise UrdfError(
+                    f"a drone must be mounted on the rigid part of the payload, not on the "
+                    f"moving mass below joint '{RAIL_JOINT}' (found parent '{mount.parent}')",
+                    spath,
+                    links[dn].element,
+                )
             if mount is None or mount.parent not in in_payload:
                 owner = "no parent" if mount is None else f"parent '{mount.parent}'"
                 raise UrdfError(
@@ -919,6 +1012,7 @@ class AssemblyModel:
                     )
         self.drone_names = drone_names
         self.payload_links = tuple(payload_links)
+        self.rail_links = tuple(rail_links)
         self.drone_links = tuple(tuple(s) for s in drone_links)
         self._payload_inertia(tree)  # before Pinocchio parses a URDF: its own words stay out
 
@@ -926,15 +1020,21 @@ class AssemblyModel:
         """The merged payload's spatial inertia in B; refused without mass or if singular."""
         spath = str(self.urdf_path)
         payload = _merged(tree, "payload", list(self.payload_links))
-        others = len(self.payload_links) - 1
-        what = "the payload" + (
-            f" (link 'payload' and the {others} links fixed to it)" * bool(others)
+        # The checks are on the rigid part (the payload without a moving mass): it alone must
+        # carry the mass and a positive definite inertia (the composite then does too).
+        rigid_links = [x for x in self.payload_links if x not in self.rail_links]
+        rigid = _merged(tree, "payload", rigid_links) if self.rail_links else payload
+        others = len(rigid_links) - 1
+        what = (
+            "the payload"
+            + (f" (link 'payload' and the {others} links fixed to it)" * bool(others))
+            + (" without its moving mass" if self.rail_links else "")
         )
-        if payload is None:
+        if rigid is None or payload is None:
             raise UrdfError(
                 f"{what} needs a positive mass: give it an <inertial>", spath, "link 'payload'"
             )
-        eig = np.linalg.eigvalsh(payload.inertia)
+        eig = np.linalg.eigvalsh(rigid.inertia)
         if not eig.min() > 1e-12 * max(1.0, float(eig.max())):
             raise UrdfError(
                 f"the inertia of {what} must be positive definite (every principal moment > 0 "
@@ -1016,6 +1116,55 @@ class AssemblyModel:
 
         self.payload_model = payload_only_model(self.payload_inertia, self.model.gravity)
         self.payload_data = self.payload_model.createData()
+
+    def _rail(self, tree: _Tree, full: pin.Model) -> Rail:
+        """The moving mass, from the XML and the 7-DoF model; both readings must agree."""
+        spath = str(self.urdf_path)
+        j = self.rail_joint
+        assert j is not None
+        jid = full.getJointId(j.name)
+        if full.parents[jid] != 1:
+            raise UrdfError(
+                "the rail must be the only joint between the payload and the moving mass",
+                spath,
+                j.element,
+            )
+        data = full.createData()
+        q = pin.neutral(full)
+        pin.forwardKinematics(full, data, q)
+        at0 = data.oMi[jid].copy()
+        q[7] = 1.0
+        pin.forwardKinematics(full, data, q)
+        axis = data.oMi[jid].translation - at0.translation  # the joint frame moves along it
+        moving = at0.act(full.inertias[jid])
+        rigid = _merged(
+            tree, "payload", [x for x in self.payload_links if x not in self.rail_links]
+        )
+        assert rigid is not None  # _payload_inertia refused a rigid part without mass
+        whole = rigid + moving
+        if not (
+            abs(whole.mass - self.payload_inertia.mass) < 1e-9 * max(1.0, whole.mass)
+            and np.allclose(whole.lever, self.payload_inertia.lever, atol=1e-9)
+            and np.allclose(whole.inertia, self.payload_inertia.inertia, atol=1e-9)
+        ):
+            raise UrdfError(
+                "the moving mass Pinocchio built differs from the links below the rail in the "
+                "XML: is everything below the rail fixed to its child link?",
+                spath,
+                j.element,
+            )
+        return Rail(
+            joint=j.name,
+            child=j.child,
+            model=full,
+            axis_body=axis / np.linalg.norm(axis),
+            lower=float(full.lowerPositionLimit[7]),
+            upper=float(full.upperPositionLimit[7]),
+            mass=float(moving.mass),
+            p_body_mass=np.array(moving.lever),
+            rigid_inertia=rigid,
+            mass_inertia=moving,
+        )
 
     # ------------------------------------------------------------------ checks
     def _check_mass_properties(self) -> None:
