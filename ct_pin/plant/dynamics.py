@@ -217,28 +217,35 @@ def _ad_half(th: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
 def rkmk_stage(stage: int, h: float, v: np.ndarray, k: np.ndarray, ws: np.ndarray) -> None:
     """The arithmetic of one Runge-Kutta-Munthe-Kaas stage (see ``Plant._integrate_rk4``).
 
-    ``ws`` (9, 6) rows: 0 theta (tangent vector at q of the next stage), 1 the next stage's
+    ``ws`` (9, nv) rows: 0 theta (tangent vector at q of the next stage), 1 the next stage's
     velocity, 2 d2, 3 d3, 4 k1, 5 k2, 6 k3, 7 the final tangent increment, 8 the new velocity.
-    ``k`` is the acceleration (``pin.aba``) of the stage just evaluated (1-4).
+    ``k`` is the acceleration (``pin.aba``) of the stage just evaluated (1-4). The first six
+    components are the free flyer's (SE(3), with the bracket term); any further ones (a
+    moving mass's rail, ``ct_pin.plant.rail``) are Euclidean: their bracket is zero.
     """
+    nv = v.shape[0]
     if stage == 1:
         c = 0.5 * h
-        for j in range(6):
+        for j in range(nv):
             ws[4, j] = k[j]
             ws[0, j] = c * v[j]
             ws[1, j] = v[j] + c * k[j]
     elif stage == 2 or stage == 3:
         _ad_half(ws[0], ws[1], ws[stage])  # d2 or d3
+        for j in range(6, nv):
+            ws[stage, j] = ws[1, j]
         c = 0.5 * h if stage == 2 else h
-        for j in range(6):
+        for j in range(nv):
             ws[3 + stage, j] = k[j]
             ws[0, j] = c * ws[stage, j]
             ws[1, j] = v[j] + c * k[j]
     else:
-        d4 = np.empty(6)
+        d4 = np.empty(nv)
         _ad_half(ws[0], ws[1], d4)
+        for j in range(6, nv):
+            d4[j] = ws[1, j]
         c = h / 6.0
-        for j in range(6):
+        for j in range(nv):
             ws[7, j] = c * (v[j] + 2.0 * (ws[2, j] + ws[3, j]) + d4[j])
             ws[8, j] = v[j] + c * (ws[4, j] + 2.0 * (ws[5, j] + ws[6, j]) + k[j])
 
