@@ -445,6 +445,52 @@ class EstimationConfig:
 
 
 @dataclass(frozen=True)
+class RailConfig:
+    """The prescribed motion of a payload's moving mass (docs/estimation.md, "Moving CG").
+
+    Needs a URDF with a rail (a prismatic joint ``payload_rail``, docs/urdf.md); a rail
+    without ``motion`` stays locked where the file places it. Positions are the mass's along
+    the rail axis from there (the rail coordinate s), not the payload CG's.
+
+    Attributes:
+        motion: ``none`` (locked at s = 0), ``ramp`` (from 0 to ``distance`` at ``speed``,
+            accelerating and braking at ``acceleration``) or ``sine`` (a slosh-like
+            oscillation between 0 and ``distance``, ``s = distance (1 - cos(2 pi t' /
+            period)) / 2``, t' the time since ``start``).
+        distance: the ramp's travel, the sine's peak-to-peak (m, signed along the axis).
+        speed: the ramp's cruise speed (m/s).
+        acceleration: the ramp's acceleration and braking (m/s^2).
+        period: the sine's period (s).
+        start: when the motion starts (s).
+    """
+
+    motion: Literal["none", "ramp", "sine"] = "none"
+    distance: float = 0.0
+    speed: Pos = 0.02
+    acceleration: Pos = 0.2
+    period: Pos = 2.0
+    start: NonNeg = 0.0
+
+    def __post_init__(self) -> None:
+        if self.motion != "none" and self.distance == 0.0:
+            raise InvalidError(
+                "distance",
+                f"a {self.motion} motion needs a non-zero distance (m along the rail axis)",
+            )
+
+
+@dataclass(frozen=True)
+class PayloadConfig:
+    """What the payload does inside itself (its mass properties are the URDF's).
+
+    Attributes:
+        rail: the prescribed motion of its moving mass, if the URDF has one.
+    """
+
+    rail: RailConfig = field(default_factory=RailConfig)
+
+
+@dataclass(frozen=True)
 class LimitsConfig:
     """When a run is stopped as diverged, and the workspace goals must lie in.
 
@@ -497,6 +543,7 @@ class Scenario:
         fault_detection: whether the allocator learns of rotor faults, and how late.
         belief: the controllers' belief of the payload (model mismatch).
         estimation: on-line estimation of the payload's mass and CG (and its feedback).
+        payload: a moving mass's prescribed motion (a URDF with a rail).
     """
 
     name: str = "scenario"
@@ -518,6 +565,7 @@ class Scenario:
     fault_detection: FaultDetection = field(default_factory=FaultDetection)
     belief: BeliefConfig = field(default_factory=BeliefConfig)
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
+    payload: PayloadConfig = field(default_factory=PayloadConfig)
     source: str = schema.internal_field("")
     """The file it was loaded from (not a YAML key)."""
 

@@ -211,7 +211,8 @@ class OnlineEstimation:
         Args:
             log: the run's log arrays (``estimate_mass``, ``estimate_cg``,
                 ``estimate_condition``; a centralised bank's single estimate in every column).
-            truth: the URDF's assembly (the true payload).
+            truth: the true payload at the end of the run (the URDF's; with a moving mass,
+                its CG where the mass ended, ``Simulation.true_geometry``).
         """
         cfg = self.cfg
         k = self.k

@@ -51,6 +51,7 @@ from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.urdf import AssemblyModel
 from ct_pin.plant.dynamics import Motors, Plant, RotorParams
+from ct_pin.plant.rail import RailMotion, RailPlant
 from ct_pin.plant.sensors import FtNoise, FtSensors
 from ct_pin.signals import ObjectState
 from ct_pin.sim import step as S  # noqa: N812 - the compiled step
@@ -153,6 +154,34 @@ def belief_geometry(
     return believed, pin.Inertia(mass, cg.copy(), geo.payload_inertia_cg.copy())
 
 
+def rail_motion(sc: Scenario, am: AssemblyModel) -> RailMotion | None:
+    """The moving mass's prescribed motion (``payload.rail``); None for a rigid payload.
+
+    Raises:
+        ConfigError: a motion for a URDF without a rail, or one that leaves the rail's limits.
+    """
+    rc = sc.payload.rail
+    if am.rail is None:
+        if rc.motion != "none":
+            raise ConfigError(
+                f"is {rc.motion!r}, but {am.urdf_path.name} has no rail (a prismatic joint "
+                "'payload_rail' carrying a moving mass, docs/urdf.md)",
+                sc.source or None,
+                "payload.rail.motion",
+            )
+        return None
+    motion = RailMotion.from_config(rc)
+    lo, hi = motion.span
+    if lo < am.rail.lower - 1e-12 or hi > am.rail.upper + 1e-12:
+        raise ConfigError(
+            f"moves the mass over [{lo:g}, {hi:g}] m, beyond the limits [{am.rail.lower:g}, "
+            f"{am.rail.upper:g}] m of joint '{am.rail.joint}' in {am.urdf_path.name}",
+            sc.source or None,
+            "payload.rail.distance",
+        )
+    return motion
+
+
 class Simulation:
     """All the parts of one scenario on one packed state, ready to step.
 
@@ -194,13 +223,15 @@ class Simulation:
             V(Seg.MOTOR), V(Seg.MOTOR_THRUST), V(Seg.ACTUAL_THRUST), V(Seg.EFFECTIVENESS),
             V(Seg.STUCK),
         )  # fmt: skip
-        self.plant = Plant(
-            am,
-            RotorParams(r.thrust_min, r.thrust_max, r.drag_coefficient, r.time_constant),
-            sc.sim_dt,
-            sc.integrator,
-            motors,
+        rotor_params = RotorParams(r.thrust_min, r.thrust_max, r.drag_coefficient, r.time_constant)
+        #: the moving mass's motion (payload.rail), None for a rigid payload
+        self.rail = rail_motion(sc, am)
+        self.plant: Plant = (
+            Plant(am, rotor_params, sc.sim_dt, sc.integrator, motors)
+            if self.rail is None
+            else RailPlant(am, rotor_params, sc.sim_dt, sc.integrator, motors, self.rail)
         )
+        self._rail_s = 0.0  # the rail position at the start of the last step (m)
         s = sc.sensors
         self.rng = np.random.default_rng(sc.seed)
         self.sensors = FtSensors(
@@ -487,7 +518,11 @@ class Simulation:
         self.t = t = p.t
         if t >= self.faults.next_time:
             self.faults.update(t)
-        a = pin.aba(p.model, p.data, q, v, p.tau0, p.fext)
+        if self.rail is None:
+            a = pin.aba(p.model, p.data, q, v, p.tau0, p.fext)
+        else:  # the payload's acceleration with the mass moving on its rail
+            a = p.acceleration()
+            self._rail_s = p.rail_q  # type: ignore[attr-defined]
         buf, off, flags, fext = self.buf, self.off, self.flags, p.fext_vector
         if self._draws:
             self.rng.standard_normal(out=self.views[Seg.NOISE])
@@ -619,4 +654,14 @@ class Simulation:
             desired_yaw=float(w[Seg.GOAL_YAW][0]),
             estimate_theta=None if est is None else w[Seg.EST_THETA][: est.k],
             estimate_condition=None if est is None else w[Seg.EST_EXCITATION][: est.k, 0],
+            rail_position=None if self.rail is None else self._rail_s,
+            cg_true=None if self.am.rail is None else self.am.rail.payload_cg(self._rail_s),
         )
+
+    def true_geometry(self) -> AssemblyGeometry:
+        """The payload as it is now (the URDF's; with a moving mass, its CG where the mass is)."""
+        rail = self.am.rail
+        if rail is None:
+            return self.am.geometry
+        s = self.plant.rail_q  # type: ignore[attr-defined]
+        return dataclasses.replace(self.am.geometry, p_body_cg=rail.payload_cg(s), _cache={})

@@ -76,6 +76,10 @@ class StepRecord:
     centralised estimator, n for a decentralised bank); None without ``estimation:``."""
     estimate_condition: FloatArray | None = None
     """Their information matrices' condition numbers, (k,); None without ``estimation:``."""
+    rail_position: float | None = None
+    """A moving mass's rail position s (m); None for a rigid payload."""
+    cg_true: FloatArray | None = None
+    """The payload's true CG in B with the mass there (m), (3,); None for a rigid payload."""
 
 
 @dataclass(frozen=True)
@@ -263,6 +267,25 @@ ESTIMATE_LOG_ARRAYS: dict[str, LogArray] = {
     ),
 }
 
+#: The arrays a payload with a moving mass adds to ``log.npz`` (a URDF with a rail; absent
+#: for a rigid payload), to compare the estimates with.
+RAIL_LOG_ARRAYS: dict[str, LogArray] = {
+    "rail_position": LogArray(
+        (_T,),
+        "m",
+        "rail axis",
+        "the moving mass",
+        "rail position s of the moving mass (payload.rail; 0: where the URDF places it)",
+    ),
+    "cg_true": LogArray(
+        (_T, "axis"),
+        "m",
+        "B",
+        "B's origin",
+        "the payload's true CG r_G with the mass at s: (m_r c_r + m_m p_m(s)) / (m_r + m_m)",
+    ),
+}
+
 #: Component names along each dimension (``drone`` is numbered 1..n, ``time`` is ``t``).
 LOG_COORDS: dict[str, tuple[str, ...] | tuple[int, ...]] = {
     "axis": ("x", "y", "z"),
@@ -284,12 +307,17 @@ COMPONENT_UNITS: dict[str, tuple[str, ...]] = {
 LOG_FORMAT_VERSION = 1
 
 
-def log_meta(n: int, estimates: bool = False) -> dict[str, object]:
+def log_meta(n: int, estimates: bool = False, rail: bool = False) -> dict[str, object]:
     """The description :data:`LOG_ARRAYS` / :data:`LOG_COORDS` as plain data, for ``n`` drones.
 
-    ``estimates``: the log holds :data:`ESTIMATE_LOG_ARRAYS` too.
+    ``estimates``: the log holds :data:`ESTIMATE_LOG_ARRAYS` too; ``rail``:
+    :data:`RAIL_LOG_ARRAYS`.
     """
-    arrays = {**LOG_ARRAYS, **(ESTIMATE_LOG_ARRAYS if estimates else {})}
+    arrays = {
+        **LOG_ARRAYS,
+        **(ESTIMATE_LOG_ARRAYS if estimates else {}),
+        **(RAIL_LOG_ARRAYS if rail else {}),
+    }
     return {
         "format": "ct-pin log",
         "version": LOG_FORMAT_VERSION,
@@ -315,14 +343,15 @@ def log_format_table() -> str:
     """:data:`LOG_ARRAYS` as the Markdown table of ``docs/log-format.md`` (a test keeps them equal).
 
     Shapes are written with T (samples) and n (drones); units, frames and points as described.
-    The last rows, :data:`ESTIMATE_LOG_ARRAYS`, exist only in a run with ``estimation:``.
+    The last rows, :data:`ESTIMATE_LOG_ARRAYS`, exist only in a run with ``estimation:``, and
+    :data:`RAIL_LOG_ARRAYS` only for a payload with a moving mass.
     """
     size = {"time": "T", "drone": "n"} | {k: str(len(v)) for k, v in LOG_COORDS.items()}
     rows = [
         "| array | shape | dimensions | unit | frame | point | meaning |",
         "|---|---|---|---|---|---|---|",
     ]
-    for name, a in {**LOG_ARRAYS, **ESTIMATE_LOG_ARRAYS}.items():
+    for name, a in {**LOG_ARRAYS, **ESTIMATE_LOG_ARRAYS, **RAIL_LOG_ARRAYS}.items():
         shape = "(" + ", ".join(size[d] for d in a.dims) + ("," if len(a.dims) == 1 else "") + ")"
         unit = a.unit or "bool"
         cells = [f"`{name}`", shape, ", ".join(a.dims), unit, a.frame or "-", a.point or "-"]
@@ -346,11 +375,12 @@ class RunLog:
     dimensions, unit, frame and point; :meth:`arrays` adds ``_meta``, that description as JSON.
     """
 
-    def __init__(self, n: int, capacity: int, estimates: bool = False) -> None:
+    def __init__(self, n: int, capacity: int, estimates: bool = False, rail: bool = False) -> None:
         c = capacity
         self.n = n
         self.i = 0
         self.estimates = estimates
+        self.rail = rail
         self.a: dict[str, np.ndarray] = {
             "t": np.zeros(c),
             "q": np.zeros((c, 7)),
@@ -383,6 +413,9 @@ class RunLog:
             self.a["estimate_mass"] = np.zeros((c, n))
             self.a["estimate_cg"] = np.zeros((c, n, 3))
             self.a["estimate_condition"] = np.zeros((c, n))
+        if rail:  # RAIL_LOG_ARRAYS
+            self.a["rail_position"] = np.zeros(c)
+            self.a["cg_true"] = np.zeros((c, 3))
 
     def append(self, r: StepRecord) -> None:
         """Store one record (silently ignores records past the capacity)."""
@@ -422,10 +455,13 @@ class RunLog:
             with np.errstate(divide="ignore", invalid="ignore"):
                 a["estimate_cg"][i] = theta[:, 1:4] / theta[:, :1]
             a["estimate_condition"][i] = r.estimate_condition
+        if self.rail and r.rail_position is not None and r.cg_true is not None:
+            a["rail_position"][i] = r.rail_position
+            a["cg_true"][i] = r.cg_true
         self.i += 1
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The filled part of every array, and ``_meta`` (:func:`log_meta` as JSON bytes)."""
         out = {k: v[: self.i] for k, v in self.a.items()}
-        out["_meta"] = encode_meta(log_meta(self.n, self.estimates))
+        out["_meta"] = encode_meta(log_meta(self.n, self.estimates, self.rail))
         return out

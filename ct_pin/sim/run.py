@@ -242,7 +242,8 @@ def log_bytes(sc: Scenario, n: int) -> int:
     """
     steps = round(sc.duration * sc.rates.control_hz)
     decim = max(1, round(sc.rates.control_hz / sc.rates.log_hz))
-    per_sample = sum(a.nbytes for a in RunLog(n, 1, sc.estimation.type != "none").a.values())
+    rail = sc.payload.rail.motion != "none"  # (a locked rail's 4 floats a sample: not counted)
+    per_sample = sum(a.nbytes for a in RunLog(n, 1, sc.estimation.type != "none", rail).a.values())
     return (steps // decim + 2) * per_sample
 
 
@@ -446,7 +447,7 @@ def _fly(
     control_hz = sc.rates.control_hz
     steps = round(sc.duration * control_hz)
     decim = max(1, round(control_hz / sc.rates.log_hz))
-    log = RunLog(n, steps // decim + 2, sim.estimation is not None)
+    log = RunLog(n, steps // decim + 2, sim.estimation is not None, sim.rail is not None)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -516,7 +517,7 @@ def _fly(
         summary["fault_events"] = [{"t": e.t, "event": e.description} for e in sim.faults.events]
         summary["loop"] = sim.describe()
         if sim.estimation is not None:  # docs/estimation.md section 6
-            summary["estimation"] = sim.estimation.report(arrays, sim.am.geometry)
+            summary["estimation"] = sim.estimation.report(arrays, sim.true_geometry())
         summary["feasibility"] = feasibility
         if crash is not None:
             summary["exit_status"] = f"{ExitStatus.ERROR}: {type(crash).__name__}: {crash}"
