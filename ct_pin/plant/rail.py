@@ -9,8 +9,9 @@ model) gives the rail the acceleration
     s_ddot_cmd = s_ddot_d + k_d (s_dot_d - s_dot) + k_p (s_d - s)
 
 (``aba`` is affine in ``tau``: ``a = a_0 + M^-1[:, 7th] tau``, with ``M^-1`` from
-``pin.computeMinverse``). The feedback only holds the integrator's round-off: the feedforward
-is exact, so the rail follows its prescription to ~1e-12 m. Why a joint force and not the motion
+``pin.computeMinverse``). The feedforward is exact; the feedback only pulls back the
+integrator's error, which RKMK4 keeps to ~1e-6 m where a ramp's acceleration steps (inside a
+step) and far below where the motion is smooth. Why a joint force and not the motion
 imposed on the state: a force in the joint is internal, equal and opposite on the mass and on
 the payload, so the reaction the drones feel comes out of Pinocchio and momentum is exact
 (the composite CG falls at g with the rotors off; ``tests/test_moving_cg.py``). Writing

@@ -1,0 +1,215 @@
+"""A payload with a moving mass (issue 18 item 4): the 7-DoF plant, its laws, its loader, its log.
+
+The assembly is ``urdf/moving_mass_triangle.urdf`` (a 0.1 kg mass on the prismatic joint
+``payload_rail``). Expected values come from the URDF's own numbers (read here with ElementTree)
+and closed forms, never from a previous run.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ct_pin.config.scenario import Scenario, load_scenario, replace_field
+from ct_pin.errors import ConfigError, UrdfError
+from ct_pin.model.urdf import RAIL_JOINT, AssemblyModel
+from ct_pin.plant.dynamics import RotorParams
+from ct_pin.plant.rail import RailMotion, RailPlant
+from ct_pin.sim.loop import Simulation
+from ct_pin.sim.run import run
+
+ROOT = Path(__file__).resolve().parent.parent
+URDF = ROOT / "urdf" / "moving_mass_triangle.urdf"
+G = 9.81
+
+
+def _text_with_absolute_meshes() -> str:
+    """The URDF's text with its relative mesh paths made absolute (to write it elsewhere)."""
+    return URDF.read_text().replace('filename="meshes/', f'filename="{URDF.parent}/meshes/')
+
+
+def _write(tmp_path: Path, text: str, name: str = "a.urdf") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _rigid_twin(tmp_path: Path) -> Path:
+    """The same assembly with the rail joint fixed (a rigid payload link, nv == 6)."""
+    text = _text_with_absolute_meshes().replace('type="prismatic"', 'type="fixed"')
+    return _write(tmp_path, text, "rigid.urdf")
+
+
+def _scenario(urdf: Path, **rail: object) -> Scenario:
+    sc = load_scenario(ROOT / "configs" / "paper_triangle_tuned.yaml")
+    sc = replace_field(sc, "urdf", str(urdf))
+    sc = replace_field(sc, "duration", 1.0)
+    sc = replace_field(sc, "rates.log_hz", 1000.0)
+    for key, value in sorted(rail.items(), key=lambda kv: kv[0] == "motion"):  # motion last
+        sc = replace_field(sc, f"payload.rail.{key}", value)
+    return sc
+
+
+# ---------------------------------------------------------------------------- the loader
+def test_loader_builds_the_rigid_model_and_the_seven_dof_one() -> None:
+    am = AssemblyModel(URDF)
+    assert am.model.nv == 6
+    assert am.rail is not None and am.rail.model.nv == 7
+    # the controllers' belief: the payload with the mass where the file places it (s = 0)
+    np.testing.assert_allclose(am.geometry.p_body_cg, am.rail.payload_cg(0.0), atol=1e-12)
+    assert am.geometry.payload_mass == pytest.approx(am.rail.payload_inertia(0.3).mass)
+    assert AssemblyModel(ROOT / "urdf" / "paper_triangle.urdf").rail is None
+
+
+@pytest.mark.parametrize(
+    ("edit", "joint"),
+    [
+        (lambda s: s.replace('type="prismatic"', 'type="revolute"'), RAIL_JOINT),
+        (
+            lambda s: s.replace(
+                '  <joint name="drone_1_mount"',
+                '  <joint name="slider" type="prismatic"><parent link="payload"/>'
+                '<child link="slider_mass"/><axis xyz="0 1 0"/>'
+                '<limit lower="0" upper="0.1" effort="1" velocity="1"/></joint>\n'
+                '  <link name="slider_mass"><inertial><mass value="0.05"/>'
+                '<inertia ixx="1e-5" iyy="1e-5" izz="1e-5"/></inertial></link>\n'
+                '  <joint name="drone_1_mount"',
+            ),
+            "slider",
+        ),
+    ],
+    ids=["revolute rail", "two prismatic joints"],
+)
+def test_loader_refuses_other_movable_joints(tmp_path: Path, edit: object, joint: str) -> None:
+    assert callable(edit)
+    path = _write(tmp_path, edit(_text_with_absolute_meshes()))
+    with pytest.raises(UrdfError) as err:
+        AssemblyModel(path)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert f"joint '{joint}'" in msg and "prismatic" in msg and RAIL_JOINT in msg
+
+
+def test_a_rail_motion_needs_a_rail_and_stays_within_its_limits(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"payload\.rail\.motion"):
+        Simulation(_scenario(_rigid_twin(tmp_path), motion="ramp", distance=0.1))
+    am = AssemblyModel(URDF)
+    assert am.rail is not None
+    beyond = am.rail.upper + 0.01
+    with pytest.raises(ConfigError, match=r"payload\.rail\.distance"):
+        Simulation(_scenario(URDF, motion="ramp", distance=beyond), am)
+
+
+# ---------------------------------------------------------------------------- the plant
+def test_a_locked_rail_flies_as_the_rigid_assembly(tmp_path: Path) -> None:
+    """Rail locked (no motion): the 7-DoF plant follows the rigid 6-DoF plant's trajectory."""
+    rigid = Simulation(_scenario(_rigid_twin(tmp_path)))
+    moving = Simulation(_scenario(URDF))
+    assert isinstance(moving.plant, RailPlant) and not isinstance(rigid.plant, RailPlant)
+    start = rigid.plant.q.copy()
+    for _ in range(1500):
+        assert rigid.step() == 0 and moving.step() == 0
+    assert np.linalg.norm(rigid.plant.q[:3] - start[:3]) > 1e-3  # it flew
+    np.testing.assert_allclose(moving.plant.q, rigid.plant.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(moving.plant.v, rigid.plant.v, rtol=0, atol=1e-9)
+    assert abs(moving.plant.rail_q) < 1e-12
+
+
+@pytest.mark.parametrize(
+    "motion",
+    [RailMotion("ramp", -0.2, 0.04, 0.2, start=0.1), RailMotion("sine", 0.05, period=0.4)],
+    ids=["ramp", "sine"],
+)
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+def test_internal_forces_do_not_move_the_composite_cg(motion: RailMotion, integrator: str) -> None:
+    """Rotors off, gravity only, the mass moving: the assembly's CG falls at g (a parabola) and
+    its angular momentum about the CG stays what it was."""
+    am = AssemblyModel(URDF)
+    dt = 1e-3
+    plant = RailPlant(am, RotorParams(), dt, integrator, motion=motion)
+    R0 = pin.rpy.rpyToMatrix(0.2, -0.1, 0.4)
+    plant.set_state(pin.SE3ToXYZQUAT(pin.SE3(R0, np.array([0.3, -0.2, 1.0]))),
+                    np.array([0.1, -0.2, 0.3, 0.4, -0.3, 0.6]))  # fmt: skip
+    plant.apply_command(np.zeros((am.n, 4)))
+    model = plant.full
+    data = model.createData()
+    total = sum(Y.mass for Y in model.inertias)
+
+    def centroidal() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        h = pin.computeCentroidalMomentum(model, data, plant.q_full, plant.v_full)
+        return data.com[0].copy(), h.linear.copy() / total, h.angular.copy()
+
+    c0, vc0, L0 = centroidal()
+    s_min = s_max = 0.0
+    for _ in range(1000):
+        plant.integrate()
+        s_min, s_max = min(s_min, plant.rail_q), max(s_max, plant.rail_q)
+    t = plant.t
+    c, vc, L = centroidal()
+    g = np.array([0.0, 0.0, -G])
+    if integrator == "rk4":
+        np.testing.assert_allclose(c, c0 + vc0 * t + 0.5 * g * t * t, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(vc, vc0 + g * t, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(L, L0, rtol=0, atol=1e-8)
+    else:  # first order, in the body's local axes: errors of order g h t (5e-3 here), not 0
+        np.testing.assert_allclose(c, c0 + vc0 * t + 0.5 * g * t * t, rtol=0, atol=G * dt * t)
+        np.testing.assert_allclose(vc, vc0 + g * t, rtol=0, atol=G * dt * t)
+    # the mass moved as prescribed, and far enough for the check to mean something
+    assert s_max - s_min > 0.02
+    s_d, sd_d, _ = motion.at(t)
+    tol = 1e-6 if integrator == "rk4" else 1e-3  # m; the ramp's acceleration steps cost RK4's
+    assert plant.rail_q == pytest.approx(s_d, abs=tol)
+    assert plant.rail_v == pytest.approx(sd_d, abs=10 * tol)
+
+
+def test_ramp_profile_is_its_closed_form() -> None:
+    m = RailMotion("ramp", -0.2, 0.04, 0.2, start=1.0)
+    ta = 0.04 / 0.2
+    assert m.end == pytest.approx(1.0 + 0.2 / 0.04 + ta)
+    assert m.at(1.0 + ta / 2) == pytest.approx((-0.5 * 0.2 * (ta / 2) ** 2, -0.2 * ta / 2, -0.2))
+    assert m.at(3.0)[:2] == pytest.approx((-(0.5 * 0.2 * ta**2 + 0.04 * (2.0 - ta)), -0.04))
+    assert m.at(m.end + 1.0) == (-0.2, -0.0, -0.0)
+    sine = RailMotion("sine", 0.06, period=2.0)
+    assert sine.at(1.0)[0] == pytest.approx(0.06) and sine.span == (0.0, 0.06)
+
+
+# ---------------------------------------------------------------------------- the log
+def test_the_logged_true_cg_is_the_closed_form() -> None:
+    """``cg_true`` = (m_r c_r + m_m p_m(s)) / (m_r + m_m), from the URDF's numbers and the
+    logged rail position; the rail position is the prescription's; the F/T logs are filled."""
+    res = run(_scenario(URDF, motion="ramp", distance=-0.2, speed=0.4, acceleration=2.0))
+    log = res.log
+    assert res.summary["exit_status"] == "completed"
+    root = ET.parse(URDF).getroot()
+
+    def inertial(link: str) -> tuple[float, np.ndarray]:
+        el = root.find(f"link[@name='{link}']/inertial")
+        assert el is not None
+        mass = float(el.find("mass").get("value"))  # type: ignore[union-attr]
+        o = el.find("origin")
+        xyz = np.array([float(x) for x in (o.get("xyz") if o is not None else "0 0 0").split()])
+        return mass, xyz
+
+    joint = root.find(f"joint[@name='{RAIL_JOINT}']")
+    assert joint is not None
+    origin = np.array([float(x) for x in joint.find("origin").get("xyz").split()])  # type: ignore[union-attr]
+    axis = np.array([float(x) for x in joint.find("axis").get("xyz").split()])  # type: ignore[union-attr]
+    m_r, c_r = inertial("payload")
+    m_m, c_m = inertial(joint.find("child").get("link"))  # type: ignore[union-attr]
+    s = log["rail_position"]
+    p_m = origin + c_m + s[:, None] * axis / np.linalg.norm(axis)
+    expected = (m_r * c_r + m_m * p_m) / (m_r + m_m)
+    np.testing.assert_allclose(log["cg_true"], expected, rtol=0, atol=1e-12)
+    motion = RailMotion("ramp", -0.2, 0.4, 2.0)
+    # RKMK4 meets the ramp's acceleration steps (at 0, 0.2, 0.5 and 0.7 s) to ~1e-6 m
+    np.testing.assert_allclose(s, [motion.at(t)[0] for t in log["t"]], rtol=0, atol=1e-5)
+    assert s.min() == pytest.approx(-0.2, abs=1e-5)  # the mass went all the way
+    assert np.all(np.isfinite(log["ft_true"])) and np.all(np.isfinite(log["ft_meas"]))
+    meta = log["_meta"].tobytes().decode()
+    assert '"rail_position"' in meta and '"cg_true"' in meta
+    assert math.isfinite(res.summary["final_position_error_m"])
