@@ -15,6 +15,14 @@ transfer) four ways:
 - ``estimated (decentralised, own belief)``: ``per_drone_belief``: each drone flies on its own
   estimate (its own object wrench and allocation rows).
 
+Then flies ``moving_mass`` (a 0.1 kg mass on a rail moving the payload's CG 10 cm at 2 cm/s
+during the transfer; docs/estimation.md, "Moving CG") with the decentralised estimator and its
+forgetting factor, and reports how the CG estimate tracks the true moving CG (:func:`moving`):
+the time shift of the estimate that minimises its RMS error against the truth over the motion
+and 2 s after it, the time after the motion ends until every drone's estimate is within 1 cm
+of the truth for good, and the flight's final position error (``--moving-only`` flies that
+alone).
+
 Writes a Markdown table (default ``benchmarks/results/estimation_study.md``) and prints it, and
 a figure of each drone's estimate against the truth (default ``docs/estimation_study.png``).
 Then measures the estimator's cost per control step on ``both_wrong``: one Simulation steps
@@ -194,12 +202,90 @@ def cost(rounds: int) -> str:
     return "\n".join(lines)
 
 
+def tracking_lag(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, window: np.ndarray,
+                 max_shift: float = 5.0) -> tuple[float, float]:  # fmt: skip
+    """The time shift (s) of ``estimate`` that best matches ``truth`` over ``window``, and the
+    RMS error (m) at that shift.
+
+    ``estimate`` and ``truth`` (T, d) are sampled at ``t`` (T,), uniform; ``window`` (T,) bool
+    marks the samples of the truth compared. The estimate at ``t + shift`` is compared with
+    the truth at ``t``, for shifts of 0 to ``max_shift`` s, one sample apart.
+    """
+    dt = float(t[1] - t[0])
+    idx = np.nonzero(window)[0]
+    best = (0.0, np.inf)
+    for k in range(int(max_shift / dt) + 1):
+        j = idx + k
+        j = j[j < len(t)]
+        err = estimate[j] - truth[j - k]
+        rms = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+        if rms < best[1]:
+            best = (k * dt, rms)
+    return best
+
+
+def moving() -> str:
+    """The moving-CG scenario: lag and settling of the CG estimate, final error (Markdown)."""
+    from ct_pin.plant.rail import RailMotion
+
+    sc = load_scenario(ROOT / "configs" / "estimation" / "moving_mass.yaml")
+    motion = RailMotion.from_config(sc.payload.rail)
+    lines = [
+        "| estimator | forgetting | lag, worst drone [s] | RMS error at that lag [mm] | RMS "
+        "error, no shift [mm] | within 1 cm after the motion ends, last drone [s] | final "
+        "CG error, worst drone [mm] | final position error [m] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for label, v in (("decentralised (like_me, mass_cg_xy)", sc),
+                     ("decentralised, no forgetting", replace_field(sc, "estimation.forgetting", 1.0)),
+                     ("centralised (all 10)", variant(sc, VARIANTS[3]))):  # fmt: skip
+        res = run(v)
+        log, s = res.log, res.summary
+        t, truth, est = log["t"], log["cg_true"][:, :2], log["estimate_cg"][..., :2]
+        window = (t >= motion.start) & (t <= motion.end + 2.0)
+        k = len(s["estimation"]["samples"])  # 1 centralised, n decentralised
+        lags = [tracking_lag(t, est[:, i], truth, window) for i in range(k)]
+        rms0 = max(float(np.sqrt(np.mean(np.sum((est[window, i] - truth[window]) ** 2, 1))))
+                   for i in range(k))  # fmt: skip
+        after = t >= motion.end
+        err = np.linalg.norm(est[:, :k] - truth[:, None], axis=2)  # (T, k)
+        outside = np.nonzero(after[:, None] & (err > 0.01))[0]
+        settle = (
+            0.0 if len(outside) == 0 or t[outside[-1]] < motion.end
+            else float(t[min(outside[-1] + 1, len(t) - 1)] - motion.end)
+        )  # fmt: skip
+        cells = [
+            label, f"{v.estimation.forgetting:g}", _fmt(max(x[0] for x in lags), ".2f"),
+            _fmt(1000 * max(x[1] for x in lags), ".2f"), _fmt(1000 * rms0, ".2f"),
+            _fmt(settle, ".2f"), _fmt(1000 * max(s["estimation"]["cg_error_m"]), ".2f"),
+            _fmt(s["final_position_error_m"], ".4f")
+            + ("" if s["exit_status"] == "completed" else f" ({s['exit_status']})"),
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+        print(lines[-1], file=sys.stderr)
+    head = (
+        f"moving_mass: {sc.duration:g} s; the mass moves {sc.payload.rail.distance:g} m at "
+        f"{sc.payload.rail.speed:g} m/s from t = {motion.start:g} s to {motion.end:g} s (the CG "
+        "half of it). Lag: the time shift of each drone's CG estimate (x, y) minimising its RMS "
+        f"error against the true CG over [{motion.start:g}, {motion.end + 2:g}] s."
+    )
+    return "\n".join([head, "", *lines])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/estimation_study.md")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs/estimation_study.png")
     ap.add_argument("--cost-repeats", type=int, default=5)
+    ap.add_argument("--moving-only", action="store_true", help="fly moving_mass alone")
     args = ap.parse_args(argv)
+    if args.moving_only:
+        text = moving() + "\n"
+        out = args.out.with_name(args.out.stem + "_moving.md")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_text(out, text)
+        print(text)
+        return 0
     results: dict[str, dict[str, RunResult]] = {}
     rows = []
     for scenario in SCENARIOS:
@@ -218,6 +304,8 @@ def main(argv: list[str] | None = None) -> int:
         "",
         HEADER,
         *rows,
+        "",
+        moving(),
     ]
     if args.cost_repeats > 0:
         parts += ["", "Cost (both_wrong, median of alternating rounds of 5000 steps):", "",

@@ -10,7 +10,7 @@
 base: triangle_excitation.yaml
 name: estimation_moving_mass
 urdf: ../../urdf/moving_mass_triangle.urdf
-duration: 30.0
+duration: 40.0    # the transfer with the moving mass settles after 30 s (docs/estimation.md, "Moving CG")
 rates:
   log_hz: 100
 belief:
