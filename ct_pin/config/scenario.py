@@ -126,21 +126,46 @@ class Rates:
                 )
 
 
+#: A drone's name as the URDF spells it (``docs/urdf.md``): ``drone_<i>``, i = 1..n.
+DroneName = Annotated[
+    str,
+    schema.Pattern(r"drone_[1-9][0-9]*", "naming a drone of the URDF: drone_1 .. drone_n"),
+]
+
+
+@dataclass(frozen=True)
+class DroneRotorLimits:
+    """One drone's rotor limits where they differ from the shared ones (``rotors.per_drone``).
+
+    Attributes:
+        thrust_min: lowest thrust of this drone's rotors (N); null: ``rotors.thrust_min``.
+        thrust_max: highest thrust of this drone's rotors (N); null: ``rotors.thrust_max``.
+    """
+
+    thrust_min: NonNeg | None = None
+    thrust_max: NonNeg | None = None
+
+
 @dataclass(frozen=True)
 class RotorConfig:
-    """Rotor limits and dynamics, shared by every rotor.
+    """Rotor limits and dynamics; the limits may differ per drone (``per_drone``).
 
     Attributes:
         thrust_min: lowest thrust a rotor produces (N).
         thrust_max: highest thrust (N); must exceed thrust_min.
         drag_coefficient: rotor drag torque per unit thrust (m).
         time_constant: first-order motor lag (s); 0 means none.
+        per_drone: rotor limits of single drones, by the URDF's drone name (``drone_2:
+            {thrust_max: 6.0}``); a field left out keeps the shared value above. Every
+            allocator, controller, the plant's motors and the statistics use each drone's own
+            limits (docs/allocation.md, "Drones that differ").
     """
 
     thrust_min: NonNeg = 0.0
     thrust_max: float = 8.0
     drag_coefficient: NonNeg = 0.016
     time_constant: NonNeg = 0.0
+    per_drone: dict[DroneName, DroneRotorLimits] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.thrust_min < self.thrust_max:
@@ -148,6 +173,45 @@ class RotorConfig:
                 "thrust_max",
                 f"must be greater than thrust_min ({self.thrust_min}), got {self.thrust_max}",
             )
+        for name in self.per_drone:
+            lo, hi = self.drone_limits(name)
+            if not lo < hi:
+                given = self.per_drone[name]
+                which = "thrust_max" if given.thrust_max is not None else "thrust_min"
+                raise InvalidError(
+                    f"per_drone.{name}.{which}",
+                    f"{name}'s thrust_max ({hi:g} N) must be greater than its thrust_min "
+                    f"({lo:g} N; a field left out is rotors.thrust_min / thrust_max)",
+                )
+
+    def drone_limits(self, name: str) -> tuple[float, float]:
+        """``(thrust_min, thrust_max)`` of one drone's rotors (N): its own or the shared ones."""
+        own = self.per_drone.get(name, DroneRotorLimits())
+        lo = self.thrust_min if own.thrust_min is None else own.thrust_min
+        hi = self.thrust_max if own.thrust_max is None else own.thrust_max
+        return lo, hi
+
+    def drone_bounds(self, n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """Every drone's ``(thrust_min, thrust_max)`` (N), each a tuple of n, drone 1 first.
+
+        Raises:
+            InvalidError: a ``per_drone`` name the assembly of ``n`` drones does not have.
+        """
+        names = [f"drone_{i}" for i in range(1, n + 1)]
+        for name in self.per_drone:
+            if name not in names:
+                raise InvalidError(
+                    f"per_drone.{name}",
+                    f"the URDF has no drone {name}; its drones: {', '.join(names)}",
+                )
+        pairs = [self.drone_limits(name) for name in names]
+        return tuple(p[0] for p in pairs), tuple(p[1] for p in pairs)
+
+    @property
+    def differ(self) -> bool:
+        """Whether any drone's limits differ from the shared ones."""
+        shared = (self.thrust_min, self.thrust_max)
+        return any(self.drone_limits(name) != shared for name in self.per_drone)
 
 
 @dataclass(frozen=True)
@@ -632,12 +696,19 @@ def _check_estimation(sc: Scenario) -> None:
 def _check_rotor_limits(sc: Scenario) -> None:
     """The rotor limits against what other sections ask of them."""
     r, a = sc.rotors, sc.allocator
-    half = 0.5 * (r.thrust_max - r.thrust_min)
+    # the narrowest thrust range decides (one margin for every rotor): the shared one or a
+    # drone's own (rotors.per_drone)
+    where, (lo, hi) = "rotors.thrust_min..thrust_max", (r.thrust_min, r.thrust_max)
+    for name in r.per_drone:
+        d_lo, d_hi = r.drone_limits(name)
+        if d_hi - d_lo < hi - lo:
+            where, (lo, hi) = f"{name}'s (rotors.per_drone.{name})", (d_lo, d_hi)
+    half = 0.5 * (hi - lo)
     if a.margin is not None and not a.margin < half:
         raise InvalidError(
             "allocator.margin",
-            f"must be less than half the rotor thrust range rotors.thrust_min..thrust_max = "
-            f"[{r.thrust_min:g}, {r.thrust_max:g}] N, i.e. < {half:g} N, got {a.margin:g} "
+            f"must be less than half the rotor thrust range {where} = "
+            f"[{lo:g}, {hi:g}] N, i.e. < {half:g} N, got {a.margin:g} "
             "(lower the margin or raise rotors.thrust_max)",
         )
     ratio = a.torque_weight / a.force_weight
@@ -650,10 +721,17 @@ def _check_rotor_limits(sc: Scenario) -> None:
             "numerically singular",
         )
     for i, f in enumerate(sc.faults):
-        if f.kind == "rotor_stuck" and f.thrust > r.thrust_max:
+        name = f"drone_{f.drone}"
+        own_max = r.drone_limits(name)[1]
+        if f.kind == "rotor_stuck" and f.thrust > own_max:
+            what = (
+                f"{name}'s thrust_max (rotors.per_drone.{name})"
+                if own_max != r.thrust_max
+                else "rotors.thrust_max"
+            )
             raise InvalidError(
                 f"faults[{i}].thrust",
-                f"a stuck rotor's thrust must be at most rotors.thrust_max = {r.thrust_max:g} N "
+                f"a stuck rotor's thrust must be at most {what} = {own_max:g} N "
                 f"(a rotor cannot give more), got {f.thrust:g}",
             )
 
@@ -892,7 +970,10 @@ def config_reference_markdown() -> str:
                 lines.append(f"| `{name}` | see below | mapping | {docs.get(name, '')} |")
                 continue
             args = typing.get_args(tp)
-            if typing.get_origin(tp) is tuple and args[-1] is Ellipsis:
+            if typing.get_origin(tp) is dict and dataclasses.is_dataclass(args[1]):
+                nested.append((typing.cast(type, args[1]), f"{sub}.<name>"))
+                valid = f"mapping of names to mappings (`{sub}.<name>` below)"
+            elif typing.get_origin(tp) is tuple and args[-1] is Ellipsis:
                 if dataclasses.is_dataclass(args[0]):
                     nested.append((typing.cast(type, args[0]), f"{sub}[i]"))
                     valid = f"list of mappings (`{sub}[i]` below)"

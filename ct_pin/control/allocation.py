@@ -39,7 +39,7 @@ from ct_pin.errors import AllocationError
 from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
-from ct_pin.model.mixer import rotor_wrench_matrix
+from ct_pin.model.mixer import rotor_thrust_bounds, rotor_wrench_matrix
 from ct_pin.spatial import FloatArray, skew
 
 if TYPE_CHECKING:  # imported where used: they cost ~30 MB and pinv runs never need them
@@ -87,7 +87,8 @@ STRUCTURED = "structured"
 #: ``||F_o^d - W F|| > WRENCH_TOL * max(1, ||F_o^d||)`` (N and N m mixed, Euclidean norm).
 WRENCH_TOL = 1e-6
 
-#: Tolerance, as a fraction of the thrust range ``thrust_max - thrust_min``, for a QP rotor
+#: Tolerance, as a fraction of the thrust range ``thrust_max - thrust_min`` (the narrowest
+#: drone's, :attr:`AllocationLimits.thrust_range`), for a QP rotor
 #: thrust to count as at its bound and for a QP solution to count as respecting its bounds.
 #: Polished OSQP and daqp solutions meet the bounds to ~1e-12 N; OSQP's unpolished best-effort
 #: solutions (polishing fails on some saturated problems) only to ~1e-4 N.
@@ -150,6 +151,12 @@ class AllocationLimits:
         solver: ``structured`` (ct-pin's compiled solver for this QP's structure,
             :mod:`.qp_structured`; needs numba) or a qpsolvers backend name; ``osqp`` and
             ``daqp`` use solvers set up once.
+        drone_thrust_min: each drone's own lowest rotor thrust (N), one per drone, drone 1
+            first; None: ``thrust_min`` for every drone (``rotors.per_drone``).
+        drone_thrust_max: each drone's own highest rotor thrust (N), likewise; None:
+            ``thrust_max`` for every drone. Every bound on a rotor (the QP's box, the pinv
+            allocators' saturation verdict) is its own drone's; the margins are the same for
+            every rotor, and must fit the narrowest range (:attr:`thrust_range`).
 
     """
 
@@ -164,11 +171,59 @@ class AllocationLimits:
     torque_weight: float = 1.0
     slack_weight: float = 1e6
     solver: str = "structured"
+    drone_thrust_min: tuple[float, ...] | None = None
+    drone_thrust_max: tuple[float, ...] | None = None
 
     @property
     def lower_margin(self) -> float:
         """The margin above ``thrust_min`` (N): ``margin_below``, or ``margin`` when None."""
         return self.margin if self.margin_below is None else self.margin_below
+
+    def _drone_pairs(self) -> list[tuple[float, float]]:
+        """``(thrust_min, thrust_max)`` of each drone (N); one shared pair without per-drone."""
+        lo, hi = self.drone_thrust_min, self.drone_thrust_max
+        if lo is None and hi is None:
+            return [(self.thrust_min, self.thrust_max)]
+        n = len(lo if lo is not None else hi)  # type: ignore[arg-type]
+        return list(
+            zip(
+                lo if lo is not None else (self.thrust_min,) * n,
+                hi if hi is not None else (self.thrust_max,) * n,
+                strict=True,
+            )
+        )
+
+    @property
+    def narrowest(self) -> tuple[float, float]:
+        """``(thrust_min, thrust_max)`` (N) of the drone with the narrowest thrust range."""
+        return min(self._drone_pairs(), key=lambda p: p[1] - p[0])
+
+    @property
+    def thrust_range(self) -> float:
+        """The narrowest rotor thrust range ``thrust_max - thrust_min`` over the drones (N)."""
+        lo, hi = self.narrowest
+        return hi - lo
+
+    @property
+    def largest_thrust_max(self) -> float:
+        """The highest upper rotor bound over the drones (N)."""
+        return max(hi for _, hi in self._drone_pairs())
+
+    def rotor_bounds(self, n: int) -> FloatArray:
+        """Per-rotor ``[thrust_min; thrust_max]`` (N), shape (2, n, 4), drone-major.
+
+        Raises:
+            AllocationError: per-drone bounds for another number of drones than ``n``.
+        """
+        lo = self.thrust_min if self.drone_thrust_min is None else self.drone_thrust_min
+        hi = self.thrust_max if self.drone_thrust_max is None else self.drone_thrust_max
+        try:
+            return rotor_thrust_bounds(lo, hi, n)
+        except ValueError:
+            raise AllocationError(
+                f"AllocationLimits.drone_thrust_min / drone_thrust_max must give one bound per "
+                f"drone ({n}), got {self.drone_thrust_min!r} and {self.drone_thrust_max!r}"
+            ) from None
 
     def __post_init__(self) -> None:
         _check_finite("thrust_min", self.thrust_min, None)
@@ -178,22 +233,44 @@ class AllocationLimits:
                 f"AllocationLimits.thrust_max must be > thrust_min ({self.thrust_min!r}), "
                 f"got {self.thrust_max!r}"
             )
+        for name in ("drone_thrust_min", "drone_thrust_max"):
+            values = getattr(self, name)
+            if values is not None:
+                if not isinstance(values, tuple) or not values:
+                    raise AllocationError(
+                        f"AllocationLimits.{name} must be a non-empty tuple, one bound per "
+                        f"drone (N), or None, got {values!r}"
+                    )
+                for v in values:
+                    _check_finite(name, v, None if name == "drone_thrust_min" else 0.0)
+        lo_d, hi_d = self.drone_thrust_min, self.drone_thrust_max
+        if lo_d is not None and hi_d is not None and len(lo_d) != len(hi_d):
+            raise AllocationError(
+                f"AllocationLimits.drone_thrust_min and drone_thrust_max must give a bound for "
+                f"the same drones, got {len(lo_d)} and {len(hi_d)}"
+            )
+        for i, (lo, hi) in enumerate(self._drone_pairs()):
+            if not hi > lo:
+                raise AllocationError(
+                    f"AllocationLimits: drone {i + 1}'s thrust_max must be > its thrust_min "
+                    f"({lo!r}), got {hi!r}"
+                )
+        lo, hi = self.narrowest
         _check_finite("margin", self.margin, 0.0, low_open=False)
         if self.margin_below is None:
-            half_range = 0.5 * (self.thrust_max - self.thrust_min)
+            half_range = 0.5 * (hi - lo)
             if not self.margin < half_range:
                 raise AllocationError(
                     f"AllocationLimits.margin must be in [0, {half_range:g}) N (half the thrust "
-                    f"range [{self.thrust_min:g}, {self.thrust_max:g}]) so the thrust box is "
-                    f"non-empty, got {self.margin!r}"
+                    f"range [{lo:g}, {hi:g}]) so the thrust box is non-empty, got {self.margin!r}"
                 )
         else:
             _check_finite("margin_below", self.margin_below, 0.0, low_open=False)
-            if not self.margin + self.margin_below < self.thrust_max - self.thrust_min:
+            if not self.margin + self.margin_below < hi - lo:
                 raise AllocationError(
                     f"AllocationLimits.margin + margin_below ({self.margin!r} + "
                     f"{self.margin_below!r}) must be less than the thrust range "
-                    f"[{self.thrust_min:g}, {self.thrust_max:g}] so the thrust box is non-empty"
+                    f"[{lo:g}, {hi:g}] so the thrust box is non-empty"
                 )
         _check_finite("drag_coefficient", self.drag_coefficient, 0.0, low_open=False)
         if self.torque_max is not None:
@@ -268,7 +345,7 @@ HEADROOM_SHARE_BELOW = 0.95
 
 
 def derived_margin(
-    allowance: float, headroom_above: float, headroom_below: float
+    allowance: float, headroom_above: float, headroom_below: float, shared_bounds: bool = True
 ) -> tuple[float, float]:
     """The QP's thrust margins (N), above and below, when the scenario does not fix them.
 
@@ -287,11 +364,20 @@ def derived_margin(
     headroom below), 0.18 N diverges and 0.5 N flies to 2 um. With no headroom (hover
     infeasible) a margin is 0.
 
+    Drones that differ (``shared_bounds=False``, ``rotors.per_drone``): the headrooms are the
+    largest every rotor keeps from its own drone's bound (the tightest rotor decides), and one
+    margin on each side holds for every rotor, conservative for the others. The two LPs'
+    splits may then put a weak drone at opposite ends of its range (its rotors idle in one,
+    at their limit in the other), so the margin below takes at most ``1 -
+    HEADROOM_SHARE_ABOVE`` of its headroom: the box the two margins leave then still holds a
+    hover split (the LPs' splits mixed 2:1), on every rotor.
+
     Returns:
         ``(margin, margin_below)``: below ``thrust_max`` and above ``thrust_min`` (N).
     """
     above = min(allowance, HEADROOM_SHARE_ABOVE * headroom_above)
-    below = min(allowance, HEADROOM_SHARE_BELOW * headroom_below)
+    share_below = HEADROOM_SHARE_BELOW if shared_bounds else 1.0 - HEADROOM_SHARE_ABOVE
+    below = min(allowance, share_below * headroom_below)
     return float(max(0.0, above)), float(max(0.0, below))
 
 
@@ -336,11 +422,15 @@ class _AllocationModel:
     shift_wpinv: FloatArray = field(init=False)  # (6n, 9) the same, weighted
     box_index: np.ndarray = field(init=False)  # indices of F^B with a constant box bound
     box_bound: FloatArray = field(init=False)  # their (symmetric) bounds
+    rotor_min: FloatArray = field(init=False)  # (4n,) each rotor's own thrust_min (N)
+    rotor_max: FloatArray = field(init=False)  # (4n,) each rotor's own thrust_max (N)
 
     def __post_init__(self) -> None:
         geometry, limits = self.geometry, self.limits
         n = geometry.n
         self.n = n
+        bounds = limits.rotor_bounds(n)
+        self.rotor_min, self.rotor_max = bounds[0].ravel(), bounds[1].ravel()
         self.W = grasp_matrix(geometry.d_body_cg_mounts)
         self.weights = np.tile(
             np.repeat([limits.force_weight, limits.torque_weight], 3).astype(np.float64), n
@@ -416,12 +506,13 @@ class _AllocationModel:
     ) -> tuple[FloatArray, FloatArray]:
         """Per-rotor thrust bounds (N), each shape (4n,), scaled by rotor effectiveness.
 
-        ``margin`` below ``thrust_max``, ``margin_below`` (None: ``margin``) above ``thrust_min``.
+        ``margin`` below each rotor's own ``thrust_max``, ``margin_below`` (None: ``margin``)
+        above its own ``thrust_min`` (:meth:`AllocationLimits.rotor_bounds`).
         """
         eff = effectiveness.ravel()
         below = margin if margin_below is None else margin_below
-        lo = eff * (self.limits.thrust_min + below)
-        hi = eff * (self.limits.thrust_max - margin)
+        lo = eff * (self.rotor_min + below)
+        hi = eff * (self.rotor_max - margin)
         return lo, hi
 
     def p_diag(self) -> FloatArray:
@@ -596,7 +687,8 @@ def build_allocation_qp(
                     |tau_ij| <= torque_max, |f_ix|, |f_iy| <= lateral_force_max   (lb, ub)
 
     with ``z_B = R^T e_z``, ``lo, hi = effectiveness * (thrust_min + margin_below, thrust_max -
-    margin)`` and ``s`` the normalised slack penalty (``docs/allocation.md``).
+    margin)`` (each rotor's own drone's bounds, :meth:`AllocationLimits.rotor_bounds`) and
+    ``s`` the normalised slack penalty (``docs/allocation.md``).
 
     Args:
         geometry: the assembly.
@@ -664,7 +756,8 @@ class Allocator(abc.ABC):
         """Tell the allocator how much thrust each rotor can still produce.
 
         Rotor k of drone i can produce thrusts in ``effectiveness[i, k] * [thrust_min,
-        thrust_max]`` (a rotor at 0 produces nothing); reported thrusts are produced thrusts.
+        thrust_max]`` (drone i's own bounds; a rotor at 0 produces nothing); reported thrusts
+        are produced thrusts.
 
         Args:
             effectiveness: values in [0, 1] (1 = healthy), shape (n, 4).
@@ -739,7 +832,7 @@ class _PinvBase(Allocator):
 
     def _health_changed(self) -> None:
         lo, hi = self._model.thrust_box(self._effectiveness, 0.0)
-        tol = 1e-9 * max(1.0, self.limits.thrust_max)
+        tol = 1e-9 * max(1.0, self.limits.largest_thrust_max)
         # [t; -t] >= _at: at or beyond a bound; > _beyond: violated
         self._at = np.concatenate([hi - tol, -lo - tol])
         self._beyond = np.concatenate([hi + tol, -lo + tol])
@@ -942,7 +1035,7 @@ class QpAllocator(Allocator):
         self._rows_thr = slice(6, 6 + n4)
         self._l = np.concatenate([np.zeros(6 + n4), -m.box_bound])
         self._u = np.concatenate([np.zeros(6 + n4), m.box_bound])
-        self._bound_tol = BOUND_TOL * (limits.thrust_max - limits.thrust_min)
+        self._bound_tol = BOUND_TOL * limits.thrust_range
         self._hard: _PersistentOsqp | _DirectDaqp | None = None
         self._soft: list[_PersistentOsqp | _DirectDaqp] = []
         if limits.solver == STRUCTURED:

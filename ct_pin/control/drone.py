@@ -18,7 +18,7 @@ Per drone, one control step:
    ``T = m_i (g + rddot_or,z) + F_iz^d + (m_i + m_o/n) k_pz (u_fz - F_iz^d)``;
    both divided by ``cos(phi) cos(theta)``.
 5. Attitude PD on the shared attitude (desired yaw 0) -> body torques; mixer -> 4 rotor thrusts,
-   clipped to the rotor limits.
+   clipped to the drone's own rotor limits.
 """
 
 from __future__ import annotations
@@ -28,13 +28,14 @@ import functools
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.control.fuzzy import FuzzyRuleBase, FuzzySurface, surface_lookup
 from ct_pin.control.gains import controller_gains
 from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
-from ct_pin.model.mixer import mixer_matrix
+from ct_pin.model.mixer import mixer_matrix, rotor_thrust_bounds
 from ct_pin.spatial import FloatArray
 
 
@@ -55,7 +56,8 @@ class DroneControllers:
         geometry: static knowledge every drone has (geometry, masses, n).
         cfg: controller configuration.
         rule_base: the FL rule base (Table 1 by default).
-        thrust_min, thrust_max: rotor limits (N).
+        thrust_min, thrust_max: rotor limits (N): a number (every rotor), one per drone (n,)
+            or one per rotor (n, 4) (:func:`~ct_pin.model.mixer.rotor_thrust_bounds`).
         drag_coefficient: rotor drag per unit thrust (m), for the mixer.
     """
 
@@ -64,8 +66,8 @@ class DroneControllers:
         geometry: AssemblyGeometry,
         cfg: ControllerConfig,
         rule_base: FuzzyRuleBase,
-        thrust_min: float,
-        thrust_max: float,
+        thrust_min: float | npt.ArrayLike,
+        thrust_max: float | npt.ArrayLike,
         drag_coefficient: float,
         payload_mass_belief: float | None = None,
     ) -> None:
@@ -88,7 +90,10 @@ class DroneControllers:
         self.d_body = geometry.d_body_cg_mounts  # (n, 3)
         self.R_body_sensor = np.stack([d.R_body_sensor for d in geometry.drones])
         self.mixers = np.stack([mixer_matrix(d, drag_coefficient) for d in geometry.drones])
-        self.thrust_min, self.thrust_max = thrust_min, thrust_max
+        #: each rotor's ``[thrust_min; thrust_max]`` (N), (2, n, 4): what its mixer output is
+        #: clipped to (``ROTOR_BOUNDS`` of the run loop)
+        self.thrust_bounds = rotor_thrust_bounds(thrust_min, thrust_max, self.n)
+        self.thrust_min, self.thrust_max = self.thrust_bounds[0], self.thrust_bounds[1]
         fz = cfg.fuzzy
         self.theta_max = np.deg2rad(fz.theta_max_deg)
         self.kp_att = gains.kp_att
@@ -126,7 +131,10 @@ class DroneControllers:
                 self.K * self.Omega,
                 self.K * self.Psi,
                 self.fl_scale,
-                [self.theta_max, self.kpz, self.z_offset, self.g, thrust_min, thrust_max],
+                [self.theta_max, self.kpz, self.z_offset, self.g],
+                # the widest rotor bounds (every rotor's when they are shared; drone_step
+                # clips to each rotor's own when given them)
+                [self.thrust_min.min(), self.thrust_max.max()],
                 self.kp_att,
                 self.kd_att,
             ]
@@ -181,8 +189,13 @@ def drone_step(
     rz_out: np.ndarray,  # (n,)
     coll_out: np.ndarray,  # (n,)
     sat_out: np.ndarray,  # (n,) out: 1.0 where a rotor of the drone is at a bound
+    thrust_bounds: np.ndarray | None = None,  # (2, n, 4) static: each rotor's [min; max] (N)
 ) -> None:
-    """All drones' eq. 23-26, FL FT-FC, attitude PD and mixer (row i = drone i)."""
+    """All drones' eq. 23-26, FL FT-FC, attitude PD and mixer (row i = drone i).
+
+    The rotor commands are clipped to ``thrust_bounds`` (``DroneControllers.thrust_bounds``),
+    or without them to the gain vector's ``[thrust_min, thrust_max]`` for every rotor.
+    """
     n = F_des.shape[0]
     K = gains[0:6]
     KO = gains[6:12]
@@ -299,7 +312,12 @@ def drone_step(
                 + mixers[i, k, 2] * wc[2]
                 + mixers[i, k, 3] * wc[3]
             )
-    clip_rotor_commands(thrust_out, tmin, tmax, sat_out)
+    if thrust_bounds is None:
+        clip_rotor_commands(
+            thrust_out, np.full((n, 4), tmin), np.full((n, 4), tmax), sat_out
+        )  # fmt: skip
+    else:
+        clip_rotor_commands(thrust_out, thrust_bounds[0], thrust_bounds[1], sat_out)
 
 
 @njit(cache=True, fastmath=False)
@@ -324,8 +342,13 @@ def tilt_frame(a0: float, a1: float, a2: float, out: np.ndarray) -> None:
 
 
 @njit(cache=True, fastmath=False)
-def clip_rotor_commands(cmd: np.ndarray, tmin: float, tmax: float, sat: np.ndarray) -> None:
-    """Clip rotor commands (n, 4) to ``[tmin, tmax]`` (N) in place; flag saturated drones.
+def clip_rotor_commands(
+    cmd: np.ndarray,  # (n, 4) rotor commands (N), clipped in place
+    tmin: np.ndarray,  # (n, 4) each rotor's lowest thrust (N)
+    tmax: np.ndarray,  # (n, 4) each rotor's highest thrust (N)
+    sat: np.ndarray,  # (n,) out
+) -> None:
+    """Clip rotor commands (n, 4) to each rotor's ``[tmin, tmax]`` (N) in place; flag drones.
 
     ``sat[i]`` = 1.0 where a rotor of drone i is at a bound (within 1e-12 N), else 0.0.
     """
@@ -333,12 +356,13 @@ def clip_rotor_commands(cmd: np.ndarray, tmin: float, tmax: float, sat: np.ndarr
         at = False
         for k in range(4):
             t = cmd[i, k]
-            if t <= tmin + 1e-12:
+            lo, hi = tmin[i, k], tmax[i, k]
+            if t <= lo + 1e-12:
                 at = True
-                t = max(t, tmin)
-            elif t >= tmax - 1e-12:
+                t = max(t, lo)
+            elif t >= hi - 1e-12:
                 at = True
-                t = min(t, tmax)
+                t = min(t, hi)
             cmd[i, k] = t
         sat[i] = 1.0 if at else 0.0
 

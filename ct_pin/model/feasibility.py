@@ -26,6 +26,14 @@ Two LPs (``scipy.optimize.linprog``, HiGHS) answer the question:
 
 The two verdicts agree by construction (each is "the box ``e [thrust_min, thrust_max]`` holds
 a balancing t"); the headrooms say by how much, as fractions of ``thrust_max``.
+
+Drones that differ (``rotors.per_drone``): rotor k has its own bounds ``[lo_k, hi_k]``. The LPs
+then ask for the largest common headroom ``d`` every rotor keeps from its own bound, ``t_k <=
+e_k (hi_k - d)`` (and ``t_k >= e_k (lo_k + d)`` below), reported against the reference bounds
+``thrust_max = max hi_k`` and ``thrust_min = min lo_k``: ``min_max_thrust = thrust_max - d``,
+``max_min_thrust = thrust_min + d``. With one bound for every rotor these are the LPs above,
+term for term; the verdict is again "the box ``e [lo, hi]`` holds a balancing t", and the
+headroom in newtons is the one margin the QP can keep on every rotor (the tightest decides).
 """
 
 from __future__ import annotations
@@ -38,7 +46,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ct_pin.model.geometry import AssemblyGeometry
-from ct_pin.model.mixer import rotor_wrench_matrix
+from ct_pin.model.mixer import rotor_thrust_bounds, rotor_wrench_matrix
 from ct_pin.spatial import FloatArray, skew
 
 __all__ = [
@@ -65,8 +73,9 @@ class HoverFeasibility:
             ``thrust_min`` balance the weight (the CG lies outside what the rotors can hold).
         max_min_thrust: the largest possible smallest rotor thrust (N, per unit effectiveness),
             upper bounds respected; ``-inf`` if no thrusts below ``thrust_max`` balance it.
-        thrust_min: the lower rotor bound (N).
-        thrust_max: the upper rotor bound (N).
+        thrust_min: the lower rotor bound (N); with drones that differ the lowest of them (the
+            reference of ``max_min_thrust``, module docstring).
+        thrust_max: the upper rotor bound (N); with drones that differ the highest of them.
         headroom_above: ``(thrust_max - min_max_thrust) / thrust_max``: the fraction of the
             upper limit left over at the best split (negative: infeasible).
         headroom_below: ``(max_min_thrust - thrust_min) / thrust_max``: how far the best split
@@ -75,6 +84,9 @@ class HoverFeasibility:
         thrusts_min_max: the rotor thrusts (N) of the min-max split, shape (n, 4); NaN when
             there is none.
         total_weight: the weight of payload and drones (N).
+        drone_thrust_min: each drone's lower rotor bound (N), drone 1 first, when the drones'
+            bounds differ; None when every rotor shares ``thrust_min`` and ``thrust_max``.
+        drone_thrust_max: each drone's upper rotor bound (N), likewise.
     """
 
     feasible: bool
@@ -86,6 +98,8 @@ class HoverFeasibility:
     headroom_below: float
     thrusts_min_max: FloatArray
     total_weight: float
+    drone_thrust_min: tuple[float, ...] | None = None
+    drone_thrust_max: tuple[float, ...] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The verdict as JSON-ready data (``summary.json: feasibility.hover``).
@@ -105,6 +119,14 @@ class HoverFeasibility:
             "headroom_above": num(self.headroom_above),
             "headroom_below": num(self.headroom_below),
             "total_weight_N": self.total_weight,
+            **(
+                {
+                    "drone_thrust_min_N": list(self.drone_thrust_min),
+                    "drone_thrust_max_N": list(self.drone_thrust_max),
+                }
+                if self.drone_thrust_min is not None and self.drone_thrust_max is not None
+                else {}
+            ),
         }
 
     def describe(self) -> str:
@@ -115,6 +137,14 @@ class HoverFeasibility:
                 f"{self.thrust_min:g} N balance the {self.total_weight:.3g} N weight about the CG"
             )
         verdict = "feasible" if self.feasible else "infeasible"
+        if self.drone_thrust_max is not None:
+            above = self.thrust_max - self.min_max_thrust
+            below = self.max_min_thrust - self.thrust_min
+            return (
+                f"static hover: {verdict}: every rotor can keep {above:.3f} N below its own "
+                f"drone's thrust_max (headroom {self.headroom_above:.1%} of {self.thrust_max:g} "
+                f"N) and {below:.3f} N above its thrust_min (headroom {self.headroom_below:.1%})"
+            )
         return (
             f"static hover: {verdict}: smallest possible largest rotor thrust "
             f"{self.min_max_thrust:.3f} N of {self.thrust_max:g} N (headroom "
@@ -188,6 +218,7 @@ def gravity_wrench_at_cg(
 def _linprog(
     c: FloatArray,
     A_ub: FloatArray,
+    b_ub: FloatArray,
     A_eq: FloatArray,
     b_eq: FloatArray,
     bounds: list[tuple[float | None, float | None]],
@@ -196,7 +227,7 @@ def _linprog(
     from scipy.optimize import linprog
 
     res = linprog(
-        c, A_ub=A_ub, b_ub=np.zeros(A_ub.shape[0]), A_eq=A_eq, b_eq=b_eq, bounds=bounds,
+        c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds,
         method="highs",
     )  # fmt: skip
     return np.asarray(res.x, dtype=np.float64) if res.status == 0 else None
@@ -204,8 +235,8 @@ def _linprog(
 
 def hover_feasibility(
     geometry: AssemblyGeometry,
-    thrust_min: float,
-    thrust_max: float,
+    thrust_min: float | npt.ArrayLike,
+    thrust_max: float | npt.ArrayLike,
     drag_coefficient: float,
     effectiveness: npt.ArrayLike | None = None,
     *,
@@ -218,8 +249,9 @@ def hover_feasibility(
 
     Args:
         geometry: the assembly (drones, rotor layouts, mounts, masses).
-        thrust_min: lowest thrust of a healthy rotor (N).
-        thrust_max: highest thrust of a healthy rotor (N), > thrust_min and > 0.
+        thrust_min: lowest thrust of a healthy rotor (N): one number, one per drone (n,) or
+            one per rotor (n, 4) (:func:`~ct_pin.model.mixer.rotor_thrust_bounds`).
+        thrust_max: highest thrust of a healthy rotor (N), > thrust_min and > 0; likewise.
         drag_coefficient: rotor drag torque per unit thrust (m).
         effectiveness: per rotor in [0, 1], shape (n, 4); None: all healthy.
         payload_mass: the payload mass (kg); None: the geometry's.
@@ -232,10 +264,12 @@ def hover_feasibility(
         ValueError: bounds not ordered, or effectiveness of the wrong shape or outside [0, 1].
     """
     n4 = 4 * geometry.n
-    if not (math.isfinite(thrust_min) and math.isfinite(thrust_max) and thrust_max > 0):
+    bounds = rotor_thrust_bounds(thrust_min, thrust_max, geometry.n)
+    lo, hi = bounds[0].ravel(), bounds[1].ravel()
+    # the reference bounds the results are reported against (the bounds, when shared)
+    thrust_min, thrust_max = float(lo.min()), float(hi.max())
+    if not thrust_max > 0:
         raise ValueError(f"rotor bounds must be finite, thrust_max > 0, got {thrust_max!r}")
-    if not thrust_max > thrust_min:
-        raise ValueError(f"thrust_max ({thrust_max!r}) must exceed thrust_min ({thrust_min!r})")
     e = (
         np.ones(n4)
         if effectiveness is None
@@ -249,15 +283,19 @@ def hover_feasibility(
     # Variables x = [t (4n); s]. A_eq x = -w: the rotors cancel the weight.
     A_eq = np.hstack([H, np.zeros((6, 1))])
     b_eq = -w
-    # min s  s.t.  t_k - e_k s <= 0,  t_k >= e_k thrust_min
+    # min s  s.t.  t_k - e_k s <= e_k (hi_k - thrust_max),  t_k >= e_k lo_k
     A_ub = np.hstack([np.eye(n4), -e[:, None]])
     cost = np.zeros(n4 + 1)
     cost[-1] = 1.0
-    lower: list[tuple[float | None, float | None]] = [(ek * thrust_min, None) for ek in e]
-    x_up = _linprog(cost, A_ub, A_eq, b_eq, [*lower, (None, None)])
-    # max s  s.t.  e_k s - t_k <= 0,  t_k <= e_k thrust_max
-    upper: list[tuple[float | None, float | None]] = [(None, ek * thrust_max) for ek in e]
-    x_down = _linprog(-cost, -A_ub, A_eq, b_eq, [*upper, (None, None)])
+    lower: list[tuple[float | None, float | None]] = [
+        (ek * lk, None) for ek, lk in zip(e, lo, strict=True)
+    ]
+    x_up = _linprog(cost, A_ub, e * (hi - thrust_max), A_eq, b_eq, [*lower, (None, None)])
+    # max s  s.t.  e_k s - t_k <= e_k (thrust_min - lo_k),  t_k <= e_k hi_k
+    upper: list[tuple[float | None, float | None]] = [
+        (None, ek * hk) for ek, hk in zip(e, hi, strict=True)
+    ]
+    x_down = _linprog(-cost, -A_ub, e * (thrust_min - lo), A_eq, b_eq, [*upper, (None, None)])
     min_max = float(x_up[-1]) if x_up is not None else math.inf
     max_min = float(x_down[-1]) if x_down is not None else -math.inf
     tol = FEASIBILITY_TOL * thrust_max
@@ -265,8 +303,8 @@ def hover_feasibility(
         feasible=bool(min_max <= thrust_max + tol),
         min_max_thrust=min_max,
         max_min_thrust=max_min,
-        thrust_min=float(thrust_min),
-        thrust_max=float(thrust_max),
+        thrust_min=thrust_min,
+        thrust_max=thrust_max,
         headroom_above=(thrust_max - min_max) / thrust_max,
         headroom_below=(max_min - thrust_min) / thrust_max,
         thrusts_min_max=(
@@ -275,4 +313,18 @@ def hover_feasibility(
             else np.full((geometry.n, 4), np.nan)
         ),
         total_weight=float(-w[2]),
+        **_differing(bounds),
     )
+
+
+def _differing(bounds: FloatArray) -> dict[str, tuple[float, ...]]:
+    """The per-drone bounds of :class:`HoverFeasibility` (N) when the drones' bounds differ.
+
+    Nothing when every rotor shares one pair (the record is then as it always was).
+    """
+    if np.all(bounds == bounds[:, :1, :1]):
+        return {}
+    return {
+        "drone_thrust_min": tuple(float(x) for x in bounds[0].min(axis=1)),
+        "drone_thrust_max": tuple(float(x) for x in bounds[1].max(axis=1)),
+    }

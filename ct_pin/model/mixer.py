@@ -8,6 +8,7 @@ rotor's drag-to-thrust ratio: the drag torque opposes the rotor's spin.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from ct_pin.model.geometry import DroneGeometry
 from ct_pin.spatial import FloatArray
@@ -51,3 +52,28 @@ def mixer_matrix(drone: DroneGeometry, drag_coefficient: float) -> FloatArray:
     if abs(np.linalg.det(A)) < 1e-12:
         raise ValueError(f"{drone.name}: rotor layout gives a singular mixer")
     return np.asarray(np.linalg.inv(A), dtype=np.float64)
+
+
+def rotor_thrust_bounds(
+    thrust_min: float | npt.ArrayLike, thrust_max: float | npt.ArrayLike, n: int
+) -> FloatArray:
+    """Per-rotor thrust bounds ``[lo; hi]`` (N), shape (2, n, 4), drone-major like every thrust.
+
+    Each bound is a number (every rotor), one number per drone, shape (n,) (its four rotors),
+    or one per rotor, shape (n, 4). The values are copied as they are (no arithmetic), so
+    bounds that agree give arrays of the very same numbers.
+
+    Raises:
+        ValueError: a bound of another shape, not finite, or ``hi <= lo`` for some rotor.
+    """
+    out = np.empty((2, n, 4))
+    for j, (name, b) in enumerate((("thrust_min", thrust_min), ("thrust_max", thrust_max))):
+        arr = np.asarray(b, dtype=np.float64)
+        if arr.shape == (n,):
+            arr = arr[:, None]
+        elif arr.shape not in ((), (n, 4)):
+            raise ValueError(f"{name} must be a number, ({n},) or ({n}, 4), got {arr.shape}")
+        out[j] = arr
+    if not np.all(np.isfinite(out)) or not np.all(out[1] > out[0]):
+        raise ValueError(f"rotor bounds must be finite with thrust_max > thrust_min, got {out!r}")
+    return out

@@ -19,25 +19,36 @@ import numpy as np
 import pinocchio as pin
 
 from ct_pin.jit import njit
+from ct_pin.model.mixer import rotor_thrust_bounds
 from ct_pin.model.urdf import AssemblyModel
 from ct_pin.spatial import FloatArray
 
 
 @dataclass(frozen=True)
 class RotorParams:
-    """Rotor limits and dynamics shared by every rotor.
+    """Rotor limits and dynamics: the limits shared or per drone, the dynamics shared.
 
     Attributes:
         thrust_min: N (>= 0 for fixed-pitch rotors).
         thrust_max: N.
         drag_coefficient: rotor drag torque per unit thrust (m).
         time_constant: first-order motor lag (s); 0 means the thrust follows the command at once.
+        drone_thrust_min: each drone's own thrust_min (N), drone 1 first; None: thrust_min.
+        drone_thrust_max: each drone's own thrust_max (N), drone 1 first; None: thrust_max.
     """
 
     thrust_min: float = 0.0
     thrust_max: float = 8.0
     drag_coefficient: float = 0.016
     time_constant: float = 0.0
+    drone_thrust_min: tuple[float, ...] | None = None
+    drone_thrust_max: tuple[float, ...] | None = None
+
+    def rotor_bounds(self, n: int) -> FloatArray:
+        """Each rotor's ``[thrust_min; thrust_max]`` (N), shape (2, n, 4), drone-major."""
+        lo = self.thrust_min if self.drone_thrust_min is None else self.drone_thrust_min
+        hi = self.thrust_max if self.drone_thrust_max is None else self.drone_thrust_max
+        return rotor_thrust_bounds(lo, hi, n)
 
 
 def rotor_joint_wrench_matrix(am: AssemblyModel, drag_coefficient: float) -> FloatArray:
@@ -63,11 +74,14 @@ class Motors:
     """The rotors' state and fault inputs, each (n, 4) unless noted (arrays written in place).
 
     Attributes:
-        params: ``[thrust_min, thrust_max, lag gain per step]`` (3,), N and 1.
+        params: ``[thrust_min, thrust_max, lag gain per step]`` (3,), N and 1; the bounds are
+            the widest over the rotors (the shared ones when every rotor has the same).
         thrust: motor state after the lag, before faults (N).
         actual: thrusts the rotors produce (N).
         effectiveness: rotor effectiveness in [0, 1] (faults).
         stuck: thrust of a stuck rotor (N); NaN where the rotor is not stuck.
+        bounds: each rotor's ``[thrust_min; thrust_max]`` (N), (2, n, 4): what a command is
+            clipped to.
     """
 
     params: FloatArray
@@ -75,13 +89,14 @@ class Motors:
     actual: FloatArray
     effectiveness: FloatArray
     stuck: FloatArray
+    bounds: FloatArray
 
     @classmethod
     def zeros(cls, n: int) -> Motors:
         """Healthy rotors at zero thrust, arrays of their own."""
         return cls(
             np.zeros(3), np.zeros((n, 4)), np.zeros((n, 4)), np.ones((n, 4)),
-            np.full((n, 4), np.nan),
+            np.full((n, 4), np.nan), np.zeros((2, n, 4)),
         )  # fmt: skip
 
 
@@ -120,7 +135,9 @@ class Plant:
         self.t = 0.0
         self.motors = motors if motors is not None else Motors.zeros(self.n)
         lag = 0.0 if rotors.time_constant <= 0 else 1.0 - math.exp(-self.dt / rotors.time_constant)
-        self.motors.params[:] = (rotors.thrust_min, rotors.thrust_max, lag)
+        bounds = rotors.rotor_bounds(self.n)
+        self.motors.bounds[:] = bounds
+        self.motors.params[:] = (bounds[0].min(), bounds[1].max(), lag)
         self.tau0 = np.zeros(6)
         self.fext = pin.StdVec_Force()
         self.fext.append(pin.Force.Zero())
@@ -161,8 +178,8 @@ class Plant:
         """Update the motors from a command (n, 4) (lag, clipping, faults) and the joint force."""
         m = self.motors
         apply_thrusts(
-            thrust_cmd, m.params, m.thrust, m.effectiveness, m.stuck, m.actual, self.B_joint,
-            self.fext_vector,
+            thrust_cmd, m.params, m.bounds, m.thrust, m.effectiveness, m.stuck, m.actual,
+            self.B_joint, self.fext_vector,
         )  # fmt: skip
 
     def step(self, thrust_cmd: FloatArray | None = None) -> None:
@@ -246,7 +263,8 @@ def rkmk_stage(stage: int, h: float, v: np.ndarray, k: np.ndarray, ws: np.ndarra
 @njit(cache=True, fastmath=False)
 def apply_thrusts(
     cmd: np.ndarray,  # (n, 4) commanded thrusts (N)
-    params: np.ndarray,  # (3,) thrust_min, thrust_max, lag gain (0: no lag)
+    params: np.ndarray,  # (3,) thrust_min, thrust_max (widest), lag gain (0: no lag)
+    bounds: np.ndarray,  # (2, n, 4) each rotor's [thrust_min; thrust_max] (N)
     thrusts: np.ndarray,  # (n, 4) motor state (after lag, before faults), updated in place
     effectiveness: np.ndarray,  # (n, 4) rotor effectiveness in [0, 1]
     stuck: np.ndarray,  # (n, 4) thrust of a stuck rotor (N), NaN where not stuck
@@ -254,12 +272,12 @@ def apply_thrusts(
     B_joint: np.ndarray,  # (6, 4n) rotor thrusts -> root-joint wrench
     fext: np.ndarray,  # (6,) out: root-joint wrench (Pinocchio's external force)
 ) -> None:
-    """Motors (clip, lag), faults (effectiveness, stuck rotors) and the root-joint wrench."""
+    """Motors (clipped to each rotor's own bounds, lag), faults and the root-joint wrench."""
     n = cmd.shape[0]
-    tmin, tmax, lag = params[0], params[1], params[2]
+    lag = params[2]
     for i in range(n):
         for k in range(4):
-            c = min(max(cmd[i, k], tmin), tmax)
+            c = min(max(cmd[i, k], bounds[0, i, k]), bounds[1, i, k])
             if lag != 0.0:
                 thrusts[i, k] = thrusts[i, k] + lag * (c - thrusts[i, k])
             else:

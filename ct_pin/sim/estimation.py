@@ -177,7 +177,7 @@ class OnlineEstimation:
         # the gain vector does not depend on the FL surface: build without copying it
         ctrl = DroneControllers(
             shared, dataclasses.replace(c, type="linear"), sim.controllers.rule_base,
-            r.thrust_min, r.thrust_max, r.drag_coefficient,
+            sim.controllers.thrust_min, sim.controllers.thrust_max, r.drag_coefficient,
         )  # fmt: skip
         g = ctrl.gain_set
         ref = ReferenceModel(

@@ -43,7 +43,7 @@ class Stat(enum.IntEnum):
     BOUND_STEPS = enum.auto()  #: steps whose allocation asks a rotor for a thrust at or beyond
     #: the allocator's thrust box (ALLOC_BOX; a QP's active bound, a pinv's violated one)
     MAX_BOUND_VIOLATION = enum.auto()  #: largest distance (N) of an implied rotor thrust outside
-    #: the physical box EFFECTIVENESS * [thrust_min, thrust_max], over the run
+    #: the physical box EFFECTIVENESS * ROTOR_BOUNDS (each rotor's own), over the run
 
 
 #: entries of the STATS segment (a plain int: the compiled step needs a constant)
@@ -75,7 +75,8 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("SURFACE", lambda n, m: (m, m), "FL control surface [torque index, force index]"),
     ("SURFACE_RANGE", lambda n, m: (3,), "FL surface: lo, hi, 1 / grid step"),
     ("B_JOINT", lambda n, m: (6, 4 * n), "rotor thrusts -> root-joint wrench (B origin, B axes)"),
-    ("MOTOR", lambda n, m: (3,), "thrust_min (N), thrust_max (N), motor lag gain per step"),
+    ("MOTOR", lambda n, m: (3,), "widest thrust_min, thrust_max (N), motor lag gain per step"),
+    ("ROTOR_BOUNDS", lambda n, m: (2, n, 4), "each rotor's [thrust_min; thrust_max] (N)"),
     ("GOAL", lambda n, m: (3,), "goal position, world (m)"),
     ("GOAL_YAW", lambda n, m: (1,), "goal yaw (rad)"),
     ("TRAJ", lambda n, m, p: (p, PIECE), "trajectory pieces (ct_pin.control.trajectory)"),
@@ -85,7 +86,8 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("LIMITS", lambda n, m: (9,), "divergence limits of state_check (rad, m)"),
     # implied static thrusts t_i = A_i F_i^B + C_i z_B (docs/allocation.md section 3)
     ("IMPLIED_THRUST_MAP", lambda n, m: (n, 4, 9), "[A_i (4x6) | C_i (4x3)] per drone"),
-    ("ALLOC_BOX", lambda n, m: (3,), "allocator's thrust box (x EFFECTIVENESS) lo, hi; tol (N)"),
+    # the allocator's thrust box per rotor (x EFFECTIVENESS): lo (4n), hi (4n), tolerance (N)
+    ("ALLOC_BOX", lambda n, m: (8 * n + 1,), "allocator's thrust box lo, hi per rotor; tol (N)"),
     ("NOISE_STD", lambda n, m: (n, 6), "F/T noise standard deviation, sensor axes"),
     ("BIAS", lambda n, m: (n, 6), "F/T bias, sensor axes (faults write it)"),
     ("DRIFT", lambda n, m: (n, 6), "F/T bias drift per second, sensor axes (faults)"),
@@ -175,6 +177,7 @@ class Seg(enum.IntEnum):
     SURFACE_RANGE = enum.auto()
     B_JOINT = enum.auto()
     MOTOR = enum.auto()
+    ROTOR_BOUNDS = enum.auto()
     GOAL = enum.auto()
     GOAL_YAW = enum.auto()
     TRAJ = enum.auto()

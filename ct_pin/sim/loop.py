@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ct_pin.config import schema
 from ct_pin.config.scenario import Scenario, check_thrust_law
 from ct_pin.control.allocation import (
     BOUND_TOL,
@@ -71,24 +72,41 @@ def load_rules(sc: Scenario) -> FuzzyRuleBase:
     return load_rule_base(p)
 
 
+def rotor_bounds(sc: Scenario, n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Every drone's ``(thrust_min, thrust_max)`` (N), each a tuple of n, drone 1 first.
+
+    The shared ``rotors`` limits and the ``rotors.per_drone`` entries
+    (:meth:`~ct_pin.config.scenario.RotorConfig.drone_bounds`).
+
+    Raises:
+        ConfigError: a ``rotors.per_drone`` name the URDF's n drones do not have.
+    """
+    with schema.located(sc.source or "<scenario>", "rotors"):
+        return sc.rotors.drone_bounds(n)
+
+
 def allocation_margin(
     sc: Scenario, geo: AssemblyGeometry, controllers: DroneControllers
 ) -> tuple[float, float]:
     """The QP's thrust margins (N), above and below: ``allocator.margin``, or derived when null.
 
     Derived (:func:`~ct_pin.control.allocation.derived_margin`) from the drones' feedback
-    allowance and the static hover headroom of the believed payload (``geo``).
+    allowance and the static hover headroom of the believed payload (``geo``); with drones
+    that differ, the common headroom every rotor keeps from its own drone's bounds (the
+    tightest rotor decides: one margin for every rotor, conservative for the others).
     """
     a, r = sc.allocator, sc.rotors
     if a.margin is not None:
         return float(a.margin), float(a.margin)
     if a.type in ("pinv", "weighted_pinv"):
         return 0.0, 0.0  # only the QP keeps a margin; skip the LPs
-    hover = hover_feasibility(geo, r.thrust_min, r.thrust_max, r.drag_coefficient)
+    lo, hi = rotor_bounds(sc, geo.n)
+    hover = hover_feasibility(geo, lo, hi, r.drag_coefficient)
     return derived_margin(
         controllers.feedback_thrust_allowance(),
-        r.thrust_max - hover.min_max_thrust,
-        hover.max_min_thrust - r.thrust_min,
+        hover.thrust_max - hover.min_max_thrust,
+        hover.max_min_thrust - hover.thrust_min,
+        shared_bounds=hover.drone_thrust_max is None,
     )
 
 
@@ -102,9 +120,12 @@ def allocation_limits(
     a = sc.allocator
     torque_max = a.torque_max or float(np.min(controllers.torque_scale))
     margin, margin_below = allocation_margin(sc, geo, controllers)
+    lo, hi = rotor_bounds(sc, geo.n)
     return AllocationLimits(
         thrust_min=sc.rotors.thrust_min,
         thrust_max=sc.rotors.thrust_max,
+        drone_thrust_min=lo,
+        drone_thrust_max=hi,
         margin=margin,
         margin_below=margin_below,
         drag_coefficient=sc.rotors.drag_coefficient,
@@ -178,9 +199,8 @@ class Simulation:
         builtin_controller = c.type in BUILTIN_CONTROLLERS
         rules = load_rules(sc) if c.type == "fuzzy" else paper_rule_base()
         r = sc.rotors
-        self.controllers = DroneControllers(
-            geo, c, rules, r.thrust_min, r.thrust_max, r.drag_coefficient
-        )
+        lo, hi = self.thrust_bounds = rotor_bounds(sc, n)
+        self.controllers = DroneControllers(geo, c, rules, lo, hi, r.drag_coefficient)
         m = self.controllers.surface_values.shape[0]
         ini = sc.initial_state
         # the reference trajectory (None: a fixed goal), evaluated in the compiled step
@@ -192,11 +212,11 @@ class Simulation:
         V = self._v = lambda seg: L.view(buf, seg)
         motors = Motors(
             V(Seg.MOTOR), V(Seg.MOTOR_THRUST), V(Seg.ACTUAL_THRUST), V(Seg.EFFECTIVENESS),
-            V(Seg.STUCK),
+            V(Seg.STUCK), V(Seg.ROTOR_BOUNDS),
         )  # fmt: skip
         self.plant = Plant(
             am,
-            RotorParams(r.thrust_min, r.thrust_max, r.drag_coefficient, r.time_constant),
+            RotorParams(r.thrust_min, r.thrust_max, r.drag_coefficient, r.time_constant, lo, hi),
             sc.sim_dt,
             sc.integrator,
             motors,
@@ -312,12 +332,12 @@ class Simulation:
 
     def _make_controllers(self, spec: str) -> list[Any]:
         cls = load_plugin(spec, "controller.type", self.sc.source)
-        c, r = self.controllers, self.sc.rotors
+        c, (lo, hi) = self.controllers, self.thrust_bounds
         plugins = []
         for i, drone in enumerate(self.geometry.drones):
             knowledge = DroneKnowledge(
                 index=i, n_drones=self.n, geometry=self.geometry, drone=drone,
-                mixer=c.mixers[i].copy(), thrust_min=r.thrust_min, thrust_max=r.thrust_max,
+                mixer=c.mixers[i].copy(), thrust_min=lo[i], thrust_max=hi[i],
                 control_dt=self.control_dt, config=self.sc.controller,
             )  # fmt: skip
             plugin = cls(knowledge)
@@ -390,14 +410,18 @@ class Simulation:
         return implied_thrust_map(self.geometry, limits)
 
     def _alloc_box(self) -> FloatArray:
-        """``ALLOC_BOX``: the allocator's thrust box (the QP keeps its margin) and tolerance."""
-        r = self.sc.rotors
+        """``ALLOC_BOX``: the allocator's thrust box per rotor, lo then hi, and the tolerance.
+
+        The QP keeps its margins from each rotor's own bounds; the tolerance is BOUND_TOL of
+        the narrowest thrust range.
+        """
+        lo, hi = self.plant.motors.bounds  # (n, 4) each
         limits = getattr(self.allocator, "limits", None)
         above = below = 0.0
         if self.sc.allocator.type == "qp" and isinstance(limits, AllocationLimits):
             above, below = limits.margin, limits.lower_margin
-        tol = BOUND_TOL * (r.thrust_max - r.thrust_min)
-        return np.array([r.thrust_min + below, r.thrust_max - above, tol])
+        tol = BOUND_TOL * float(np.min(hi - lo))
+        return np.concatenate([(lo + below).ravel(), (hi - above).ravel(), [tol]])
 
     def hover_thrusts(self) -> FloatArray:
         """Per-rotor thrust if every rotor carried an equal share of the total weight (n, 4)."""

@@ -47,7 +47,7 @@ from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.urdf import AssemblyModel
 from ct_pin.sim import step as S  # noqa: N812
 from ct_pin.sim.layout import Stat
-from ct_pin.sim.loop import Simulation
+from ct_pin.sim.loop import Simulation, rotor_bounds
 from ct_pin.sim.records import RunLog, StepRecord
 
 
@@ -138,6 +138,15 @@ def summarize(
         "max_tilt_rad": float(stats["max_tilt"]),
         "peak_rotor_thrust_N": float(stats["peak_thrust"]),
         "rotor_thrust_max_N": sc.rotors.thrust_max,
+        **(
+            {
+                "rotor_thrust_limits_per_drone_N": [
+                    list(b) for b in zip(*rotor_bounds(sc, n), strict=True)
+                ]
+            }
+            if sc.rotors.differ
+            else {}
+        ),
         "saturated_fraction": float(stats["saturated_steps"] / max(stats["steps"], 1)),
         "bound_active_fraction": float(stats["bound_steps"] / max(stats["steps"], 1)),
         "max_bound_violation_N": float(stats["max_bound_violation"]),
@@ -165,19 +174,23 @@ def allocator_hover_demand(sc: Scenario, geometry: AssemblyGeometry, name: str) 
     static thrusts (``docs/allocation.md`` section 3) carry the drones' weights too.
 
     Returns:
-        ``max_thrust_N``, ``min_thrust_N``, how far the largest lies above ``thrust_max`` and
-        the smallest below ``thrust_min`` (N, 0 when inside) and ``within_box``.
+        ``max_thrust_N``, ``min_thrust_N``, how far a thrust lies farthest above its rotor's
+        ``thrust_max`` and below its ``thrust_min`` (N, 0 when inside; each drone's own bounds)
+        and ``within_box``.
     """
     r, a = sc.rotors, sc.allocator
+    lo, hi = rotor_bounds(sc, geometry.n)
     limits = AllocationLimits(
         thrust_min=r.thrust_min, thrust_max=r.thrust_max, drag_coefficient=r.drag_coefficient,
-        force_weight=a.force_weight, torque_weight=a.torque_weight,
+        force_weight=a.force_weight, torque_weight=a.torque_weight, drone_thrust_min=lo,
+        drone_thrust_max=hi,
     )  # fmt: skip
     wrench_world_at_cg = np.array([0.0, 0.0, geometry.payload_mass * geometry.gravity, 0, 0, 0])
     thrusts = make_allocator(name, geometry, limits).allocate(np.eye(3), wrench_world_at_cg)
     t = thrusts.rotor_thrusts
-    above = max(0.0, float(t.max()) - r.thrust_max)
-    below = max(0.0, r.thrust_min - float(t.min()))
+    bounds = limits.rotor_bounds(geometry.n)
+    above = max(0.0, float((t - bounds[1]).max()))
+    below = max(0.0, float((bounds[0] - t).max()))
     return {
         "max_thrust_N": float(t.max()),
         "min_thrust_N": float(t.min()),
@@ -196,7 +209,8 @@ def feasibility_report(sc: Scenario, model: AssemblyModel) -> dict[str, Any]:
     """
     r = sc.rotors
     geo = model.geometry
-    hover = hover_feasibility(geo, r.thrust_min, r.thrust_max, r.drag_coefficient)
+    lo, hi = rotor_bounds(sc, geo.n)
+    hover = hover_feasibility(geo, lo, hi, r.drag_coefficient)
     return {
         "hover": hover.to_dict(),
         "allocators_at_hover": {

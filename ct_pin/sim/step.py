@@ -277,7 +277,8 @@ def _actuate(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np.ndarr
     n = flags[Flag.N]
     cmd = _s(buf, off, Seg.THRUST_CMD).reshape((n, 4))
     apply_thrusts(
-        cmd, _s(buf, off, Seg.MOTOR), _s(buf, off, Seg.MOTOR_THRUST).reshape((n, 4)),
+        cmd, _s(buf, off, Seg.MOTOR), _s(buf, off, Seg.ROTOR_BOUNDS).reshape((2, n, 4)),
+        _s(buf, off, Seg.MOTOR_THRUST).reshape((n, 4)),
         _s(buf, off, Seg.EFFECTIVENESS).reshape((n, 4)),
         _s(buf, off, Seg.STUCK).reshape((n, 4)),
         _s(buf, off, Seg.ACTUAL_THRUST).reshape((n, 4)),
@@ -313,6 +314,7 @@ def control_drones(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np
         _s(buf, off, Seg.FL_INPUTS).reshape((n, 4)),
         _s(buf, off, Seg.ATT_DES).reshape((n, 2)), _s(buf, off, Seg.RZ_DES),
         _s(buf, off, Seg.COLLECTIVE), _s(buf, off, Seg.SATURATED),
+        _s(buf, off, Seg.ROTOR_BOUNDS).reshape((2, n, 4)),
     )  # fmt: skip
     _actuate(buf, off, flags, fext)
 
@@ -321,9 +323,9 @@ def control_drones(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np
 def apply_commands(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np.ndarray) -> None:
     """Stages 9-10 after controllers that wrote ``THRUST_CMD`` from Python (clipped here)."""
     n = flags[Flag.N]
-    motor = _s(buf, off, Seg.MOTOR)
+    bounds = _s(buf, off, Seg.ROTOR_BOUNDS).reshape((2, n, 4))
     clip_rotor_commands(
-        _s(buf, off, Seg.THRUST_CMD).reshape((n, 4)), motor[0], motor[1],
+        _s(buf, off, Seg.THRUST_CMD).reshape((n, 4)), bounds[0], bounds[1],
         _s(buf, off, Seg.SATURATED),
     )  # fmt: skip
     _actuate(buf, off, flags, fext)
@@ -408,9 +410,11 @@ def record_allocation(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> No
     drone i's rotors are ``t_i = A_i F_i^B + C_i z_B`` with ``F_i^B`` its contact wrench in B
     axes and ``z_B = R^T e_z`` (``IMPLIED_THRUST_MAP``; ``docs/allocation.md`` section 3).
     They go to ``IMPLIED_THRUST`` (N). ``STATS[BOUND_STEPS]`` counts the steps with a thrust
-    within ``ALLOC_BOX[2]`` of, or beyond, the allocator's box ``EFFECTIVENESS * ALLOC_BOX[:2]``;
+    within the tolerance ``ALLOC_BOX[8n]`` of, or beyond, the allocator's box
+    ``EFFECTIVENESS * [ALLOC_BOX[4i + k], ALLOC_BOX[4n + 4i + k]]`` of rotor k of drone i;
     ``STATS[MAX_BOUND_VIOLATION]`` keeps the largest distance (N) of a thrust outside the
-    physical box ``EFFECTIVENESS * MOTOR[:2]``. A non-finite allocation counts in neither.
+    physical box ``EFFECTIVENESS * ROTOR_BOUNDS`` (each rotor's own). A non-finite allocation
+    counts in neither.
     """
     n = flags[Flag.N]
     R = _s(buf, off, Seg.R).reshape((3, 3))
@@ -418,7 +422,9 @@ def record_allocation(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> No
     T = _s(buf, off, Seg.IMPLIED_THRUST_MAP).reshape((n, 4, 9))
     eff = _s(buf, off, Seg.EFFECTIVENESS).reshape((n, 4))
     out = _s(buf, off, Seg.IMPLIED_THRUST).reshape((n, 4))
-    box, motor = _s(buf, off, Seg.ALLOC_BOX), _s(buf, off, Seg.MOTOR)
+    box = _s(buf, off, Seg.ALLOC_BOX)
+    tol = box[8 * n]
+    bounds = _s(buf, off, Seg.ROTOR_BOUNDS).reshape((2, n, 4))
     stats = _s(buf, off, Seg.STATS)
     at_bound = False
     worst = 0.0
@@ -431,9 +437,9 @@ def record_allocation(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> No
                 t += T[i, k, a] * fa + T[i, k, 3 + a] * ta + T[i, k, 6 + a] * R[2, a]
             out[i, k] = t
             e = eff[i, k]
-            if t >= e * box[1] - box[2] or t <= e * box[0] + box[2]:
+            if t >= e * box[4 * n + 4 * i + k] - tol or t <= e * box[4 * i + k] + tol:
                 at_bound = True
-            beyond = max(t - e * motor[1], e * motor[0] - t)
+            beyond = max(t - e * bounds[1, i, k], e * bounds[0, i, k] - t)
             if beyond > worst:
                 worst = beyond
     if at_bound:
