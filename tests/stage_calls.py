@@ -81,6 +81,7 @@ def step(
         sel(c.mixers), sel(c.m_i), sel(c.m_share), c.gains, c.surface_values, c.surface_range,
         c.cfg.type == "linear", c.cfg.thrust_law == "feedforward", out["thrust"], out["u"],
         out["fl_inputs"], out["attitude_des"], out["rddot_z_des"], out["collective"],
-        out["saturated"],
+        out["saturated"], np.ascontiguousarray(c.thrust_bounds[:, idx], dtype=float),
+        c.cfg.saturation == "keep_collective",
     )  # fmt: skip
     return out

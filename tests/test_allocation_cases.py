@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import yaml
 
 from ct_pin.config.scenario import load_scenario, replace_field
 from ct_pin.model.feasibility import hover_feasibility
@@ -141,3 +142,40 @@ def test_mixed_drones_case_qp_plans_within_bounds_and_ends_no_worse() -> None:
     assert qp["final_position_error_m"] <= clipped["final_position_error_m"]
     assert clipped["saturated_fraction"] > 0.9
     assert qp["saturated_fraction"] < 0.5 * clipped["saturated_fraction"]
+
+
+# ------------------------------------------------------------------------ saturation
+def test_keep_collective_holds_the_lift_that_per_rotor_clipping_loses(tmp_path: Path) -> None:
+    """docs/controller.md, "Saturation": the rectangle with a 2.1 kg payload, CG 0.185 m toward
+    drone 3, rotors [0, 5] N (hover feasible with headroom). With every rotor clipped on its
+    own the drones' attitude torques pin rotors at the top and the payload sinks; shrinking the
+    torques instead keeps each drone's collective, and the payload climbs toward its goal."""
+    shape = {
+        **yaml.safe_load((ROOT / "urdf" / "shapes" / "rectangle_4.yaml").read_text()),
+        "mass": 2.1,
+        "cg": [0.185 * 0.3 / math.hypot(0.3, 0.2), 0.185 * 0.2 / math.hypot(0.3, 0.2), 0.0],
+    }
+    urdf = tmp_path / "heavy.urdf"
+    write_shape(shape, urdf)
+    sc = load_scenario(CONFIGS / "rectangle_4.yaml", check=False)
+    for field, value in (
+        ("urdf", str(urdf)), ("allocator.type", "qp"), ("duration", 4.0),
+        ("controller.thrust_law", "feedforward"), ("rotors.thrust_min", 0.0),
+        ("rotors.thrust_max", 5.0),
+        ("controller.fuzzy.rules", str(CONFIGS / "fuzzy" / "odd_symmetric.yaml")),
+    ):  # fmt: skip
+        sc = replace_field(sc, field, value)
+    assert (
+        hover_feasibility(
+            AssemblyModel(urdf).geometry, 0.0, 5.0, sc.rotors.drag_coefficient
+        ).headroom_above
+        > 0.05
+    )
+    z = {}
+    for mode in ("clip", "keep_collective"):
+        res = run(replace_field(sc, "controller.saturation", mode))
+        assert res.summary["exit_status"] == "completed", (mode, res.summary["exit_status"])
+        z[mode] = np.asarray(res.log["position"])[:, 2]
+    # clipped: the lift is short and the payload ends below where it started; kept: it climbs
+    assert z["clip"][-1] < 0.0 < z["keep_collective"][-1]
+    assert z["keep_collective"].min() > -0.05

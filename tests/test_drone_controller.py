@@ -196,3 +196,63 @@ def test_ft_filter_is_first_order_and_per_drone(paper_model: AssemblyModel) -> N
     np.testing.assert_allclose(filtered[1, 2], 1 - np.exp(-1.0), rtol=1e-9)
     assert np.count_nonzero(filtered) == 1
     assert n_held == 0 and not held.any()
+
+
+def test_keep_collective_first_keeps_the_collective_and_shrinks_the_torques_just_enough(
+    paper_model: AssemblyModel,
+) -> None:
+    """``controller.saturation: keep_collective``: checked through the rotor map A (A M = I).
+
+    Inside the box the commands are untouched; outside it, A t gives back the demanded
+    collective and the demanded torques times one scale s in [0, 1), and s is the largest that
+    fits (a rotor lands on its bound); rotors the collective alone puts outside are left as
+    they are for the clip.
+    """
+    from ct_pin.control.drone import keep_collective_first
+
+    d = paper_model.geometry.drones[0]
+    A, M = control_wrench_matrix(d, 0.016), mixer_matrix(d, 0.016)
+    rng = np.random.default_rng(7)
+    lo, hi = np.array([0.0, 0.3, 0.0, 0.2]), np.array([5.0, 4.5, 5.0, 4.8])
+    kinds = {"inside": 0, "shrunk": 0, "collective outside": 0}
+    for _ in range(400):
+        wc = np.r_[rng.uniform(0.0, 22.0), rng.normal(scale=[0.5, 0.5, 0.05])]
+        t0 = M @ wc
+        t = t0.copy()
+        s = keep_collective_first(M, wc[0], lo, hi, t)
+        c = M[:, 0] * wc[0]
+        if np.all((t0 >= lo) & (t0 <= hi)):
+            kinds["inside"] += 1
+            assert s == 1.0 and np.array_equal(t, t0)
+            continue
+        assert 0.0 <= s <= 1.0
+        w = A @ t
+        np.testing.assert_allclose(w[0], wc[0], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(w[1:], s * wc[1:], rtol=1e-9, atol=1e-12)
+        fits = (c >= lo) & (c <= hi)
+        outside = (t0 < lo) | (t0 > hi)
+        assert s < 1.0 or not (outside & fits).any()  # s = 1 only if the collective is to blame
+        if fits.all():
+            kinds["shrunk"] += 1
+            assert np.all(t >= lo - 1e-9) and np.all(t <= hi + 1e-9)
+            if s > 0.0:  # the largest scale: some rotor sits on its bound
+                assert np.min(np.minimum(t - lo, hi - t)) < 1e-9
+        else:
+            kinds["collective outside"] += 1
+            assert np.all(t[fits] >= lo[fits] - 1e-9) and np.all(t[fits] <= hi[fits] + 1e-9)
+    assert min(kinds.values()) > 20, kinds  # every branch was exercised
+
+
+def test_keep_collective_changes_nothing_inside_the_bounds(paper_model: AssemblyModel) -> None:
+    """Near hover (no rotor at a bound) both saturation modes agree bit for bit."""
+    rng = np.random.default_rng(3)
+    st, ref = _at_rest()
+    F_des = rng.normal(scale=0.05, size=(3, 6))
+    F_meas = F_des + rng.normal(scale=0.01, size=(3, 6))
+    outs = []
+    for mode in ("clip", "keep_collective"):
+        c = _bank(paper_model, saturation=mode)
+        mem = calls.DroneState(c.n)
+        outs.append(_control(c, mem, st, ref, F_des, F_meas))
+    assert not outs[0]["saturated"].any()
+    assert np.array_equal(outs[0]["thrust"], outs[1]["thrust"])

@@ -330,6 +330,10 @@ class ControllerConfig:
             "Gain scaling").
         reference_mass: the payload mass the written gains are tuned for (kg); required
             (> 0) with ``gain_scaling: payload``.
+        saturation: what a drone gives up when its rotor commands leave their bounds:
+            ``clip`` (each rotor clipped on its own, the paper's plant) or ``keep_collective``
+            (its torque demand shrunk until the commands fit, so its collective thrust is
+            kept; docs/controller.md, "Saturation").
     """
 
     type: str = "fuzzy"
@@ -341,6 +345,7 @@ class ControllerConfig:
     ft_filter_time_constant: NonNeg = 0.0
     gain_scaling: Literal["none", "payload"] = "none"
     reference_mass: NonNeg = 0.0
+    saturation: Literal["clip", "keep_collective"] = "clip"
 
     def __post_init__(self) -> None:
         _check_plugin_name("type", self.type, ("fuzzy", "linear"))

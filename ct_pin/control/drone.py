@@ -189,12 +189,14 @@ def drone_step(
     rz_out: np.ndarray,  # (n,)
     coll_out: np.ndarray,  # (n,)
     sat_out: np.ndarray,  # (n,) out: 1.0 where a rotor of the drone is at a bound
-    thrust_bounds: np.ndarray | None = None,  # (2, n, 4) static: each rotor's [min; max] (N)
+    thrust_bounds: np.ndarray,  # (2, n, 4) static: each rotor's [min; max] (N)
+    keep_collective: bool,  # a drone out of its bounds gives up torque first
 ) -> None:
     """All drones' eq. 23-26, FL FT-FC, attitude PD and mixer (row i = drone i).
 
-    The rotor commands are clipped to ``thrust_bounds`` (``DroneControllers.thrust_bounds``),
-    or without them to the gain vector's ``[thrust_min, thrust_max]`` for every rotor.
+    The rotor commands are clipped to ``thrust_bounds`` (``DroneControllers.thrust_bounds``);
+    with ``keep_collective`` a drone whose commands leave them first shrinks its torque demand
+    (:func:`keep_collective_first`, ``controller.saturation``).
     """
     n = F_des.shape[0]
     K = gains[0:6]
@@ -202,8 +204,7 @@ def drone_step(
     KP = gains[12:18]
     fs_p, fs_r, ts_p, ts_r = gains[18], gains[19], gains[20], gains[21]
     theta_max, kpz, z_off, g = gains[22], gains[23], gains[24], gains[25]
-    tmin, tmax = gains[26], gains[27]
-    kp_att = gains[28:31]
+    kp_att = gains[28:31]  # (gains[26:28], the global rotor bounds, are not read: thrust_bounds)
     kd_att = gains[31:34]
     lo, hi, inv_h = surface_range[0], surface_range[1], surface_range[2]
     phi, theta, psi = eta[0], eta[1], eta[2]
@@ -312,12 +313,46 @@ def drone_step(
                 + mixers[i, k, 2] * wc[2]
                 + mixers[i, k, 3] * wc[3]
             )
-    if thrust_bounds is None:
-        clip_rotor_commands(
-            thrust_out, np.full((n, 4), tmin), np.full((n, 4), tmax), sat_out
-        )  # fmt: skip
-    else:
-        clip_rotor_commands(thrust_out, thrust_bounds[0], thrust_bounds[1], sat_out)
+        if keep_collective:
+            keep_collective_first(
+                mixers[i], wc[0], thrust_bounds[0, i], thrust_bounds[1, i], thrust_out[i]
+            )
+    clip_rotor_commands(thrust_out, thrust_bounds[0], thrust_bounds[1], sat_out)
+
+
+@njit(cache=True, fastmath=False)
+def keep_collective_first(
+    mixer: np.ndarray,  # (4, 4) the drone's mixer: rotor thrusts from [collective; torques]
+    collective: float,  # the drone's collective thrust demand (N)
+    lo: np.ndarray,  # (4,) its rotors' lowest thrusts (N)
+    hi: np.ndarray,  # (4,) its rotors' highest thrusts (N)
+    thrust: np.ndarray,  # (4,) in: the mixer's commands (N); out: the commands to clip (N)
+) -> float:
+    """Shrink one drone's torque demand until its rotor commands fit; returns the scale in [0, 1].
+
+    ``thrust = c + t`` where ``c`` is the collective's part (the mixer's first column times
+    ``collective``) and ``t`` the torques' part. The largest ``s`` in [0, 1] with every rotor
+    of ``c + s t`` inside ``[lo, hi]`` is kept (rotors that the collective alone puts outside
+    are left to the clip that follows). Why (docs/controller.md, "Saturation"): a drone rigidly
+    mounted on a payload tilts the whole assembly, so its attitude torques buy little, while
+    each rotor clipped on its own cuts the drone's thrust in the lift the payload hangs on.
+    A drone inside its bounds keeps its commands unchanged (``s = 1``).
+    """
+    s = 1.0
+    for k in range(4):
+        c = mixer[k, 0] * collective
+        t = thrust[k] - c
+        if c < lo[k] or c > hi[k]:
+            continue
+        if t > 0.0 and c + t > hi[k]:
+            s = min(s, (hi[k] - c) / t)
+        elif t < 0.0 and c + t < lo[k]:
+            s = min(s, (lo[k] - c) / t)
+    if s < 1.0:
+        for k in range(4):
+            c = mixer[k, 0] * collective
+            thrust[k] = c + s * (thrust[k] - c)
+    return s
 
 
 @njit(cache=True, fastmath=False)

@@ -264,6 +264,7 @@ class Flag(enum.IntEnum):
     EST_EVERY = enum.auto()  #: control steps between solves (control_hz / rate_hz)
     BELIEFS = enum.auto()  #: 1: each drone allocates from its own belief (BELIEF_*)
     TILTED = enum.auto()  #: 1: a mount is tilted; the pseudo-inverse adds PINV_UP
+    KEEP_COLLECTIVE = enum.auto()  #: 1: a saturated drone gives up torque, not collective
 
 
 #: Values of ``flags[Flag.ALLOCATION]``: the compiled (weighted) pseudo-inverse, an allocator

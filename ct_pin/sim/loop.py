@@ -306,7 +306,7 @@ class Simulation:
             (Flag.DELAY, s.delay_steps > 0), (Flag.INTEGRAL, self.reference.integral),
             (Flag.LINEAR, c.type == "linear"), (Flag.FEEDFORWARD, c.thrust_law == "feedforward"),
             (Flag.DRIFTING, self.faults.drifting), (Flag.TRAJECTORY, self.trajectory is not None),
-            (Flag.TILTED, self.tilted),
+            (Flag.TILTED, self.tilted), (Flag.KEEP_COLLECTIVE, c.saturation == "keep_collective"),
         ):  # fmt: skip
             self.flags[flag] = int(value)
         # Draw noise only where some sensor can be noisy: a bias alone needs no draw.
