@@ -213,3 +213,40 @@ def test_the_logged_true_cg_is_the_closed_form() -> None:
     meta = log["_meta"].tobytes().decode()
     assert '"rail_position"' in meta and '"cg_true"' in meta
     assert math.isfinite(res.summary["final_position_error_m"])
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+def test_a_freely_sliding_mass_keeps_momentum_and_energy(integrator: str) -> None:
+    """Gravity off, rotors off, the mass free on its rail (no force in the joint) while the
+    assembly tumbles: the centroidal linear and angular momentum and the kinetic energy stay
+    what they were (RKMK4 to round-off; semi-implicit Euler, first order, to 5e-3)."""
+    am = AssemblyModel(URDF)
+    dt = 1e-3
+    plant = RailPlant(am, RotorParams(), dt, integrator, motion=RailMotion("free"))
+    plant.full.gravity = pin.Motion.Zero()
+    R0 = pin.rpy.rpyToMatrix(0.3, -0.2, 0.5)
+    plant.set_state(pin.SE3ToXYZQUAT(pin.SE3(R0, np.array([0.1, 0.2, 1.0]))),
+                    np.array([0.2, -0.1, 0.3, 0.8, -0.6, 1.5]))  # fmt: skip
+    lo, hi = am.rail.lower, am.rail.upper
+    plant.rail_q, plant.rail_v = lo + 0.5 * (hi - lo), 0.05
+    plant.apply_command(np.zeros((am.n, 4)))
+    model = plant.full
+    data = model.createData()
+
+    def invariants() -> tuple[np.ndarray, np.ndarray, float]:
+        h = pin.computeCentroidalMomentum(model, data, plant.q_full, plant.v_full)
+        energy = pin.computeKineticEnergy(model, data, plant.q_full, plant.v_full)
+        return h.linear.copy(), h.angular.copy(), float(energy)
+
+    p0, L0, E0 = invariants()
+    s = [plant.rail_q]
+    for _ in range(1000):
+        plant.integrate()
+        s.append(plant.rail_q)
+    p, L, E = invariants()
+    assert lo < min(s) and max(s) < hi  # stayed on the rail: no end stop was needed
+    assert max(s) - min(s) > 0.01  # and slid, driven by the tumbling alone
+    tol = 1e-9 if integrator == "rk4" else 5e-3  # RK4: errors of 1e-11 measured; Euler: 1e-3
+    np.testing.assert_allclose(p, p0, rtol=0, atol=tol * max(1.0, np.linalg.norm(p0)))
+    np.testing.assert_allclose(L, L0, rtol=0, atol=tol * max(1.0, np.linalg.norm(L0)))
+    assert E == pytest.approx(E0, rel=tol)

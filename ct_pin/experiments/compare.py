@@ -48,6 +48,10 @@ def _cell(key: str, s: dict[str, Any]) -> str:
 
         return f"{math.degrees(v):.2f}"
     if key == "peak_rotor_thrust_N":
+        per_drone = s.get("rotor_thrust_limits_per_drone_N")
+        if per_drone:  # drones that differ: the range of their upper limits
+            highs = [float(hi) for _, hi in per_drone]
+            return f"{v:.2f} / {min(highs):.2f}-{max(highs):.2f}"
         return f"{v:.2f} / {s.get('rotor_thrust_max_N'):.2f}"
     if key == "contact_wrench_rms_error_last_5s":
         f, t = (v or {}).get("force_N"), (v or {}).get("torque_Nm")

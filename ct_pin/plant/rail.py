@@ -46,7 +46,9 @@ class RailMotion:
 
     Attributes:
         kind: ``none`` (s = 0), ``ramp`` or ``sine`` (see
-            :class:`ct_pin.config.scenario.RailConfig`).
+            :class:`ct_pin.config.scenario.RailConfig`), or ``free``: no actuator, the mass
+            slides as the dynamics take it (the plant only: a rail has no end stops, so a
+            scenario cannot ask for it; the momentum and energy checks use it).
         distance: ramp travel, sine peak-to-peak (m, signed).
         speed: ramp cruise speed (m/s).
         acceleration: ramp acceleration and braking (m/s^2).
@@ -78,8 +80,8 @@ class RailMotion:
     @property
     def end(self) -> float:
         """When the mass comes to rest for good (s); inf for a sine."""
-        if self.kind == "none":
-            return 0.0
+        if self.kind in ("none", "free"):
+            return 0.0 if self.kind == "none" else math.inf
         if self.kind == "sine":
             return math.inf
         ta, tc, _ = self._ramp
@@ -93,7 +95,7 @@ class RailMotion:
     def at(self, t: float) -> tuple[float, float, float]:
         """The rail position s (m), s_dot (m/s) and s_ddot (m/s^2) at time ``t`` (s)."""
         tau = t - self.start
-        if self.kind == "none" or tau <= 0.0:
+        if self.kind in ("none", "free") or tau <= 0.0:
             return 0.0, 0.0, 0.0
         if self.kind == "sine":
             w = 2.0 * math.pi / self.period
@@ -184,6 +186,9 @@ class RailPlant(Plant):
         """The 7-DoF acceleration at ``(q, v)`` and time ``t`` under the rail actuator, (7,)."""
         model, data = self.full, self.full_data
         a0 = pin.aba(model, data, q, v, self.tau_full, self.fext)
+        if self.motion.kind == "free":  # no force in the joint
+            self.rail_force = 0.0
+            return np.asarray(a0, dtype=np.float64)
         s_d, sd_d, sdd_d = self.motion.at(t)
         cmd = sdd_d + self.kd * (sd_d - v[6]) + self.kp * (s_d - q[7])
         col = pin.computeMinverse(model, data, q)[:, 6]  # column 7 lies in the filled upper half

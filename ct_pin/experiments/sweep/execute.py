@@ -173,7 +173,10 @@ def _start_client(workers: int | None, scheduler: str | None) -> tuple[Any, Any,
             dashboard_address=None,
             # no dashboard; the scheduler's small HTTP server (health, metrics) on a free port
             scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-            silence_logs=logging.ERROR,
+            # CRITICAL, not ERROR: a worker whose scheduler closes under it (a full disk, Ctrl-C,
+            # a busy machine at shutdown) logs a heartbeat traceback; what a run hit comes back
+            # as its task's exception, which the sweep records in results.csv.
+            silence_logs=logging.CRITICAL,
         )
     client = Client(cluster)
     # Ctrl-C reaches the whole process group: let the client stop the workers cleanly instead.
