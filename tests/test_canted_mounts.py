@@ -146,12 +146,20 @@ def _fly(urdf: Path) -> tuple[float, float, float]:
 
 @pytest.mark.parametrize(
     ("axis", "deg"),
-    [("roll", 0.0), ("roll", 20.0), ("pitch", 20.0), ("yaw", 20.0), ("yaw", 45.0)],
+    [
+        ("roll", 0.0),
+        ("roll", 20.0),
+        ("pitch", 20.0),
+        ("roll", 45.0),
+        ("pitch", 45.0),
+        ("yaw", 20.0),
+        ("yaw", 45.0),
+    ],  # fmt: skip
 )
 def test_canted_mounts_fly(tmp_path: Path, axis: str, deg: float) -> None:
     """Rolled, pitched (inward, balanced) and yawed mounts: 30 s to (1, 1, 1) m end within
-    2 cm, the payload tilts less than 10 deg, no rotor saturates. (Rolled or pitched 45 deg
-    does not yet: docs/shapes.md, "Canted mounts".)"""
+    2 cm, the payload tilts less than 10 deg, no rotor saturates (docs/shapes.md, "Canted
+    mounts")."""
     err, tilt, saturated = _fly(canted_urdf(tmp_path, axis, deg))
     assert err < 0.02
     assert tilt < 10.0

@@ -225,8 +225,7 @@ def drone_step(
     torque = np.empty(3)
     wc = np.empty(4)
     Rt = np.empty((3, 3))  # a tilted drone's mount tilt frame M, payload axes
-    mf = np.empty(3)  # its rotor force demand in M axes
-    mt = np.empty(3)  # its torque demand in M axes
+    mf = np.empty(3)  # its planned rotor force in M axes
     for i in range(n):
         # the drone's thrust axis a = R_BS e_z in payload axes; tilted: a_x or a_y nonzero
         a0, a1, a2 = R_body_sensor[i, 0, 2], R_body_sensor[i, 1, 2], R_body_sensor[i, 2, 2]
@@ -253,17 +252,24 @@ def drone_step(
             coll = m_i[i] * (g + rddot_or_z) + fdz + (m_share[i] * kpz) * (u[2] - fdz)
         else:
             coll = m_share[i] * (g + rz)
-        # --- FL FT-FC (pitch; roll mirrored), in the drone's mount tilt frame M (tilted mounts)
-        if tilted:
+        # --- FL FT-FC (pitch; roll mirrored) on the lateral force demand in world axes
+        fx, fy = u[0], u[1]
+        if tilted:  # its level-equivalent lateral demand (docs/shapes.md, "Canted mounts")
             tilt_frame(a0, a1, a2, Rt)
-            # the rotor force demand (the lateral contact force demand, the vertical force the
-            # thrust law asks of the rotors) and the torque demand, world axes read as M axes
+            # the planned rotor force (contact force plus own weight) in payload axes, then in
+            # the mount tilt frame M: across the thrust axis (mf[0], mf[1]) and along it (mf[2])
+            rw2 = F_des[i, 2] + m_i[i] * g
             for r in range(3):
-                mf[r] = Rt[0, r] * u[0] + Rt[1, r] * u[1] + Rt[2, r] * coll
-                mt[r] = Rt[0, r] * u[3] + Rt[1, r] * u[4] + Rt[2, r] * u[5]
-            x = (mf[0] * fs_p, mf[1] * fs_r, mt[1] * ts_p, mt[0] * ts_r)
-        else:
-            x = (u[0] * fs_p, u[1] * fs_r, u[4] * ts_p, u[3] * ts_r)
+                cb[r] = R[0, r] * F_des[i, 0] + R[1, r] * F_des[i, 1] + R[2, r] * rw2
+            for r in range(3):
+                mf[r] = Rt[0, r] * cb[0] + Rt[1, r] * cb[1] + Rt[2, r] * cb[2]
+            # a level drone asked (mf[0], mf[1]) across its axis and the vertical share a_z mf[2]
+            # along it, read in world axes (the along-axis rest, the cant's sideways push, is
+            # body-fixed and balanced by the allocation), plus the lateral feedback as it is
+            mf[2] *= a2
+            fx += R[0, 0] * mf[0] + R[0, 1] * mf[1] + R[0, 2] * mf[2] - F_des[i, 0]
+            fy += R[1, 0] * mf[0] + R[1, 1] * mf[1] + R[1, 2] * mf[2] - F_des[i, 1]
+        x = (fx * fs_p, fy * fs_r, u[4] * ts_p, u[3] * ts_r)
         for k in range(4):
             v = x[k]
             fl_in_out[i, k] = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
@@ -277,28 +283,22 @@ def drone_step(
             orr = surface_lookup(surface, lo, hi, inv_h, fl_in_out[i, 1], fl_in_out[i, 3])
         phi_d = -theta_max * orr
         theta_d = theta_max * op
-        if tilted:  # the tilt about M's x and y axes, as the payload's roll and pitch
-            phi_m, theta_m = phi_d, theta_d
-            phi_d = Rt[0, 0] * phi_m + Rt[0, 1] * theta_m
-            theta_d = Rt[1, 0] * phi_m + Rt[1, 1] * theta_m
         att_out[i, 0] = phi_d
         att_out[i, 1] = theta_d
-        if tilted:  # the demand along the own thrust axis (M's z), tilt-compensated
-            coll = mf[2] / tilt
+        # the vertical demand over the thrust axis's vertical component (R a)_z: cos(phi)
+        # cos(theta) for a level mount; its floor keeps the same ratio to the mount's a_z
+        if tilted:
+            tilt_i = R[2, 0] * a0 + R[2, 1] * a1 + R[2, 2] * a2
+            if tilt_i < 0.5 * a2:
+                tilt_i = 0.5 * a2
+            coll /= tilt_i
         else:
             coll /= tilt
         coll_out[i] = coll
         # --- attitude PD (body axes), yaw demand fed forward, into sensor axes, mixer
         torque[0] = kp_att[0] * (phi_d - phi) - kd_att[0] * ob0
         torque[1] = kp_att[1] * (theta_d - theta) - kd_att[1] * ob1
-        if tilted:  # the torque demand about the drone's own thrust axis, fed forward along it
-            torque[2] = kp_att[2] * yaw_err - kd_att[2] * ob2
-            ff = R[2, 2] * mt[2]
-            torque[0] += ff * a0
-            torque[1] += ff * a1
-            torque[2] += ff * a2
-        else:
-            torque[2] = kp_att[2] * yaw_err - kd_att[2] * ob2 + R[2, 2] * u[5]
+        torque[2] = kp_att[2] * yaw_err - kd_att[2] * ob2 + R[2, 2] * u[5]
         wc[0] = coll
         for r in range(3):
             wc[1 + r] = (

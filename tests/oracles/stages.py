@@ -202,12 +202,17 @@ class OracleDrones:
         else:
             f_dz = F_des[:, 2]
             coll = c.m_i * (c.g + ref.rddot_or[2]) + f_dz + c.m_share * c.kpz * (u[:, 2] - f_dz)
-        # tilted mounts: the rotor force demand (u_f's lateral components, the vertical force
-        # the thrust law asks) and the torque demand in the drone's tilt frame M
-        v_force = np.stack([u[:, 0], u[:, 1], coll], axis=1)
-        m_force = np.einsum("nji,nj->ni", self.tilt, v_force)
-        m_torque = np.einsum("nji,nj->ni", self.tilt, u[:, 3:])
-        fl_u = np.where(self.tilted[:, None], np.concatenate([m_force, m_torque], axis=1), u)
+        # tilted mounts: the level-equivalent lateral demand. The planned rotor force (contact
+        # force plus own weight) in payload axes, then in the tilt frame M; a level drone asked
+        # its across-axis part and the vertical share a_z (along-axis part) of it, in world
+        # axes, plus the lateral feedback u_f - F^d
+        a_z = c.R_body_sensor[:, 2, 2]
+        plan_world = F_des[:, :3] + np.outer(c.m_i * c.g, [0.0, 0.0, 1.0])
+        plan_m = np.einsum("nji,nj->ni", self.tilt, plan_world @ R)
+        level_eq = np.concatenate([plan_m[:, :2], (a_z * plan_m[:, 2])[:, None]], axis=1)
+        lateral = (level_eq @ R.T)[:, :2] + u[:, :2] - F_des[:, :2]
+        fl_u = u.copy()
+        fl_u[:, :2] = np.where(self.tilted[:, None], lateral, u[:, :2])
         X = np.clip(fl_u[:, [0, 1, 4, 3]] * c.fl_scale, -1.0, 1.0)
         if c.cfg.type == "linear":
             pitch = np.clip(X[:, 0] + X[:, 2], -1, 1)
@@ -216,23 +221,18 @@ class OracleDrones:
             pitch = np.asarray(self.fl(X[:, 0], X[:, 2]))
             roll = np.asarray(self.fl(X[:, 1], X[:, 3]))
         att = np.stack([-c.theta_max * roll, c.theta_max * pitch], axis=1)
-        # a tilt about M's x and y axes, as the payload's roll and pitch
-        att_b = np.einsum("nij,nj->ni", self.tilt[:, :2, :2], att)
-        att = np.where(self.tilted[:, None], att_b, att)
         phi, theta, psi = state.eta
-        tilt = max(math.cos(phi) * math.cos(theta), 0.5)
-        # tilted mounts: the demand along the own thrust axis (M's z)
-        coll = np.where(self.tilted, m_force[:, 2], coll) / tilt
+        # the vertical demand over the thrust axis's vertical component (R a)_z (level:
+        # cos phi cos theta), floored at half the mount's own a_z
+        axis_z = (c.R_body_sensor[:, :, 2] @ R.T)[:, 2]
+        level_tilt = max(math.cos(phi) * math.cos(theta), 0.5)
+        coll = coll / np.where(self.tilted, np.maximum(axis_z, 0.5 * a_z), level_tilt)
         err = np.zeros((n, 3))
         err[:, 0] = att[:, 0] - phi
         err[:, 1] = att[:, 1] - theta
         err[:, 2] = -((psi + math.pi) % (2 * math.pi) - math.pi)
         torque_b = c.kp_att * err - c.kd_att * (state.omega @ R)
-        level_ff = np.where(self.tilted, 0.0, R[2, 2] * u[:, 5])
-        torque_b[:, 2] += level_ff
-        # tilted mounts: the torque demand about the own thrust axis, fed forward along it
-        axis_ff = np.where(self.tilted, R[2, 2] * m_torque[:, 2], 0.0)
-        torque_b += axis_ff[:, None] * c.R_body_sensor[:, :, 2]
+        torque_b[:, 2] += R[2, 2] * u[:, 5]
         torque_s = np.einsum("nji,nj->ni", c.R_body_sensor, torque_b)
         wc = np.concatenate([coll[:, None], torque_s], axis=1)
         thrust = np.einsum("nij,nj->ni", c.mixers, wc)
