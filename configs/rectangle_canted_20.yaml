@@ -25,7 +25,7 @@ controller:
   reference_mass: 0.5   # kg
   # feedforward: a canted drone's thrust also pushes sideways, so the paper law's ~5x gain on
   # each drone's vertical share (docs/allocation.md section 6) becomes an unplanned lateral
-  # force; measured at 30 s: paper 2.3 cm off, feedforward 1.9 mm (docs/shapes.md)
+  # force; measured at 30 s: paper 14 cm off, feedforward 0.24 mm (docs/shapes.md)
   thrust_law: feedforward
   gains:
     kp: [0.6, 0.6, 0.6]

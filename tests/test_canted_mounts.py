@@ -154,7 +154,7 @@ def _fly(urdf: Path) -> tuple[float, float, float]:
         ("pitch", 45.0),
         ("yaw", 20.0),
         ("yaw", 45.0),
-    ],  # fmt: skip
+    ],
 )
 def test_canted_mounts_fly(tmp_path: Path, axis: str, deg: float) -> None:
     """Rolled, pitched (inward, balanced) and yawed mounts: 30 s to (1, 1, 1) m end within
