@@ -26,13 +26,16 @@ from __future__ import annotations
 
 import hashlib
 import os
+import pickle
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 #: Optimisation level of the quick tier (numba's ``NUMBA_OPT``; the full tier keeps numba's 3).
 QUICK_OPT = 1
@@ -109,8 +112,11 @@ from numba.core import event  # noqa: E402
 __all__ = [
     "QUICK_OPT",
     "TIER",
+    "CompileHelper",
     "CompileWatch",
     "cache_root",
+    "compile_helper_wanted",
+    "count_compile_time",
     "njit",
     "source_stamp",
     "start_warm_up",
@@ -145,6 +151,17 @@ class _Listener(event.Listener):
 
 _LISTENER = _Listener()
 event.register("numba:compile", _LISTENER)
+
+
+def count_compile_time(seconds: float) -> None:
+    """Count ``seconds`` spent waiting for another process's compile as this thread's compiling.
+
+    For :mod:`ct_pin.sim.precompile`: the run waits for its compile helper, and the wait is
+    part of the first run's compile time (``summary.json: compile_time_s``), not of its flight.
+    """
+    for watch in list(getattr(_LISTENER.local, "watches", ())):
+        watch._started()
+        watch.seconds += seconds
 
 
 class CompileWatch:
@@ -183,6 +200,58 @@ class CompileWatch:
         tb: TracebackType | None,
     ) -> None:
         _LISTENER.local.watches.remove(self)
+
+
+# ------------------------------------------------------------------------ compile helpers
+#: Environment switch: ``0`` never starts a compile helper (:mod:`ct_pin.sim.precompile`).
+HELPER_SWITCH = "CT_PIN_COMPILE_HELPER"
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def compile_helper_wanted() -> bool:
+    """Whether this process should start a compile helper (the tier, the cores, the switch)."""
+    return os.environ.get(HELPER_SWITCH, "1") != "0" and TIER == "quick" and _cores() >= 2
+
+
+class CompileHelper:
+    """A running compile helper, ``python -m MODULE FILE``, and its input file.
+
+    Args:
+        module: the helper's module (:mod:`ct_pin.sim.precompile`).
+        payload: what it is given, pickled into FILE (there: the scenario and kernel names).
+    """
+
+    def __init__(self, module: str, payload: Any) -> None:
+        fd, name = tempfile.mkstemp(prefix="ct-pin-precompile-", suffix=".pickle")
+        self.path = Path(name)
+        with os.fdopen(fd, "wb") as fh:
+            pickle.dump(payload, fh)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", module, str(self.path)],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+
+    def wait(self, timeout: float = 900.0) -> bool:
+        """Wait for the child (at most ``timeout`` s, then stop it); True if it compiled all."""
+        try:
+            return self.proc.wait(timeout) == 0
+        except subprocess.TimeoutExpired:  # a stuck helper must not hang the run
+            return False
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Stop the child if it still runs (an interrupted run) and remove the input file."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        self.path.unlink(missing_ok=True)
 
 
 # ------------------------------------------------------------------------ the full tier

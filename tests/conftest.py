@@ -8,6 +8,7 @@ import pytest
 # The suite checks results, never speed: it compiles at the quick tier (ct_pin/jit.py) and never
 # starts the background build of the full one. Set before ct_pin (and numba) is imported.
 os.environ.setdefault("CT_PIN_JIT", "quick")
+os.environ.setdefault("CT_PIN_COMPILE_HELPER", "0")  # one test turns it on (test_jit_tiers)
 
 from ct_pin.model.urdf import AssemblyModel
 

@@ -92,3 +92,41 @@ def test_one_warm_up_at_a_time(tmp_path: Path) -> None:
     (tmp_path / "numba" / "warm-up.lock").unlink()
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "started"
+
+
+HELPER_PROBE = """
+import json, sys
+import numba
+from ct_pin.config.scenario import load_scenario
+from ct_pin.sim import step as S
+from ct_pin.sim.loop import Simulation
+sim = Simulation(load_scenario(sys.argv[1]))
+sim.compile()
+calls = sim._calls()
+def stats(name):
+    sig = tuple(numba.typeof(x) for x in calls[name])
+    st = getattr(S, name).stats
+    return {"hits": st.cache_hits.get(sig, 0), "misses": st.cache_misses.get(sig, 0)}
+codes = [sim.step() for _ in range(20)]
+print(json.dumps({name: stats(name) for name in ("sense", "control_drones", "step_pinv")}
+                 | {"codes": codes, "t": sim.plant.t}))
+"""
+
+
+def test_a_cold_compile_shares_its_work_with_a_helper_process(tmp_path: Path) -> None:
+    """ct_pin.sim.precompile: on a cold quick-tier cache the run starts a helper on ``sense``
+    and compiles the rest itself; it then loads ``sense`` from the cache the helper wrote (a
+    cache hit, no compile of its own) and the step it builds on it runs. This one compiles."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "CT_PIN_"))}
+    env.update({"CT_PIN_CACHE_DIR": str(tmp_path), "CT_PIN_JIT": "quick",
+                "CT_PIN_COMPILE_HELPER": "1"})  # fmt: skip
+    config = Path(__file__).resolve().parent.parent / "configs" / "paper_triangle_tuned.yaml"
+    out = subprocess.run(
+        [sys.executable, "-c", HELPER_PROBE, str(config)],
+        env=env, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["sense"] == {"hits": 1, "misses": 0}, got  # the helper compiled it
+    assert got["control_drones"] == {"hits": 0, "misses": 1}, got  # this process did
+    assert got["step_pinv"] == {"hits": 0, "misses": 1}, got
+    assert got["codes"] == [0] * 20 and got["t"] > 0.0

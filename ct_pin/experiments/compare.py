@@ -260,6 +260,7 @@ def compare(
         ConfigError: bad input (nothing written). OutputError: ``out`` cannot be written.
         KeyboardInterrupt: after keeping what is done.
     """
+    from ct_pin.sim.loop import Simulation
     from ct_pin.sim.run import run
 
     scenarios = {
@@ -270,6 +271,19 @@ def compare(
     }
     rd = RunDirectory(out, replace=replace, kind="comparison")
     work = rd.open()
+    # The structured QP is most of a cold comparison's compile: a helper process compiles it
+    # while the allocators before it compile and fly (ct_pin.sim.precompile).
+    qp_first = next(
+        (name for name, sc in scenarios.items()
+         if sc.allocator.type == "qp" and sc.allocator.solver == "structured"),
+        None,
+    )  # fmt: skip
+    early = None
+    if qp_first is not None and qp_first != next(iter(scenarios)):
+        try:
+            early = Simulation(scenarios[qp_first]).start_compile_helper(["allocate_qp"])
+        except Exception:  # the run itself will say what is wrong with its scenario
+            early = None
     results: dict[str, dict[str, Any]] = {}
     runs: dict[str, Path] = {}
     logs: dict[str, dict[str, np.ndarray]] = {}  # times and poses, to find identical flights
@@ -277,6 +291,8 @@ def compare(
     try:
         for name, sc in scenarios.items():
             run_dir = work / run_dir_name(name)
+            if name == qp_first and early is not None:
+                early.wait()  # its kernels are in the cache now (or the run compiles them)
             try:
                 result = run(sc, run_dir, progress=progress)
                 summary = result.summary
@@ -311,6 +327,9 @@ def compare(
             replay_runs(list(runs.values()), html=work / "replay.html", wait=False)
     except BaseException as exc:  # Ctrl-C, SIGTERM, a full disk: keep what is done
         stopped = exc
+    finally:
+        if early is not None:
+            early.close()
     missing = [name for name in allocators if name not in results]
     cut = [n for n, s in results.items() if s["exit_status"] in ("interrupted", "terminated")]
     why = "; ".join(

@@ -20,12 +20,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from ct_pin import jit
 from ct_pin.config import schema
 from ct_pin.config.scenario import Scenario, check_thrust_law
 from ct_pin.control.allocation import (
@@ -529,12 +531,78 @@ class Simulation:
         """Compile (or load from numba's cache) what this scenario's step calls, without running.
 
         The first :meth:`step` would otherwise do it, inside the run's clock. Only what the
-        scenario uses (:meth:`compile_plan`).
+        scenario uses (:meth:`compile_plan`). On a cold cache a helper process compiles the
+        step's largest part meanwhile (:meth:`start_compile_helper`, :mod:`ct_pin.sim.precompile`).
         """
         import numba
 
-        for name, args in self.compile_plan():
+        calls = self._calls()
+
+        def compile_one(name: str, args: tuple[Any, ...]) -> None:
             getattr(S, name).compile(tuple(numba.typeof(x) for x in args))
+
+        plan = self.compile_plan()
+        helper_part, own_parts = self._compile_split()
+        # A cold cache on two cores: the helper compiles the largest part meanwhile.
+        helper = self.start_compile_helper(helper_part) if helper_part else None
+        try:
+            for name in own_parts:
+                compile_one(name, calls[name])
+            if helper is not None:
+                waited = time.perf_counter()
+                helper.wait()  # whatever it did not do, the plan below compiles here
+                jit.count_compile_time(time.perf_counter() - waited)
+        finally:
+            if helper is not None:
+                helper.close()
+        for name, args in plan:
+            compile_one(name, args)
+
+    def start_compile_helper(self, names: list[str]) -> jit.CompileHelper | None:
+        """Start a process compiling ``names`` (functions of :mod:`ct_pin.sim.step`) into the cache.
+
+        Only where it can save time (:func:`ct_pin.jit.compile_helper_wanted`: the quick tier,
+        two or more cores) and when some of them is neither in this process nor in numba's
+        on-disk cache; None otherwise. :mod:`ct_pin.sim.precompile` says how it works.
+        """
+        import numba
+
+        if not jit.compile_helper_wanted():
+            return None
+        calls = self._calls()
+
+        def cached(name: str) -> bool:
+            sig = tuple(numba.typeof(x) for x in calls[name])
+            fn = getattr(S, name)
+            if sig in fn.overloads:
+                return True
+            try:  # numba's own lookup (what compile() tries first); private, hence the guard
+                return fn._cache.load_overload(sig, fn.targetctx) is not None
+            except Exception:  # another numba: assume cold (a helper only costs its start)
+                return False
+
+        if all(map(cached, names)):
+            return None
+        return jit.CompileHelper("ct_pin.sim.precompile", (self.sc, names))
+
+    def _compile_split(self) -> tuple[list[str], list[str]]:
+        """The plan's parts for a compile helper, and those this process compiles first.
+
+        The whole-step kernels call ``sense``, the allocation and the drones' controllers,
+        which call none of one another: the largest (the structured QP, else ``sense``) goes to
+        the helper, the others are compiled here meanwhile. Empty when nothing is worth it.
+        """
+        plan = [name for name, _ in self.compile_plan()]
+        if "step_pinv" in plan:
+            parts = ["sense", "allocate_pinv", "control_drones"]
+        elif "step_qp" in plan:
+            parts = ["allocate_qp", "sense", "control_drones"]
+        else:
+            parts = [name for name in plan if name != "state_check"]
+        if len(parts) < 2:
+            return [], []
+        big = "allocate_qp" if "allocate_qp" in parts else "sense" if "sense" in parts else parts[0]
+        return [big], [name for name in parts if name != big]
 
     def step(self) -> int:
         """One control period; returns the divergence code of the new state (``S.CHECK_*``)."""
