@@ -40,8 +40,10 @@ CtPinError naming it.
 from __future__ import annotations
 
 import math
+import os
+import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -836,6 +838,8 @@ def plot_run(
     drone: int | None = None,
     fmt: str = "png",
     dpi: float = DEFAULT_DPI,
+    only: Collection[str] | None = None,
+    jobs: int | None = None,
 ) -> list[Path]:
     """Write the figures of a run into ``RUN_DIR/plots/`` (see the module's table).
 
@@ -845,6 +849,9 @@ def plot_run(
             figures (1-based).
         fmt: ``png``, ``svg`` or ``pdf``.
         dpi: resolution of PNG files.
+        only: the figures to write, by file stem (default all).
+        jobs: processes drawing at once (default: 2 where the machine has 2 or more cores);
+            a helper process draws every other figure (matplotlib draws in one thread).
 
     Returns:
         The files written.
@@ -883,16 +890,61 @@ def plot_run(
     ]
     if drone is not None:
         figures.append((f"thrust_drone{drone}", lambda: figure_thrust(log, [one], bounds)))
+    figures.append(("fig3_fl_surface", lambda: figure_fl_surface(_rule_base(config, d))))
+    if only is not None:
+        figures = [(name, make) for name, make in figures if name in only]
+    order = {f"{name}.{fmt}": k for k, (name, _) in enumerate(figures)}  # the files' order
+    helper = None
+    if (jobs if jobs is not None else min(2, _cores())) >= 2 and len(figures) >= 4:
+        theirs = [name for name, _ in figures[1::2]]  # alternate: the grids fall on both sides
+        helper = _start_plot_helper(d, theirs, drone, fmt, dpi)
+        if helper is not None:
+            figures = figures[0::2]
     files = []
-    for name, make in figures:
-        files.append(save_figure(make(), out / f"{name}.{fmt}", fmt, dpi))
     try:
-        rb = _rule_base(config, d)
-    except CtPinError as exc:  # the run's rule file moved or changed: skip that one figure
-        print(f"warning: fig3_fl_surface.{fmt} skipped: {exc}", file=sys.stderr)
-        return files
-    files.append(save_figure(figure_fl_surface(rb), out / f"fig3_fl_surface.{fmt}", fmt, dpi))
-    return files
+        for name, make in figures:
+            try:
+                fig = make()
+            except CtPinError as exc:  # the run's rule file moved or changed: skip that one
+                print(f"warning: {name}.{fmt} skipped: {exc}", file=sys.stderr)
+                continue
+            files.append(save_figure(fig, out / f"{name}.{fmt}", fmt, dpi))
+    finally:
+        if helper is not None:
+            code = helper.wait()
+    if helper is not None:
+        if code == 0:  # its files (a figure it skipped with a warning has none)
+            files += [f for f in (out / f"{name}.{fmt}" for name in theirs) if f.is_file()]
+        else:  # it failed: draw its share here
+            files += plot_run(d, drone=drone, fmt=fmt, dpi=dpi, only=theirs, jobs=1)
+    return sorted(files, key=lambda f: order.get(f.name, len(order)))
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def _start_plot_helper(
+    d: Path, names: list[str], drone: int | None, fmt: str, dpi: float
+) -> subprocess.Popen[bytes] | None:
+    """``plot_run(d, only=names, jobs=1)`` in a new process (its warnings to our stderr)."""
+    code = (
+        "import sys\nfrom ct_pin.viz.plots import plot_run\ntry:\n"
+        f"    plot_run(sys.argv[1], drone={drone!r}, fmt={fmt!r}, dpi={float(dpi)!r}, "
+        "only=sys.argv[2:], jobs=1)\n"
+        "except KeyboardInterrupt:  # Ctrl-C reaches the whole group: the parent reports it\n"
+        "    sys.exit(130)\n"
+    )
+    try:
+        return subprocess.Popen(
+            [sys.executable, "-c", code, str(d), *names], stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+        )  # fmt: skip
+    except OSError:
+        return None
 
 
 # ---------------------------------------------------------------------------- comparison
