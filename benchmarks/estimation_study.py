@@ -1,6 +1,7 @@
 """On-line payload estimation (issue 18 items 4-5): known | believed wrong | estimated.
 
     python benchmarks/estimation_study.py [--out FILE] [--figure FILE] [--cost-repeats N]
+                                          [--moving-only | --cost-only]
 
 Flies each scenario of ``configs/estimation/`` (``cg_wrong_10cm``, ``mass_wrong_30``,
 ``both_wrong``: the tuned preset, feedforward thrust law, the excitation manoeuvre, then the
@@ -25,9 +26,10 @@ alone).
 
 Writes a Markdown table (default ``benchmarks/results/estimation_study.md``) and prints it, and
 a figure of each drone's estimate against the truth (default ``docs/estimation_study.png``).
-Then measures the estimator's cost per control step on ``both_wrong``: one Simulation steps
-with the bank on and off in alternating rounds of 5000 steps (``--cost-repeats`` rounds, the
-median), and the Python feedback's rebuilds of the belief are counted and timed (run with
+Then measures the estimator's cost per control step on ``both_wrong`` (``--cost-only``: that
+alone): the same scenario without estimation and with the bank (no feedback, so both fly the
+same states) in alternating rounds of 5000 steps (``--cost-repeats`` rounds, the median of
+the thread's CPU time), and the Python feedback timed over the whole fed-back flight (run with
 ``CT_PIN_JIT=full``, the default).
 Runs one simulation at a time.
 """
@@ -144,60 +146,85 @@ def figure(results: dict[str, dict[str, RunResult]], path: Path) -> None:
 
 
 def _bank_cost(sc: Scenario, rounds: int, steps: int = 5000) -> tuple[float, float]:
-    """Median time per control step (s) without and with the bank, toggled on one Simulation.
+    """Median CPU time per control step (s) without and with the bank, in alternating rounds.
 
-    The same loop, the same state: only ``flags[Flag.ESTIMATION]`` alternates, so the load
-    of a shared machine hits both alike.
+    Two Simulations of ``sc`` without the feedback, so they fly the same states: one without
+    estimation (``estimation.type: none``: the whole-step kernel ``step_pinv``), one with the
+    bank (``step_pinv_estimate``). Alternating rounds of ``steps`` steps, timed by the thread's
+    CPU time (``time.thread_time``: the other jobs of a shared machine are not counted, their
+    contention is), so the load hits both alike.
     """
-    from ct_pin.sim.layout import Flag
     from ct_pin.sim.loop import Simulation
 
-    sim = Simulation(replace_field(sc, "estimation.feed_back", False))
-    sim.compile()
-    for _ in range(1000):
-        sim.step()
-    law = int(sim.flags[Flag.ESTIMATION])
-    on: list[float] = []
-    off: list[float] = []
+    sims = [
+        Simulation(replace_field(sc, "estimation.type", "none")),
+        Simulation(replace_field(sc, "estimation.feed_back", False)),
+    ]
+    for sim in sims:
+        sim.compile()
+        for _ in range(1000):
+            sim.step()
+    times: list[list[float]] = [[], []]
     for _ in range(rounds):
-        for flag, out in ((law, on), (0, off)):
-            sim.flags[Flag.ESTIMATION] = flag
-            t0 = time.perf_counter()
+        for sim, out in zip(sims, times, strict=True):
+            t0 = time.thread_time()
             for _ in range(steps):
                 sim.step()
-            out.append((time.perf_counter() - t0) / steps)
-    return float(np.median(off)), float(np.median(on))
+            out.append((time.thread_time() - t0) / steps)
+    return float(np.median(times[0])), float(np.median(times[1]))
+
+
+def _feedback_cost(sc: Scenario) -> tuple[int, int, int, float]:
+    """The feedback over ``sc``'s whole flight: control steps, calls (one per solve), rebuilds
+    of the belief, and its total CPU time (s). One Simulation, stepped without logging."""
+    from ct_pin.sim.loop import Simulation
+
+    sim = Simulation(sc)
+    sim.compile()
+    assert sim.estimation is not None and sim._feed_back is not None
+    feed_back = sim._feed_back
+    spent = [0.0, 0.0]  # CPU time (s), calls
+
+    def timed() -> None:
+        t0 = time.thread_time()
+        feed_back()
+        spent[0] += time.thread_time() - t0
+        spent[1] += 1
+
+    sim._feed_back = timed
+    steps = round(sc.duration * sc.rates.control_hz)
+    for _ in range(steps):
+        sim.step()
+    return steps, int(spent[1]), sim.estimation.feedbacks, spent[0]
 
 
 def cost(rounds: int) -> str:
     """The estimator's cost per control step, as Markdown lines (both_wrong)."""
-    from ct_pin.sim.loop import Simulation
-
     base = load_scenario(ROOT / "configs" / "estimation" / "both_wrong.yaml")
-    lines = ["| estimator | us per step without | with | overhead |", "|---|---|---|---|"]
+    lines = [
+        "| estimator | us per step without estimation | with the bank | bank | feedback, "
+        "flight average | total |",
+        "|---|---|---|---|---|---|",
+    ]
+    steps, calls, rebuilds, spent = _feedback_cost(base)
+    fb = spent / steps  # s per control step, on average over the flight
     for label, sc in (
         ("decentralised bank (3 drones, mass_cg_xy), sample every step, solve at 10 Hz", base),
         ("centralised (all 10), sample every step, solve at 10 Hz", variant(base, VARIANTS[3])),
     ):
         off, on = _bank_cost(sc, rounds)
+        fb_cell = f"{100 * fb / off:+.1f} %" if sc is base else "-"
+        total = on - off + (fb if sc is base else 0.0)
         lines.append(
-            f"| {label} | {1e6 * off:.2f} | {1e6 * on:.2f} | {100 * (on / off - 1):+.1f} % |"
+            f"| {label} | {1e6 * off:.2f} | {1e6 * on:.2f} | {100 * (on / off - 1):+.1f} % | "
+            f"{fb_cell} | {100 * total / off:+.1f} % |"
         )
-    res = run(base)  # the feedback: how many rebuilds a flight needs, and what one costs
-    sim = Simulation(base)
-    assert sim.estimation is not None
-    t0 = time.perf_counter()
-    for _ in range(50):
-        sim.estimation._fed_mass[:] = 0.0  # force a rebuild
-        sim.estimation.feed_back()
-    per_call = (time.perf_counter() - t0) / 50
-    n_fb = res.summary["estimation"]["feedbacks"]
-    steps = round(res.summary["duration_s"] * base.rates.control_hz)
     lines += [
         "",
-        f"Feedback (Python, at most once per solve): {n_fb} rebuilds of the belief in the "
-        f"{res.summary['duration_s']:g} s flight, {1e6 * per_call:.0f} us each: "
-        f"{1e6 * n_fb * per_call / steps:.2f} us per control step on average.",
+        f"Feedback (Python, after each solve; decentralised, fed back): {calls} calls in the "
+        f"{base.duration:g} s flight ({steps} control steps), {rebuilds} of them rebuilding the "
+        f"belief; {1e3 * spent:.1f} ms CPU in all, {1e6 * spent / max(rebuilds, 1):.0f} us per "
+        f"rebuild, {1e6 * fb:.3f} us per control step on average.",
     ]
     return "\n".join(lines)
 
@@ -278,7 +305,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--figure", type=Path, default=ROOT / "docs/estimation_study.png")
     ap.add_argument("--cost-repeats", type=int, default=5)
     ap.add_argument("--moving-only", action="store_true", help="fly moving_mass alone")
+    ap.add_argument("--cost-only", action="store_true", help="measure the cost alone")
     args = ap.parse_args(argv)
+    if args.cost_only:
+        text = cost(args.cost_repeats) + "\n"
+        out = args.out.with_name(args.out.stem + "_cost.md")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_text(out, text)
+        print(text)
+        return 0
     if args.moving_only:
         text = moving() + "\n"
         out = args.out.with_name(args.out.stem + "_moving.md")

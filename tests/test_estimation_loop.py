@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -9,6 +10,9 @@ import pinocchio as pin
 import pytest
 
 from ct_pin.config.scenario import Scenario, load_scenario, replace_field
+from ct_pin.control.allocation import make_allocator
+from ct_pin.control.drone import DroneControllers
+from ct_pin.control.reference import ReferenceModel
 from ct_pin.errors import ConfigError
 from ct_pin.estimation.estimators import (
     CentralisedRLS,
@@ -16,9 +20,10 @@ from ct_pin.estimation.estimators import (
     PayloadMotion,
     decentralised_estimators,
 )
-from ct_pin.sim.estimation import OnlineEstimation
+from ct_pin.estimation.online import estimates_moved
+from ct_pin.sim.estimation import FEEDBACK_CG_TOL_M, FEEDBACK_MASS_TOL, OnlineEstimation
 from ct_pin.sim.layout import Seg
-from ct_pin.sim.loop import Simulation
+from ct_pin.sim.loop import Simulation, allocation_limits
 from ct_pin.sim.run import run
 from tests.conftest import CONFIGS
 
@@ -158,3 +163,71 @@ def test_estimation_section_is_validated() -> None:
         _with(sc, allocator__type="qp")
     with pytest.raises(ConfigError, match="type"):
         _with(sc, estimation__type="central")
+
+
+def _old_moved(theta: np.ndarray, fed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The feedback's test as it was written in numpy: (usable, moved) per estimator."""
+    mass = theta[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cg = theta[:, 1:4] / theta[:, :1]
+    ok = np.isfinite(mass) & (mass > 0.0) & np.all(np.isfinite(cg), axis=1)
+    moved = (np.abs(mass - fed[:, 0]) > FEEDBACK_MASS_TOL * fed[:, 0]) | (
+        np.linalg.norm(cg - fed[:, 1:], axis=1) > FEEDBACK_CG_TOL_M
+    )
+    return ok, moved & ok
+
+
+def test_compiled_feedback_test_equals_the_numpy_one() -> None:
+    """``estimates_moved`` (in the step) decides as the feedback's numpy test did, including
+    non-finite and non-positive masses and changes at the tolerances' scale."""
+    rng = np.random.default_rng(7)
+    fed = np.tile([0.2, 0.08, 0.07, 0.0], (3, 1))
+    for trial in range(400):
+        theta = np.zeros((3, 10))
+        m = 0.2 * (1.0 + rng.choice([0.0, 5e-4, 2e-3]) * rng.choice([-1.0, 1.0], 3))
+        cg = fed[:, 1:] + rng.choice([0.0, 5e-5, 2e-4]) * rng.normal(size=(3, 3))
+        theta[:, 0], theta[:, 1:4] = m, m[:, None] * cg
+        if trial % 5 == 0:
+            theta[trial % 3, 0] = rng.choice([0.0, -0.1, np.nan, np.inf])
+        ok, moved = np.zeros(3), np.zeros(3)
+        due = estimates_moved(3, theta, fed, FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M, ok, moved)
+        ok_old, moved_old = _old_moved(theta, fed)
+        np.testing.assert_array_equal(ok > 0, ok_old)
+        np.testing.assert_array_equal((moved > 0) & ok_old, moved_old)
+        assert due == bool(moved_old.any())
+
+
+@pytest.mark.parametrize("allocator", ["pinv", "weighted_pinv"])
+def test_feedback_writes_what_the_constructors_build(allocator: str) -> None:
+    """The feedback rewrites only the belief's mass- and CG-dependent parameters, by the
+    constructors' own functions: the gains, the reference model's parameters, the levers and
+    shares equal a ``DroneControllers`` and a ``ReferenceModel`` built for the fed-back
+    payload bit for bit; the moved pseudo-inverse equals the one recomputed about the new CG
+    to 1e-12."""
+    sc = _with(load_scenario(BOTH_WRONG), allocator__type=allocator)
+    sim = Simulation(sc)
+    est = sim.estimation
+    assert est is not None
+    V = sim.views
+    mass = np.array([0.21, 0.205, 0.198])
+    cg = np.array([[0.081, 0.069, 0.0], [0.079, 0.071, 0.0], [0.082, 0.072, 0.0]])
+    V[Seg.EST_THETA][:3, 0] = mass
+    V[Seg.EST_THETA][:3, 1:4] = mass[:, None] * cg
+    est.feed_back()
+    assert est.feedbacks == 1
+    believed = dataclasses.replace(
+        sim.geometry, payload_mass=float(np.mean(mass)), p_body_cg=np.mean(cg, axis=0), _cache={}
+    )
+    r, c = sc.rotors, sc.controller
+    ctrl = DroneControllers(believed, c, sim.controllers.rule_base, r.thrust_min, r.thrust_max,
+                            r.drag_coefficient)  # fmt: skip
+    g = ctrl.gain_set
+    ref = ReferenceModel(g.kp, g.kd, g.kp_eta, g.kd_eta, believed.payload_inertia_cg,
+                         c.reference_velocity, g.lam, believed.gravity)  # fmt: skip
+    for seg, value in ((Seg.GAINS, ctrl.gains), (Seg.REF_PARAMS, ref.params),
+                       (Seg.D_BODY, ctrl.d_body), (Seg.M_SHARE, ctrl.m_share)):  # fmt: skip
+        np.testing.assert_array_equal(V[seg], value, err_msg=seg.name)
+    limits = allocation_limits(sc, ctrl, believed)
+    K = make_allocator(sc.allocator.type, believed, limits).K_body
+    np.testing.assert_allclose(V[Seg.PINV], K, rtol=0, atol=1e-12 * np.abs(K).max())
+    np.testing.assert_array_equal(V[Seg.OBJ_CG], believed.p_body_cg)

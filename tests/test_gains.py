@@ -24,7 +24,13 @@ from ct_pin.cli.main import main
 from ct_pin.config.scenario import ControllerConfig, Gains, load_scenario, replace_field
 from ct_pin.control.drone import DroneControllers
 from ct_pin.control.fuzzy import FuzzySurface, mamdani_exact, paper_rule_base
-from ct_pin.control.gains import ControllerGains, controller_gains, payload_scales
+from ct_pin.control.gains import (
+    ControllerGains,
+    assembly_inertia_cg,
+    controller_gains,
+    drone_bodies,
+    payload_scales,
+)
 from ct_pin.control.reference import Reference
 from ct_pin.errors import ConfigError
 from ct_pin.io import read_yaml
@@ -34,6 +40,7 @@ from ct_pin.model.urdf import AssemblyModel
 from ct_pin.signals import object_state
 from ct_pin.sim.loop import Simulation
 from ct_pin.sim.run import run
+from ct_pin.spatial import skew
 from tests.conftest import CONFIGS, ROOT
 from tests.oracles.stages import OracleDrones
 
@@ -235,3 +242,27 @@ def test_fl_output_tops_out_at_five_sixths_of_its_universe() -> None:
     surface = FuzzySurface(rb, n_grid=41)
     assert np.max(np.abs(surface.values)) == pytest.approx(5 / 6, abs=1e-12)
     assert np.degrees(np.radians(15.0) * out.max()) == pytest.approx(12.5, abs=1e-9)
+
+
+def test_assembly_inertia_equals_the_per_body_sum_and_pinocchio(tmp_path: Path) -> None:
+    """``assembly_inertia_cg`` (the bodies stacked) equals the per-body parallel-axis sum it
+    replaced to 1e-12 and Pinocchio's inertia about the CG (ccrba) to 1e-12."""
+    am = _shape_urdf(tmp_path, 0.7, (0.08, 0.07, 0.01))
+    geo = am.geometry
+    m_o, c, I_o = geo.payload_mass, geo.p_body_cg, geo.payload_inertia_cg
+    bodies = [(m_o, c, I_o)] + [
+        (d.mass, d.p_body_sensor + d.R_body_sensor @ d.p_sensor_com,
+         d.R_body_sensor @ d.inertia_sensor_com @ d.R_body_sensor.T)
+        for d in geo.drones
+    ]  # fmt: skip
+    total = sum(m for m, _, _ in bodies)
+    cg = sum(m * p for m, p, _ in bodies) / total
+    J_loop = np.zeros((3, 3))
+    for m, p, Ic in bodies:
+        r_hat = skew(p - cg)
+        J_loop += Ic - m * r_hat @ r_hat
+    J = assembly_inertia_cg(m_o, c, I_o, geo)
+    scale = np.abs(J_loop).max()
+    np.testing.assert_allclose(J, J_loop, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(J, _inertia_about_cg(am), rtol=0, atol=1e-12 * scale)
+    np.testing.assert_array_equal(assembly_inertia_cg(m_o, c, I_o, geo, drone_bodies(geo)), J)

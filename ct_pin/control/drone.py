@@ -31,7 +31,7 @@ import numpy as np
 
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.control.fuzzy import FuzzyRuleBase, FuzzySurface, surface_lookup
-from ct_pin.control.gains import controller_gains
+from ct_pin.control.gains import ControllerGains, controller_gains
 from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.mixer import mixer_matrix
@@ -42,6 +42,89 @@ from ct_pin.spatial import FloatArray
 def fuzzy_surface(rule_base: FuzzyRuleBase, n_grid: int) -> FuzzySurface:
     """The precomputed control surface of a rule base (cached: building it takes ~1 s)."""
     return FuzzySurface(rule_base, n_grid=n_grid)
+
+
+@dataclasses.dataclass(frozen=True)
+class PayloadParameters:
+    """The drone controllers' parameters that follow the believed payload's mass and CG.
+
+    What :class:`DroneControllers` computes from the belief, and all that the estimator
+    feedback (``ct_pin/sim/estimation.py``) recomputes when the belief changes.
+
+    Attributes:
+        gain_set: the gains for the believed payload
+            (:func:`~ct_pin.control.gains.controller_gains`).
+        m_share: ``m_i + m_o / n`` per drone (kg), (n,).
+        d_body: the vectors from the believed CG to each mount, B axes (m), (n, 3).
+        theta_max: the FL's largest tilt (rad).
+        force_scale: the FL force input scale (N); automatic: ``(m_o / n) g theta_max``.
+        torque_scale: the FL torque input scale per axis (roll, pitch) (N m), (2,);
+            automatic: ``kp_att theta_max``.
+        z_offset: eq. 26's ``m_o g / n`` (N).
+        fl_scale: the FL inputs' scales, ``[1/f_s, 1/f_s, 1/t_s,pitch, -1/t_s,roll]``, (4,).
+        gains: the kernel's gain vector (34,) (see :func:`drone_step`).
+    """
+
+    gain_set: ControllerGains
+    m_share: FloatArray
+    d_body: FloatArray
+    theta_max: float
+    force_scale: float
+    torque_scale: FloatArray
+    z_offset: float
+    fl_scale: FloatArray
+    gains: FloatArray
+
+
+def payload_parameters(
+    geometry: AssemblyGeometry,
+    cfg: ControllerConfig,
+    thrust_min: float,
+    thrust_max: float,
+    written: ControllerGains | None = None,
+) -> PayloadParameters:
+    """The controllers' parameters for the payload ``geometry`` believes in.
+
+    Args:
+        geometry: the believed assembly (payload mass in kg, CG in B in m, drones).
+        cfg: the controller configuration.
+        thrust_min: the rotors' lower thrust limit (N), an entry of the gain vector.
+        thrust_max: their upper limit (N).
+        written: ``ControllerGains.from_config(cfg)`` when the caller keeps it (saves its
+            rebuild on every change of the belief).
+    """
+    n, g = geometry.n, geometry.gravity
+    gains = controller_gains(cfg, geometry, written)
+    m_o = geometry.payload_mass
+    theta_max = float(np.deg2rad(cfg.fuzzy.theta_max_deg))
+    force_scale = gains.force_scale or (m_o / n) * g * theta_max
+    # Torque scale per axis (roll, pitch): kp_att theta_max, so u_tau passes through the
+    # FL's identity-like Z column and the PD returns u_tau as torque at zero angle error.
+    torque_scale = np.where(
+        gains.torque_scale > 0, gains.torque_scale, gains.kp_att[:2] * theta_max
+    )
+    z_offset = m_o * g / n
+    # FL inputs [pitch force, roll force, pitch torque, roll torque] from u's columns
+    # 0, 1, 4, 3; roll is mirrored (docs/design.md section 4.5).
+    fl_scale = np.array(
+        [1.0 / force_scale, 1.0 / force_scale, 1.0 / torque_scale[1], -1.0 / torque_scale[0]]
+    )
+    vector = np.concatenate(
+        [
+            gains.K,
+            gains.K * gains.Omega,
+            gains.K * gains.Psi,
+            fl_scale,
+            [theta_max, gains.kpz, z_offset, g, thrust_min, thrust_max],
+            gains.kp_att,
+            gains.kd_att,
+        ]
+    )
+    return PayloadParameters(
+        gain_set=gains, m_share=geometry.drone_masses + m_o / n, d_body=geometry.d_body_cg_mounts,
+        theta_max=theta_max, force_scale=force_scale, torque_scale=torque_scale,
+        z_offset=z_offset, fl_scale=fl_scale, gains=vector,
+    )  # fmt: skip
 
 
 class DroneControllers:
@@ -77,40 +160,28 @@ class DroneControllers:
             geometry = dataclasses.replace(geometry, payload_mass=payload_mass_belief, _cache={})
         # The gains for the believed payload: as written (gain_scaling: none) or rescaled from
         # the reference payload (payload; ct_pin/control/gains.py, docs/controller.md).
-        gains = self.gain_set = controller_gains(cfg, geometry)
+        pp = payload_parameters(geometry, cfg, thrust_min, thrust_max)
+        gains = self.gain_set = pp.gain_set
         self.K = gains.K
         self.Omega = gains.Omega
         self.Psi = gains.Psi
         self.kpz = gains.kpz
         self.m_o = geometry.payload_mass
         self.m_i = geometry.drone_masses
-        self.m_share = self.m_i + self.m_o / self.n
-        self.d_body = geometry.d_body_cg_mounts  # (n, 3)
+        self.m_share = pp.m_share
+        self.d_body = pp.d_body  # (n, 3)
         self.R_body_sensor = np.stack([d.R_body_sensor for d in geometry.drones])
         self.mixers = np.stack([mixer_matrix(d, drag_coefficient) for d in geometry.drones])
         self.thrust_min, self.thrust_max = thrust_min, thrust_max
         fz = cfg.fuzzy
-        self.theta_max = np.deg2rad(fz.theta_max_deg)
+        self.theta_max = pp.theta_max
         self.kp_att = gains.kp_att
         self.kd_att = gains.kd_att
-        self.force_scale = gains.force_scale or (self.m_o / self.n) * g * self.theta_max
-        # Torque scale per axis (roll, pitch): kp_att theta_max, so u_tau passes through the
-        # FL's identity-like Z column and the PD returns u_tau as torque at zero angle error.
-        self.torque_scale = np.where(
-            gains.torque_scale > 0, gains.torque_scale, self.kp_att[:2] * self.theta_max
-        )
+        self.force_scale = pp.force_scale
+        self.torque_scale = pp.torque_scale
         self.rule_base = rule_base
-        self.z_offset = self.m_o * self.g / self.n
-        # FL inputs [pitch force, roll force, pitch torque, roll torque] from u's columns
-        # 0, 1, 4, 3; roll is mirrored (docs/design.md section 4.5).
-        self.fl_scale = np.array(
-            [
-                1.0 / self.force_scale,
-                1.0 / self.force_scale,
-                1.0 / self.torque_scale[1],
-                -1.0 / self.torque_scale[0],
-            ]
-        )
+        self.z_offset = pp.z_offset
+        self.fl_scale = pp.fl_scale
         if cfg.type == "fuzzy":
             surf = fuzzy_surface(rule_base, fz.grid)
             self.surface_values: FloatArray = np.ascontiguousarray(surf.values)
@@ -120,17 +191,7 @@ class DroneControllers:
             self.surface_values = np.zeros((2, 2))
             self.surface_range = np.array([-1.0, 1.0, 1.0])
         #: the kernel's gain vector (see :func:`drone_step`)
-        self.gains = np.concatenate(
-            [
-                self.K,
-                self.K * self.Omega,
-                self.K * self.Psi,
-                self.fl_scale,
-                [self.theta_max, self.kpz, self.z_offset, self.g, thrust_min, thrust_max],
-                self.kp_att,
-                self.kd_att,
-            ]
-        )
+        self.gains = pp.gains
 
     def feedback_thrust_allowance(self) -> float:
         """The most a drone's attitude loop adds to one rotor's thrust beyond its plan (N).

@@ -44,13 +44,15 @@ import numpy as np
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.errors import ConfigError
 from ct_pin.model.geometry import AssemblyGeometry
-from ct_pin.spatial import FloatArray, skew
+from ct_pin.spatial import FloatArray
 
 __all__ = [
     "ControllerGains",
+    "DroneBodies",
     "PayloadScales",
     "assembly_inertia_cg",
     "controller_gains",
+    "drone_bodies",
     "payload_scaled_gains",
     "payload_scales",
     "scale_gains",
@@ -141,34 +143,48 @@ class PayloadScales:
         object.__setattr__(self, "inertia", _vec(self.inertia, 3))
 
 
+#: The drones as rigid bodies: masses (kg, (n,)), CoMs in B (m, (n, 3)), rotational inertias
+#: about their CoMs in B axes (kg m^2, (n, 3, 3)).
+DroneBodies = tuple[FloatArray, FloatArray, FloatArray]
+
+
+def drone_bodies(geometry: AssemblyGeometry) -> DroneBodies:
+    """``geometry``'s drones as rigid bodies in B (:data:`DroneBodies`); its payload unused."""
+    drones = geometry.drones
+    masses = np.array([d.mass for d in drones], dtype=np.float64)
+    coms = np.array([d.p_body_sensor + d.R_body_sensor @ d.p_sensor_com for d in drones])
+    inertias = np.array(
+        [d.R_body_sensor @ d.inertia_sensor_com @ d.R_body_sensor.T for d in drones]
+    )
+    return masses, coms, inertias
+
+
 def assembly_inertia_cg(
     payload_mass: float,
     p_body_cg: FloatArray,
     payload_inertia_cg: FloatArray,
     geometry: AssemblyGeometry,
+    drones: DroneBodies | None = None,
 ) -> FloatArray:
     """The whole assembly's rotational inertia about its own CG, B axes (kg m^2), (3, 3).
 
     The payload (``payload_mass`` in kg, CG ``p_body_cg`` in B in m, inertia about that CG in
     B axes ``payload_inertia_cg``) plus ``geometry``'s drones (their masses, CoMs and
-    inertias); ``geometry``'s own payload is not used. Parallel-axis theorem,
-    ``I_c + m (|r|^2 1 - r r^T)`` for each body, r from the assembly CG to the body's CoM.
+    inertias; ``drones``: :func:`drone_bodies` of ``geometry``, when the caller has them);
+    ``geometry``'s own payload is not used. Parallel-axis theorem, ``sum_b I_b + m_b (|r_b|^2 1
+    - r_b r_b^T)`` over the bodies, r_b from the assembly CG to body b's CoM.
     """
-    bodies: list[tuple[float, FloatArray, FloatArray]] = [
-        (payload_mass, np.asarray(p_body_cg, float), np.asarray(payload_inertia_cg, float))
-    ]
-    for d in geometry.drones:
-        R = d.R_body_sensor
-        bodies.append(
-            (d.mass, d.p_body_sensor + R @ d.p_sensor_com, R @ d.inertia_sensor_com @ R.T)
-        )
-    total = sum(m for m, _, _ in bodies)
-    cg = sum(m * c for m, c, _ in bodies) / total
-    J = np.zeros((3, 3))
-    for m, c, Ic in bodies:
-        r_hat = skew(c - cg)
-        J += Ic - m * r_hat @ r_hat
-    return J
+    m_d, c_d, I_d = drone_bodies(geometry) if drones is None else drones
+    m = np.concatenate([[payload_mass], m_d])  # (n + 1,) the payload first
+    c = np.vstack([np.asarray(p_body_cg, float), c_d])  # (n + 1, 3)
+    cg = (m @ c) / m.sum()
+    r = c - cg
+    return (
+        np.asarray(payload_inertia_cg, float)
+        + I_d.sum(axis=0)
+        + np.eye(3) * (m @ np.einsum("bi,bi->b", r, r))
+        - (r.T * m) @ r
+    )
 
 
 def payload_scales(geometry: AssemblyGeometry, reference_mass: float) -> PayloadScales:
@@ -195,8 +211,9 @@ def payload_scales(geometry: AssemblyGeometry, reference_mass: float) -> Payload
         )
     c = geometry.p_body_cg
     I_o = geometry.payload_inertia_cg
-    J = assembly_inertia_cg(m_o, c, I_o, geometry)
-    J_ref = assembly_inertia_cg(m_ref, c, I_o * (m_ref / m_o), geometry)
+    drones = drone_bodies(geometry)
+    J = assembly_inertia_cg(m_o, c, I_o, geometry, drones)
+    J_ref = assembly_inertia_cg(m_ref, c, I_o * (m_ref / m_o), geometry, drones)
     return PayloadScales(mass=m_o / m_ref, inertia=np.diag(J) / np.diag(J_ref))
 
 
@@ -235,13 +252,17 @@ def payload_scaled_gains(
     return scale_gains(reference, payload_scales(geometry, reference_mass))
 
 
-def controller_gains(cfg: ControllerConfig, geometry: AssemblyGeometry) -> ControllerGains:
+def controller_gains(
+    cfg: ControllerConfig, geometry: AssemblyGeometry, written: ControllerGains | None = None
+) -> ControllerGains:
     """The gains a scenario's controllers use for the believed ``geometry``.
 
     ``gain_scaling: none``: the configuration's numbers unchanged. ``payload``:
-    :func:`payload_scaled_gains` with ``controller.reference_mass``.
+    :func:`payload_scaled_gains` with ``controller.reference_mass``. ``written``:
+    ``ControllerGains.from_config(cfg)``, when the caller keeps it.
     """
-    written = ControllerGains.from_config(cfg)
+    if written is None:
+        written = ControllerGains.from_config(cfg)
     if cfg.gain_scaling == "none":
         return written
     return payload_scaled_gains(written, geometry, cfg.reference_mass)

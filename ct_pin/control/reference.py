@@ -49,6 +49,24 @@ class Reference:
     e_o: FloatArray
 
 
+def reference_params(
+    kp: FloatArray,
+    kd: FloatArray,
+    kp_eta: FloatArray,
+    kd_eta: FloatArray,
+    lam: FloatArray | None,
+    gravity: float,
+) -> FloatArray:
+    """:func:`reference_step`'s parameter vector ``[kp kd kp_eta kd_eta lam g]`` (16,).
+
+    The gains as in :class:`ReferenceModel` (``lam`` None: zeros); ``gravity`` in m/s^2.
+    """
+    lam_ = np.zeros(3) if lam is None else np.asarray(lam, float)
+    return np.concatenate(
+        [np.asarray(x, float) for x in (kp, kd, kp_eta, kd_eta, lam_)] + [[gravity]]
+    )
+
+
 class ReferenceModel:
     """The parameters of eq. 14-19 (the arithmetic is :func:`reference_step`).
 
@@ -85,10 +103,7 @@ class ReferenceModel:
         self.mode = reference_velocity
         self.integral = reference_velocity == "integral"
         self.g = gravity
-        lam_ = np.zeros(3) if lam is None else np.asarray(lam, float)
-        self.params = np.concatenate(
-            [np.asarray(x, float) for x in (kp, kd, kp_eta, kd_eta, lam_)] + [[gravity]]
-        )
+        self.params = reference_params(kp, kd, kp_eta, kd_eta, lam, gravity)
         self.inertia_inv_body = np.ascontiguousarray(
             np.linalg.inv(np.asarray(inertia_cg_body, float))
         )

@@ -202,3 +202,40 @@ def bank_solve(
         rls_solve(S, vec[e, :p].copy(), prior, prior_weight, out, excitation[e])
         for j in range(N_PARAMS):
             theta[e, j] = out[j] * scale[j] if j < p else theta_belief[e, j]
+
+
+@njit(cache=True, fastmath=False)
+def estimates_moved(
+    k: int,  # estimators in the bank (1 or n)
+    theta: np.ndarray,  # (n, 10) each estimator's last solved theta
+    fed: np.ndarray,  # (n, 4) each estimator's last fed-back mass (kg) and CG in B (m)
+    mass_tol: float,  # relative mass change that counts as moved
+    cg_tol: float,  # CG distance (m) that counts as moved
+    ok: np.ndarray,  # (n,) out: 1.0 where the estimate is usable (finite, positive mass)
+    moved: np.ndarray,  # (n,) out: 1.0 where it moved by more than a tolerance since ``fed``
+) -> bool:
+    """Whether some usable estimate moved since it was last fed back (the feedback is due).
+
+    The CG is ``m r_G / m``; an estimate is usable when its mass is finite and positive and
+    its CG finite. It moved when ``|m - m_fed| > mass_tol m_fed`` or ``|r_G - r_G,fed| >
+    cg_tol``. Compiled so that the step decides without a call into Python.
+    """
+    due = False
+    for e in range(k):
+        m = theta[e, 0]
+        ok[e] = 0.0
+        moved[e] = 0.0
+        if not (math.isfinite(m) and m > 0.0):
+            continue
+        c0, c1, c2 = theta[e, 1] / m, theta[e, 2] / m, theta[e, 3] / m
+        if not (math.isfinite(c0) and math.isfinite(c1) and math.isfinite(c2)):
+            continue
+        ok[e] = 1.0
+        d0, d1, d2 = c0 - fed[e, 1], c1 - fed[e, 2], c2 - fed[e, 3]
+        if (
+            abs(m - fed[e, 0]) > mass_tol * fed[e, 0]
+            or math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) > cg_tol
+        ):
+            moved[e] = 1.0
+            due = True
+    return due

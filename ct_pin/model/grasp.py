@@ -70,3 +70,19 @@ def weighted_pseudo_inverse(W: FloatArray, weights: FloatArray) -> FloatArray:
             "(are all mounts on one line?)"
         )
     return Minv_Wt @ np.linalg.inv(G)
+
+
+def shifted_pseudo_inverse(K: FloatArray, shift: FloatArray) -> FloatArray:
+    """The (weighted) pseudo-inverse ``K`` of a grasp matrix, for a CG moved by ``shift``.
+
+    ``K`` (6n, 6) maps the object wrench about a CG c to the contact wrenches (the result of
+    :func:`pseudo_inverse` or :func:`weighted_pseudo_inverse` of ``grasp_matrix`` about c);
+    ``shift`` (3,) is c' - c (m), in the wrenches' axes. Every ``d_i`` moves by ``-shift``, so
+    ``W' = T W`` with ``T = [[1, 0], [-hat(shift), 1]]``, and (any weights) ``K' = K T^-1``:
+    ``K`` applied to the wrench moved from c' to c, ``[f; tau + shift x f]``. The same matrix
+    as recomputing it about c' to round-off, without the rank check (a CG shift keeps W's
+    rank), at a fraction of the cost.
+    """
+    out = np.array(K, dtype=np.float64)
+    out[:, :3] += K[:, 3:] @ skew(np.asarray(shift, dtype=np.float64))
+    return out

@@ -32,8 +32,9 @@ import numpy as np
 import pinocchio as pin
 
 from ct_pin.config.scenario import Scenario
-from ct_pin.control.drone import DroneControllers
-from ct_pin.control.reference import ReferenceModel
+from ct_pin.control.drone import DroneControllers, payload_parameters
+from ct_pin.control.gains import ControllerGains
+from ct_pin.control.reference import reference_params
 from ct_pin.estimation.estimators import CONDITION_LIMIT, _Rls, share_maps
 from ct_pin.estimation.offline import EstimateHistory, identifiability_report
 from ct_pin.estimation.online import (
@@ -41,9 +42,10 @@ from ct_pin.estimation.online import (
     EST_LIKE_ME,
     EST_SHARE,
     PARAMETER_COUNT,
+    estimates_moved,
 )
 from ct_pin.model.geometry import AssemblyGeometry
-from ct_pin.model.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
+from ct_pin.model.grasp import shifted_pseudo_inverse
 from ct_pin.sim.layout import Flag, Seg
 from ct_pin.spatial import FloatArray
 
@@ -62,8 +64,8 @@ class _Loop(Protocol):
 #: Tolerances of the summary's time to converge: relative mass, CG distance (m).
 CONVERGED_MASS, CONVERGED_CG_M = 0.05, 0.01
 #: A solve is fed back only when some estimate moved by more than this since the last
-#: feedback: relative mass, CG distance (m). Rebuilding the belief costs about 1 ms in Python
-#: (mostly the gains' rebuild), so once the estimates settle the feedback stops costing.
+#: feedback: relative mass, CG distance (m). Rebuilding the belief costs about 0.1 ms in Python
+#: (the gains' rescaling, the pseudo-inverse), so once the estimates settle it stops costing.
 FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M = 1e-3, 1e-4
 
 
@@ -96,7 +98,7 @@ class OnlineEstimation:
         self.start = math.ceil(cfg.start_time * control_hz - 1e-9)
         V(Seg.EST_SCALE)[:] = rls.scale_full
         V(Seg.EST_ROW_SCALE)[:] = rls.row_scale
-        V(Seg.EST_CONFIG)[:] = (cfg.forgetting, 0.0)
+        V(Seg.EST_CONFIG)[:] = (cfg.forgetting, 0.0, FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M)
         V(Seg.EST_THETA_BELIEF)[:] = rls.theta_belief
         V(Seg.EST_THETA)[:] = rls.theta_belief
         V(Seg.EST_EXCITATION)[:] = (math.inf, 0.0)
@@ -113,18 +115,13 @@ class OnlineEstimation:
             (Flag.BELIEFS, self.beliefs),
         ):  # fmt: skip
             sim.flags[flag] = int(value)
-        a = sim.sc.allocator
-        self._weights = (
-            np.tile(np.repeat([a.force_weight, a.torque_weight], 3).astype(np.float64), n)
-            if a.type == "weighted_pinv"
-            else None
-        )
         self.views = {seg: V(seg) for seg in Seg}
         self.feedbacks = 0
-        self._fed_mass = np.full(self.k, geo.payload_mass)
-        self._fed_cg = np.tile(geo.p_body_cg, (self.k, 1))
-        self._steps = 0
-        self._next = self.start + self.every
+        self._written_gains = ControllerGains.from_config(sim.sc.controller)
+        fed = V(Seg.EST_FED)  # the last fed-back belief of each estimator: views of it
+        fed[:, 0], fed[:, 1:] = geo.payload_mass, geo.p_body_cg
+        self._fed_mass, self._fed_cg = fed[: self.k, 0], fed[: self.k, 1:]
+        self._ok, self._moved = np.zeros(n), np.zeros(n)
 
     # ------------------------------------------------------------------ reading the bank
     def estimates(self) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -135,64 +132,59 @@ class OnlineEstimation:
         return theta[:, 0].copy(), cg, self.views[Seg.EST_EXCITATION][: self.k, 0].copy()
 
     # ------------------------------------------------------------------ feedback
-    def after_step(self) -> None:
-        """Called once per control step: feeds the estimates back when a solve was due."""
-        self._steps += 1
-        if self._steps >= self._next:
-            self._next += self.every
-            self.feed_back()
-
     def _believed(self, mass: float, p_body_cg: FloatArray) -> AssemblyGeometry:
         return dataclasses.replace(
             self.geometry, payload_mass=float(mass), p_body_cg=np.array(p_body_cg), _cache={}
         )
 
-    def _allocation(self, geo: AssemblyGeometry) -> FloatArray:
-        """The allocator's body-frame (weighted) pseudo-inverse about ``geo``'s CG, (6n, 6)."""
-        W = grasp_matrix(geo.d_body_cg_mounts)
-        return (
-            pseudo_inverse(W)
-            if self._weights is None
-            else weighted_pseudo_inverse(W, self._weights)
-        )
+    def _allocation(self, p_body_cg: FloatArray) -> FloatArray:
+        """The allocator's body-frame (weighted) pseudo-inverse about the CG ``p_body_cg``.
+
+        ``p_body_cg`` in B (m); returns (6n, 6): the initial belief's matrix, moved to that CG
+        (:func:`~ct_pin.model.grasp.shifted_pseudo_inverse`).
+        """
+        return shifted_pseudo_inverse(self.K_body, p_body_cg - self.geometry.p_body_cg)
 
     def feed_back(self) -> None:
-        """Rewrite the believed payload the step uses from the last solved estimates."""
+        """Rewrite the believed payload the step uses from the last solved estimates.
+
+        The run loop calls it after each step whose estimators solved and moved (the compiled
+        step's flag, :func:`~ct_pin.estimation.online.estimates_moved`), before the
+        integration; it does nothing unless some usable estimate moved.
+        """
+        V = self.views
+        if not estimates_moved(
+            self.k, V[Seg.EST_THETA], V[Seg.EST_FED], FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M,
+            self._ok, self._moved,
+        ):  # fmt: skip
+            return
         mass, cg, _ = self.estimates()
-        ok = np.isfinite(mass) & (mass > 0.0) & np.all(np.isfinite(cg), axis=1)
-        if not ok.any():
-            return
-        moved = (np.abs(mass - self._fed_mass) > FEEDBACK_MASS_TOL * self._fed_mass) | (
-            np.linalg.norm(cg - self._fed_cg, axis=1) > FEEDBACK_CG_TOL_M
-        )
-        if not (moved & ok).any():
-            return
+        ok = self._ok[: self.k] > 0.0
         self._fed_mass[ok], self._fed_cg[ok] = mass[ok], cg[ok]
-        V, sim, n = self.views, self.sim, self.n
+        sim, n = self.sim, self.n
         I_cg = self.geometry.payload_inertia_cg
         shared = self._believed(float(np.mean(mass[ok])), np.mean(cg[ok], axis=0))
         V[Seg.OBJ_INERTIA][:] = pin.Inertia(shared.payload_mass, shared.p_body_cg, I_cg).matrix()
         V[Seg.OBJ_CG][:] = shared.p_body_cg
-        r, c = sim.sc.rotors, sim.sc.controller
-        # the gain vector does not depend on the FL surface: build without copying it
-        ctrl = DroneControllers(
-            shared, dataclasses.replace(c, type="linear"), sim.controllers.rule_base,
-            r.thrust_min, r.thrust_max, r.drag_coefficient,
-        )  # fmt: skip
-        g = ctrl.gain_set
-        ref = ReferenceModel(
-            g.kp, g.kd, g.kp_eta, g.kd_eta, I_cg, c.reference_velocity, g.lam, shared.gravity
+        # only what depends on the mass and the CG, by the constructors' own functions
+        # (DroneControllers, ReferenceModel): not their mixers, surface or inertia
+        r = sim.sc.rotors
+        pp = payload_parameters(
+            shared, sim.sc.controller, r.thrust_min, r.thrust_max, self._written_gains
         )
-        V[Seg.GAINS][:] = ctrl.gains
-        V[Seg.REF_PARAMS][:] = ref.params
-        V[Seg.D_BODY][:] = ctrl.d_body
-        V[Seg.M_SHARE][:] = ctrl.m_share
-        V[Seg.PINV][:] = self._allocation(shared)
+        g = pp.gain_set
+        V[Seg.GAINS][:] = pp.gains
+        V[Seg.REF_PARAMS][:] = reference_params(
+            g.kp, g.kd, g.kp_eta, g.kd_eta, g.lam, shared.gravity
+        )
+        V[Seg.D_BODY][:] = pp.d_body
+        V[Seg.M_SHARE][:] = pp.m_share
+        V[Seg.PINV][:] = self._allocation(shared.p_body_cg)
         if self.beliefs:
             m_i = self.geometry.drone_masses
             for i in np.nonzero(ok)[0]:
                 geo = self._believed(mass[i], cg[i])
-                K = self._allocation(geo)
+                K = self._allocation(cg[i])
                 V[Seg.BELIEF_OBJ_INERTIA][i] = pin.Inertia(geo.payload_mass, cg[i], I_cg).matrix()
                 V[Seg.BELIEF_OBJ_CG][i] = cg[i]
                 V[Seg.BELIEF_PINV_ROWS][i] = K[6 * i : 6 * i + 6]

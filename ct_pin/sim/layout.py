@@ -135,7 +135,7 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     #    k = n estimators (a centralised one uses row 0), theta = [m, m r_G, I_o] (10,)
     ("EST_SCALE", lambda n, m: (10,), "size of each parameter of theta (kg, kg m, kg m^2)"),
     ("EST_ROW_SCALE", lambda n, m: (6,), "row weights of the regressor: 1 (N), 1 / L (1/m)"),
-    ("EST_CONFIG", lambda n, m: (2,), "forgetting factor per sample, prior weight"),
+    ("EST_CONFIG", lambda n, m: (4,), "forgetting, prior weight; feedback tolerances (1, m)"),
     ("EST_THETA_BELIEF", lambda n, m: (n, 10), "each estimator's prior theta (the belief)"),
     ("EST_INFO", lambda n, m: (n, 10, 10), "information matrix sum Y^T Y (scaled parameters)"),
     ("EST_VEC", lambda n, m: (n, 10), "information vector sum Y^T b (scaled parameters)"),
@@ -143,6 +143,7 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("EST_EXCITATION", lambda n, m: (n, 2), "condition number, smallest eigenvalue of EST_INFO"),
     ("EST_SAMPLES", lambda n, m: (n,), "samples accumulated per estimator"),
     ("EST_SHARE", lambda n, m: (n, 6, 6), "share law: A_i, B's origin -> mount i, B axes"),
+    ("EST_FED", lambda n, m: (n, 4), "each estimator's last fed-back mass (kg) and CG in B (m)"),
     # -- per-drone beliefs (decentralised feed_back): drone i's object wrench and allocation
     ("BELIEF_OBJ_INERTIA", lambda n, m: (n, 6, 6), "drone i's believed spatial inertia at B"),
     ("BELIEF_OBJ_CG", lambda n, m: (n, 3), "drone i's believed CG in B (m)"),
@@ -236,6 +237,7 @@ class Seg(enum.IntEnum):
     EST_EXCITATION = enum.auto()
     EST_SAMPLES = enum.auto()
     EST_SHARE = enum.auto()
+    EST_FED = enum.auto()
     BELIEF_OBJ_INERTIA = enum.auto()
     BELIEF_OBJ_CG = enum.auto()
     BELIEF_PINV_ROWS = enum.auto()

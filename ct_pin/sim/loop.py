@@ -7,6 +7,7 @@ array (:mod:`ct_pin.sim.layout`) and steps it. A control step is (``docs/design.
     faults (when one is due)  ->  pin.aba (the acceleration the F/T sensors feel)
     ->  the compiled step (ct_pin.sim.step), with a Python allocator or per-drone
         controllers between its parts where the scenario has them
+    ->  the estimator feedback (Python), after a step whose estimators solved
     ->  the integrator (RKMK4 or semi-implicit Euler; Pinocchio's aba and integrate)
     ->  the divergence check
 
@@ -60,6 +61,10 @@ from ct_pin.sim.faults import FaultInjector, FaultTargets
 from ct_pin.sim.layout import ALLOC_PINV, ALLOC_PYTHON, ALLOC_QP, Flag, Layout, Seg, Stat
 from ct_pin.sim.records import DroneOutputs, StepRecord
 from ct_pin.spatial import FloatArray, rotation_zxy
+
+#: ``Simulation._fast`` of a run stepped by :func:`~ct_pin.sim.step.step_pinv_estimate` (the
+#: others: ``ALLOC_PINV`` for ``step_pinv``, ``ALLOC_QP`` for ``step_qp``, -1 in parts).
+WHOLE_PINV_ESTIMATE = -2
 
 
 def load_rules(sc: Scenario) -> FuzzyRuleBase:
@@ -294,17 +299,22 @@ class Simulation:
         self._drone_plugins: list[Any] | None = None
         if not builtin_controller:
             self._drone_plugins = self._make_controllers(c.type)
-        # A run with on-line estimation steps in parts (the estimation stage between them):
-        # compiling that stage into the whole-step kernels would make every first run pay
-        # for it (docs/performance.md, "Cold start").
-        whole = self._drone_plugins is None and sc.estimation.type == "none"
-        self._fast = alloc if whole and alloc in (ALLOC_PINV, ALLOC_QP) else -1
+        # On-line estimation has a whole-step kernel of its own with the pseudo-inverse
+        # (step_pinv_estimate): compiling that stage into step_pinv and step_qp would make
+        # every first run pay for it (docs/performance.md, "Cold start"). With the QP (no
+        # feedback) a run that estimates steps in parts.
+        whole = self._drone_plugins is None
+        estimating = sc.estimation.type != "none"
+        if whole and alloc == ALLOC_PINV:
+            self._fast = WHOLE_PINV_ESTIMATE if estimating else ALLOC_PINV
+        else:
+            self._fast = ALLOC_QP if whole and alloc == ALLOC_QP and not estimating else -1
         self.views: dict[Seg, FloatArray] = {seg: V(seg) for seg in Seg}
         self.stats = self.views[Seg.STATS]
-        # on-line payload estimation (estimation:), and its feedback after each step
-        self.estimation = OnlineEstimation(self) if sc.estimation.type != "none" else None
-        self._after_step = (
-            self.estimation.after_step
+        # on-line payload estimation (estimation:), and its feedback after a step that solved
+        self.estimation = OnlineEstimation(self) if estimating else None
+        self._feed_back = (
+            self.estimation.feed_back
             if self.estimation is not None and sc.estimation.feed_back
             else None
         )
@@ -471,6 +481,7 @@ class Simulation:
             "prepare_readings": bof,
             "apply_commands": (*bof, fext),
             "step_pinv": (*args, fext),
+            "step_pinv_estimate": (*args, fext),
             "step_qp": (*args, fext, *qp),
             "state_check": (q, v, self.buf, self.off),
             "estimate_payload": args,
@@ -486,6 +497,8 @@ class Simulation:
         alloc = int(self.flags[Flag.ALLOCATION])
         if self._fast == ALLOC_PINV:
             entries = ["step_pinv"]
+        elif self._fast == WHOLE_PINV_ESTIMATE:
+            entries = ["step_pinv_estimate"]
         elif self._fast == ALLOC_QP:
             entries = ["step_qp"]
         else:
@@ -527,8 +540,11 @@ class Simulation:
         if self._draws:
             self.rng.standard_normal(out=self.views[Seg.NOISE])
         fast = self._fast
+        solved = 0  # the estimators solved in this step (the feedback is due)
         if fast == ALLOC_PINV:
             S.step_pinv(q, v, a, buf, off, flags, fext)
+        elif fast == WHOLE_PINV_ESTIMATE:
+            solved = S.step_pinv_estimate(q, v, a, buf, off, flags, fext)
         elif fast == ALLOC_QP:
             assert self._qp is not None
             self.qp_status = S.step_qp(q, v, a, buf, off, flags, fext, *self._qp)
@@ -543,15 +559,15 @@ class Simulation:
             else:
                 self._allocate()
             if flags[Flag.ESTIMATION]:
-                S.estimate_payload(q, v, a, buf, off, flags)
+                solved = S.estimate_payload(q, v, a, buf, off, flags)
             if self._drone_plugins is None:
                 S.control_drones(buf, off, flags, fext)
             else:
                 S.prepare_readings(buf, off, flags)
                 self._control(t)
                 S.apply_commands(buf, off, flags, fext)
-        if self._after_step is not None:
-            self._after_step()
+        if solved and self._feed_back is not None:
+            self._feed_back()
         p.integrate()
         for _ in range(self._extra_substeps):
             p.apply_command(self.views[Seg.THRUST_CMD])

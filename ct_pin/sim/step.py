@@ -7,6 +7,7 @@ order. The run loop (:mod:`ct_pin.sim.loop`) calls, per control step, around Pin
 
 - :func:`step_pinv` or :func:`step_qp`: the whole step in one call when the allocation and
   the drones' controllers are built in and nothing is estimated (the common case);
+  :func:`step_pinv_estimate` the same with the pseudo-inverse and ``estimation:``;
 - otherwise the parts, with a Python allocator or per-drone controller in between:
   :func:`sense` -> allocation (:func:`allocate_pinv`, :func:`allocate_qp` or Python) ->
   :func:`estimate_payload` (with ``estimation:``) -> :func:`control_drones` (built-in
@@ -43,7 +44,7 @@ from ct_pin.control.object_wrench import object_wrench
 from ct_pin.control.qp_structured import STATUS_NON_FINITE, allocate_world
 from ct_pin.control.reference import reference_step
 from ct_pin.control.trajectory import PIECE, trajectory_at
-from ct_pin.estimation.online import EST_CENTRALISED, bank_sample, bank_solve
+from ct_pin.estimation.online import EST_CENTRALISED, bank_sample, bank_solve, estimates_moved
 from ct_pin.jit import njit
 from ct_pin.plant.dynamics import apply_thrusts
 from ct_pin.plant.sensors import measure_readings, sensor_wrenches
@@ -185,17 +186,20 @@ def estimate_payload(
     buf: np.ndarray,
     off: np.ndarray,
     flags: np.ndarray,
-) -> None:
+) -> int:
     """Stage 6b: this step's sample for every payload estimator, and their solve at the rate.
 
     From control step ``Flag.EST_START`` on (``STATS[STEPS]`` counts the steps before this
     one) every step adds a sample (``F_MEAS``, ``F_DES`` after the allocation); every
     ``Flag.EST_EVERY``-th sample solves into ``EST_THETA`` and ``EST_EXCITATION``.
+    Returns 1 when this step solved and some estimate moved by more than the feedback's
+    tolerances since it was last fed back (``EST_FED``; :func:`estimates_moved`): the
+    feedback is due. Else 0.
     """
     n = flags[Flag.N]
     k = int(_s(buf, off, Seg.STATS)[Stat.STEPS]) - flags[Flag.EST_START]
     if k < 0:
-        return
+        return 0
     law, p = flags[Flag.ESTIMATION], flags[Flag.EST_PARAMS]
     scale, row_scale = _s(buf, off, Seg.EST_SCALE), _s(buf, off, Seg.EST_ROW_SCALE)
     config = _s(buf, off, Seg.EST_CONFIG)
@@ -216,6 +220,13 @@ def estimate_payload(
             _s(buf, off, Seg.EST_THETA).reshape((n, 10)),
             _s(buf, off, Seg.EST_EXCITATION).reshape((n, 2)),
         )  # fmt: skip
+        ok, moved = np.empty(n), np.empty(n)
+        due = estimates_moved(
+            1 if law == EST_CENTRALISED else n, _s(buf, off, Seg.EST_THETA).reshape((n, 10)),
+            _s(buf, off, Seg.EST_FED).reshape((n, 4)), config[2], config[3], ok, moved,
+        )  # fmt: skip
+        return 1 if due else 0
+    return 0
 
 
 @njit(cache=True, fastmath=False)
@@ -344,6 +355,32 @@ def step_pinv(
     sense(q, v, a, buf, off, flags)
     allocate_pinv(buf, off, flags)
     control_drones(buf, off, flags, fext)
+
+
+@njit(cache=True, fastmath=False)
+def step_pinv_estimate(
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    buf: np.ndarray,
+    off: np.ndarray,
+    flags: np.ndarray,
+    fext: np.ndarray,  # (6,) out: Pinocchio's root-joint force for the next integration
+) -> int:
+    """:func:`step_pinv` with stage 6b, the payload estimation (``estimation:``), in one call.
+
+    A kernel of its own, so that only a run that estimates compiles the estimation stage;
+    one call instead of the parts saves their dispatch. The estimation runs while
+    ``flags[Flag.ESTIMATION]`` is set. Returns :func:`estimate_payload`'s flag: 1 when the
+    feedback is due (0 while the estimation flag is clear).
+    """
+    sense(q, v, a, buf, off, flags)
+    allocate_pinv(buf, off, flags)
+    solved = 0
+    if flags[Flag.ESTIMATION]:
+        solved = estimate_payload(q, v, a, buf, off, flags)
+    control_drones(buf, off, flags, fext)
+    return solved
 
 
 @njit(cache=True, fastmath=False)

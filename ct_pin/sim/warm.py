@@ -20,8 +20,9 @@ from ct_pin.sim.loop import Simulation
 def warm_up() -> None:
     """Compile every kernel a built-in scenario can call at the full tier, then mark it done.
 
-    The paper triangle's step with the pseudo-inverse, with the structured QP, and in parts
-    around a Python allocator (the kernels' types do not depend on the assembly); the READY
+    The paper triangle's step with the pseudo-inverse, with the structured QP, in parts
+    around a Python allocator, and with on-line estimation (``step_pinv_estimate``; the
+    kernels' types do not depend on the assembly); the READY
     marker sits in the folder of the sources it was built from; the caches of earlier sources are
     removed.
     """
@@ -34,7 +35,8 @@ def warm_up() -> None:
         base = replace_field(replace_field(Scenario(), "urdf", str(urdf)), "duration", 0.01)
         ff = replace_field(base, "controller.thrust_law", "feedforward")
         qp = replace_field(ff, "allocator.type", "qp")
-        for sc in (base, qp, replace_field(qp, "allocator.solver", "daqp")):
+        estimating = replace_field(ff, "estimation.type", "decentralised")
+        for sc in (base, qp, replace_field(qp, "allocator.solver", "daqp"), estimating):
             Simulation(sc).compile()
     if stamp == jit.source_stamp():  # no source changed while compiling
         (jit.tier_folder(root, "full", stamp) / "READY").write_text(time.strftime("%FT%T"))
