@@ -31,7 +31,7 @@ import numpy as np
 
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.control.fuzzy import FuzzyRuleBase, FuzzySurface, surface_lookup
-from ct_pin.control.gains import ControllerGains, controller_gains
+from ct_pin.control.gains import ControllerGains, DroneBodies, controller_gains
 from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.mixer import mixer_matrix
@@ -82,6 +82,7 @@ def payload_parameters(
     thrust_min: float,
     thrust_max: float,
     written: ControllerGains | None = None,
+    drones: DroneBodies | None = None,
 ) -> PayloadParameters:
     """The controllers' parameters for the payload ``geometry`` believes in.
 
@@ -92,9 +93,10 @@ def payload_parameters(
         thrust_max: their upper limit (N).
         written: ``ControllerGains.from_config(cfg)`` when the caller keeps it (saves its
             rebuild on every change of the belief).
+        drones: :func:`~ct_pin.control.gains.drone_bodies` of ``geometry``, likewise.
     """
     n, g = geometry.n, geometry.gravity
-    gains = controller_gains(cfg, geometry, written)
+    gains = controller_gains(cfg, geometry, written, drones)
     m_o = geometry.payload_mass
     theta_max = float(np.deg2rad(cfg.fuzzy.theta_max_deg))
     force_scale = gains.force_scale or (m_o / n) * g * theta_max

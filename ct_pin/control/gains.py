@@ -187,12 +187,15 @@ def assembly_inertia_cg(
     )
 
 
-def payload_scales(geometry: AssemblyGeometry, reference_mass: float) -> PayloadScales:
+def payload_scales(
+    geometry: AssemblyGeometry, reference_mass: float, drones: DroneBodies | None = None
+) -> PayloadScales:
     """The factors of the rule for the payload ``geometry`` describes (the believed one).
 
     The reference payload is that payload at ``reference_mass`` (kg): same CG, inertia about
     the CG scaled by ``reference_mass / m_o`` (same mass distribution). At ``m_o ==
-    reference_mass`` both factors are exactly 1.
+    reference_mass`` both factors are exactly 1. ``drones``: :func:`drone_bodies` of
+    ``geometry``, when the caller keeps them (they do not depend on the payload).
 
     Raises:
         ConfigError: ``reference_mass`` or the payload mass not a positive number.
@@ -211,7 +214,8 @@ def payload_scales(geometry: AssemblyGeometry, reference_mass: float) -> Payload
         )
     c = geometry.p_body_cg
     I_o = geometry.payload_inertia_cg
-    drones = drone_bodies(geometry)
+    if drones is None:
+        drones = drone_bodies(geometry)
     J = assembly_inertia_cg(m_o, c, I_o, geometry, drones)
     J_ref = assembly_inertia_cg(m_ref, c, I_o * (m_ref / m_o), geometry, drones)
     return PayloadScales(mass=m_o / m_ref, inertia=np.diag(J) / np.diag(J_ref))
@@ -238,7 +242,10 @@ def scale_gains(reference: ControllerGains, scales: PayloadScales) -> Controller
 
 
 def payload_scaled_gains(
-    reference: ControllerGains, geometry: AssemblyGeometry, reference_mass: float
+    reference: ControllerGains,
+    geometry: AssemblyGeometry,
+    reference_mass: float,
+    drones: DroneBodies | None = None,
 ) -> ControllerGains:
     """The gains for the believed payload in ``geometry``, from gains tuned at ``reference_mass``.
 
@@ -248,21 +255,26 @@ def payload_scaled_gains(
         geometry: the believed assembly: payload mass (kg), CG (m, B) and inertia about the CG
             (kg m^2, B axes), drone masses and inertias, mounts.
         reference_mass: the payload mass the reference gains were tuned for (kg).
+        drones: :func:`drone_bodies` of ``geometry``, when the caller keeps them.
     """
-    return scale_gains(reference, payload_scales(geometry, reference_mass))
+    return scale_gains(reference, payload_scales(geometry, reference_mass, drones))
 
 
 def controller_gains(
-    cfg: ControllerConfig, geometry: AssemblyGeometry, written: ControllerGains | None = None
+    cfg: ControllerConfig,
+    geometry: AssemblyGeometry,
+    written: ControllerGains | None = None,
+    drones: DroneBodies | None = None,
 ) -> ControllerGains:
     """The gains a scenario's controllers use for the believed ``geometry``.
 
     ``gain_scaling: none``: the configuration's numbers unchanged. ``payload``:
     :func:`payload_scaled_gains` with ``controller.reference_mass``. ``written``:
-    ``ControllerGains.from_config(cfg)``, when the caller keeps it.
+    ``ControllerGains.from_config(cfg)`` and ``drones``: :func:`drone_bodies` of ``geometry``,
+    when the caller keeps them (an estimator's feedback rebuilds the gains often).
     """
     if written is None:
         written = ControllerGains.from_config(cfg)
     if cfg.gain_scaling == "none":
         return written
-    return payload_scaled_gains(written, geometry, cfg.reference_mass)
+    return payload_scaled_gains(written, geometry, cfg.reference_mass, drones)

@@ -33,7 +33,7 @@ import pinocchio as pin
 
 from ct_pin.config.scenario import Scenario
 from ct_pin.control.drone import DroneControllers, payload_parameters
-from ct_pin.control.gains import ControllerGains
+from ct_pin.control.gains import ControllerGains, drone_bodies
 from ct_pin.control.reference import reference_params
 from ct_pin.estimation.estimators import CONDITION_LIMIT, _Rls, share_maps
 from ct_pin.estimation.offline import EstimateHistory, identifiability_report
@@ -117,11 +117,22 @@ class OnlineEstimation:
             sim.flags[flag] = int(value)
         self.views = {seg: V(seg) for seg in Seg}
         self.feedbacks = 0
+        # what the gains' rebuild needs and does not depend on the payload
         self._written_gains = ControllerGains.from_config(sim.sc.controller)
+        self._drones = drone_bodies(geo)
         fed = V(Seg.EST_FED)  # the last fed-back belief of each estimator: views of it
         fed[:, 0], fed[:, 1:] = geo.payload_mass, geo.p_body_cg
         self._fed_mass, self._fed_cg = fed[: self.k, 0], fed[: self.k, 1:]
         self._ok, self._moved = np.zeros(n), np.zeros(n)
+
+    def compile(self) -> None:
+        """Compile (or load from numba's cache) what the feedback calls itself."""
+        import numba
+
+        V = self.views
+        args = (self.k, V[Seg.EST_THETA], V[Seg.EST_FED], FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M,
+                self._ok, self._moved)  # fmt: skip
+        estimates_moved.compile(tuple(numba.typeof(x) for x in args))
 
     # ------------------------------------------------------------------ reading the bank
     def estimates(self) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -170,8 +181,9 @@ class OnlineEstimation:
         # (DroneControllers, ReferenceModel): not their mixers, surface or inertia
         r = sim.sc.rotors
         pp = payload_parameters(
-            shared, sim.sc.controller, r.thrust_min, r.thrust_max, self._written_gains
-        )
+            shared, sim.sc.controller, r.thrust_min, r.thrust_max, self._written_gains,
+            self._drones,
+        )  # fmt: skip
         g = pp.gain_set
         V[Seg.GAINS][:] = pp.gains
         V[Seg.REF_PARAMS][:] = reference_params(

@@ -522,6 +522,8 @@ class Simulation:
 
         for name, args in self.compile_plan():
             getattr(S, name).compile(tuple(numba.typeof(x) for x in args))
+        if self.estimation is not None:  # the feedback's own call, not inside the first one
+            self.estimation.compile()
 
     def step(self) -> int:
         """One control period; returns the divergence code of the new state (``S.CHECK_*``)."""
