@@ -1,7 +1,7 @@
 """On-line payload estimation (issue 18 items 4-5): known | believed wrong | estimated.
 
     python benchmarks/estimation_study.py [--out FILE] [--figure FILE] [--cost-repeats N]
-                                          [--moving-only | --cost-only]
+                                          [--moving-only | --cost-only | --drift-only]
 
 Flies each scenario of ``configs/estimation/`` (``cg_wrong_10cm``, ``mass_wrong_30``,
 ``both_wrong``: the tuned preset, feedforward thrust law, the excitation manoeuvre, then the
@@ -22,7 +22,9 @@ forgetting factor, and reports how the CG estimate tracks the true moving CG (:f
 the time shift of the estimate that minimises its RMS error against the truth over the motion
 and 2 s after it, the time after the motion ends until every drone's estimate is within 1 cm
 of the truth for good, and the flight's final position error (``--moving-only`` flies that
-alone).
+alone). ``--drift-only`` flies it seven ways (:func:`drift`: estimated and fed back,
+centralised, not fed back, no estimation, the true CG fed back at once and 1 s late, the rail
+locked) and reports the distance from the goal over the flight.
 
 Writes a Markdown table (default ``benchmarks/results/estimation_study.md``) and prints it, and
 a figure of each drone's estimate against the truth (default ``docs/estimation_study.png``).
@@ -299,6 +301,72 @@ def moving() -> str:
     return "\n".join([head, "", *lines])
 
 
+def _fly_drift(sc: Scenario, true_cg_lag_s: float | None) -> tuple[dict[float, float], float, int]:
+    """Fly ``sc`` by hand: distance (m) of the payload from the goal at :data:`DRIFT_TIMES`,
+    the reference velocity's x at the end (m/s), and the feedbacks.
+
+    ``true_cg_lag_s``: instead of the estimators' solves, feed back the true payload (its mass,
+    the moving mass's CG as it was that many seconds ago) after every step, through the same
+    feedback (``OnlineEstimation.feed_back``, which rebuilds when it moved 0.1 mm).
+    """
+    from ct_pin.sim.layout import Seg
+    from ct_pin.sim.loop import Simulation
+
+    sim = Simulation(sc)
+    sim.compile()
+    goal = np.array(sc.goal.position)
+    hz = sc.rates.control_hz
+    marks = {round(t * hz): t for t in DRIFT_TIMES}
+    V, est, rail = sim.views, sim.estimation, sim.am.rail
+    history: list[np.ndarray] = []
+    out: dict[float, float] = {}
+    for k in range(1, round(sc.duration * hz) + 1):
+        if sim.step():
+            break
+        if true_cg_lag_s is not None and est is not None and rail is not None:
+            history.append(rail.payload_cg(sim.plant.rail_q))  # type: ignore[attr-defined]
+            cg = history[max(0, len(history) - 1 - round(true_cg_lag_s * hz))]
+            m = sim.am.geometry.payload_mass
+            V[Seg.EST_THETA][: est.k, 0] = m
+            V[Seg.EST_THETA][: est.k, 1:4] = m * cg
+            est.feed_back()
+        if k in marks:
+            out[marks[k]] = float(np.linalg.norm(sim.plant.q[:3] - goal))
+    return out, float(V[Seg.REF_VEL][0]), 0 if est is None else est.feedbacks
+
+
+#: When :func:`drift` reports the distance from the goal (s).
+DRIFT_TIMES = (15.0, 17.2, 20.0, 22.0, 24.0, 25.0, 30.0, 40.0)
+
+
+def drift() -> str:
+    """The moving-CG scenario's excursion after the motion, flown seven ways (Markdown)."""
+    sc = load_scenario(ROOT / "configs" / "estimation" / "moving_mass.yaml")
+    none = replace_field(sc, "estimation.type", "none")
+    variants: tuple[tuple[str, Scenario, float | None], ...] = (
+        ("estimated (decentralised, fed back: as shipped)", sc, None),
+        ("estimated (centralised, all 10, fed back)", variant(sc, VARIANTS[3]), None),
+        ("estimated, not fed back", replace_field(sc, "estimation.feed_back", False), None),
+        ("no estimation (belief: the mass at s = 0)", none, None),
+        ("true CG fed back", sc, 0.0),
+        ("true CG fed back 1 s late", sc, 1.0),
+        ("rail locked, no estimation", replace_field(none, "payload.rail.motion", "none"), None),
+    )
+    lines = [
+        "| belief | "
+        + " | ".join(f"{t:g} s" for t in DRIFT_TIMES)
+        + " | reference velocity x at the end [m/s] | feedbacks |",
+        "|---|" + "---|" * (len(DRIFT_TIMES) + 2),
+    ]
+    for label, v, lag in variants:
+        out, ref_vx, fb = _fly_drift(v, lag)
+        cells = [label, *(_fmt(out.get(t), ".4f") for t in DRIFT_TIMES), f"{ref_vx:+.2f}", str(fb)]
+        lines.append("| " + " | ".join(cells) + " |")
+        print(lines[-1], file=sys.stderr)
+    head = "moving_mass: distance of the payload from the goal (m)."
+    return "\n".join([head, "", *lines])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/estimation_study.md")
@@ -306,7 +374,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cost-repeats", type=int, default=5)
     ap.add_argument("--moving-only", action="store_true", help="fly moving_mass alone")
     ap.add_argument("--cost-only", action="store_true", help="measure the cost alone")
+    ap.add_argument("--drift-only", action="store_true", help="the moving CG's excursion")
     args = ap.parse_args(argv)
+    if args.drift_only:
+        text = drift() + "\n"
+        out = args.out.with_name(args.out.stem + "_drift.md")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_text(out, text)
+        print(text)
+        return 0
     if args.cost_only:
         text = cost(args.cost_repeats) + "\n"
         out = args.out.with_name(args.out.stem + "_cost.md")
