@@ -1,6 +1,7 @@
 """On-line payload estimation (issue 18 items 4-5): known | believed wrong | estimated.
 
     python benchmarks/estimation_study.py [--out FILE] [--figure FILE] [--cost-repeats N]
+                                          [--moving-only | --cost-only | --drift-only]
 
 Flies each scenario of ``configs/estimation/`` (``cg_wrong_10cm``, ``mass_wrong_30``,
 ``both_wrong``: the tuned preset, feedforward thrust law, the excitation manoeuvre, then the
@@ -21,13 +22,16 @@ forgetting factor, and reports how the CG estimate tracks the true moving CG (:f
 the time shift of the estimate that minimises its RMS error against the truth over the motion
 and 2 s after it, the time after the motion ends until every drone's estimate is within 1 cm
 of the truth for good, and the flight's final position error (``--moving-only`` flies that
-alone).
+alone). ``--drift-only`` flies it seven ways (:func:`drift`: estimated and fed back,
+centralised, not fed back, no estimation, the true CG fed back at once and 1 s late, the rail
+locked) and reports the distance from the goal over the flight.
 
 Writes a Markdown table (default ``benchmarks/results/estimation_study.md``) and prints it, and
 a figure of each drone's estimate against the truth (default ``docs/estimation_study.png``).
-Then measures the estimator's cost per control step on ``both_wrong``: one Simulation steps
-with the bank on and off in alternating rounds of 5000 steps (``--cost-repeats`` rounds, the
-median), and the Python feedback's rebuilds of the belief are counted and timed (run with
+Then measures the estimator's cost per control step on ``both_wrong`` (``--cost-only``: that
+alone): the same scenario without estimation and with the bank (no feedback, so both fly the
+same states) in alternating rounds of 5000 steps (``--cost-repeats`` rounds, the median of
+the thread's CPU time), and the Python feedback timed over the whole fed-back flight (run with
 ``CT_PIN_JIT=full``, the default).
 Runs one simulation at a time.
 """
@@ -144,60 +148,85 @@ def figure(results: dict[str, dict[str, RunResult]], path: Path) -> None:
 
 
 def _bank_cost(sc: Scenario, rounds: int, steps: int = 5000) -> tuple[float, float]:
-    """Median time per control step (s) without and with the bank, toggled on one Simulation.
+    """Median CPU time per control step (s) without and with the bank, in alternating rounds.
 
-    The same loop, the same state: only ``flags[Flag.ESTIMATION]`` alternates, so the load
-    of a shared machine hits both alike.
+    Two Simulations of ``sc`` without the feedback, so they fly the same states: one without
+    estimation (``estimation.type: none``: the whole-step kernel ``step_pinv``), one with the
+    bank (``step_pinv_estimate``). Alternating rounds of ``steps`` steps, timed by the thread's
+    CPU time (``time.thread_time``: the other jobs of a shared machine are not counted, their
+    contention is), so the load hits both alike.
     """
-    from ct_pin.sim.layout import Flag
     from ct_pin.sim.loop import Simulation
 
-    sim = Simulation(replace_field(sc, "estimation.feed_back", False))
-    sim.compile()
-    for _ in range(1000):
-        sim.step()
-    law = int(sim.flags[Flag.ESTIMATION])
-    on: list[float] = []
-    off: list[float] = []
+    sims = [
+        Simulation(replace_field(sc, "estimation.type", "none")),
+        Simulation(replace_field(sc, "estimation.feed_back", False)),
+    ]
+    for sim in sims:
+        sim.compile()
+        for _ in range(1000):
+            sim.step()
+    times: list[list[float]] = [[], []]
     for _ in range(rounds):
-        for flag, out in ((law, on), (0, off)):
-            sim.flags[Flag.ESTIMATION] = flag
-            t0 = time.perf_counter()
+        for sim, out in zip(sims, times, strict=True):
+            t0 = time.thread_time()
             for _ in range(steps):
                 sim.step()
-            out.append((time.perf_counter() - t0) / steps)
-    return float(np.median(off)), float(np.median(on))
+            out.append((time.thread_time() - t0) / steps)
+    return float(np.median(times[0])), float(np.median(times[1]))
+
+
+def _feedback_cost(sc: Scenario) -> tuple[int, int, int, float]:
+    """The feedback over ``sc``'s whole flight: control steps, calls (one per solve), rebuilds
+    of the belief, and its total CPU time (s). One Simulation, stepped without logging."""
+    from ct_pin.sim.loop import Simulation
+
+    sim = Simulation(sc)
+    sim.compile()
+    assert sim.estimation is not None and sim._feed_back is not None
+    feed_back = sim._feed_back
+    spent = [0.0, 0.0]  # CPU time (s), calls
+
+    def timed() -> None:
+        t0 = time.thread_time()
+        feed_back()
+        spent[0] += time.thread_time() - t0
+        spent[1] += 1
+
+    sim._feed_back = timed
+    steps = round(sc.duration * sc.rates.control_hz)
+    for _ in range(steps):
+        sim.step()
+    return steps, int(spent[1]), sim.estimation.feedbacks, spent[0]
 
 
 def cost(rounds: int) -> str:
     """The estimator's cost per control step, as Markdown lines (both_wrong)."""
-    from ct_pin.sim.loop import Simulation
-
     base = load_scenario(ROOT / "configs" / "estimation" / "both_wrong.yaml")
-    lines = ["| estimator | us per step without | with | overhead |", "|---|---|---|---|"]
+    lines = [
+        "| estimator | us per step without estimation | with the bank | bank | feedback, "
+        "flight average | total |",
+        "|---|---|---|---|---|---|",
+    ]
+    steps, calls, rebuilds, spent = _feedback_cost(base)
+    fb = spent / steps  # s per control step, on average over the flight
     for label, sc in (
         ("decentralised bank (3 drones, mass_cg_xy), sample every step, solve at 10 Hz", base),
         ("centralised (all 10), sample every step, solve at 10 Hz", variant(base, VARIANTS[3])),
     ):
         off, on = _bank_cost(sc, rounds)
+        fb_cell = f"{100 * fb / off:+.1f} %" if sc is base else "-"
+        total = on - off + (fb if sc is base else 0.0)
         lines.append(
-            f"| {label} | {1e6 * off:.2f} | {1e6 * on:.2f} | {100 * (on / off - 1):+.1f} % |"
+            f"| {label} | {1e6 * off:.2f} | {1e6 * on:.2f} | {100 * (on / off - 1):+.1f} % | "
+            f"{fb_cell} | {100 * total / off:+.1f} % |"
         )
-    res = run(base)  # the feedback: how many rebuilds a flight needs, and what one costs
-    sim = Simulation(base)
-    assert sim.estimation is not None
-    t0 = time.perf_counter()
-    for _ in range(50):
-        sim.estimation._fed_mass[:] = 0.0  # force a rebuild
-        sim.estimation.feed_back()
-    per_call = (time.perf_counter() - t0) / 50
-    n_fb = res.summary["estimation"]["feedbacks"]
-    steps = round(res.summary["duration_s"] * base.rates.control_hz)
     lines += [
         "",
-        f"Feedback (Python, at most once per solve): {n_fb} rebuilds of the belief in the "
-        f"{res.summary['duration_s']:g} s flight, {1e6 * per_call:.0f} us each: "
-        f"{1e6 * n_fb * per_call / steps:.2f} us per control step on average.",
+        f"Feedback (Python, after each solve; decentralised, fed back): {calls} calls in the "
+        f"{base.duration:g} s flight ({steps} control steps), {rebuilds} of them rebuilding the "
+        f"belief; {1e3 * spent:.1f} ms CPU in all, {1e6 * spent / max(rebuilds, 1):.0f} us per "
+        f"rebuild, {1e6 * fb:.3f} us per control step on average.",
     ]
     return "\n".join(lines)
 
@@ -272,13 +301,95 @@ def moving() -> str:
     return "\n".join([head, "", *lines])
 
 
+def _fly_drift(sc: Scenario, true_cg_lag_s: float | None) -> tuple[dict[float, float], float, int]:
+    """Fly ``sc`` by hand: distance (m) of the payload from the goal at :data:`DRIFT_TIMES`,
+    the reference velocity's x at the end (m/s), and the feedbacks.
+
+    ``true_cg_lag_s``: instead of the estimators' solves, feed back the true payload (its mass,
+    the moving mass's CG as it was that many seconds ago) after every step, through the same
+    feedback (``OnlineEstimation.feed_back``, which rebuilds when it moved 0.1 mm).
+    """
+    from ct_pin.sim.layout import Seg
+    from ct_pin.sim.loop import Simulation
+
+    sim = Simulation(sc)
+    sim.compile()
+    goal = np.array(sc.goal.position)
+    hz = sc.rates.control_hz
+    marks = {round(t * hz): t for t in DRIFT_TIMES}
+    V, est, rail = sim.views, sim.estimation, sim.am.rail
+    history: list[np.ndarray] = []
+    out: dict[float, float] = {}
+    for k in range(1, round(sc.duration * hz) + 1):
+        if sim.step():
+            break
+        if true_cg_lag_s is not None and est is not None and rail is not None:
+            history.append(rail.payload_cg(sim.plant.rail_q))  # type: ignore[attr-defined]
+            cg = history[max(0, len(history) - 1 - round(true_cg_lag_s * hz))]
+            m = sim.am.geometry.payload_mass
+            V[Seg.EST_THETA][: est.k, 0] = m
+            V[Seg.EST_THETA][: est.k, 1:4] = m * cg
+            est.feed_back()
+        if k in marks:
+            out[marks[k]] = float(np.linalg.norm(sim.plant.q[:3] - goal))
+    return out, float(V[Seg.REF_VEL][0]), 0 if est is None else est.feedbacks
+
+
+#: When :func:`drift` reports the distance from the goal (s).
+DRIFT_TIMES = (15.0, 17.2, 20.0, 22.0, 24.0, 25.0, 30.0, 40.0)
+
+
+def drift() -> str:
+    """The moving-CG scenario's excursion after the motion, flown seven ways (Markdown)."""
+    sc = load_scenario(ROOT / "configs" / "estimation" / "moving_mass.yaml")
+    none = replace_field(sc, "estimation.type", "none")
+    variants: tuple[tuple[str, Scenario, float | None], ...] = (
+        ("estimated (decentralised, fed back: as shipped)", sc, None),
+        ("estimated (centralised, all 10, fed back)", variant(sc, VARIANTS[3]), None),
+        ("estimated, not fed back", replace_field(sc, "estimation.feed_back", False), None),
+        ("no estimation (belief: the mass at s = 0)", none, None),
+        ("true CG fed back", sc, 0.0),
+        ("true CG fed back 1 s late", sc, 1.0),
+        ("rail locked, no estimation", replace_field(none, "payload.rail.motion", "none"), None),
+    )
+    lines = [
+        "| belief | "
+        + " | ".join(f"{t:g} s" for t in DRIFT_TIMES)
+        + " | reference velocity x at the end [m/s] | feedbacks |",
+        "|---|" + "---|" * (len(DRIFT_TIMES) + 2),
+    ]
+    for label, v, lag in variants:
+        out, ref_vx, fb = _fly_drift(v, lag)
+        cells = [label, *(_fmt(out.get(t), ".4f") for t in DRIFT_TIMES), f"{ref_vx:+.2f}", str(fb)]
+        lines.append("| " + " | ".join(cells) + " |")
+        print(lines[-1], file=sys.stderr)
+    head = "moving_mass: distance of the payload from the goal (m)."
+    return "\n".join([head, "", *lines])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/estimation_study.md")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs/estimation_study.png")
     ap.add_argument("--cost-repeats", type=int, default=5)
     ap.add_argument("--moving-only", action="store_true", help="fly moving_mass alone")
+    ap.add_argument("--cost-only", action="store_true", help="measure the cost alone")
+    ap.add_argument("--drift-only", action="store_true", help="the moving CG's excursion")
     args = ap.parse_args(argv)
+    if args.drift_only:
+        text = drift() + "\n"
+        out = args.out.with_name(args.out.stem + "_drift.md")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_text(out, text)
+        print(text)
+        return 0
+    if args.cost_only:
+        text = cost(args.cost_repeats) + "\n"
+        out = args.out.with_name(args.out.stem + "_cost.md")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_text(out, text)
+        print(text)
+        return 0
     if args.moving_only:
         text = moving() + "\n"
         out = args.out.with_name(args.out.stem + "_moving.md")
