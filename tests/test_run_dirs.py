@@ -230,8 +230,14 @@ def test_ctrl_c_while_plotting_keeps_the_run_and_no_truncated_png(
     out = tmp_path / "r"
     assert main(["run", TUNED, "--out", str(out), *SHORT]) == 130
     check_complete(out)
+    # the parent's first figure, and what its helper process (the other half of the figures,
+    # ct_pin.viz.plots.plot_run) finished before it was stopped: each whole, none half-written
     pngs = list((out / "plots").iterdir())
-    assert len(pngs) == 1 and pngs[0].stat().st_size > 10_000  # the one finished before
+    assert (out / "plots" / "overview.png") in pngs and len(pngs) < 10
+    for png in pngs:
+        data = png.read_bytes()
+        assert png.suffix == ".png" and data[:8] == b"\x89PNG\r\n\x1a\n", png
+        assert data[-12:-8] == b"\x00\x00\x00\x00" and data[-8:-4] == b"IEND", png
     capsys.readouterr()
 
 

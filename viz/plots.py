@@ -39,11 +39,14 @@ CtPinError naming it.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
 import subprocess
 import sys
-from collections.abc import Collection, Sequence
+import time
+from collections.abc import Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -895,13 +898,17 @@ def plot_run(
         figures = [(name, make) for name, make in figures if name in only]
     order = {f"{name}.{fmt}": k for k, (name, _) in enumerate(figures)}  # the files' order
     helper = None
-    if (jobs if jobs is not None else min(2, _cores())) >= 2 and len(figures) >= 4:
-        theirs = [name for name, _ in figures[1::2]]  # alternate: the grids fall on both sides
-        helper = _start_plot_helper(d, theirs, drone, fmt, dpi)
-        if helper is not None:
-            figures = figures[0::2]
+    theirs: list[str] = []
     files = []
     try:
+        if (jobs if jobs is not None else min(2, _cores())) >= 2 and len(figures) >= 4:
+            theirs = [name for name, _ in figures[1::2]]  # alternate: grids fall on both sides
+            # a signal that lands while the helper starts waits until ``helper`` holds it, so
+            # the except below can stop it (it writes into a run directory not yet committed)
+            with _signals_deferred():
+                helper = _start_plot_helper(d, theirs, drone, fmt, dpi)
+            if helper is not None:
+                figures = figures[0::2]
         for name, make in figures:
             try:
                 fig = make()
@@ -909,9 +916,11 @@ def plot_run(
                 print(f"warning: {name}.{fmt} skipped: {exc}", file=sys.stderr)
                 continue
             files.append(save_figure(fig, out / f"{name}.{fmt}", fmt, dpi))
-    finally:
+        code = helper.wait() if helper is not None else 0
+    except BaseException:  # Ctrl-C, SIGTERM, a failure: the helper stops before we return
         if helper is not None:
-            code = helper.wait()
+            _stop_helper(helper)
+        raise
     if helper is not None:
         if code == 0:  # its files (a figure it skipped with a warning has none)
             files += [f for f in (out / f"{name}.{fmt}" for name in theirs) if f.is_file()]
@@ -927,24 +936,70 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
+def _stop_helper(proc: subprocess.Popen[bytes]) -> None:
+    """Stop a plot helper and wait for it; it must be gone before its run directory is committed.
+
+    SIGINT first (its files are written atomically, so it leaves none half-written), then
+    SIGKILL after 10 s or on a second Ctrl-C.
+    """
+    with contextlib.suppress(ProcessLookupError):
+        proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + 10.0
+    while proc.poll() is None:
+        try:
+            proc.wait(timeout=max(0.01, deadline - time.monotonic()))
+        except (subprocess.TimeoutExpired, KeyboardInterrupt):
+            proc.kill()
+
+
 def _start_plot_helper(
     d: Path, names: list[str], drone: int | None, fmt: str, dpi: float
 ) -> subprocess.Popen[bytes] | None:
     """``plot_run(d, only=names, jobs=1)`` in a new process (its warnings to our stderr)."""
     code = (
-        "import sys\nfrom ct_pin.viz.plots import plot_run\ntry:\n"
+        "import sys\ntry:\n    from ct_pin.viz.plots import plot_run\n"
         f"    plot_run(sys.argv[1], drone={drone!r}, fmt={fmt!r}, dpi={float(dpi)!r}, "
         "only=sys.argv[2:], jobs=1)\n"
-        "except KeyboardInterrupt:  # Ctrl-C reaches the whole group: the parent reports it\n"
+        "except KeyboardInterrupt:  # from the parent, or Ctrl-C: the parent reports it\n"
+        "    import signal\n    signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
         "    sys.exit(130)\n"
     )
     try:
         return subprocess.Popen(
             [sys.executable, "-c", code, str(d), *names], stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL, preexec_fn=_child_of_this_process,
         )  # fmt: skip
     except OSError:
         return None
+
+
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Block SIGINT and SIGTERM inside the block; a pending one is delivered at its end."""
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _child_of_this_process() -> None:  # pragma: no cover - runs in the child, before exec
+    """In a helper, before it starts: take SIGINT and SIGTERM again, and die with the parent.
+
+    The parent had them blocked while it forked; ``PR_SET_PDEATHSIG`` (Linux) ends the helper
+    if the parent is killed, so that it never writes into a directory left behind.
+    """
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
 
 
 # ---------------------------------------------------------------------------- comparison

@@ -569,18 +569,25 @@ def _write_results(
     says, in one line, what is missing.
     """
     failed: list[tuple[str, OutputError]] = []
-    with deferred_signals():
-        summary, arrays = results()
-        for name, write in (
-            ("summary.json", lambda p: write_json(p, summary)),
-            ("log.npz", lambda p: write_npz(p, arrays)),
-        ):
-            try:
-                write(rd.work / name)
-            except OutputError as exc:
-                failed.append((name, exc))
     interrupted: KeyboardInterrupt | None = None
-    if finish is not None and not failed:
+    files_written = False
+    try:
+        with deferred_signals():
+            summary, arrays = results()
+            for name, write in (
+                ("summary.json", lambda p: write_json(p, summary)),
+                ("log.npz", lambda p: write_npz(p, arrays)),
+            ):
+                try:
+                    write(rd.work / name)
+                except OutputError as exc:
+                    failed.append((name, exc))
+            files_written = True
+    except KeyboardInterrupt as stop:  # a signal that waited for the files: keep the run
+        if not files_written:  # a second Ctrl-C, at once: the files are not all there
+            raise
+        interrupted = stop  # (it is raised as the block ends, before the commit below)
+    if finish is not None and not failed and interrupted is None:
         try:
             finish(rd.work)
         except KeyboardInterrupt as stop:  # the run is complete: keep it, then stop
