@@ -376,27 +376,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cost-only", action="store_true", help="measure the cost alone")
     ap.add_argument("--drift-only", action="store_true", help="the moving CG's excursion")
     args = ap.parse_args(argv)
-    if args.drift_only:
-        text = drift() + "\n"
-        out = args.out.with_name(args.out.stem + "_drift.md")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        write_text(out, text)
-        print(text)
-        return 0
-    if args.cost_only:
-        text = cost(args.cost_repeats) + "\n"
-        out = args.out.with_name(args.out.stem + "_cost.md")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        write_text(out, text)
-        print(text)
-        return 0
-    if args.moving_only:
-        text = moving() + "\n"
-        out = args.out.with_name(args.out.stem + "_moving.md")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        write_text(out, text)
-        print(text)
-        return 0
+    for only, part, suffix in (
+        (args.drift_only, drift, "_drift"),
+        (args.cost_only, lambda: cost(args.cost_repeats), "_cost"),
+        (args.moving_only, moving, "_moving"),
+    ):
+        if only:  # one part alone, into its own report
+            text = part() + "\n"
+            out = args.out.with_name(args.out.stem + suffix + ".md")
+            out.parent.mkdir(parents=True, exist_ok=True)
+            write_text(out, text)
+            print(text)
+            return 0
     results: dict[str, dict[str, RunResult]] = {}
     rows = []
     for scenario in SCENARIOS:
