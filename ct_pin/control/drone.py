@@ -63,7 +63,7 @@ class PayloadParameters:
             automatic: ``kp_att theta_max``.
         z_offset: eq. 26's ``m_o g / n`` (N).
         fl_scale: the FL inputs' scales, ``[1/f_s, 1/f_s, 1/t_s,pitch, -1/t_s,roll]``, (4,).
-        gains: the kernel's gain vector (34,) (see :func:`drone_step`).
+        gains: the kernel's gain vector (32,) (see :func:`drone_step`).
     """
 
     gain_set: ControllerGains
@@ -80,8 +80,6 @@ class PayloadParameters:
 def payload_parameters(
     geometry: AssemblyGeometry,
     cfg: ControllerConfig,
-    thrust_min: float,
-    thrust_max: float,
     written: ControllerGains | None = None,
     drones: DroneBodies | None = None,
 ) -> PayloadParameters:
@@ -90,8 +88,6 @@ def payload_parameters(
     Args:
         geometry: the believed assembly (payload mass in kg, CG in B in m, drones).
         cfg: the controller configuration.
-        thrust_min: the rotors' lower thrust limit (N), an entry of the gain vector.
-        thrust_max: their upper limit (N).
         written: ``ControllerGains.from_config(cfg)`` when the caller keeps it (saves its
             rebuild on every change of the belief).
         drones: :func:`~ct_pin.control.gains.drone_bodies` of ``geometry``, likewise.
@@ -118,7 +114,7 @@ def payload_parameters(
             gains.K * gains.Omega,
             gains.K * gains.Psi,
             fl_scale,
-            [theta_max, gains.kpz, z_offset, g, thrust_min, thrust_max],
+            [theta_max, gains.kpz, z_offset, g],
             gains.kp_att,
             gains.kd_att,
         ]
@@ -167,10 +163,7 @@ class DroneControllers:
         #: each rotor's ``[thrust_min; thrust_max]`` (N), (2, n, 4): what its mixer output is
         #: clipped to (``ROTOR_BOUNDS`` of the run loop)
         self.thrust_bounds = rotor_thrust_bounds(thrust_min, thrust_max, self.n)
-        # the gain vector holds the widest bounds (every rotor's when they are shared);
-        # drone_step clips to each rotor's own
-        widest = float(self.thrust_bounds[0].min()), float(self.thrust_bounds[1].max())
-        pp = payload_parameters(geometry, cfg, *widest)
+        pp = payload_parameters(geometry, cfg)
         gains = self.gain_set = pp.gain_set
         self.K = gains.K
         self.Omega = gains.Omega
@@ -240,7 +233,7 @@ def drone_step(
     mixers: np.ndarray,  # (n, 4, 4) static
     m_i: np.ndarray,  # (n,) static drone masses
     m_share: np.ndarray,  # (n,) static m_i + m_o / n
-    gains: np.ndarray,  # (34,) DroneControllers.gains: K, K Omega, K Psi, FL scales, ...
+    gains: np.ndarray,  # (32,) DroneControllers.gains: K, K Omega, K Psi, FL scales, ...
     surface: np.ndarray,  # (m, m) FL surface values [torque, force]
     surface_range: np.ndarray,  # (3,) lo, hi, inv_h
     linear: bool,
@@ -267,8 +260,8 @@ def drone_step(
     KP = gains[12:18]
     fs_p, fs_r, ts_p, ts_r = gains[18], gains[19], gains[20], gains[21]
     theta_max, kpz, z_off, g = gains[22], gains[23], gains[24], gains[25]
-    kp_att = gains[28:31]  # (gains[26:28], the global rotor bounds, are not read: thrust_bounds)
-    kd_att = gains[31:34]
+    kp_att = gains[26:29]
+    kd_att = gains[29:32]
     lo, hi, inv_h = surface_range[0], surface_range[1], surface_range[2]
     phi, theta, psi = eta[0], eta[1], eta[2]
     # shared quantities: s_ang in body axes, body rates, tilt compensation, yaw error

@@ -74,8 +74,7 @@ class Motors:
     """The rotors' state and fault inputs, each (n, 4) unless noted (arrays written in place).
 
     Attributes:
-        params: ``[thrust_min, thrust_max, lag gain per step]`` (3,), N and 1; the bounds are
-            the widest over the rotors (the shared ones when every rotor has the same).
+        params: ``[lag gain per step]`` (1,) (0: no lag).
         thrust: motor state after the lag, before faults (N).
         actual: thrusts the rotors produce (N).
         effectiveness: rotor effectiveness in [0, 1] (faults).
@@ -95,7 +94,7 @@ class Motors:
     def zeros(cls, n: int) -> Motors:
         """Healthy rotors at zero thrust, arrays of their own."""
         return cls(
-            np.zeros(3), np.zeros((n, 4)), np.zeros((n, 4)), np.ones((n, 4)),
+            np.zeros(1), np.zeros((n, 4)), np.zeros((n, 4)), np.ones((n, 4)),
             np.full((n, 4), np.nan), np.zeros((2, n, 4)),
         )  # fmt: skip
 
@@ -135,9 +134,8 @@ class Plant:
         self.t = 0.0
         self.motors = motors if motors is not None else Motors.zeros(self.n)
         lag = 0.0 if rotors.time_constant <= 0 else 1.0 - math.exp(-self.dt / rotors.time_constant)
-        bounds = rotors.rotor_bounds(self.n)
-        self.motors.bounds[:] = bounds
-        self.motors.params[:] = (bounds[0].min(), bounds[1].max(), lag)
+        self.motors.bounds[:] = rotors.rotor_bounds(self.n)
+        self.motors.params[:] = lag
         self.tau0 = np.zeros(6)
         self.fext = pin.StdVec_Force()
         self.fext.append(pin.Force.Zero())
@@ -270,7 +268,7 @@ def rkmk_stage(stage: int, h: float, v: np.ndarray, k: np.ndarray, ws: np.ndarra
 @njit(cache=True, fastmath=False)
 def apply_thrusts(
     cmd: np.ndarray,  # (n, 4) commanded thrusts (N)
-    params: np.ndarray,  # (3,) thrust_min, thrust_max (widest), lag gain (0: no lag)
+    params: np.ndarray,  # (1,) lag gain per step (0: no lag)
     bounds: np.ndarray,  # (2, n, 4) each rotor's [thrust_min; thrust_max] (N)
     thrusts: np.ndarray,  # (n, 4) motor state (after lag, before faults), updated in place
     effectiveness: np.ndarray,  # (n, 4) rotor effectiveness in [0, 1]
@@ -281,7 +279,7 @@ def apply_thrusts(
 ) -> None:
     """Motors (clipped to each rotor's own bounds, lag), faults and the root-joint wrench."""
     n = cmd.shape[0]
-    lag = params[2]
+    lag = params[0]
     for i in range(n):
         for k in range(4):
             c = min(max(cmd[i, k], bounds[0, i, k]), bounds[1, i, k])

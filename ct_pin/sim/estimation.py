@@ -178,13 +178,8 @@ class OnlineEstimation:
         V[Seg.OBJ_INERTIA][:] = pin.Inertia(shared.payload_mass, shared.p_body_cg, I_cg).matrix()
         V[Seg.OBJ_CG][:] = shared.p_body_cg
         # only what depends on the mass and the CG, by the constructors' own functions
-        # (DroneControllers, ReferenceModel): not their mixers, surface or inertia; the gain
-        # vector's rotor bounds are the widest, as DroneControllers keeps them
-        bounds = sim.controllers.thrust_bounds
-        pp = payload_parameters(
-            shared, sim.sc.controller, float(bounds[0].min()), float(bounds[1].max()),
-            self._written_gains, self._drones,
-        )  # fmt: skip
+        # (DroneControllers, ReferenceModel): not their mixers, surface or inertia
+        pp = payload_parameters(shared, sim.sc.controller, self._written_gains, self._drones)
         g = pp.gain_set
         V[Seg.GAINS][:] = pp.gains
         V[Seg.REF_PARAMS][:] = reference_params(

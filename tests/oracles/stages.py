@@ -250,7 +250,8 @@ class OraclePlant:
         self.model, self.data = plant.model, plant.am.model.createData()
         self.B = plant.B_joint
         self.dt, self.integrator = plant.dt, plant.integrator
-        self.tmin, self.tmax, self.lag = (float(x) for x in plant.motors.params)
+        self.tmin, self.tmax = plant.motors.bounds  # each rotor's own, (n, 4) each
+        self.lag = float(plant.motors.params[0])
         n = plant.n
         self.q, self.v, self.t = q.copy(), v.copy(), 0.0
         self.motor = np.zeros((n, 4))
