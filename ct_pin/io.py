@@ -592,6 +592,14 @@ def _read_int(path: str) -> int | None:
     return int(text) if text.isdigit() else None
 
 
+def available_cores() -> int:
+    """The CPU cores this process may use (its affinity where the OS tells it)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
 def available_memory() -> int | None:
     """Bytes this process may still allocate (MemAvailable, cgroup and rlimits), or None."""
     limits: list[int] = []

@@ -115,7 +115,6 @@ __all__ = [
     "CompileHelper",
     "CompileWatch",
     "cache_root",
-    "compile_helper_wanted",
     "count_compile_time",
     "njit",
     "source_stamp",
@@ -203,22 +202,6 @@ class CompileWatch:
 
 
 # ------------------------------------------------------------------------ compile helpers
-#: Environment switch: ``0`` never starts a compile helper (:mod:`ct_pin.sim.precompile`).
-HELPER_SWITCH = "CT_PIN_COMPILE_HELPER"
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-
-
-def compile_helper_wanted() -> bool:
-    """Whether this process should start a compile helper (the tier, the cores, the switch)."""
-    return os.environ.get(HELPER_SWITCH, "1") != "0" and TIER == "quick" and _cores() >= 2
-
-
 class CompileHelper:
     """A running compile helper, ``python -m MODULE FILE``, and its input file.
 

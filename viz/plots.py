@@ -41,12 +41,11 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Collection, Iterator, Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,7 +53,14 @@ from typing import Any
 import numpy as np
 
 from ct_pin.errors import ConfigError, CtPinError
-from ct_pin.io import atomic_file, make_dirs, read_json, read_yaml
+from ct_pin.io import (
+    atomic_file,
+    available_cores,
+    deferred_signals,
+    make_dirs,
+    read_json,
+    read_yaml,
+)
 from ct_pin.spatial import rotation_from_quat_xyzw
 
 #: Output formats of the figures (``--format``).
@@ -901,11 +907,11 @@ def plot_run(
     theirs: list[str] = []
     files = []
     try:
-        if (jobs if jobs is not None else min(2, _cores())) >= 2 and len(figures) >= 4:
+        if (jobs if jobs is not None else min(2, available_cores())) >= 2 and len(figures) >= 4:
             theirs = [name for name, _ in figures[1::2]]  # alternate: grids fall on both sides
             # a signal that lands while the helper starts waits until ``helper`` holds it, so
             # the except below can stop it (it writes into a run directory not yet committed)
-            with _signals_deferred():
+            with deferred_signals():
                 helper = _start_plot_helper(d, theirs, drone, fmt, dpi)
             if helper is not None:
                 figures = figures[0::2]
@@ -927,13 +933,6 @@ def plot_run(
         else:  # it failed: draw its share here
             files += plot_run(d, drone=drone, fmt=fmt, dpi=dpi, only=theirs, jobs=1)
     return sorted(files, key=lambda f: order.get(f.name, len(order)))
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
 
 
 def _stop_helper(proc: subprocess.Popen[bytes]) -> None:
@@ -973,29 +972,11 @@ def _start_plot_helper(
         return None
 
 
-_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
-
-
-@contextlib.contextmanager
-def _signals_deferred() -> Iterator[None]:
-    """Block SIGINT and SIGTERM inside the block; a pending one is delivered at its end."""
-    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
 def _child_of_this_process() -> None:  # pragma: no cover - runs in the child, before exec
-    """In a helper, before it starts: take SIGINT and SIGTERM again, and die with the parent.
+    """In a helper, before it starts: die with the parent (Linux: ``PR_SET_PDEATHSIG``).
 
-    The parent had them blocked while it forked; ``PR_SET_PDEATHSIG`` (Linux) ends the helper
-    if the parent is killed, so that it never writes into a directory left behind.
+    So that a helper of a killed parent never writes into the directory it left behind.
     """
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
     with contextlib.suppress(Exception):
         import ctypes
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,7 @@ from ct_pin.control.plugins import BUILTIN_CONTROLLERS, load_plugin
 from ct_pin.control.reference import Reference, ReferenceModel
 from ct_pin.control.trajectory import from_config as trajectory_from_config
 from ct_pin.errors import ConfigError
+from ct_pin.io import available_cores
 from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.urdf import AssemblyModel
@@ -64,6 +66,19 @@ from ct_pin.sim.faults import FaultInjector, FaultTargets
 from ct_pin.sim.layout import ALLOC_PINV, ALLOC_PYTHON, ALLOC_QP, Flag, Layout, Seg, Stat
 from ct_pin.sim.records import DroneOutputs, StepRecord
 from ct_pin.spatial import FloatArray, rotation_zxy
+
+#: Environment switch: ``0`` never starts a compile helper (:mod:`ct_pin.sim.precompile`).
+COMPILE_HELPER_SWITCH = "CT_PIN_COMPILE_HELPER"
+
+
+def compile_helper_wanted() -> bool:
+    """Whether to start compile helpers: the quick tier, 2+ cores, the switch not ``0``."""
+    return (
+        os.environ.get(COMPILE_HELPER_SWITCH, "1") != "0"
+        and jit.TIER == "quick"
+        and available_cores() >= 2
+    )
+
 
 #: ``Simulation._fast`` of a run stepped by :func:`~ct_pin.sim.step.step_pinv_estimate` (the
 #: others: ``ALLOC_PINV`` for ``step_pinv``, ``ALLOC_QP`` for ``step_qp``, -1 in parts).
@@ -558,7 +573,7 @@ class Simulation:
             self.estimation.compile()
 
         plan = self.compile_plan()
-        helper_part, own_parts = self._compile_split()
+        helper_part, own_parts = self._compile_split([name for name, _ in plan])
         # A cold cache on two cores: the helper compiles the largest part meanwhile.
         helper = self.start_compile_helper(helper_part) if helper_part else None
         try:
@@ -577,13 +592,13 @@ class Simulation:
     def start_compile_helper(self, names: list[str]) -> jit.CompileHelper | None:
         """Start a process compiling ``names`` (functions of :mod:`ct_pin.sim.step`) into the cache.
 
-        Only where it can save time (:func:`ct_pin.jit.compile_helper_wanted`: the quick tier,
-        two or more cores) and when some of them is neither in this process nor in numba's
+        Only where it can save time (:func:`compile_helper_wanted`: the quick tier, two or
+        more cores) and when some of them is neither in this process nor in numba's
         on-disk cache; None otherwise. :mod:`ct_pin.sim.precompile` says how it works.
         """
         import numba
 
-        if not jit.compile_helper_wanted():
+        if not compile_helper_wanted():
             return None
         calls = self._calls()
 
@@ -601,14 +616,13 @@ class Simulation:
             return None
         return jit.CompileHelper("ct_pin.sim.precompile", (self.sc, names))
 
-    def _compile_split(self) -> tuple[list[str], list[str]]:
-        """The plan's parts for a compile helper, and those this process compiles first.
+    def _compile_split(self, plan: list[str]) -> tuple[list[str], list[str]]:
+        """The parts of ``plan`` (:meth:`compile_plan`'s names): a helper's, then this process's.
 
         The whole-step kernels call ``sense``, the allocation and the drones' controllers,
         which call none of one another: the largest (the structured QP, else ``sense``) goes to
         the helper, the others are compiled here meanwhile. Empty when nothing is worth it.
         """
-        plan = [name for name, _ in self.compile_plan()]
         if "step_pinv" in plan:
             parts = ["sense", "allocate_pinv", "control_drones"]
         elif "step_pinv_estimate" in plan:

@@ -33,6 +33,7 @@ from ct_pin.experiments.sweep.tasks import make_task, run_point, warm_up
 from ct_pin.io import (
     FileLock,
     RunDirectory,
+    available_cores,
     make_dirs,
     output_error,
     write_json,
@@ -199,14 +200,6 @@ LOCAL_WORKER_CONFIG: dict[str, Any] = {
     "distributed.worker.memory.monitor-interval": "5s",
 }
 """Dask settings of the local cluster's workers (see :func:`_start_client`)."""
-
-
-def available_cores() -> int:
-    """The CPU cores this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
 
 
 class _DropSyncCancelNameError:
