@@ -109,14 +109,15 @@ def stats(name):
     return {"hits": st.cache_hits.get(sig, 0), "misses": st.cache_misses.get(sig, 0)}
 codes = [sim.step() for _ in range(20)]
 print(json.dumps({name: stats(name) for name in ("sense", "control_drones", "step_pinv")}
-                 | {"codes": codes, "t": sim.plant.t}))
+                 | {"codes": codes, "t": sim.plant.t, "step": sim.describe()["step"]}))
 """
 
 
 def test_a_cold_compile_shares_its_work_with_a_helper_process(tmp_path: Path) -> None:
-    """ct_pin.sim.precompile: on a cold quick-tier cache the run starts a helper on ``sense``
-    and compiles the rest itself; it then loads ``sense`` from the cache the helper wrote (a
-    cache hit, no compile of its own) and the step it builds on it runs. This one compiles."""
+    """ct_pin.sim.precompile: on a cold quick-tier cache the run flies in parts (no whole-step
+    kernel), starts a helper on ``sense`` and compiles the rest itself; it then loads ``sense``
+    from the cache the helper wrote (a cache hit, no compile of its own), and the step built
+    of the parts runs. This one compiles."""
     env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "CT_PIN_"))}
     env.update({"CT_PIN_CACHE_DIR": str(tmp_path), "CT_PIN_JIT": "quick",
                 "CT_PIN_COMPILE_HELPER": "1"})  # fmt: skip
@@ -128,5 +129,6 @@ def test_a_cold_compile_shares_its_work_with_a_helper_process(tmp_path: Path) ->
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert got["sense"] == {"hits": 1, "misses": 0}, got  # the helper compiled it
     assert got["control_drones"] == {"hits": 0, "misses": 1}, got  # this process did
-    assert got["step_pinv"] == {"hits": 0, "misses": 1}, got
+    assert got["step_pinv"] == {"hits": 0, "misses": 0}, got  # neither compiled nor loaded
+    assert got["step"] == "in parts", got
     assert got["codes"] == [0] * 20 and got["t"] > 0.0

@@ -56,7 +56,7 @@ from ct_pin.io import available_cores
 from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.urdf import AssemblyModel
-from ct_pin.plant.dynamics import Motors, Plant, RotorParams
+from ct_pin.plant.dynamics import Motors, Plant, RotorParams, rkmk_stage
 from ct_pin.plant.rail import RailMotion, RailPlant
 from ct_pin.plant.sensors import FtNoise, FtSensors
 from ct_pin.signals import ObjectState
@@ -79,6 +79,18 @@ def compile_helper_wanted() -> bool:
         and available_cores() >= 2
     )
 
+
+#: CPU seconds that compiling each part of a step takes at the quick tier on an empty cache
+#: (measured on the project's 2-core machine, ``docs/performance.md``, "Cold start"; only
+#: their ratios matter): how :meth:`Simulation._compile_split` shares them with a helper.
+COMPILE_CPU_S = {
+    "allocate_qp": 33.8, "estimate_payload": 8.7, "control_drones": 6.5, "sense": 5.8,
+    "apply_commands": 2.5, "allocate_pinv": 1.9, "prepare_readings": 1.5,
+    "rkmk_stage": 0.7, "state_check": 0.6,
+}  # fmt: skip
+#: What a compile helper spends before its first compile (CPU s): its start, its imports, its
+#: own Simulation.
+HELPER_START_CPU_S = 1.5
 
 #: ``Simulation._fast`` of a run stepped by :func:`~ct_pin.sim.step.step_pinv_estimate` (the
 #: others: ``ALLOC_PINV`` for ``step_pinv``, ``ALLOC_QP`` for ``step_qp``, -1 in parts).
@@ -505,6 +517,11 @@ class Simulation:
                 else f"python ({self.sc.controller.type})"
             ),
             "integrator": self.sc.integrator,
+            "step": {
+                ALLOC_PINV: "one kernel (step_pinv)",
+                WHOLE_PINV_ESTIMATE: "one kernel (step_pinv_estimate)",
+                ALLOC_QP: "one kernel (step_qp)",
+            }.get(self._fast, "in parts"),
         }
 
     # ------------------------------------------------------------------ stepping
@@ -528,7 +545,14 @@ class Simulation:
             "step_qp": (*args, fext, *qp),
             "state_check": (q, v, self.buf, self.off),
             "estimate_payload": args,
+            # the plant's RKMK4 stage (called from Python four times a step), Plant or RailPlant
+            "rkmk_stage": (1, float(p.dt), p._ws[0], p._ws[0], p._ws),
         }
+
+    @staticmethod
+    def kernel(name: str) -> Any:
+        """The compiled function of :meth:`_calls` called ``name`` (numba's dispatcher)."""
+        return rkmk_stage if name == "rkmk_stage" else getattr(S, name)
 
     def compile_plan(self) -> list[tuple[str, tuple[Any, ...]]]:
         """What this scenario's step calls from Python, by name in :mod:`ct_pin.sim.step`.
@@ -553,7 +577,8 @@ class Simulation:
             )
             estimate = ["estimate_payload"] if self.estimation is not None else []
             entries = ["sense", *allocate, *estimate, *drones]
-        return [(name, calls[name]) for name in [*entries, "state_check"]]
+        plant = ["rkmk_stage"] if self.plant.integrator == "rk4" else []
+        return [(name, calls[name]) for name in [*entries, "state_check", *plant]]
 
     def compile(self) -> None:
         """Compile (or load from numba's cache) what this scenario's step calls, without running.
@@ -567,11 +592,18 @@ class Simulation:
         calls = self._calls()
 
         def compile_one(name: str, args: tuple[Any, ...]) -> None:
-            getattr(S, name).compile(tuple(numba.typeof(x) for x in args))
+            self.kernel(name).compile(tuple(numba.typeof(x) for x in args))
 
         if self.estimation is not None:  # the feedback's own call, not inside the first one
             self.estimation.compile()
 
+        if self._fast != -1 and self._cold_quick_tier():
+            # A whole-step kernel compiles the code of every part again inside its own
+            # (1.5-2.5 s on this project's machine), and at the quick tier it steps no faster
+            # than the parts called one by one: a cold first run flies in parts, and the full
+            # tier's background build makes the whole-step kernel for the runs after it
+            # (docs/performance.md, "Cold start").
+            self._fast = -1
         plan = self.compile_plan()
         helper_part, own_parts = self._compile_split([name for name, _ in plan])
         # A cold cache on two cores: the helper compiles the largest part meanwhile.
@@ -589,6 +621,28 @@ class Simulation:
         for name, args in plan:
             compile_one(name, args)
 
+    def _cached(self, name: str) -> bool:
+        """Whether kernel ``name``, for this scenario's argument types, needs no compile.
+
+        Either this process has it or numba's on-disk cache does.
+        """
+        import numba
+
+        sig = tuple(numba.typeof(x) for x in self._calls()[name])
+        fn = self.kernel(name)
+        if sig in fn.overloads:
+            return True
+        try:  # numba's own lookup (what compile() tries first); private, hence the guard
+            return fn._cache.load_overload(sig, fn.targetctx) is not None
+        except Exception:  # another numba: assume cold (a helper only costs its start)
+            return False
+
+    def _cold_quick_tier(self) -> bool:
+        """A first run at the quick tier on a cold cache: its whole-step kernel is not cached."""
+        whole = {ALLOC_PINV: "step_pinv", WHOLE_PINV_ESTIMATE: "step_pinv_estimate"}
+        name = whole.get(self._fast, "step_qp")
+        return compile_helper_wanted() and not self._cached(name)
+
     def start_compile_helper(self, names: list[str]) -> jit.CompileHelper | None:
         """Start a process compiling ``names`` (functions of :mod:`ct_pin.sim.step`) into the cache.
 
@@ -596,45 +650,35 @@ class Simulation:
         more cores) and when some of them is neither in this process nor in numba's
         on-disk cache; None otherwise. :mod:`ct_pin.sim.precompile` says how it works.
         """
-        import numba
-
         if not compile_helper_wanted():
             return None
-        calls = self._calls()
-
-        def cached(name: str) -> bool:
-            sig = tuple(numba.typeof(x) for x in calls[name])
-            fn = getattr(S, name)
-            if sig in fn.overloads:
-                return True
-            try:  # numba's own lookup (what compile() tries first); private, hence the guard
-                return fn._cache.load_overload(sig, fn.targetctx) is not None
-            except Exception:  # another numba: assume cold (a helper only costs its start)
-                return False
-
-        if all(map(cached, names)):
+        if all(map(self._cached, names)):
             return None
         return jit.CompileHelper("ct_pin.sim.precompile", (self.sc, names))
 
     def _compile_split(self, plan: list[str]) -> tuple[list[str], list[str]]:
         """The parts of ``plan`` (:meth:`compile_plan`'s names): a helper's, then this process's.
 
-        The whole-step kernels call ``sense``, the allocation and the drones' controllers,
-        which call none of one another: the largest (the structured QP, else ``sense``) goes to
-        the helper, the others are compiled here meanwhile. Empty when nothing is worth it.
+        ``sense``, the allocation, the estimators, the drones' controllers, the divergence
+        check and the plant's stage call none of one another. Those not cached yet are shared
+        out so that both processes finish together (:data:`COMPILE_CPU_S`, the largest first
+        to the side with less to do; the helper starts :data:`HELPER_START_CPU_S` behind).
+        A whole-step kernel (a warm quick tier: it is cached, or compiled after its parts) is
+        not split. Empty when nothing is worth it.
         """
-        if "step_pinv" in plan:
-            parts = ["sense", "allocate_pinv", "control_drones"]
-        elif "step_pinv_estimate" in plan:
-            parts = ["sense", "allocate_pinv", "estimate_payload", "control_drones"]
-        elif "step_qp" in plan:
-            parts = ["allocate_qp", "sense", "control_drones"]
-        else:
-            parts = [name for name in plan if name != "state_check"]
-        if len(parts) < 2:
+        whole = {"step_pinv", "step_pinv_estimate", "step_qp"}
+        parts = [name for name in plan if name not in whole and not self._cached(name)]
+        if len(parts) < 2 or whole & set(plan):
             return [], []
-        big = "allocate_qp" if "allocate_qp" in parts else "sense" if "sense" in parts else parts[0]
-        return [big], [name for name in parts if name != big]
+        load = {"helper": HELPER_START_CPU_S, "here": 0.0}
+        side: dict[str, list[str]] = {"helper": [], "here": []}
+        for name in sorted(parts, key=lambda n: -COMPILE_CPU_S.get(n, 1.0)):
+            lighter = min(load, key=lambda k: load[k])
+            side[lighter].append(name)
+            load[lighter] += COMPILE_CPU_S.get(name, 1.0)
+        if not side["helper"]:
+            return [], []
+        return side["helper"], side["here"]
 
     def step(self) -> int:
         """One control period; returns the divergence code of the new state (``S.CHECK_*``)."""
