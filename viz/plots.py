@@ -40,6 +40,7 @@ CtPinError naming it.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import signal
 import subprocess
@@ -67,6 +68,8 @@ from ct_pin.spatial import rotation_from_quat_xyzw
 FORMATS = ("png", "svg", "pdf")
 #: Resolution of PNG figures (dots per inch).
 DEFAULT_DPI = 150.0
+#: zlib compression level of PNG files (1 fastest, 9 smallest).
+PNG_COMPRESS_LEVEL = 1
 #: A run longer than this (s, simulated) is *long*: envelopes and zoom panels.
 LONG_RUN_S = 120.0
 #: A log with more samples than this is drawn as envelopes too (keeps SVG and PDF small).
@@ -197,7 +200,9 @@ def save_figure(fig: Any, path: Path, fmt: str = "png", dpi: float = DEFAULT_DPI
     """
     fmt = check_format(fmt)
     metadata = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}.get(fmt)
-    atomic_file(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi, metadata=metadata))
+    # zlib level 1, not PIL's 6: a third of the encoding time for files about 13 % larger
+    pil = {"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}
+    atomic_file(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi, metadata=metadata, **pil))
     return path
 
 
@@ -849,6 +854,7 @@ def plot_run(
     dpi: float = DEFAULT_DPI,
     only: Collection[str] | None = None,
     jobs: int | None = None,
+    helper: PlotHelper | None = None,
 ) -> list[Path]:
     """Write the figures of a run into ``RUN_DIR/plots/`` (see the module's table).
 
@@ -861,6 +867,8 @@ def plot_run(
         only: the figures to write, by file stem (default all).
         jobs: processes drawing at once (default: 2 where the machine has 2 or more cores);
             a helper process draws every other figure (matplotlib draws in one thread).
+        helper: a :class:`PlotHelper` started earlier (its imports done meanwhile), used as
+            that process; it is closed when not needed. None: one is started here.
 
     Returns:
         The files written.
@@ -868,8 +876,24 @@ def plot_run(
     Raises:
         CtPinError: not a run directory, a corrupt file (naming it), or no drone ``drone``.
     """
+    try:
+        return _plot_run(Path(run_dir), drone, fmt, dpi, only, jobs, helper)
+    finally:
+        if helper is not None:  # not given a share (or its share is drawn): let it go
+            helper.close()
+
+
+def _plot_run(
+    d: Path,
+    drone: int | None,
+    fmt: str,
+    dpi: float,
+    only: Collection[str] | None,
+    jobs: int | None,
+    early: PlotHelper | None,
+) -> list[Path]:
+    """:func:`plot_run`, ``early`` its caller's helper (closed by :func:`plot_run`)."""
     fmt = check_format(fmt)
-    d = Path(run_dir)
     log, summary, config = load_run(d)
     n = int(log["ft_des"].shape[1]) if "ft_des" in log else 0
     if drone is not None and not 1 <= drone <= n:
@@ -903,7 +927,7 @@ def plot_run(
     if only is not None:
         figures = [(name, make) for name, make in figures if name in only]
     order = {f"{name}.{fmt}": k for k, (name, _) in enumerate(figures)}  # the files' order
-    helper = None
+    helper: PlotHelper | None = None
     theirs: list[str] = []
     files = []
     try:
@@ -912,7 +936,9 @@ def plot_run(
             # a signal that lands while the helper starts waits until ``helper`` holds it, so
             # the except below can stop it (it writes into a run directory not yet committed)
             with deferred_signals():
-                helper = _start_plot_helper(d, theirs, drone, fmt, dpi)
+                helper = early if early is not None and early.alive() else PlotHelper.start()
+                if helper is not None and not helper.send(d, theirs, drone, fmt, dpi):
+                    helper = None
             if helper is not None:
                 figures = figures[0::2]
         for name, make in figures:
@@ -925,7 +951,7 @@ def plot_run(
         code = helper.wait() if helper is not None else 0
     except BaseException:  # Ctrl-C, SIGTERM, a failure: the helper stops before we return
         if helper is not None:
-            _stop_helper(helper)
+            helper.stop()
         raise
     if helper is not None:
         if code == 0:  # its files (a figure it skipped with a warning has none)
@@ -935,41 +961,115 @@ def plot_run(
     return sorted(files, key=lambda f: order.get(f.name, len(order)))
 
 
-def _stop_helper(proc: subprocess.Popen[bytes]) -> None:
-    """Stop a plot helper and wait for it; it must be gone before its run directory is committed.
+#: What a :class:`PlotHelper` runs: the imports and a first drawing (fonts, mathtext), then
+#: one line on its stdin, the JSON of its share: ``plot_run(..., only=names, jobs=1)``.
+_HELPER_CODE = """\
+import json, sys
+try:
+    from ct_pin.viz.plots import plot_run, warm_up
+    warm_up()
+    line = sys.stdin.readline()  # empty: the caller needs no figure from us
+    if line.strip():
+        job = json.loads(line)
+        plot_run(job["run_dir"], drone=job["drone"], fmt=job["fmt"], dpi=job["dpi"],
+                 only=job["only"], jobs=1)
+except KeyboardInterrupt:  # from the parent, or Ctrl-C: the parent reports it
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.exit(130)
+"""
 
-    SIGINT first (its files are written atomically, so it leaves none half-written), then
-    SIGKILL after 10 s or on a second Ctrl-C.
+
+def warm_up() -> None:
+    """Draw a small figure with text and mathtext to memory: fonts and parsers loaded."""
+    import io
+
+    fig = _figure((2.0, 1.5))
+    ax = fig.subplots()
+    ax.plot([0.0, 1.0], [0.0, 1.0], label=r"$F_x$")
+    ax.set_title(r"$\tau_y$ [N m]")
+    ax.legend()
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
+
+
+class PlotHelper:
+    """A second process drawing figures for :func:`plot_run` (matplotlib draws in one thread).
+
+    Started early (:meth:`start`), it imports matplotlib and this module and draws a first small
+    figure while its caller does other work (``ct-pin run`` starts one before it compiles and
+    flies), then waits for the share of a run's figures it is sent (:meth:`send`). It writes
+    its files atomically, warns on our stderr, and dies with its parent (Linux:
+    ``PR_SET_PDEATHSIG``), so it never writes into a directory its parent left behind.
     """
-    with contextlib.suppress(ProcessLookupError):
-        proc.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + 10.0
-    while proc.poll() is None:
+
+    def __init__(self, proc: subprocess.Popen[bytes]) -> None:
+        self.proc = proc
+
+    @classmethod
+    def start(cls) -> PlotHelper | None:
+        """Start one (None if the process cannot be started)."""
         try:
-            proc.wait(timeout=max(0.01, deadline - time.monotonic()))
-        except (subprocess.TimeoutExpired, KeyboardInterrupt):
-            proc.kill()
+            proc = subprocess.Popen(
+                [sys.executable, "-c", _HELPER_CODE], stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL, preexec_fn=_child_of_this_process,
+            )  # fmt: skip
+        except OSError:
+            return None
+        return cls(proc)
 
+    def alive(self) -> bool:
+        """Running and not yet sent a share."""
+        stdin = self.proc.stdin
+        return self.proc.poll() is None and stdin is not None and not stdin.closed
 
-def _start_plot_helper(
-    d: Path, names: list[str], drone: int | None, fmt: str, dpi: float
-) -> subprocess.Popen[bytes] | None:
-    """``plot_run(d, only=names, jobs=1)`` in a new process (its warnings to our stderr)."""
-    code = (
-        "import sys\ntry:\n    from ct_pin.viz.plots import plot_run\n"
-        f"    plot_run(sys.argv[1], drone={drone!r}, fmt={fmt!r}, dpi={float(dpi)!r}, "
-        "only=sys.argv[2:], jobs=1)\n"
-        "except KeyboardInterrupt:  # from the parent, or Ctrl-C: the parent reports it\n"
-        "    import signal\n    signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
-        "    sys.exit(130)\n"
-    )
-    try:
-        return subprocess.Popen(
-            [sys.executable, "-c", code, str(d), *names], stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL, preexec_fn=_child_of_this_process,
-        )  # fmt: skip
-    except OSError:
-        return None
+    def send(self, d: Path, names: list[str], drone: int | None, fmt: str, dpi: float) -> bool:
+        """Give it figures ``names`` of run directory ``d`` to draw; False if it is gone."""
+        job: dict[str, Any] = {"run_dir": str(d), "only": list(names), "drone": drone}
+        job |= {"fmt": fmt, "dpi": float(dpi)}
+        stdin = self.proc.stdin
+        if stdin is None:
+            return False
+        try:
+            stdin.write((json.dumps(job) + "\n").encode())
+            stdin.close()
+        except (BrokenPipeError, ValueError, OSError):
+            self.stop()
+            return False
+        return True
+
+    def wait(self) -> int:
+        """Wait until it has drawn its share; its exit status."""
+        return self.proc.wait()
+
+    def close(self) -> None:
+        """Let it go once its share is drawn.
+
+        One never sent a share is killed (it writes nothing before); one still drawing is
+        stopped (:meth:`stop`).
+        """
+        if self.alive():
+            self.proc.kill()
+        self.stop()
+
+    def stop(self) -> None:
+        """Stop it and wait for it; it must be gone before its run directory is committed.
+
+        SIGINT first (its files are written atomically, so it leaves none half-written), then
+        SIGKILL after 10 s or on a second Ctrl-C.
+        """
+        proc = self.proc
+        if proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        while proc.poll() is None:
+            try:
+                proc.wait(timeout=max(0.01, deadline - time.monotonic()))
+            except (subprocess.TimeoutExpired, KeyboardInterrupt):
+                proc.kill()
+        with contextlib.suppress(OSError, ValueError):
+            if proc.stdin is not None:
+                proc.stdin.close()
 
 
 def _child_of_this_process() -> None:  # pragma: no cover - runs in the child, before exec

@@ -9,6 +9,7 @@ SIGTERM stops a run like Ctrl-C (:class:`~ct_pin.errors.Terminated`).
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import signal
 import sys
@@ -86,7 +87,16 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     sc = load_with_overrides(args.config, args.allocator, args.set)
     out = Path(args.out) if args.out else default_out_dir(sc)
-    finish: Callable[[Path], Any] | None = None if args.no_plots else _plots
+    finish: Callable[[Path], Any] | None = None
+    plot_helper = None
+    if not args.no_plots:
+        from ct_pin.io import available_cores
+        from ct_pin.viz.plots import PlotHelper
+
+        # Its imports now, while this process loads, compiles and flies: the figures then
+        # start at once (docs/performance.md, "Cold start").
+        plot_helper = PlotHelper.start() if available_cores() >= 2 else None
+        finish = functools.partial(_plots, helper=plot_helper)
     on_step = None
     viewer = None
     if args.meshcat:
@@ -109,18 +119,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         if viewer is not None:
             viewer.close()
+        if plot_helper is not None:  # the run failed before its figures
+            plot_helper.close()
     print(summary_table(result.summary))
     extra = "" if args.no_plots else ", plots/*.png"
     print(f"results: {result.out_dir}/ (summary.json, log.npz, config.yaml{extra})")
     return run_exit_status(str(result.summary.get("exit_status")))
 
 
-def _plots(run_dir: Path, strict: bool = False) -> list[Path]:
-    """Write a run's plots; a failure is a warning (``strict``: bad input stays an error)."""
+def _plots(run_dir: Path, strict: bool = False, helper: Any = None) -> list[Path]:
+    """Write a run's plots; a failure is a warning (``strict``: bad input stays an error).
+
+    ``helper``: a :class:`~ct_pin.viz.plots.PlotHelper` started earlier, or None.
+    """
     from ct_pin.viz.plots import plot_run
 
     try:
-        return plot_run(run_dir)
+        return plot_run(run_dir, helper=helper)
     except CtPinError as exc:
         if strict:
             raise
