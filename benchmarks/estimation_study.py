@@ -22,9 +22,10 @@ forgetting factor, and reports how the CG estimate tracks the true moving CG (:f
 the time shift of the estimate that minimises its RMS error against the truth over the motion
 and 2 s after it, the time after the motion ends until every drone's estimate is within 1 cm
 of the truth for good, and the flight's final position error (``--moving-only`` flies that
-alone). ``--drift-only`` flies it seven ways (:func:`drift`: estimated and fed back,
-centralised, not fed back, no estimation, the true CG fed back at once and 1 s late, the rail
-locked) and reports the distance from the goal over the flight.
+alone). ``--drift-only`` flies it eight ways (:func:`drift`: estimated and fed back, the same
+under the paper's Table 1 (whose dead zone made the excursion), centralised, not fed back, no
+estimation, the true CG fed back at once and 1 s late, the rail locked) and reports the
+distance from the goal over the flight.
 
 Writes a Markdown table (default ``benchmarks/results/estimation_study.md``) and prints it, and
 a figure of each drone's estimate against the truth (default ``docs/estimation_study.png``).
@@ -336,15 +337,17 @@ def _fly_drift(sc: Scenario, true_cg_lag_s: float | None) -> tuple[dict[float, f
 
 
 #: When :func:`drift` reports the distance from the goal (s).
-DRIFT_TIMES = (15.0, 17.2, 20.0, 22.0, 24.0, 25.0, 30.0, 40.0)
+DRIFT_TIMES = (15.0, 17.2, 20.0, 22.0, 24.0, 25.0, 28.0, 30.0)
 
 
 def drift() -> str:
-    """The moving-CG scenario's excursion after the motion, flown seven ways (Markdown)."""
+    """The moving-CG scenario's excursion after the motion, flown eight ways (Markdown)."""
     sc = load_scenario(ROOT / "configs" / "estimation" / "moving_mass.yaml")
     none = replace_field(sc, "estimation.type", "none")
+    table1 = replace_field(sc, "controller.fuzzy.rules", "paper")  # the dead zone (the doc)
     variants: tuple[tuple[str, Scenario, float | None], ...] = (
         ("estimated (decentralised, fed back: as shipped)", sc, None),
+        ("the same under Table 1 (the paper's rules)", table1, None),
         ("estimated (centralised, all 10, fed back)", variant(sc, VARIANTS[3]), None),
         ("estimated, not fed back", replace_field(sc, "estimation.feed_back", False), None),
         ("no estimation (belief: the mass at s = 0)", none, None),

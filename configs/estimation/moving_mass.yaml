@@ -7,10 +7,19 @@
 # forgetting factor, so that its estimate follows the moving CG; the mean of the drones'
 # estimates is fed back. benchmarks/estimation_study.py measures the tracking lag
 # (docs/estimation.md, "Moving CG").
+# The drones fly the odd-symmetric rule base, not the paper's Table 1: the belief's CG moving
+# 10 cm in -x flips the sign of each drone's pitch-torque demand (the pseudo-inverse's share of
+# the CG moment), and under Table 1 that moves the FL's operating point across its one-sided
+# dead zone (force inputs in [-0.5, 0] give no tilt): the integral reference velocity has to
+# wind 0.5 f_s / K_f = 0.86 m/s across it, an excursion of 0.29 m after the motion
+# (docs/estimation.md, "Moving CG"). The odd table has no dead zone (docs/fuzzy.md).
 base: triangle_excitation.yaml
 name: estimation_moving_mass
 urdf: ../../urdf/moving_mass_triangle.urdf
-duration: 40.0    # the transfer with the moving mass settles after 30 s (docs/estimation.md, "Moving CG")
+duration: 30.0
+controller:
+  fuzzy:
+    rules: ../fuzzy/odd_symmetric.yaml   # no dead zone to wind the reference across
 rates:
   log_hz: 100
 belief:
