@@ -20,6 +20,7 @@ from ct_pin.errors import ConfigError, UrdfError
 from ct_pin.model.urdf import RAIL_JOINT, AssemblyModel
 from ct_pin.plant.dynamics import RotorParams
 from ct_pin.plant.rail import RailMotion, RailPlant
+from ct_pin.sim.layout import Seg
 from ct_pin.sim.loop import Simulation
 from ct_pin.sim.run import run
 
@@ -250,3 +251,53 @@ def test_a_freely_sliding_mass_keeps_momentum_and_energy(integrator: str) -> Non
     np.testing.assert_allclose(p, p0, rtol=0, atol=tol * max(1.0, np.linalg.norm(p0)))
     np.testing.assert_allclose(L, L0, rtol=0, atol=tol * max(1.0, np.linalg.norm(L0)))
     assert E == pytest.approx(E0, rel=tol)
+
+
+# ---------------------------------------------------------------------------- a moving belief
+#: Table 1's dead zone in the normalised force input: row Z maps force NM (peak -0.5) to Z, so
+#: force inputs in [-0.5, 0] give no tilt (configs/fuzzy/odd_symmetric.yaml, docs/fuzzy.md).
+DEAD_ZONE_INPUT = 0.5
+
+
+def _hover_with_a_moving_belief(rules: str | None) -> tuple[float, float, float]:
+    """``moving_mass.yaml`` as a hover at its start while the mass moves and the drones'
+    estimates are fed back (the belief's CG moves 10 cm in -x from t = 0.5 s to 5.7 s).
+
+    ``rules``: the rule base (None: the scenario's). Returns, after 14 s: the integrated
+    reference velocity's x (m/s), the distance from the goal (m), and the width of Table 1's
+    dead zone as a velocity error, ``0.5 f_s / K_f`` (m/s, eq. 24 and the FL's force scale).
+    """
+    sc = load_scenario(ROOT / "configs" / "estimation" / "moving_mass.yaml")
+    sc = replace_field(sc, "trajectory.waypoints", ())
+    sc = replace_field(sc, "goal.position", sc.initial_state.position)
+    sc = replace_field(sc, "goal.yaw", 0.0)
+    sc = replace_field(sc, "payload.rail.start", 0.5)
+    if rules is not None:
+        sc = replace_field(sc, "controller.fuzzy.rules", rules)
+    sim = Simulation(sc)
+    for _ in range(14_000):
+        assert sim.step() == 0
+    assert sim.estimation is not None and sim.estimation.feedbacks > 0  # the belief moved
+    _, cg, _ = sim.estimation.estimates()
+    assert np.all(np.abs(cg[:, 0] - sim.views[Seg.OBJ_CG][0]) < 2e-3)  # and is fed back
+    assert sim.am.rail is not None
+    moved = sim.am.rail.payload_cg(sim.plant.rail_q)[0] - sim.am.rail.payload_cg(0.0)[0]
+    assert moved == pytest.approx(-0.1, abs=1e-6)  # the true CG moved 10 cm in -x
+    c = sim.controllers
+    width = DEAD_ZONE_INPUT * c.force_scale / c.K[0]
+    distance = float(np.linalg.norm(sim.plant.q[:3] - np.array(sc.goal.position)))
+    return float(sim.views[Seg.REF_VEL][0]), distance, width
+
+
+def test_a_belief_moving_in_a_hover_does_not_wind_up_the_reference_velocity() -> None:
+    """The wind-up of docs/estimation.md, "Moving CG": the believed CG moving 10 cm flips the
+    sign of each drone's pitch-torque demand, and under Table 1 the FL's operating point then
+    has to cross the dead zone: the integral reference velocity winds across its whole width
+    (0.86 m/s), an excursion of 0.28 m, and stays there at rest. The scenario's odd-symmetric
+    rule base has no dead zone: at rest the reference velocity stays a small fraction of it.
+    """
+    vx, distance, width = _hover_with_a_moving_belief(None)
+    assert abs(vx) < 0.1 * width
+    assert distance < 0.01
+    vx_table1, _, _ = _hover_with_a_moving_belief("paper")
+    assert vx_table1 < -0.9 * width  # the check catches the wind-up it is about
