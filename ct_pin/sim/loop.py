@@ -23,6 +23,7 @@ import dataclasses
 import math
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -580,12 +581,16 @@ class Simulation:
         plant = ["rkmk_stage"] if self.plant.integrator == "rk4" else []
         return [(name, calls[name]) for name in [*entries, "state_check", *plant]]
 
-    def compile(self) -> None:
+    def compile(self, meanwhile: Callable[[], None] | None = None) -> None:
         """Compile (or load from numba's cache) what this scenario's step calls, without running.
 
         The first :meth:`step` would otherwise do it, inside the run's clock. Only what the
-        scenario uses (:meth:`compile_plan`). On a cold cache a helper process compiles the
-        step's largest part meanwhile (:meth:`start_compile_helper`, :mod:`ct_pin.sim.precompile`).
+        scenario uses (:meth:`compile_plan`). On a cold cache a helper process compiles part
+        of it meanwhile (:meth:`start_compile_helper`, :mod:`ct_pin.sim.precompile`).
+
+        Args:
+            meanwhile: other work of the caller's, done while the helper finishes (or at the
+                end when there is none).
         """
         import numba
 
@@ -611,6 +616,8 @@ class Simulation:
         try:
             for name in own_parts:
                 compile_one(name, calls[name])
+            if meanwhile is not None:
+                meanwhile()
             if helper is not None:
                 waited = time.perf_counter()
                 helper.wait()  # whatever it did not do, the plan below compiles here

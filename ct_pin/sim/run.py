@@ -475,12 +475,15 @@ def _fly(
     try:
         # Static, so before the flight, inside this block: a signal that lands during the LP
         # stops the run like any other, never between the flight and its results.
-        try:  # a diagnostic: it must never cost the run its results
-            feasibility = feasibility_report(sc, sim.am)
-        except Exception as exc:
-            feasibility = {"error": f"{type(exc).__name__}: {exc}"}
-        with compiling:
-            sim.compile()  # before the clock starts: reported apart (compile_time_s)
+        def report_feasibility() -> None:
+            nonlocal feasibility
+            try:  # a diagnostic: it must never cost the run its results
+                feasibility = feasibility_report(sc, sim.am)
+            except Exception as exc:
+                feasibility = {"error": f"{type(exc).__name__}: {exc}"}
+
+        with compiling:  # before the clock starts: reported apart (compile_time_s); the LP
+            sim.compile(meanwhile=report_feasibility)  # while a compile helper finishes
         wall0 = time.perf_counter()
         status = _loop(sim, steps, decim, log, on_step, bar)
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM in the command line
