@@ -18,4 +18,5 @@ estimation:
   law: like_me
   parameters: mass_cg_xy
   rate_hz: 10
+  sample_hz: 100     # a sample every 10th control step (the bank's cost; docs/estimation.md section 6)
   feed_back: true

@@ -491,7 +491,9 @@ class EstimationConfig:
         parameters: what is fitted: ``mass_cg_xy`` (m and the horizontal CG), ``mass_cg``
             (m and the CG) or ``all`` (m, CG and the inertia); the rest keeps the belief.
         rate_hz: how often the estimates are solved, logged as new and fed back (Hz); a
-            divisor of ``rates.control_hz``. Samples are accumulated every control step.
+            divisor of ``rates.control_hz``.
+        sample_hz: how often a sample is accumulated (Hz); a divisor of
+            ``rates.control_hz`` and a multiple of ``rate_hz``; null: every control step.
         forgetting: forgetting factor per sample, in (0, 1] (1: none).
         feed_back: the controllers use the estimates as their belief of the payload (object
             wrench, allocation, drones' CG levers, gain scaling); needs a ``pinv`` or
@@ -507,6 +509,7 @@ class EstimationConfig:
     law: Literal["like_me", "share"] = "like_me"
     parameters: Literal["mass_cg_xy", "mass_cg", "all"] = "mass_cg_xy"
     rate_hz: Pos = 10.0
+    sample_hz: Pos | None = None
     forgetting: Annotated[float, Range(gt=0, le=1)] = 1.0
     feed_back: bool = False
     per_drone_belief: bool = False
@@ -728,7 +731,10 @@ FEEDBACK_ALLOCATORS = ("pinv", "weighted_pinv")
 
 
 def _check_estimation(sc: Scenario) -> None:
-    """``estimation.rate_hz`` divides the control rate; ``feed_back`` has a pinv allocator."""
+    """``rate_hz`` and ``sample_hz`` divide the control rate; ``feed_back`` has a pinv allocator.
+
+    ``estimation.rate_hz`` also divides ``sample_hz`` (every solve follows a sample).
+    """
     e = sc.estimation
     every = sc.rates.control_hz / e.rate_hz
     if not (every >= 1.0 and abs(every - round(every)) < 1e-9):
@@ -737,6 +743,16 @@ def _check_estimation(sc: Scenario) -> None:
             f"must divide rates.control_hz = {sc.rates.control_hz:g} Hz (the estimates are "
             f"solved every k-th control step), got {e.rate_hz:g}",
         )
+    if e.sample_hz is not None:
+        per_sample = sc.rates.control_hz / e.sample_hz
+        samples = e.sample_hz / e.rate_hz
+        if not all(x >= 1.0 and abs(x - round(x)) < 1e-9 for x in (per_sample, samples)):
+            raise InvalidError(
+                "estimation.sample_hz",
+                f"must divide rates.control_hz = {sc.rates.control_hz:g} Hz and be a multiple "
+                f"of estimation.rate_hz = {e.rate_hz:g} Hz (a sample every k-th control step, "
+                f"the same samples in every solve), got {e.sample_hz:g}",
+            )
     if e.feed_back and e.type != "none" and sc.allocator.type not in FEEDBACK_ALLOCATORS:
         raise InvalidError(
             "estimation.feed_back",

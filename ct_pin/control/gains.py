@@ -43,6 +43,7 @@ import numpy as np
 
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.errors import ConfigError
+from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.spatial import FloatArray
 
@@ -159,6 +160,49 @@ def drone_bodies(geometry: AssemblyGeometry) -> DroneBodies:
     return masses, coms, inertias
 
 
+@njit(cache=True, fastmath=False)
+def _assembly_inertia_cg(
+    payload_mass: float,
+    p_body_cg: np.ndarray,  # (3,) the payload's CG in B (m)
+    payload_inertia_cg: np.ndarray,  # (3, 3) the payload's inertia about its CG, B axes
+    m_d: np.ndarray,  # (n,) the drones' masses (kg)
+    c_d: np.ndarray,  # (n, 3) their CoMs in B (m)
+    I_d: np.ndarray,  # (n, 3, 3) their inertias about their CoMs, B axes
+    J: np.ndarray,  # (3, 3) out
+) -> None:
+    """:func:`assembly_inertia_cg`'s arithmetic, compiled.
+
+    An estimator's feedback rebuilds the gains at the estimation rate; in numpy this cost
+    some 100 us a call.
+    """
+    n = m_d.shape[0]
+    m = payload_mass
+    cg = np.empty(3)
+    for k in range(3):
+        cg[k] = payload_mass * p_body_cg[k]
+    for b in range(n):
+        m += m_d[b]
+        for k in range(3):
+            cg[k] += m_d[b] * c_d[b, k]
+    for k in range(3):
+        cg[k] /= m
+    for j in range(3):
+        for k in range(3):
+            J[j, k] = payload_inertia_cg[j, k]
+    for b in range(n + 1):  # the payload first, then the drones
+        mb = payload_mass if b == 0 else m_d[b - 1]
+        r0, r1, r2 = (p_body_cg[0], p_body_cg[1], p_body_cg[2]) if b == 0 else (
+            c_d[b - 1, 0], c_d[b - 1, 1], c_d[b - 1, 2])  # fmt: skip
+        r0, r1, r2 = r0 - cg[0], r1 - cg[1], r2 - cg[2]
+        rr = r0 * r0 + r1 * r1 + r2 * r2
+        r = (r0, r1, r2)
+        for j in range(3):
+            for k in range(3):
+                J[j, k] += mb * ((rr if j == k else 0.0) - r[j] * r[k])
+                if b > 0:
+                    J[j, k] += I_d[b - 1, j, k]
+
+
 def assembly_inertia_cg(
     payload_mass: float,
     p_body_cg: FloatArray,
@@ -172,19 +216,15 @@ def assembly_inertia_cg(
     B axes ``payload_inertia_cg``) plus ``geometry``'s drones (their masses, CoMs and
     inertias; ``drones``: :func:`drone_bodies` of ``geometry``, when the caller has them);
     ``geometry``'s own payload is not used. Parallel-axis theorem, ``sum_b I_b + m_b (|r_b|^2 1
-    - r_b r_b^T)`` over the bodies, r_b from the assembly CG to body b's CoM.
+    - r_b r_b^T)`` over the bodies, r_b from the assembly CG to body b's CoM (compiled).
     """
     m_d, c_d, I_d = drone_bodies(geometry) if drones is None else drones
-    m = np.concatenate([[payload_mass], m_d])  # (n + 1,) the payload first
-    c = np.vstack([np.asarray(p_body_cg, float), c_d])  # (n + 1, 3)
-    cg = (m @ c) / m.sum()
-    r = c - cg
-    return (
-        np.asarray(payload_inertia_cg, float)
-        + I_d.sum(axis=0)
-        + np.eye(3) * (m @ np.einsum("bi,bi->b", r, r))
-        - (r.T * m) @ r
-    )
+    J = np.empty((3, 3))
+    _assembly_inertia_cg(
+        float(payload_mass), np.asarray(p_body_cg, dtype=np.float64),
+        np.asarray(payload_inertia_cg, dtype=np.float64), m_d, c_d, I_d, J,
+    )  # fmt: skip
+    return J
 
 
 def payload_scales(

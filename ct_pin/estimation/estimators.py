@@ -138,6 +138,52 @@ class PayloadEstimator(Protocol):
 
 
 @njit(cache=True, fastmath=False)
+def rls_gram(
+    Y: np.ndarray,  # (r, p) a sample's regressor
+    gram: np.ndarray,  # (p, p) out: Y^T Y
+) -> None:
+    """``gram <- Y^T Y``: the sample's rank-r update of the information matrix.
+
+    Its own kernel so that estimators fed the same regressor (a ``like_me`` bank: every drone
+    samples the same payload motion) form it once (:func:`rls_accumulate_gram`).
+    """
+    p = gram.shape[0]
+    for j in range(p):
+        for k in range(j, p):
+            s = 0.0
+            for r in range(Y.shape[0]):
+                s += Y[r, j] * Y[r, k]
+            gram[j, k] = s
+            gram[k, j] = s
+
+
+@njit(cache=True, fastmath=False)
+def rls_accumulate_gram(
+    info: np.ndarray,  # (k, P, P) information matrices sum Y^T Y; row e's leading p x p, in place
+    vec: np.ndarray,  # (k, P) sum Y^T b; row e's leading p, in place
+    e: int,  # the estimator (row) to update
+    gram: np.ndarray,  # (p, p) this sample's Y^T Y (rls_gram)
+    Y: np.ndarray,  # (r, p) this sample's regressor
+    b: np.ndarray,  # (r,) this sample's target
+    forgetting: float,  # lambda in (0, 1]; 1: no forgetting
+) -> None:
+    """``info[e] <- lambda info[e] + gram``, ``vec[e] <- lambda vec[e] + Y^T b``.
+
+    Indexes row ``e`` in place rather than taking views of it: a bank of estimators updates
+    every row every control step, and each view costs a reference count.
+    """
+    p = gram.shape[0]
+    for j in range(p):
+        s = 0.0
+        for r in range(Y.shape[0]):
+            s += Y[r, j] * b[r]
+        vec[e, j] = forgetting * vec[e, j] + s
+        for k in range(j, p):
+            info[e, j, k] = forgetting * info[e, j, k] + gram[j, k]
+            info[e, k, j] = info[e, j, k]
+
+
+@njit(cache=True, fastmath=False)
 def rls_accumulate(
     info: np.ndarray,  # (p, p) information matrix sum Y^T Y, in place
     vec: np.ndarray,  # (p,) sum Y^T b, in place
@@ -145,19 +191,11 @@ def rls_accumulate(
     b: np.ndarray,  # (r,) this sample's target
     forgetting: float,  # lambda in (0, 1]; 1: no forgetting
 ) -> None:
-    """``info <- lambda info + Y^T Y``, ``vec <- lambda vec + Y^T b``."""
+    """``info <- lambda info + Y^T Y``, ``vec <- lambda vec + Y^T b`` (C-contiguous arrays)."""
     p = info.shape[0]
-    for j in range(p):
-        s = 0.0
-        for r in range(Y.shape[0]):
-            s += Y[r, j] * b[r]
-        vec[j] = forgetting * vec[j] + s
-        for k in range(j, p):
-            s = 0.0
-            for r in range(Y.shape[0]):
-                s += Y[r, j] * Y[r, k]
-            info[j, k] = forgetting * info[j, k] + s
-            info[k, j] = info[j, k]
+    gram = np.empty((p, p))
+    rls_gram(Y, gram)
+    rls_accumulate_gram(info.reshape((1, p, p)), vec.reshape((1, p)), 0, gram, Y, b, forgetting)
 
 
 @njit(cache=True, fastmath=False)

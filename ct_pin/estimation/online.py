@@ -7,7 +7,8 @@ the bank, each from the readings it may use (``docs/estimation.md`` section 6). 
 estimation rate it calls :func:`bank_solve`. The arithmetic is that of the offline estimators,
 written once: :func:`~ct_pin.estimation.regressor.body_regressor`,
 :func:`~ct_pin.estimation.regressor.wrenches_to_body`,
-:func:`~ct_pin.estimation.estimators.rls_accumulate` and
+:func:`~ct_pin.estimation.estimators.rls_gram`,
+:func:`~ct_pin.estimation.estimators.rls_accumulate_gram` (``rls_accumulate``'s two halves) and
 :func:`~ct_pin.estimation.estimators.rls_solve`; a test checks the in-loop estimates against
 the offline estimators fed the same samples.
 
@@ -22,10 +23,14 @@ import math
 
 import numpy as np
 
-from ct_pin.estimation.estimators import PARAMETER_SETS, rls_accumulate, rls_solve
+from ct_pin.estimation.estimators import (
+    PARAMETER_SETS,
+    rls_accumulate_gram,
+    rls_gram,
+    rls_solve,
+)
 from ct_pin.estimation.regressor import N_PARAMS, body_regressor, wrenches_to_body
 from ct_pin.jit import njit
-from ct_pin.signals import rotation_from_quaternion
 
 #: The bank's law (``flags[Flag.ESTIMATION]``): none, one centralised estimator, one
 #: decentralised estimator per drone with the ``like_me`` or the ``share`` law.
@@ -37,34 +42,60 @@ if any(PARAMETER_SETS[k] != tuple(range(v)) for k, v in PARAMETER_COUNT.items())
     raise RuntimeError("ct_pin.estimation.online: a parameter set is not a prefix of theta")
 
 
+#: The bank's scratch (``EST_WORK`` of the run loop's layout), flat: offsets of the full
+#: regressor Y (6, 10), the scaled free columns Ys (6, p), their Gram matrix (p, p), the share
+#: law's A_i Y (6, 10), the scaled target (6,), the wrench at B's origin (6,), the allocated
+#: sum (6,), the acceleration and gravity in B (3,) each; then the n wrenches at the mounts.
+#: One segment instead of fourteen allocations per control step.
+WORK_Y, WORK_YS, WORK_GRAM, WORK_AY = 0, 60, 120, 220
+WORK_B, WORK_AT_ORIGIN, WORK_S_DES, WORK_ACC, WORK_G, WORK_AT_MOUNT = 280, 286, 292, 298, 301, 304
+
+
+def work_size(n: int) -> int:
+    """Length of the bank's scratch for ``n`` drones (``EST_WORK``)."""
+    return WORK_AT_MOUNT + 6 * n
+
+
+@njit(cache=True, fastmath=False)
+def _scaled(
+    Y: np.ndarray,  # (6, 10) the full regressor (or A_i Y for the share law)
+    p: int,
+    scale: np.ndarray,  # (10,) parameter sizes
+    row_scale: np.ndarray,  # (6,) row weights
+    Ys: np.ndarray,  # (6, p) out: the free columns, scaled, as ``_Rls.add`` scales them
+) -> None:
+    for r in range(6):
+        for j in range(p):
+            Ys[r, j] = Y[r, j] * row_scale[r] * scale[j]
+
+
 @njit(cache=True, fastmath=False)
 def _add(
     Y: np.ndarray,  # (6, 10) the full regressor (or A_i Y for the share law)
     b: np.ndarray,  # (6,) the target
     p: int,
-    theta_belief: np.ndarray,  # (10,) the prior; theta[p:] fixed at it
-    scale: np.ndarray,  # (10,) parameter sizes
+    e: int,  # the estimator
+    theta_belief: np.ndarray,  # (n, 10) the priors; theta[p:] fixed at them
     row_scale: np.ndarray,  # (6,) row weights
     forgetting: float,
-    info: np.ndarray,  # (10, 10) in place (the leading p x p block)
-    vec: np.ndarray,  # (10,) in place (the leading p)
-    Ys: np.ndarray,  # (6, p) scratch
+    Ys: np.ndarray,  # (6, p) Y's free columns, scaled (:func:`_scaled`)
+    gram: np.ndarray,  # (p, p) Ys^T Ys (:func:`~ct_pin.estimation.estimators.rls_gram`)
+    info: np.ndarray,  # (n, 10, 10) in place (row e's leading p x p block)
+    vec: np.ndarray,  # (n, 10) in place (row e's leading p)
     bs: np.ndarray,  # (6,) scratch
 ) -> None:
-    """One sample ``Y theta = b`` into one estimator, as ``_Rls.add`` does."""
+    """One sample ``Y theta = b`` into estimator ``e``, as ``_Rls.add`` does."""
     for r in range(6):
         s = b[r]
         for j in range(p, N_PARAMS):
-            s -= Y[r, j] * theta_belief[j]
+            s -= Y[r, j] * theta_belief[e, j]
         bs[r] = s * row_scale[r]
-        for j in range(p):
-            Ys[r, j] = Y[r, j] * row_scale[r] * scale[j]
-    rls_accumulate(info[:p, :p], vec[:p], Ys, bs, forgetting)
+    rls_accumulate_gram(info, vec, e, gram, Ys, bs, forgetting)
 
 
 @njit(cache=True, fastmath=False)
 def bank_sample(
-    q: np.ndarray,  # (7,) free-flyer configuration
+    R: np.ndarray,  # (3, 3) R_world_body of this step's q
     v: np.ndarray,  # (6,) local velocity
     a: np.ndarray,  # (6,) local spatial acceleration (pin.aba)
     law: int,  # EST_CENTRALISED, EST_LIKE_ME or EST_SHARE
@@ -84,6 +115,7 @@ def bank_sample(
     info: np.ndarray,  # (n, 10, 10) in place
     vec: np.ndarray,  # (n, 10) in place
     samples: np.ndarray,  # (n,) in place
+    work: np.ndarray,  # (work_size(n),) scratch
 ) -> None:
     """Add this control step's sample to every estimator of the bank.
 
@@ -96,38 +128,43 @@ def bank_sample(
       from its own belief, whose sum at B's origin is its own F_o^d moved there from its
       believed CG (the pseudo-inverse reassembles it exactly: ``W K = 1``);
     - ``share``: ``F_i = A_i Y theta`` in B axes at mount i.
+
+    Every ``like_me`` estimator (and the centralised one) has the same regressor, the payload's
+    motion, so its scaled columns and their Gram matrix (the information update) are formed
+    once per step; the n estimators differ in their targets only.
     """
     n = F_meas.shape[0]
-    R = np.empty((3, 3))
-    rotation_from_quaternion(q, R)
     w = v[3:6]
-    acc = np.empty(3)
+    acc = work[WORK_ACC : WORK_ACC + 3]
     acc[0] = a[0] + w[1] * v[2] - w[2] * v[1]
     acc[1] = a[1] + w[2] * v[0] - w[0] * v[2]
     acc[2] = a[2] + w[0] * v[1] - w[1] * v[0]
-    g_body = np.empty(3)
+    g_body = work[WORK_G : WORK_G + 3]
     for k in range(3):
         g_body[k] = R[0, k] * gravity_world[0] + R[1, k] * gravity_world[1]
         g_body[k] += R[2, k] * gravity_world[2]
-    Y = np.empty((6, N_PARAMS))
+    Y = work[WORK_Y : WORK_Y + 6 * N_PARAMS].reshape((6, N_PARAMS))
     body_regressor(w, a[3:6], acc, g_body, Y)
-    Ys = np.empty((6, p))
-    bs = np.empty(6)
-    at_mount = np.empty((n, 6))
-    at_origin = np.empty(6)
+    Ys = work[WORK_YS : WORK_YS + 6 * p].reshape((6, p))
+    gram = work[WORK_GRAM : WORK_GRAM + p * p].reshape((p, p))
+    bs = work[WORK_B : WORK_B + 6]
+    at_mount = work[WORK_AT_MOUNT : WORK_AT_MOUNT + 6 * n].reshape((n, 6))
+    at_origin = work[WORK_AT_ORIGIN : WORK_AT_ORIGIN + 6]
+    if law != EST_SHARE:  # one regressor for the whole bank
+        _scaled(Y, p, scale, row_scale, Ys)
+        rls_gram(Ys, gram)
     if law == EST_CENTRALISED:
         for i in range(n):
             for k in range(6):
                 if not math.isfinite(F_meas[i, k]):
                     return  # a dropout: no sample
         wrenches_to_body(R, F_meas, p_body_mounts, at_mount, at_origin)
-        _add(Y, at_origin, p, theta_belief[0], scale, row_scale, forgetting, info[0], vec[0],
-             Ys, bs)  # fmt: skip
+        _add(Y, at_origin, p, 0, theta_belief, row_scale, forgetting, Ys, gram, info, vec, bs)
         samples[0] += 1.0
         return
     # like_me: sum_j G_j (F_j^d + dF_i) = sum_j G_j F_j^d + [n df; n dtau + P x df], B axes,
     # with dF_i = F_i - F_i^d (world, rotated to B) and P the sum of the mounts
-    s_des = np.empty(6)
+    s_des = work[WORK_S_DES : WORK_S_DES + 6]
     if law == EST_LIKE_ME and not beliefs:
         wrenches_to_body(R, F_des, p_body_mounts, at_mount, s_des)
     P0, P1, P2 = 0.0, 0.0, 0.0
@@ -135,7 +172,7 @@ def bank_sample(
         P0 += p_body_mounts[j, 0]
         P1 += p_body_mounts[j, 1]
         P2 += p_body_mounts[j, 2]
-    AY = np.empty((6, N_PARAMS))
+    AY = work[WORK_AY : WORK_AY + 6 * N_PARAMS].reshape((6, N_PARAMS))
     for i in range(n):
         ok = True
         for k in range(6):
@@ -146,23 +183,21 @@ def bank_sample(
             if beliefs:  # drone i's own F_o^d moved from its believed CG to B's origin
                 wrenches_to_body(R, wrench_obj_des[i : i + 1], p_body_cg[i : i + 1],
                                  at_mount[:1], s_des)  # fmt: skip
-            df = np.empty(6)
-            for r in range(3):
-                f = 0.0
-                t = 0.0
-                for k in range(3):
-                    f += R[k, r] * (F_meas[i, k] - F_des[i, k])
-                    t += R[k, r] * (F_meas[i, 3 + k] - F_des[i, 3 + k])
-                df[r] = f
-                df[3 + r] = t
-            at_origin[0] = s_des[0] + n * df[0]
-            at_origin[1] = s_des[1] + n * df[1]
-            at_origin[2] = s_des[2] + n * df[2]
-            at_origin[3] = s_des[3] + n * df[3] + P1 * df[2] - P2 * df[1]
-            at_origin[4] = s_des[4] + n * df[4] + P2 * df[0] - P0 * df[2]
-            at_origin[5] = s_des[5] + n * df[5] + P0 * df[1] - P1 * df[0]
-            _add(Y, at_origin, p, theta_belief[i], scale, row_scale, forgetting, info[i],
-                 vec[i], Ys, bs)  # fmt: skip
+            df0, df1, df2, dt0, dt1, dt2 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            for k in range(3):  # dF_i in B axes: R^T (F_i - F_i^d)
+                df0 += R[k, 0] * (F_meas[i, k] - F_des[i, k])
+                df1 += R[k, 1] * (F_meas[i, k] - F_des[i, k])
+                df2 += R[k, 2] * (F_meas[i, k] - F_des[i, k])
+                dt0 += R[k, 0] * (F_meas[i, 3 + k] - F_des[i, 3 + k])
+                dt1 += R[k, 1] * (F_meas[i, 3 + k] - F_des[i, 3 + k])
+                dt2 += R[k, 2] * (F_meas[i, 3 + k] - F_des[i, 3 + k])
+            at_origin[0] = s_des[0] + n * df0
+            at_origin[1] = s_des[1] + n * df1
+            at_origin[2] = s_des[2] + n * df2
+            at_origin[3] = s_des[3] + n * dt0 + P1 * df2 - P2 * df1
+            at_origin[4] = s_des[4] + n * dt1 + P2 * df0 - P0 * df2
+            at_origin[5] = s_des[5] + n * dt2 + P0 * df1 - P1 * df0
+            _add(Y, at_origin, p, i, theta_belief, row_scale, forgetting, Ys, gram, info, vec, bs)
         else:  # share: F_i = A_i Y theta, at mount i, B axes
             wrenches_to_body(R, F_meas[i : i + 1], p_body_mounts[i : i + 1], at_mount[:1],
                              at_origin)  # fmt: skip
@@ -173,8 +208,10 @@ def bank_sample(
                     for k in range(6):
                         s += A[r, k] * Y[k, c]
                     AY[r, c] = s
-            _add(AY, at_mount[0], p, theta_belief[i], scale, row_scale, forgetting, info[i],
-                 vec[i], Ys, bs)  # fmt: skip
+            _scaled(AY, p, scale, row_scale, Ys)
+            rls_gram(Ys, gram)
+            _add(AY, at_mount[0], p, i, theta_belief, row_scale, forgetting, Ys, gram, info, vec,
+                 bs)  # fmt: skip
         samples[i] += 1.0
 
 

@@ -78,6 +78,7 @@ class OnlineEstimation:
     Attributes:
         k: estimators in the bank (1 centralised, n decentralised).
         every: control steps between solves.
+        sample_every: control steps between samples (1: every step).
         feedbacks: how many times the belief was rewritten (solves whose estimates moved by
             more than :data:`FEEDBACK_MASS_TOL` or :data:`FEEDBACK_CG_TOL_M`).
     """
@@ -95,6 +96,7 @@ class OnlineEstimation:
         rls = _Rls(geo, cfg.parameters, cfg.forgetting, 0.0)
         control_hz = sim.sc.rates.control_hz
         self.every = round(control_hz / cfg.rate_hz)
+        self.sample_every = 1 if cfg.sample_hz is None else round(control_hz / cfg.sample_hz)
         self.start = math.ceil(cfg.start_time * control_hz - 1e-9)
         V(Seg.EST_SCALE)[:] = rls.scale_full
         V(Seg.EST_ROW_SCALE)[:] = rls.row_scale
@@ -112,6 +114,7 @@ class OnlineEstimation:
         for flag, value in (
             (Flag.ESTIMATION, self.law), (Flag.EST_PARAMS, PARAMETER_COUNT[cfg.parameters]),
             (Flag.EST_START, self.start), (Flag.EST_EVERY, self.every),
+            (Flag.EST_SAMPLE_EVERY, self.sample_every),
             (Flag.BELIEFS, self.beliefs),
         ):  # fmt: skip
             sim.flags[flag] = int(value)
@@ -222,6 +225,7 @@ class OnlineEstimation:
             "law": cfg.law if cfg.type == "decentralised" else None,
             "parameters": cfg.parameters,
             "rate_hz": cfg.rate_hz,
+            "sample_hz": cfg.sample_hz,
             "feed_back": cfg.feed_back,
             "feedbacks": self.feedbacks,
             "samples": [int(s) for s in self.views[Seg.EST_SAMPLES][:k]],

@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ct_pin.control.trajectory import PIECE
+from ct_pin.estimation.online import work_size
 from ct_pin.spatial import FloatArray
 
 
@@ -146,6 +147,7 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("EST_SAMPLES", lambda n, m: (n,), "samples accumulated per estimator"),
     ("EST_SHARE", lambda n, m: (n, 6, 6), "share law: A_i, B's origin -> mount i, B axes"),
     ("EST_FED", lambda n, m: (n, 4), "each estimator's last fed-back mass (kg) and CG in B (m)"),
+    ("EST_WORK", lambda n, m: (work_size(n),), "the bank's per-step scratch (online.WORK_*)"),
     # -- per-drone beliefs (decentralised feed_back): drone i's object wrench and allocation
     ("BELIEF_OBJ_INERTIA", lambda n, m: (n, 6, 6), "drone i's believed spatial inertia at B"),
     ("BELIEF_OBJ_CG", lambda n, m: (n, 3), "drone i's believed CG in B (m)"),
@@ -241,6 +243,7 @@ class Seg(enum.IntEnum):
     EST_SAMPLES = enum.auto()
     EST_SHARE = enum.auto()
     EST_FED = enum.auto()
+    EST_WORK = enum.auto()
     BELIEF_OBJ_INERTIA = enum.auto()
     BELIEF_OBJ_CG = enum.auto()
     BELIEF_PINV_ROWS = enum.auto()
@@ -264,6 +267,7 @@ class Flag(enum.IntEnum):
     EST_PARAMS = enum.auto()  #: fitted parameters: the first p of theta (3, 4 or 10)
     EST_START = enum.auto()  #: the control step of the first sample
     EST_EVERY = enum.auto()  #: control steps between solves (control_hz / rate_hz)
+    EST_SAMPLE_EVERY = enum.auto()  #: control steps between samples (control_hz / sample_hz)
     BELIEFS = enum.auto()  #: 1: each drone allocates from its own belief (BELIEF_*)
     TILTED = enum.auto()  #: 1: a mount is tilted; the pseudo-inverse adds PINV_UP
     KEEP_COLLECTIVE = enum.auto()  #: 1: a saturated drone gives up torque, not collective

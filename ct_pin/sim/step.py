@@ -190,8 +190,10 @@ def estimate_payload(
     """Stage 6b: this step's sample for every payload estimator, and their solve at the rate.
 
     From control step ``Flag.EST_START`` on (``STATS[STEPS]`` counts the steps before this
-    one) every step adds a sample (``F_MEAS``, ``F_DES`` after the allocation); every
-    ``Flag.EST_EVERY``-th sample solves into ``EST_THETA`` and ``EST_EXCITATION``.
+    one) every ``Flag.EST_SAMPLE_EVERY``-th step adds a sample (``F_MEAS``, ``F_DES`` after
+    the allocation; ``estimation.sample_hz``, every step by default); every
+    ``Flag.EST_EVERY``-th step solves into ``EST_THETA`` and ``EST_EXCITATION`` (a multiple
+    of the former, so every solve follows a sample).
     Returns 1 when this step solved and some estimate moved by more than the feedback's
     tolerances since it was last fed back (``EST_FED``; :func:`estimates_moved`): the
     feedback is due. Else 0.
@@ -206,14 +208,16 @@ def estimate_payload(
     belief = _s(buf, off, Seg.EST_THETA_BELIEF).reshape((n, 10))
     info = _s(buf, off, Seg.EST_INFO).reshape((n, 10, 10))
     vec = _s(buf, off, Seg.EST_VEC).reshape((n, 10))
-    bank_sample(
-        q, v, a, law, p, _s(buf, off, Seg.GRAVITY_VEC), _s(buf, off, Seg.P_MOUNT).reshape((n, 3)),
-        _s(buf, off, Seg.F_MEAS).reshape((n, 6)), _s(buf, off, Seg.F_DES).reshape((n, 6)),
-        flags[Flag.BELIEFS] != 0, _s(buf, off, Seg.BELIEF_WRENCH_OBJ_DES).reshape((n, 6)),
-        _s(buf, off, Seg.BELIEF_OBJ_CG).reshape((n, 3)),
-        _s(buf, off, Seg.EST_SHARE).reshape((n, 6, 6)), scale, row_scale, config[0], belief,
-        info, vec, _s(buf, off, Seg.EST_SAMPLES),
-    )  # fmt: skip
+    if k % flags[Flag.EST_SAMPLE_EVERY] == 0:
+        bank_sample(
+            _s(buf, off, Seg.R).reshape((3, 3)), v, a, law, p, _s(buf, off, Seg.GRAVITY_VEC),
+            _s(buf, off, Seg.P_MOUNT).reshape((n, 3)), _s(buf, off, Seg.F_MEAS).reshape((n, 6)),
+            _s(buf, off, Seg.F_DES).reshape((n, 6)), flags[Flag.BELIEFS] != 0,
+            _s(buf, off, Seg.BELIEF_WRENCH_OBJ_DES).reshape((n, 6)),
+            _s(buf, off, Seg.BELIEF_OBJ_CG).reshape((n, 3)),
+            _s(buf, off, Seg.EST_SHARE).reshape((n, 6, 6)), scale, row_scale, config[0], belief,
+            info, vec, _s(buf, off, Seg.EST_SAMPLES), _s(buf, off, Seg.EST_WORK),
+        )  # fmt: skip
     if (k + 1) % flags[Flag.EST_EVERY] == 0:
         bank_solve(
             1 if law == EST_CENTRALISED else n, p, scale, config[1], belief, info, vec,
