@@ -211,9 +211,14 @@ def cost(rounds: int) -> str:
     steps, calls, rebuilds, spent = _feedback_cost(base)
     fb = spent / steps  # s per control step, on average over the flight
     for label, sc in (
-        ("decentralised bank (3 drones, mass_cg_xy), sample every step, solve at 10 Hz", base),
-        ("centralised (all 10), sample every step, solve at 10 Hz", variant(base, VARIANTS[3])),
+        ("decentralised bank (3 drones, mass_cg_xy)", base),
+        ("centralised (all 10)", variant(base, VARIANTS[3])),
     ):
+        e = sc.estimation
+        label += (
+            f", sample at {e.sample_hz or sc.rates.control_hz:g} Hz (control "
+            f"{sc.rates.control_hz:g} Hz), solve at {e.rate_hz:g} Hz"
+        )
         off, on = _bank_cost(sc, rounds)
         fb_cell = f"{100 * fb / off:+.1f} %" if sc is base else "-"
         total = on - off + (fb if sc is base else 0.0)

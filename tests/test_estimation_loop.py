@@ -52,46 +52,54 @@ def test_estimation_none_leaves_every_log_array_unchanged() -> None:
     assert "estimation" not in absent.summary and "estimation" not in none.summary
 
 
-def _fly_by_hand(sc: Scenario, steps: int, offline: list[Any], centralised: bool) -> Simulation:
-    """Step the loop, feeding ``offline`` estimators the same samples (pin.aba's acceleration)."""
+def _fly_by_hand(
+    sc: Scenario, steps: int, offline: list[Any], centralised: bool, every: int = 1
+) -> Simulation:
+    """Step the loop, feeding ``offline`` estimators the same samples (pin.aba's acceleration),
+    those of every ``every``-th step from the first."""
     sim = Simulation(sc)
     p = sim.plant
-    for _ in range(steps):
+    for step in range(steps):
         a = pin.aba(p.model, p.data, p.q, p.v, p.tau0, p.fext).copy()
         q, v = p.q.copy(), p.v.copy()
         assert sim.step() == 0
         V = sim.views
         motion = PayloadMotion.from_pinocchio(q, v, a)
         F_meas, F_des = V[Seg.F_MEAS].copy(), V[Seg.F_DES].copy()
+        if step % every:
+            continue
         for i, est in enumerate(offline):
             est.add(motion, F_meas if centralised else F_meas[i], F_des)
     return sim
 
 
 @pytest.mark.parametrize(
-    ("kind", "law", "parameters"),
-    [("centralised", "like_me", "all"), ("decentralised", "like_me", "mass_cg_xy"),
-     ("decentralised", "share", "mass_cg")],
+    ("kind", "law", "parameters", "sample_hz"),
+    [("centralised", "like_me", "all", None), ("decentralised", "like_me", "mass_cg_xy", None),
+     ("decentralised", "share", "mass_cg", None),
+     ("decentralised", "like_me", "mass_cg_xy", 500.0), ("centralised", "like_me", "all", 200.0)],
 )  # fmt: skip
 def test_in_loop_estimates_equal_the_offline_estimators_on_the_same_samples(
-    kind: str, law: str, parameters: str
+    kind: str, law: str, parameters: str, sample_hz: float | None
 ) -> None:
     """The compiled bank equals ``CentralisedRLS`` / ``DecentralisedEstimator`` fed by hand.
 
-    1.5 s of the excitation manoeuvre at 1 kHz, solved at 100 Hz; the last step solves. The
-    centralised fit of all ten parameters also recovers the URDF's mass and CG (noise-free
-    readings, exact accelerations).
+    1.5 s of the excitation manoeuvre at 1 kHz, solved at 100 Hz; the last step solves. With
+    ``sample_hz`` the bank samples every k-th step from the first and the offline estimators
+    are fed those steps only. The centralised fit of all ten parameters also recovers the
+    URDF's mass and CG (noise-free readings, exact accelerations).
     """
     sc = _with(load_scenario(EXCITATION), duration=1.5, estimation__type=kind,
                estimation__law=law, estimation__parameters=parameters,
-               estimation__rate_hz=100.0)  # fmt: skip
+               estimation__rate_hz=100.0, estimation__sample_hz=sample_hz)  # fmt: skip
+    every = 1 if sample_hz is None else round(1000.0 / sample_hz)
     probe = Simulation(sc)
     believed = probe.geometry
     if kind == "centralised":
         offline: list[Any] = [CentralisedRLS(believed, parameters)]
     else:
         offline = decentralised_estimators(believed, law, probe.views[Seg.PINV], parameters)
-    sim = _fly_by_hand(sc, 1500, offline, kind == "centralised")
+    sim = _fly_by_hand(sc, 1500, offline, kind == "centralised", every)
     assert sim.estimation is not None
     mass, cg, cond = sim.estimation.estimates()
     for k, est in enumerate(offline):
@@ -99,7 +107,7 @@ def test_in_loop_estimates_equal_the_offline_estimators_on_the_same_samples(
         assert mass[k] == pytest.approx(e.mass, rel=1e-10, abs=0)
         np.testing.assert_allclose(cg[k], e.p_body_cg, rtol=0, atol=1e-10)
         assert cond[k] == pytest.approx(e.condition, rel=1e-6)
-        assert sim.views[Seg.EST_SAMPLES][k] == e.samples == 1500
+        assert sim.views[Seg.EST_SAMPLES][k] == e.samples == 1500 // every
     if kind == "centralised":
         truth = sim.am.geometry
         assert abs(mass[0] - truth.payload_mass) < 1e-8
@@ -159,6 +167,9 @@ def test_estimation_section_is_validated() -> None:
     sc = load_scenario(BOTH_WRONG)
     with pytest.raises(ConfigError, match="rate_hz"):
         _with(sc, estimation__rate_hz=300.0)
+    for sample_hz in (300.0, 5.0, 25.0):  # not a divisor of 1 kHz; below 10 Hz; not a multiple
+        with pytest.raises(ConfigError, match="sample_hz"):
+            _with(sc, estimation__sample_hz=sample_hz)
     with pytest.raises(ConfigError, match="feed_back"):
         _with(sc, allocator__type="qp")
     with pytest.raises(ConfigError, match="type"):
