@@ -137,16 +137,18 @@ def test_decentralised_estimates_converge_with_feedback_on_the_tuned_preset() ->
 
     The issue's target is 5 % and 1 cm within 10 s of flight. The bound asserted here is that
     target after 4 s, for every drone, staying within it from the first time on; the measured
-    convergence is 0.7-1.2 s and the estimates end within 0.1 % and 1 mm
+    convergence is 1.0 s (the second solve at 2 Hz) and the estimates end within 0.1 % and 1 mm
     (docs/estimation.md section 6).
     """
-    res = run(_with(load_scenario(BOTH_WRONG), duration=4.0))
+    sc = _with(load_scenario(BOTH_WRONG), duration=4.0)
+    res = run(sc)
     est = res.summary["estimation"]
     assert res.summary["exit_status"] == "completed"
     assert max(est["mass_error_relative"]) < 0.05
     assert max(est["cg_error_m"]) < 0.01
     assert all(t is not None and t <= 3.0 for t in est["time_to_converge_s"])
-    assert 0 < est["feedbacks"] <= 40 and est["warning"] is None  # at most one per solve
+    solves = 4.0 * sc.estimation.rate_hz
+    assert 0 < est["feedbacks"] <= solves and est["warning"] is None  # at most one per solve
     # each drone's estimate over time; the drones may disagree while converging
     assert res.log["estimate_mass"].shape == (len(res.log["t"]), 3)
     assert res.log["estimate_cg"].shape == (len(res.log["t"]), 3, 3)

@@ -17,6 +17,6 @@ estimation:
   type: decentralised
   law: like_me
   parameters: mass_cg_xy
-  rate_hz: 10
+  rate_hz: 2         # solve and feed back every 0.5 s (the feedback's cost; docs/estimation.md section 6)
   sample_hz: 100     # a sample every 10th control step (the bank's cost; docs/estimation.md section 6)
   feed_back: true
