@@ -64,7 +64,7 @@ class _Loop(Protocol):
 #: Tolerances of the summary's time to converge: relative mass, CG distance (m).
 CONVERGED_MASS, CONVERGED_CG_M = 0.05, 0.01
 #: A solve is fed back only when some estimate moved by more than this since the last
-#: feedback: relative mass, CG distance (m). Rebuilding the belief costs about 0.1 ms in Python
+#: feedback: relative mass, CG distance (m). Rebuilding the belief costs 0.2-0.7 ms in Python
 #: (the gains' rescaling, the pseudo-inverse), so once the estimates settle it stops costing.
 FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M = 1e-3, 1e-4
 
