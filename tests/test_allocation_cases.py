@@ -4,7 +4,7 @@
 - ``rotor_lost``: a rotor lost at t = 8 s, the allocator informed: the qp re-plans and flies,
   the uninformed, clipped weighted pseudo-inverse flies off;
 - ``drone_lost_four``: one drone of four lost; statically four can (three cannot), and the qp
-  should complete within 5 cm (not met yet: marked xfail, see the config's header);
+  completes within 5 cm (the case's controller and allocator settings: the config's header);
 - ``mixed_drones``: drones of different mass and arm; the qp plans within the bounds and ends
   no worse than clipping.
 
@@ -107,15 +107,10 @@ def test_four_drones_can_hold_hover_without_one_and_three_cannot() -> None:
         assert not hover_feasibility(tri, *bounds, eff).feasible
 
 
-@pytest.mark.xfail(
-    reason="drone_lost_four: every allocator tips about 0.6 s after the loss (the drones' "
-    "loops, not the plan; see the config's header)",
-    strict=True,
-)
 def test_drone_lost_four_case_qp_completes_within_5_cm() -> None:
     qp = _fly(CASES / "drone_lost_four.yaml", "qp")
-    assert qp["exit_status"] == "completed"
-    assert qp["final_position_error_m"] < 0.05
+    assert qp["fault_events"]  # the drone was lost and the allocator told
+    assert _flies(qp, 0.05)
 
 
 # ------------------------------------------------------------------------ mixed drones

@@ -84,13 +84,15 @@ def test_derived_margin_is_the_allowance_capped_by_a_share_of_the_headroom() -> 
         assert above <= max(0.0, up) and below <= max(0.0, down)
 
 
+@pytest.mark.parametrize("fl_inputs", ["demand", "feedback"])
 def test_the_feedback_allowance_bounds_what_the_attitude_loop_adds(
-    paper_model: AssemblyModel,
+    paper_model: AssemblyModel, fl_inputs: str
 ) -> None:
-    """At zero attitude error and rate, drone_step's rotor thrusts differ from the collective's
-    equal split by at most the allowance, and by exactly it at the FL's corner (largest output
-    on both axes)."""
-    cfg = dataclasses.replace(ControllerConfig(), thrust_law="feedforward")
+    """At zero attitude error and rate, drone_step's rotor thrusts differ from the plan's (the
+    collective's equal split, and with ``fl_inputs: feedback`` the mixer's share of the planned
+    torques, which pass 1:1) by at most the allowance. With ``demand`` the planned torques go
+    through the FL, whose corner (largest output on both axes) reaches the allowance exactly."""
+    cfg = dataclasses.replace(ControllerConfig(), thrust_law="feedforward", fl_inputs=fl_inputs)
     c = DroneControllers(paper_model.geometry, cfg, paper_rule_base(), 0.0, 1e3, 0.016)
     allowance = c.feedback_thrust_allowance()
     st = object_state(np.array([0, 0, 0, 0, 0, 0, 1.0]), np.zeros(6), 0.0)
@@ -102,16 +104,21 @@ def test_the_feedback_allowance_bounds_what_the_attitude_loop_adds(
     demands = [np.array(x) for x in corners] + list(rng.uniform(-3, 3, size=(200, 4)))
     for d in demands:
         F = np.zeros((n, 6))
-        F[:, 2] = 5.0
+        F[:, 2] = 40.0  # no rotor reaches 0 N: the planned torques pass unclipped
         # FL inputs [pitch force, roll force, pitch torque, roll torque] = u[0, 1, 4, 3] scaled
         F[:, 0], F[:, 1] = d[0] / c.fl_scale[0], d[1] / c.fl_scale[1]
         F[:, 4], F[:, 3] = d[2] / c.fl_scale[2], d[3] / c.fl_scale[3]
         out = calls.step(c, st, ref, F, F, np.zeros((n, 6)), 1e-3)
-        thrust = out["thrust"]
-        spread = np.abs(thrust - thrust.mean(axis=1, keepdims=True)).max()
+        plan = np.zeros((n, 4))  # [collective; planned torques in sensor axes] (level: R = I)
+        plan[:, 0] = out["collective"]
+        if fl_inputs == "feedback":
+            roll_pitch = np.concatenate([F[:, 3:5], np.zeros((n, 1))], axis=1)  # body axes
+            plan[:, 1:] = np.einsum("nji,nj->ni", c.R_body_sensor, roll_pitch)
+        spread = np.abs(out["thrust"] - np.einsum("nij,nj->ni", c.mixers, plan)).max()
         assert spread <= allowance * (1 + 1e-9)
         worst = max(worst, spread)
-    assert worst == pytest.approx(allowance, rel=1e-6)
+    if fl_inputs == "demand":
+        assert worst == pytest.approx(allowance, rel=1e-6)
 
 
 # ------------------------------------------------------------------------ named cases

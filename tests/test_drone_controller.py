@@ -174,6 +174,77 @@ def test_feedforward_thrust_law_hover(paper_model: AssemblyModel) -> None:
     np.testing.assert_allclose(out["collective"], expected, rtol=1e-14)
 
 
+def _tilted_state() -> ObjectState:
+    q = np.array([0.0, 0.0, 0.0, 0.08, -0.12, 0.03, 1.0])
+    q[3:] /= np.linalg.norm(q[3:])
+    return object_state(q, np.zeros(6), 0.0)
+
+
+def test_a_level_drones_fl_inputs_ignore_its_demand_along_the_thrust_axis(
+    paper_model: AssemblyModel,
+) -> None:
+    """With ``fl_inputs: feedback``, tilted, a demand along the thrust axis R e_z (the
+    collective's) leaves the FL inputs as they are: a drone carrying far more than its share (a
+    lost drone's neighbour) reads no tilt demand from it. The collective does change. With
+    ``demand`` (the paper's world-axes reading) it reads sin(tilt) of it as lateral demand."""
+    st = _tilted_state()
+    _, ref = _at_rest()
+    axis = st.R_world_body[:, 2]
+    for law in ("paper", "feedforward"):
+        c = _bank(paper_model, thrust_law=law, fl_inputs="feedback")
+        rng = np.random.default_rng(1)
+        F = rng.normal(scale=0.3, size=(3, 6))
+        heavy = F.copy()
+        heavy[:, :3] += np.outer([10.0, -7.0, 3.0], axis)
+        base = calls.step(c, st, ref, F, F, np.zeros((3, 6)), DT)
+        more = calls.step(c, st, ref, heavy, heavy, np.zeros((3, 6)), DT)
+        np.testing.assert_allclose(more["fl_inputs"], base["fl_inputs"], atol=1e-12)
+        assert np.all(np.abs(more["collective"] - base["collective"]) > 1.0)
+        paper = _bank(paper_model, thrust_law=law)
+        small = 0.05 * F  # small demands: the FL inputs stay inside +-1 (unclipped)
+        extra = small.copy()
+        extra[:, :3] += np.outer([0.5, -0.4, 0.3], axis)
+        base = calls.step(paper, st, ref, small, small, np.zeros((3, 6)), DT)
+        more = calls.step(paper, st, ref, extra, extra, np.zeros((3, 6)), DT)
+        leak = (extra - small)[:, :2] * paper.fl_scale[:2]
+        assert np.abs(more["fl_inputs"]).max() < 1.0
+        np.testing.assert_allclose(
+            more["fl_inputs"][:, :2] - base["fl_inputs"][:, :2], leak, atol=1e-12
+        )
+
+
+def test_feedforward_passes_the_planned_roll_and_pitch_torques_one_to_one(
+    paper_model: AssemblyModel,
+) -> None:
+    """With ``fl_inputs: feedback`` a planned contact torque (world axes) adds its body-axes
+    roll and pitch components to each drone's torque at any attitude, and leaves the FL inputs
+    alone; with ``demand`` it goes through the FL (the tilt commands change)."""
+    st = _tilted_state()
+    _, ref = _at_rest()
+    R = st.R_world_body
+    rng = np.random.default_rng(2)
+    F = rng.normal(scale=0.3, size=(3, 6))
+    F[:, 2] += 30.0  # the collective keeps every rotor inside the bounds below
+    planned = F.copy()
+    planned[:, 3:5] += rng.normal(scale=0.2, size=(3, 2))  # roll and pitch (yaw: u_tau_psi)
+    for mode in ("feedback", "demand"):
+        cfg = dataclasses.replace(ControllerConfig(), thrust_law="feedforward", fl_inputs=mode)
+        c = DroneControllers(paper_model.geometry, cfg, paper_rule_base(), 0.0, 1e3, 0.016)
+        base = calls.step(c, st, ref, F, F, np.zeros((3, 6)), DT)
+        more = calls.step(c, st, ref, planned, planned, np.zeros((3, 6)), DT)
+        if mode == "demand":
+            assert np.abs(more["attitude_des"] - base["attitude_des"]).max() > 1e-3
+            continue
+        np.testing.assert_allclose(more["fl_inputs"], base["fl_inputs"], atol=1e-12)
+        A = np.stack([control_wrench_matrix(d, 0.016) for d in paper_model.geometry.drones])
+        # the torque each drone's rotors make, sensor axes, back into body axes
+        torque_s = np.einsum("nij,nj->ni", A, more["thrust"] - base["thrust"])[:, 1:]
+        torque_b = np.einsum("nij,nj->ni", c.R_body_sensor, torque_s)
+        expected = (planned[:, 3:] - F[:, 3:]) @ R  # body axes
+        np.testing.assert_allclose(torque_b[:, :2], expected[:, :2], atol=1e-9)
+        np.testing.assert_allclose(torque_b[:, 2], 0.0, atol=1e-9)
+
+
 def test_mixer_inverts_the_rotor_map(paper_model: AssemblyModel) -> None:
     d = paper_model.geometry.drones[0]
     A, M = control_wrench_matrix(d, 0.016), mixer_matrix(d, 0.016)

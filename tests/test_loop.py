@@ -112,6 +112,10 @@ FAULTS: dict[str, tuple[dict[str, Any], tuple[dict[str, Any], ...]]] = {
          "fault_detection__delay": 0.05},
         (_fault(kind="drone_lost", at=0.3, drone=3),),
     ),
+    "drone lost, pinv, the FL reads the feedback (fl_inputs)": (
+        {**FF, "controller__fl_inputs": "feedback"},
+        (_fault(kind="drone_lost", at=0.3, drone=3),),
+    ),
     "sensor bias, drift, noise, dropout (held NaN readings)": ({}, (
         _fault(kind="sensor_bias", at=0.1, drone=2, force=(0.2, 0.0, 0.1)),
         _fault(kind="sensor_drift", at=0.2, drone=1, force=(0.0, 0.3, 0.0)),

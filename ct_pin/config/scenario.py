@@ -334,6 +334,13 @@ class ControllerConfig:
             ``clip`` (each rotor clipped on its own, the paper's plant) or ``keep_collective``
             (its torque demand shrunk until the commands fit, so its collective thrust is
             kept; docs/controller.md, "Saturation").
+        fl_inputs: what each drone's FL and attitude PD read of its demand u_i: ``demand``
+            (u_i as it is, in world axes, the paper's) or ``feedback`` (the planned roll and
+            pitch contact torques go to the attitude torques 1:1 and the FL reads the torque
+            feedback ``u_tau - F_tau^d``; the lateral force inputs take the demand's part along
+            the thrust axis at the nominal share ``m_o g / n``; for assemblies whose drones
+            carry far from equal shares, such as one drone lost: docs/controller.md, "FL
+            inputs").
     """
 
     type: str = "fuzzy"
@@ -346,6 +353,7 @@ class ControllerConfig:
     gain_scaling: Literal["none", "payload"] = "none"
     reference_mass: NonNeg = 0.0
     saturation: Literal["clip", "keep_collective"] = "clip"
+    fl_inputs: Literal["demand", "feedback"] = "demand"
 
     def __post_init__(self) -> None:
         _check_plugin_name("type", self.type, ("fuzzy", "linear"))

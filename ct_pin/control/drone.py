@@ -12,12 +12,16 @@ Per drone, one control step:
 2. ``s_i = W_i^T s_o - Omega dF - Psi eta_F`` (eq. 23), ``u_i = F^d - K s_i`` (eq. 24).
 3. FL FT-FC: pitch ``theta^d = theta_max FL(u_fx / f_s, u_tau_theta / t_s)``; roll is mirrored so a
    +y demand meets the quadrant a +x demand meets in pitch:
-   ``phi^d = -theta_max FL(u_fy / f_s, -u_tau_phi / t_s)``.
+   ``phi^d = -theta_max FL(u_fy / f_s, -u_tau_phi / t_s)``, u in world axes. With
+   ``controller.fl_inputs: feedback`` the torque inputs are ``u_tau - F_tau^d`` (the feedback
+   only) and a level drone's demand along its thrust axis is read at the nominal share
+   ``m_o g / n``.
 4. Z axis (eq. 26): ``rddot_z^d = k_pz (u_fz - m_o g / n)``; thrust law ``paper``:
    ``T = (m_i + m_o/n)(g + rddot_z^d)``; ``feedforward``:
    ``T = m_i (g + rddot_or,z) + F_iz^d + (m_i + m_o/n) k_pz (u_fz - F_iz^d)``;
    both divided by ``cos(phi) cos(theta)``.
-5. Attitude PD on the shared attitude (desired yaw 0) -> body torques; mixer -> 4 rotor thrusts,
+5. Attitude PD on the shared attitude (desired yaw 0) -> body torques (with ``fl_inputs:
+   feedback`` plus the planned roll and pitch torques ``R^T F_tau^d``); mixer -> 4 rotor thrusts,
    clipped to the drone's own rotor limits.
 """
 
@@ -247,12 +251,16 @@ def drone_step(
     sat_out: np.ndarray,  # (n,) out: 1.0 where a rotor of the drone is at a bound
     thrust_bounds: np.ndarray,  # (2, n, 4) static: each rotor's [min; max] (N)
     keep_collective: bool,  # a drone out of its bounds gives up torque first
+    fl_feedback: bool,  # controller.fl_inputs: feedback
 ) -> None:
     """All drones' eq. 23-26, FL FT-FC, attitude PD and mixer (row i = drone i).
 
     The rotor commands are clipped to ``thrust_bounds`` (``DroneControllers.thrust_bounds``);
     with ``keep_collective`` a drone whose commands leave them first shrinks its torque demand
-    (:func:`keep_collective_first`, ``controller.saturation``).
+    (:func:`keep_collective_first`, ``controller.saturation``). With ``fl_feedback``
+    (``controller.fl_inputs: feedback``) the planned roll and pitch torques go to the attitude
+    torques 1:1 and the FL reads the torque feedback; a level drone's lateral inputs take its
+    demand's part along the thrust axis at the nominal share ``m_o g / n``.
     """
     n = F_des.shape[0]
     K = gains[0:6]
@@ -325,7 +333,22 @@ def drone_step(
             mf[2] *= a2
             fx += R[0, 0] * mf[0] + R[0, 1] * mf[1] + R[0, 2] * mf[2] - F_des[i, 0]
             fy += R[1, 0] * mf[0] + R[1, 1] * mf[1] + R[1, 2] * mf[2] - F_des[i, 1]
-        x = (fx * fs_p, fy * fs_r, u[4] * ts_p, u[3] * ts_r)
+        elif fl_feedback:
+            # A level drone: the part of its demand along the thrust axis R e_z is the
+            # collective's (eq. 26); read in world axes it leaks sin(tilt) of itself into the
+            # lateral inputs. The FL's force scale (automatic: z_off theta_max) is written for
+            # the nominal share z_off = m_o g / n, which tilts as the FL expects; a share far
+            # from it (a lost drone's neighbours carry -6..+11 N) would read a tilt as a tilt
+            # demand F_z / z_off times as large, of either sign. So the along-axis part is read
+            # at z_off (docs/controller.md, "FL inputs of a drone off its share").
+            along = R[0, 2] * u[0] + R[1, 2] * u[1] + R[2, 2] * u[2]
+            fx += (z_off - along) * R[0, 2]
+            fy += (z_off - along) * R[1, 2]
+        torque_pitch, torque_roll = u[4], u[3]
+        if fl_feedback:  # the planned torques go to the attitude torques 1:1 (below)
+            torque_pitch -= F_des[i, 4]
+            torque_roll -= F_des[i, 3]
+        x = (fx * fs_p, fy * fs_r, torque_pitch * ts_p, torque_roll * ts_r)
         for k in range(4):
             v = x[k]
             fl_in_out[i, k] = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
@@ -355,6 +378,12 @@ def drone_step(
         torque[0] = kp_att[0] * (phi_d - phi) - kd_att[0] * ob0
         torque[1] = kp_att[1] * (theta_d - theta) - kd_att[1] * ob1
         torque[2] = kp_att[2] * yaw_err - kd_att[2] * ob2 + R[2, 2] * u[5]
+        if fl_feedback:
+            # the planned roll and pitch contact torques in body axes, 1:1: through the FL and
+            # the PD a steady torque costs an attitude error of torque / kp_att, which all
+            # drones share (docs/controller.md, "FL inputs")
+            for r in range(2):
+                torque[r] += R[0, r] * F_des[i, 3] + R[1, r] * F_des[i, 4] + R[2, r] * F_des[i, 5]
         wc[0] = coll
         for r in range(3):
             wc[1 + r] = (

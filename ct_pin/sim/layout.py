@@ -267,6 +267,7 @@ class Flag(enum.IntEnum):
     BELIEFS = enum.auto()  #: 1: each drone allocates from its own belief (BELIEF_*)
     TILTED = enum.auto()  #: 1: a mount is tilted; the pseudo-inverse adds PINV_UP
     KEEP_COLLECTIVE = enum.auto()  #: 1: a saturated drone gives up torque, not collective
+    FL_FEEDBACK = enum.auto()  #: 1: planned torques 1:1, the FL reads the feedback (fl_inputs)
 
 
 #: Values of ``flags[Flag.ALLOCATION]``: the compiled (weighted) pseudo-inverse, an allocator

@@ -329,6 +329,7 @@ class Simulation:
             (Flag.LINEAR, c.type == "linear"), (Flag.FEEDFORWARD, c.thrust_law == "feedforward"),
             (Flag.DRIFTING, self.faults.drifting), (Flag.TRAJECTORY, self.trajectory is not None),
             (Flag.TILTED, self.tilted), (Flag.KEEP_COLLECTIVE, c.saturation == "keep_collective"),
+            (Flag.FL_FEEDBACK, c.fl_inputs == "feedback"),
         ):  # fmt: skip
             self.flags[flag] = int(value)
         # Draw noise only where some sensor can be noisy: a bias alone needs no draw.

@@ -213,6 +213,15 @@ class OracleDrones:
         lateral = (level_eq @ R.T)[:, :2] + u[:, :2] - F_des[:, :2]
         fl_u = u.copy()
         fl_u[:, :2] = np.where(self.tilted[:, None], lateral, u[:, :2])
+        fl_feedback = c.cfg.fl_inputs == "feedback"
+        if fl_feedback:
+            # level mounts: the demand's component along the thrust axis R e_z read at the
+            # nominal share m_o g / n (u with that component replaced, in world axes)
+            axis_world = R[:, 2]
+            at_share = u[:, :3] + np.outer(c.z_offset - u[:, :3] @ axis_world, axis_world)
+            fl_u[:, :2] = np.where(self.tilted[:, None], lateral, at_share[:, :2])
+            # the FL sees the torque feedback only; the plan goes to the PD's output
+            fl_u[:, 3:5] -= F_des[:, 3:5]
         X = np.clip(fl_u[:, [0, 1, 4, 3]] * c.fl_scale, -1.0, 1.0)
         if c.cfg.type == "linear":
             pitch = np.clip(X[:, 0] + X[:, 2], -1, 1)
@@ -233,6 +242,8 @@ class OracleDrones:
         err[:, 2] = -((psi + math.pi) % (2 * math.pi) - math.pi)
         torque_b = c.kp_att * err - c.kd_att * (state.omega @ R)
         torque_b[:, 2] += R[2, 2] * u[:, 5]
+        if fl_feedback:
+            torque_b[:, :2] += (F_des[:, 3:] @ R)[:, :2]
         torque_s = np.einsum("nji,nj->ni", c.R_body_sensor, torque_b)
         wc = np.concatenate([coll[:, None], torque_s], axis=1)
         thrust = np.einsum("nij,nj->ni", c.mixers, wc)
