@@ -220,9 +220,11 @@ def assembly_inertia_cg(
     """
     m_d, c_d, I_d = drone_bodies(geometry) if drones is None else drones
     J = np.empty((3, 3))
+    # writable copies: a read-only array (the geometry's own) is another type to numba, and
+    # another compile on a first run
     _assembly_inertia_cg(
-        float(payload_mass), np.asarray(p_body_cg, dtype=np.float64),
-        np.asarray(payload_inertia_cg, dtype=np.float64), m_d, c_d, I_d, J,
+        float(payload_mass), np.array(p_body_cg, dtype=np.float64),
+        np.array(payload_inertia_cg, dtype=np.float64), m_d, c_d, I_d, J,
     )  # fmt: skip
     return J
 
