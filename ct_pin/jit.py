@@ -35,7 +35,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, ClassVar
 
 #: Optimisation level of the quick tier (numba's ``NUMBA_OPT``; the full tier keeps numba's 3).
 QUICK_OPT = 1
@@ -210,6 +210,9 @@ class CompileHelper:
         payload: what it is given, pickled into FILE (there: the scenario and kernel names).
     """
 
+    #: The helpers this process started that still run (:meth:`running`).
+    _live: ClassVar[list[CompileHelper]] = []
+
     def __init__(self, module: str, payload: Any) -> None:
         fd, name = tempfile.mkstemp(prefix="ct-pin-precompile-", suffix=".pickle")
         self.path = Path(name)
@@ -219,6 +222,13 @@ class CompileHelper:
             [sys.executable, "-m", module, str(self.path)],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )  # fmt: skip
+        CompileHelper._live.append(self)
+
+    @classmethod
+    def running(cls) -> int:
+        """How many helpers this process started are still compiling."""
+        cls._live[:] = [h for h in cls._live if h.proc.poll() is None]
+        return len(cls._live)
 
     def wait(self, timeout: float = 900.0) -> bool:
         """Wait for the child (at most ``timeout`` s, then stop it); True if it compiled all."""

@@ -72,13 +72,22 @@ from ct_pin.spatial import FloatArray, rotation_zxy
 COMPILE_HELPER_SWITCH = "CT_PIN_COMPILE_HELPER"
 
 
+def cold_start_aids() -> bool:
+    """Whether a first run's compile takes its short cuts: the quick tier, the switch not ``0``.
+
+    Flying in parts (:meth:`Simulation.compile`) and compile helpers; the test suite turns
+    them off but where it tests them, so that it covers the whole-step kernels.
+    """
+    return os.environ.get(COMPILE_HELPER_SWITCH, "1") != "0" and jit.TIER == "quick"
+
+
 def compile_helper_wanted() -> bool:
-    """Whether to start compile helpers: the quick tier, 2+ cores, the switch not ``0``."""
-    return (
-        os.environ.get(COMPILE_HELPER_SWITCH, "1") != "0"
-        and jit.TIER == "quick"
-        and available_cores() >= 2
-    )
+    """Whether to start a compile helper.
+
+    :func:`cold_start_aids`, and a core free of other helpers (``compare``'s on the QP takes
+    the second of two).
+    """
+    return cold_start_aids() and available_cores() >= 2 + jit.CompileHelper.running()
 
 
 #: CPU seconds that compiling each part of a step takes at the quick tier on an empty cache
@@ -649,7 +658,7 @@ class Simulation:
         """A first run at the quick tier on a cold cache: its whole-step kernel is not cached."""
         whole = {ALLOC_PINV: "step_pinv", WHOLE_PINV_ESTIMATE: "step_pinv_estimate"}
         name = whole.get(self._fast, "step_qp")
-        return compile_helper_wanted() and not self._cached(name)
+        return cold_start_aids() and not self._cached(name)
 
     def start_compile_helper(self, names: list[str]) -> jit.CompileHelper | None:
         """Start a process compiling ``names`` (functions of :mod:`ct_pin.sim.step`) into the cache.
