@@ -1024,8 +1024,9 @@ class PlotHelper:
 
     def send(self, d: Path, names: list[str], drone: int | None, fmt: str, dpi: float) -> bool:
         """Give it figures ``names`` of run directory ``d`` to draw; False if it is gone."""
-        job: dict[str, Any] = {"run_dir": str(d), "only": list(names), "drone": drone}
-        job |= {"fmt": fmt, "dpi": float(dpi)}
+        job: dict[str, Any] = {
+            "run_dir": str(d), "only": list(names), "drone": drone, "fmt": fmt, "dpi": float(dpi)
+        }  # fmt: skip
         stdin = self.proc.stdin
         if stdin is None:
             return False

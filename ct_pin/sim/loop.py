@@ -566,7 +566,7 @@ class Simulation:
         return rkmk_stage if name == "rkmk_stage" else getattr(S, name)
 
     def compile_plan(self) -> list[tuple[str, tuple[Any, ...]]]:
-        """What this scenario's step calls from Python, by name in :mod:`ct_pin.sim.step`.
+        """What this scenario's step calls from Python, by kernel name (:meth:`kernel`).
 
         Each with its arguments: the whole-step function of the allocation, or the parts
         around a Python allocator or controller; and the divergence check.
@@ -621,7 +621,7 @@ class Simulation:
             self._fast = -1
         plan = self.compile_plan()
         helper_part, own_parts = self._compile_split([name for name, _ in plan])
-        # A cold cache on two cores: the helper compiles the largest part meanwhile.
+        # A cold cache on two cores: the helper compiles its share meanwhile.
         helper = self.start_compile_helper(helper_part) if helper_part else None
         try:
             for name in own_parts:
@@ -661,7 +661,7 @@ class Simulation:
         return cold_start_aids() and not self._cached(name)
 
     def start_compile_helper(self, names: list[str]) -> jit.CompileHelper | None:
-        """Start a process compiling ``names`` (functions of :mod:`ct_pin.sim.step`) into the cache.
+        """Start a process compiling kernels ``names`` (:meth:`kernel`) into numba's cache.
 
         Only where it can save time (:func:`compile_helper_wanted`: the quick tier, two or
         more cores) and when some of them is neither in this process nor in numba's
@@ -684,8 +684,10 @@ class Simulation:
         not split. Empty when nothing is worth it.
         """
         whole = {"step_pinv", "step_pinv_estimate", "step_qp"}
-        parts = [name for name in plan if name not in whole and not self._cached(name)]
-        if len(parts) < 2 or whole & set(plan):
+        if whole & set(plan) or not compile_helper_wanted():
+            return [], []  # before any cache probe: a probe loads the kernel from disk
+        parts = [name for name in plan if not self._cached(name)]
+        if len(parts) < 2:
             return [], []
         load = {"helper": HELPER_START_CPU_S, "here": 0.0}
         side: dict[str, list[str]] = {"helper": [], "here": []}
