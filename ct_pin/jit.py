@@ -207,7 +207,7 @@ class CompileHelper:
 
     Args:
         module: the helper's module (:mod:`ct_pin.sim.precompile`).
-        payload: what it is given, pickled into FILE (there: the scenario and kernel names).
+        payload: what it is given, pickled into FILE (there: kernel names and argument types).
     """
 
     #: The helpers this process started that still run (:meth:`running`).

@@ -266,3 +266,6 @@ def test_assembly_inertia_equals_the_per_body_sum_and_pinocchio(tmp_path: Path) 
     np.testing.assert_allclose(J, J_loop, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(J, _inertia_about_cg(am), rtol=0, atol=1e-12 * scale)
     np.testing.assert_array_equal(assembly_inertia_cg(m_o, c, I_o, geo, drone_bodies(geo)), J)
+    # the interpreted original (a cold start's) and the kernel (the feedback's) agree to the bit
+    for compiled in (False, True):
+        np.testing.assert_array_equal(assembly_inertia_cg(m_o, c, I_o, geo, compiled=compiled), J)

@@ -209,6 +209,7 @@ def assembly_inertia_cg(
     payload_inertia_cg: FloatArray,
     geometry: AssemblyGeometry,
     drones: DroneBodies | None = None,
+    compiled: bool | None = None,
 ) -> FloatArray:
     """The whole assembly's rotational inertia about its own CG, B axes (kg m^2), (3, 3).
 
@@ -216,13 +217,21 @@ def assembly_inertia_cg(
     B axes ``payload_inertia_cg``) plus ``geometry``'s drones (their masses, CoMs and
     inertias; ``drones``: :func:`drone_bodies` of ``geometry``, when the caller has them);
     ``geometry``'s own payload is not used. Parallel-axis theorem, ``sum_b I_b + m_b (|r_b|^2 1
-    - r_b r_b^T)`` over the bodies, r_b from the assembly CG to body b's CoM (compiled).
+    - r_b r_b^T)`` over the bodies, r_b from the assembly CG to body b's CoM.
+
+    ``compiled``: True runs (and first compiles) the numba kernel, as an estimator's feedback
+    wants, which calls this at its rate; False numba's interpreted original, the same
+    arithmetic and the same result to the bit (tested), with no compile on a cold start; None
+    (the default) the kernel once this process has it, else the original.
     """
     m_d, c_d, I_d = drone_bodies(geometry) if drones is None else drones
     J = np.empty((3, 3))
+    if compiled is None:
+        compiled = bool(_assembly_inertia_cg.signatures)
+    kernel = _assembly_inertia_cg if compiled else _assembly_inertia_cg.py_func
     # writable copies: a read-only array (the geometry's own) is another type to numba, and
     # another compile on a first run
-    _assembly_inertia_cg(
+    kernel(
         float(payload_mass), np.array(p_body_cg, dtype=np.float64),
         np.array(payload_inertia_cg, dtype=np.float64), m_d, c_d, I_d, J,
     )  # fmt: skip

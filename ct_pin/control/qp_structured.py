@@ -67,6 +67,15 @@ The entry points take ``model = (rows, limits, drone, params)`` and ``work = (ws
 ws_b, scratch)`` tuples (:func:`allocate_world` takes the arrays one by one: cheaper to call
 from Python) and write into output arrays given to them: nothing is allocated per call, so a
 fused per-step kernel can call :func:`allocate_body` directly.
+
+**Compile time** (``docs/performance.md``, "The QP's compile"). numba compiles each function
+called from here on its own and then links and generates machine code for all of its callees
+again inside every caller, so every level of calls costs the code beneath it once more:
+:func:`allocate_world` and :func:`allocate_body`, thin levels over :func:`_stage`, are inlined
+into their callers in numba's IR (``inline="always"``; inlining everything instead costs far
+more in numba's typing). And a counter that starts at a constant (``k = 0``) is typed
+``Literal[int]`` in numba's first pass over a loop, which compiles each callee it reaches once
+more for that literal: such counters start as ``int(np.int64(0))``, a plain int64.
 """
 
 from __future__ import annotations
@@ -235,8 +244,8 @@ def _chol6(M: np.ndarray, Lm: np.ndarray, floor: float) -> bool:
 @njit(cache=True, fastmath=False)
 def _solve6(Lm: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
     """``out = (Lm Lm^T)^-1 v`` (out may be v)."""
-    _forward(Lm, 6, v, out)
-    _back(Lm, 6, out, out)
+    _forward(Lm, int(np.int64(6)), v, out)
+    _back(Lm, int(np.int64(6)), out, out)
 
 
 @njit(cache=True, fastmath=False)
@@ -325,7 +334,7 @@ def _rebuild(
         for c in range(6):
             M[r, c] += P[r, c]
             P[r, c] = 0.0
-    k = 0
+    k = int(np.int64(0))
     mask = 0
     for j in range(k_src):
         code = codes[j]
@@ -536,7 +545,7 @@ def _greedy(
         for r in range(6):
             for c in range(6):
                 P[r, c] = 0.0
-        k = 0
+        k = int(np.int64(0))
         mask = 0
         for j in range(k_src):
             code = codes[j]
@@ -802,7 +811,7 @@ def _stage(
             k = ws_i[i, 0]
             u = ws_f[i, _U]
             codes = ws_i[i, 2:8]
-            kk = 0
+            kk = int(np.int64(0))
             for j in range(k):
                 if u[j] >= 0.0:
                     codes[kk] = codes[j]
@@ -878,7 +887,7 @@ def _stage(
             # directions: r_i (multipliers, -), z_i (primal) of every drone; dual step bound
             t1 = _INF
             bl = -1
-            bj = -1
+            bj = int(np.int64(-1))
             for i in range(n):
                 ki = ws_i[i, 0]
                 wf = ws_f[i]
@@ -1087,7 +1096,7 @@ def _collect(
     return within
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def allocate_body(
     model: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     work: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
@@ -1190,7 +1199,7 @@ def allocate_body(
     return STATUS_SOLVER_FAILED
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def allocate_world(
     rows: np.ndarray,
     limits: np.ndarray,

@@ -172,10 +172,14 @@ class Plant:
             pin.aba(self.model, self.data, self.q, self.v, self.tau0, self.fext), dtype=np.float64
         )
 
-    def apply_command(self, thrust_cmd: FloatArray) -> None:
-        """Update the motors from a command (n, 4) (lag, clipping, faults) and the joint force."""
+    def apply_command(self, thrust_cmd: FloatArray, compiled: bool = True) -> None:
+        """Update the motors from a command (n, 4) (lag, clipping, faults) and the joint force.
+
+        ``compiled=False``: numba's interpreted :func:`apply_thrusts`, for a one-off call (a
+        simulation's initial command), which then costs no compile on a cold start.
+        """
         m = self.motors
-        apply_thrusts(
+        (apply_thrusts if compiled else apply_thrusts.py_func)(
             thrust_cmd, m.params, m.bounds, m.thrust, m.effectiveness, m.stuck, m.actual,
             self.B_joint, self.fext_vector,
         )  # fmt: skip

@@ -33,7 +33,7 @@ import pinocchio as pin
 
 from ct_pin.config.scenario import Scenario
 from ct_pin.control.drone import DroneControllers, payload_parameters
-from ct_pin.control.gains import ControllerGains, drone_bodies
+from ct_pin.control.gains import ControllerGains, assembly_inertia_cg, drone_bodies
 from ct_pin.control.reference import reference_params
 from ct_pin.estimation.estimators import CONDITION_LIMIT, _Rls, share_maps
 from ct_pin.estimation.offline import EstimateHistory, identifiability_report
@@ -136,6 +136,8 @@ class OnlineEstimation:
         args = (self.k, V[Seg.EST_THETA], V[Seg.EST_FED], FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M,
                 self._ok, self._moved)  # fmt: skip
         estimates_moved.compile(tuple(numba.typeof(x) for x in args))
+        g = self.geometry  # the gains' rebuild at the feedback's rate, compiled
+        assembly_inertia_cg(g.payload_mass, g.p_body_cg, g.payload_inertia_cg, g, compiled=True)
 
     # ------------------------------------------------------------------ reading the bank
     def estimates(self) -> tuple[FloatArray, FloatArray, FloatArray]:

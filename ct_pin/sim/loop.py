@@ -57,7 +57,7 @@ from ct_pin.io import available_cores
 from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.urdf import AssemblyModel
-from ct_pin.plant.dynamics import Motors, Plant, RotorParams, rkmk_stage
+from ct_pin.plant.dynamics import Motors, Plant, RotorParams
 from ct_pin.plant.rail import RailMotion, RailPlant
 from ct_pin.plant.sensors import FtNoise, FtSensors
 from ct_pin.signals import ObjectState
@@ -94,13 +94,13 @@ def compile_helper_wanted() -> bool:
 #: (measured on the project's 2-core machine, ``docs/performance.md``, "Cold start"; only
 #: their ratios matter): how :meth:`Simulation._compile_split` shares them with a helper.
 COMPILE_CPU_S = {
-    "allocate_qp": 33.8, "estimate_payload": 8.7, "control_drones": 6.5, "sense": 5.8,
+    "allocate_qp": 21.0, "estimate_payload": 8.7, "control_drones": 7.0, "sense": 5.8,
     "apply_commands": 2.5, "allocate_pinv": 1.9, "prepare_readings": 1.5,
     "rkmk_stage": 0.7, "state_check": 0.6,
 }  # fmt: skip
-#: What a compile helper spends before its first compile (CPU s): its start, its imports, its
-#: own Simulation.
-HELPER_START_CPU_S = 1.5
+#: What a compile helper spends before its first compile (CPU s): its start and the compiled
+#: stages' imports.
+HELPER_START_CPU_S = 0.7
 
 #: ``Simulation._fast`` of a run stepped by :func:`~ct_pin.sim.step.step_pinv_estimate` (the
 #: others: ``ALLOC_PINV`` for ``step_pinv``, ``ALLOC_QP`` for ``step_qp``, -1 in parts).
@@ -392,7 +392,8 @@ class Simulation:
         v0 = np.concatenate([R0.T @ np.array(ini.velocity), R0.T @ np.array(ini.angular_velocity)])
         self.plant.set_state(q0, v0)
         self.views[Seg.LAST_FT][:] = np.nan
-        self.plant.apply_command(self.hover_thrusts())
+        # interpreted: in this step the compiled parts call apply_thrusts, compiled with them
+        self.plant.apply_command(self.hover_thrusts(), compiled=False)
         self.t = self.plant.t
         self._q = self.plant.q
         self._extra_substeps = sc.substeps - 1
@@ -563,7 +564,7 @@ class Simulation:
     @staticmethod
     def kernel(name: str) -> Any:
         """The compiled function of :meth:`_calls` called ``name`` (numba's dispatcher)."""
-        return rkmk_stage if name == "rkmk_stage" else getattr(S, name)
+        return S.kernel(name)
 
     def compile_plan(self) -> list[tuple[str, tuple[Any, ...]]]:
         """What this scenario's step calls from Python, by kernel name (:meth:`kernel`).
@@ -671,7 +672,12 @@ class Simulation:
             return None
         if all(map(self._cached, names)):
             return None
-        return jit.CompileHelper("ct_pin.sim.precompile", (self.sc, names))
+        import numba
+
+        calls = self._calls()
+        # the argument types only: the helper then builds no simulation of its own
+        jobs = [(name, tuple(numba.typeof(x) for x in calls[name])) for name in names]
+        return jit.CompileHelper("ct_pin.sim.precompile", jobs)
 
     def _compile_split(self, plan: list[str]) -> tuple[list[str], list[str]]:
         """The parts of ``plan`` (:meth:`compile_plan`'s names): a helper's, then this process's.

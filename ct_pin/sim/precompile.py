@@ -9,11 +9,13 @@ of them while it compiles the others itself (shared so that both finish together
 it, then loads the helper's parts from numba's on-disk cache (the two processes share
 ``NUMBA_CACHE_DIR`` and ``NUMBA_OPT``: the child inherits the tier's settings).
 
-``FILE`` is a pickle of ``(scenario, [kernel names])``: the child builds the same
-:class:`~ct_pin.sim.loop.Simulation` (kernel types do not depend on the values, only on the
-shapes of the packed state), compiles the named kernels (:meth:`Simulation.kernel
-<ct_pin.sim.loop.Simulation.kernel>`) and exits 0. Anything the child cannot do, the parent
-does itself: the helper only ever saves time.
+``FILE`` is a pickle of ``[(kernel name, argument types)]``, numba's types of the arguments
+the parent's :class:`~ct_pin.sim.loop.Simulation` calls the kernel with (kernel types do not
+depend on the values, only on the packed state's shapes): the child compiles each named kernel
+(:func:`ct_pin.sim.step.kernel`) for those types and exits 0. It builds no simulation of its
+own (its imports are those of the compiled stages, about 0.6 s, not the 1.3 s of a model, a
+controller and its FL surface). Anything the child cannot do, the parent does itself: the
+helper only ever saves time.
 
 Used only at the quick tier (a cache being built), with 2 or more cores, and when the cache
 is cold (a part is in neither this process nor the cache); ``CT_PIN_COMPILE_HELPER=0`` turns
@@ -28,16 +30,13 @@ import sys
 
 
 def main(argv: list[str]) -> int:
-    """The child: build the Simulation of the pickled scenario, compile the named kernels."""
-    import numba
-
-    from ct_pin.sim.loop import Simulation
+    """The child: compile the named kernels for the pickled argument types."""
+    from ct_pin.sim.step import kernel
 
     with open(argv[0], "rb") as fh:
-        scenario, names = pickle.load(fh)  # written by the parent, just now
-    calls = Simulation(scenario)._calls()
-    for name in names:
-        Simulation.kernel(name).compile(tuple(numba.typeof(x) for x in calls[name]))
+        jobs = pickle.load(fh)  # written by the parent, just now (numba's types)
+    for name, signature in jobs:
+        kernel(name).compile(signature)
     return 0
 
 

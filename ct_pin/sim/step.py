@@ -35,6 +35,7 @@ Stages, in order (paper equations in brackets):
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +47,7 @@ from ct_pin.control.reference import reference_step
 from ct_pin.control.trajectory import PIECE, trajectory_at
 from ct_pin.estimation.online import EST_CENTRALISED, bank_sample, bank_solve, estimates_moved
 from ct_pin.jit import njit
-from ct_pin.plant.dynamics import apply_thrusts
+from ct_pin.plant.dynamics import apply_thrusts, rkmk_stage
 from ct_pin.plant.sensors import measure_readings, sensor_wrenches
 from ct_pin.signals import object_state_arrays
 from ct_pin.sim.layout import Flag, Seg, Stat
@@ -527,3 +528,12 @@ def state_check(q: np.ndarray, v: np.ndarray, buf: np.ndarray, off: np.ndarray) 
         if q[k] < limits[3 + k] or q[k] > limits[6 + k]:
             return CHECK_WORKSPACE
     return CHECK_OK
+
+
+def kernel(name: str) -> Any:
+    """The compiled function a simulation calls from Python by ``name`` (numba's dispatcher).
+
+    A stage of this module, or the plant's ``rkmk_stage``
+    (:meth:`ct_pin.sim.loop.Simulation.compile_plan` names them).
+    """
+    return rkmk_stage if name == "rkmk_stage" else globals()[name]
