@@ -8,7 +8,11 @@ multipliers of the rows the solution meets with equality).
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -464,3 +468,42 @@ def test_bound_tolerance_is_the_allocators() -> None:
     kernel = QpAllocator(geometry, lim)._kernel
     assert kernel is not None
     assert kernel.params[0, qp_kernel.P_BOUND_TOL] == BOUND_TOL * (lim.thrust_max - lim.thrust_min)
+
+
+_SPECIALISATIONS_PROBE = r"""
+import json, sys
+import numpy as np
+from ct_pin.control import qp_structured as Q
+from ct_pin.control.allocation import QpAllocator
+from tests.test_allocation import paper_triangle
+from tests.test_qp_kernel import heavy_limits
+
+kd = QpAllocator(paper_triangle(), heavy_limits())._kernel
+scr = kd.scratch
+i, k = 0, np.int64(1)
+# the inner functions the way _stage and _solve6 call them (each compiles its callees)
+Q._rebuild(kd.rows[i], kd.drone[i], kd.ws_f[i], kd.ws_b[i], kd.ws_i[i, 2:8], k, scr[12:18], scr)
+Q._drop(kd.rows[i], kd.drone[i], kd.ws_f[i], kd.ws_b[i], kd.ws_i[i], k, scr[12:18], scr)
+Q._solve6(kd.params[7:13], scr[36], scr[45])
+print(json.dumps({name: len(f.signatures) for name, f in vars(Q).items()
+                  if hasattr(f, "signatures") and f.signatures}))
+"""
+
+
+def test_each_inner_function_compiles_once(tmp_path: Path) -> None:
+    """A counter that starts at a constant (``k = 0``) is typed ``Literal[int](0)`` in numba's
+    first pass, and every callee it reaches is compiled a second time for that literal (seven
+    extra specialisations, about 3 CPU s of a cold compile; qp_structured's docstring). On an
+    empty cache, compiling ``_rebuild``, ``_drop`` and ``_solve6`` (and what they call) makes
+    exactly one specialisation of each function. This one compiles (a few seconds)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "CT_PIN_"))}
+    env.update({"CT_PIN_CACHE_DIR": str(tmp_path), "CT_PIN_JIT": "quick"})
+    root = Path(__file__).resolve().parent.parent
+    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")])
+    out = subprocess.run(
+        [sys.executable, "-c", _SPECIALISATIONS_PROBE],
+        env=env, capture_output=True, text=True, check=True, cwd=root,
+    )  # fmt: skip
+    counts = json.loads(out.stdout.strip().splitlines()[-1])
+    assert {"_rebuild", "_drop", "_solve6", "_chol_append", "_gamma", "_forward"} <= set(counts)
+    assert all(c == 1 for c in counts.values()), counts
