@@ -273,7 +273,8 @@ def allocate_qp(
     return status
 
 
-@njit(cache=True, fastmath=False)
+# inlined in numba's IR: a level less of relinking its callees (docs/performance.md)
+@njit(cache=True, fastmath=False, inline="always")
 def prepare_readings(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> None:
     """Stage 7: each drone's own reading processing (hold a non-finite one, filter)."""
     n = flags[Flag.N]
@@ -288,7 +289,8 @@ def prepare_readings(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> Non
     )  # fmt: skip
 
 
-@njit(cache=True, fastmath=False)
+# inlined in numba's IR: a level less of relinking its callees (docs/performance.md)
+@njit(cache=True, fastmath=False, inline="always")
 def _actuate(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np.ndarray) -> None:
     """Stages 9-10: the rotor commands to the motors and the joint force; statistics."""
     n = flags[Flag.N]
