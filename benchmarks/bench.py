@@ -29,6 +29,7 @@ import math
 import os
 import platform
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -246,7 +247,7 @@ def paper_run_rss() -> dict[str, float]:
     }  # fmt: skip
 
 
-def cold_start() -> dict[str, float]:
+def cold_start(repeats: int = 3) -> dict[str, Any]:
     """Wall time (s) of a newcomer's first commands, with no cache at all, then again warm.
 
     Each command runs in a fresh process with ``CT_PIN_CACHE_DIR`` pointing at an empty folder
@@ -255,6 +256,12 @@ def cold_start() -> dict[str, float]:
     finished (its READY marker), the command runs again, warm: ``ct-pin run`` of the tuned
     preset (30 s simulated, plots included) and ``ct-pin compare`` of its three allocators.
     Also the background build's own wall time.
+
+    This machine's speed swings by half within a minute (``docs/performance.md``), so each cold
+    command runs ``repeats`` times, each from an empty cache: the median is reported, every
+    time is kept (``..., cold, each``). The repeats before the last force the quick tier
+    (``CT_PIN_JIT=quick``, the tier a cold cache selects anyway), which starts no background
+    build to compete with the next; the last one runs as a user's does.
     """
     exe = str(Path(sys.executable).with_name("ct-pin"))
     tuned = str(TUNED)
@@ -262,35 +269,46 @@ def cold_start() -> dict[str, float]:
         "run tuned preset": [exe, "run", tuned, "--quiet"],
         "compare 3 allocators": [exe, "compare", tuned, "--quiet"],
     }
-    out: dict[str, float] = {}
+    out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "CT_PIN_"))}
-        env["CT_PIN_CACHE_DIR"] = str(Path(tmp) / "cache")
-        numba_dir = Path(tmp) / "cache" / "numba"
-        for label, cmd in commands.items():
-            for phase in ("cold", "warm"):
-                if phase == "warm":  # the full tier, once the background build is done
-                    t_wait = time.perf_counter()
-                    while (
-                        not list(numba_dir.glob("full-*/READY"))
-                        and time.perf_counter() - t_wait < 900
-                    ):
-                        time.sleep(0.5)
-                    if label.startswith("run"):
-                        out["full-tier build after the first run"] = time.perf_counter() - t_wait
-                target = Path(tmp) / f"{label.replace(' ', '_')}-{phase}"
-                t0 = time.perf_counter()
-                subprocess.run([*cmd, "--out", str(target)], env=env, check=True,
-                               capture_output=True)  # fmt: skip
-                out[f"{label}, {phase}"] = time.perf_counter() - t0
-                summaries = sorted(target.rglob("summary.json"))
-                out[f"{label}, {phase}, compile"] = sum(
-                    json.loads(p.read_text()).get("compile_time_s") or 0.0 for p in summaries
-                )
-            if label.startswith("run"):  # the compare's cold run meets an empty cache again
-                import shutil
+        base = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "CT_PIN_"))}
+        cache = Path(tmp) / "cache"
+        numba_dir = cache / "numba"
 
-                shutil.rmtree(Path(tmp) / "cache", ignore_errors=True)
+        def timed(cmd: list[str], target: Path, env: dict[str, str]) -> tuple[float, float]:
+            t0 = time.perf_counter()
+            subprocess.run([*cmd, "--out", str(target)], env=env, check=True,
+                           capture_output=True)  # fmt: skip
+            wall = time.perf_counter() - t0
+            compile_s = sum(
+                json.loads(p.read_text()).get("compile_time_s") or 0.0
+                for p in sorted(target.rglob("summary.json"))
+            )
+            return wall, compile_s
+
+        for label, cmd in commands.items():
+            cold: list[tuple[float, float]] = []
+            for k in range(repeats):
+                shutil.rmtree(cache, ignore_errors=True)  # every cold run meets an empty cache
+                env = {**base, "CT_PIN_CACHE_DIR": str(cache)}
+                if k < repeats - 1:
+                    env["CT_PIN_JIT"] = "quick"
+                target = Path(tmp) / f"{label.replace(' ', '_')}-cold-{k}"
+                cold.append(timed(cmd, target, env))
+            walls = [w for w, _ in cold]
+            median = sorted(range(repeats), key=lambda i: walls[i])[(repeats - 1) // 2]
+            out[f"{label}, cold"] = walls[median]
+            out[f"{label}, cold, compile"] = cold[median][1]
+            out[f"{label}, cold, each"] = walls
+            t_wait = time.perf_counter()  # the full tier, once the last run's build is done
+            while not list(numba_dir.glob("full-*/READY")) and time.perf_counter() - t_wait < 900:
+                time.sleep(0.5)
+            if label.startswith("run"):
+                out["full-tier build after the first run"] = time.perf_counter() - t_wait
+            target = Path(tmp) / f"{label.replace(' ', '_')}-warm"
+            out[f"{label}, warm"], out[f"{label}, warm, compile"] = timed(
+                cmd, target, {**base, "CT_PIN_CACHE_DIR": str(cache)}
+            )
     return out
 
 
@@ -323,6 +341,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--no-cold", action="store_true", help="skip the cold-start (no numba cache) timings"
     )
+    ap.add_argument(
+        "--cold-repeats", type=int, default=3,
+        help="cold runs of each command, each from an empty cache (the median is reported)",
+    )  # fmt: skip
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
@@ -420,7 +442,9 @@ def main(argv: list[str] | None = None) -> int:
         results["meshcat"] = meshcat_ratio(load_scenario(TUNED))
     if not args.no_cold:
         print("cold start (no numba cache) ...", flush=True)
-        results["cold_start_s"] = cold_start()
+        if args.cold_repeats < 1:
+            ap.error(f"--cold-repeats {args.cold_repeats}: must be at least 1")
+        results["cold_start_s"] = cold_start(args.cold_repeats)
     if not args.no_long:
         print("600 s paper run (peak memory) ...", flush=True)
         results["paper_600s"] = paper_run_rss()
@@ -537,11 +561,15 @@ def markdown(r: dict[str, Any]) -> str:
             " then warm, once the background build of the full tier is done):",
             "",
         ]
-        lines += ["| command | cold | of which compiling | warm |", "|---|---|---|---|"]
+        lines += [
+            "| command | cold (median) | of which compiling | each cold run | warm |",
+            "|---|---|---|---|---|",
+        ]
         for label in ("run tuned preset", "compare 3 allocators"):
+            each = ", ".join(f"{w:.1f}" for w in c.get(f"{label}, cold, each", []))
             lines.append(
                 f"| `ct-pin {label.split()[0]}` ({label}) | {c[f'{label}, cold']:.1f} | "
-                f"{c[f'{label}, cold, compile']:.1f} | {c[f'{label}, warm']:.1f} |"
+                f"{c[f'{label}, cold, compile']:.1f} | {each} | {c[f'{label}, warm']:.1f} |"
             )
         if "full-tier build after the first run" in c:
             lines.append(
