@@ -30,13 +30,14 @@ from __future__ import annotations
 import abc
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from ct_pin.errors import AllocationError
 from ct_pin.jit import njit
+from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
 from ct_pin.model.mixer import rotor_thrust_bounds, rotor_wrench_matrix
@@ -63,7 +64,9 @@ __all__ = [
     "available_qp_solvers",
     "build_allocation_qp",
     "derived_margin",
+    "hover_margin_below",
     "implied_thrust_map",
+    "limits_holding_hover",
     "make_allocator",
     "pinv_allocate",
     "pinv_up_allocate",
@@ -379,6 +382,52 @@ def derived_margin(
     share_below = HEADROOM_SHARE_BELOW if shared_bounds else 1.0 - HEADROOM_SHARE_ABOVE
     below = min(allowance, share_below * headroom_below)
     return float(max(0.0, above)), float(max(0.0, below))
+
+
+def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> float | None:
+    """The largest margin below (N) whose thrust box still holds a level hover with room above.
+
+    :func:`derived_margin` takes each side's margin from its own LP (the min-max split for the
+    margin above, the max-min split for the one below), but the box both leave, ``[thrust_min
+    + margin_below, thrust_max - margin]``, need not hold any hover: a heavy, offset payload
+    needs its far drones' rotors low for the near drone's to stay below the top (measured on
+    the rectangle, 1.8 kg, CG 0.23 m: margins 0.28 / 2.43 N, and the plan is ``best_effort``,
+    0.12 N m of moment short, from the first step). This is the margin below that leaves a
+    hover split inside the box with every rotor at most half way from the min-max split to the
+    box's top (``thrust_max - margin``): ``HEADROOM_SHARE_BELOW`` times the max-min LP's
+    headroom below under that upper bound (the LPs of :func:`ct_pin.model.feasibility
+    .hover_feasibility`, for the geometry's payload, every rotor healthy).
+
+    Returns:
+        The cap (N), or None when no cap applies: the hover is infeasible, or the margin
+        above already leaves no room above the min-max split.
+    """
+    bounds = limits.rotor_bounds(geometry.n)  # (2, n, 4) each rotor's own [min; max]
+    drag = limits.drag_coefficient
+    hover = hover_feasibility(geometry, bounds[0], bounds[1], drag)
+    if not hover.feasible:
+        return None
+    # room between the min-max split and the box's top, common to every rotor (N)
+    room = hover.thrust_max - hover.min_max_thrust - limits.margin
+    if not room > 0.0:
+        return None
+    top = bounds[1] - limits.margin - 0.5 * room
+    held = hover_feasibility(geometry, bounds[0], top, drag)
+    if not held.feasible:  # pragma: no cover - top lies above the min-max split
+        return None
+    return float(max(0.0, HEADROOM_SHARE_BELOW * (held.max_min_thrust - held.thrust_min)))
+
+
+def limits_holding_hover(geometry: AssemblyGeometry, limits: AllocationLimits) -> AllocationLimits:
+    """``limits`` with the margin below lowered to :func:`hover_margin_below` where it is larger.
+
+    What :class:`QpAllocator` plans with: its thrust box then holds the level hover of the
+    geometry's payload, with room above, whatever the margins were (derived or fixed).
+    """
+    cap = hover_margin_below(geometry, limits)
+    if cap is None or not limits.lower_margin > cap:
+        return limits
+    return replace(limits, margin_below=cap)
 
 
 def available_qp_solvers() -> list[str]:
@@ -1019,6 +1068,9 @@ class QpAllocator(Allocator):
         if limits.solver not in ("osqp", "daqp", STRUCTURED):
             _check_solver(limits.solver)
         self._kernel: KernelData | None = None
+        #: what the QP plans with: ``limits`` with its margin below capped so that the box
+        #: holds the level hover (:func:`limits_holding_hover`; the run loop reads this)
+        limits = limits_holding_hover(geometry, limits)
         super().__init__(geometry, limits)
         m = self._model
         self._tilted = bool(m.shift_wpinv.any())
