@@ -142,8 +142,10 @@ def test_mixed_drones_case_qp_plans_within_bounds_and_ends_no_worse() -> None:
 def test_keep_collective_holds_the_lift_that_per_rotor_clipping_loses(tmp_path: Path) -> None:
     """docs/controller.md, "Saturation": the rectangle with a 2.1 kg payload, CG 0.185 m toward
     drone 3, rotors [0, 5] N (hover feasible with headroom). With every rotor clipped on its
-    own the drones' attitude torques pin rotors at the top and the payload sinks; shrinking the
-    torques instead keeps each drone's collective, and the payload climbs toward its goal."""
+    own the drones' attitude torques pin rotors at the top and the payload stalls; shrinking the
+    torques instead keeps each drone's collective, and the payload climbs toward its goal.
+    Flown with the weighted pseudo-inverse's plan: the qp's own box now leaves that plan room
+    above the hover (``limits_holding_hover``), and its clipped drones climb too."""
     shape = {
         **yaml.safe_load((ROOT / "urdf" / "shapes" / "rectangle_4.yaml").read_text()),
         "mass": 2.1,
@@ -153,7 +155,7 @@ def test_keep_collective_holds_the_lift_that_per_rotor_clipping_loses(tmp_path: 
     write_shape(shape, urdf)
     sc = load_scenario(CONFIGS / "rectangle_4.yaml", check=False)
     for field, value in (
-        ("urdf", str(urdf)), ("allocator.type", "qp"), ("duration", 4.0),
+        ("urdf", str(urdf)), ("allocator.type", "weighted_pinv"), ("duration", 4.0),
         ("controller.thrust_law", "feedforward"), ("rotors.thrust_min", 0.0),
         ("rotors.thrust_max", 5.0),
         ("controller.fuzzy.rules", str(CONFIGS / "fuzzy" / "odd_symmetric.yaml")),
@@ -170,6 +172,7 @@ def test_keep_collective_holds_the_lift_that_per_rotor_clipping_loses(tmp_path: 
         res = run(replace_field(sc, "controller.saturation", mode))
         assert res.summary["exit_status"] == "completed", (mode, res.summary["exit_status"])
         z[mode] = np.asarray(res.log["position"])[:, 2]
-    # clipped: the lift is short and the payload ends below where it started; kept: it climbs
-    assert z["clip"][-1] < 0.0 < z["keep_collective"][-1]
+    # clipped: the lift is short and the payload stalls (within 0.1 m of its start after 4 s,
+    # measured 0.05 m); kept: it climbs more than half way to its goal 1 m up (0.81 m)
+    assert z["clip"][-1] < 0.1 and z["keep_collective"][-1] > 0.5
     assert z["keep_collective"].min() > -0.05

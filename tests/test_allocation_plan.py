@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from ct_pin.config.scenario import (
     ControllerConfig,
@@ -27,13 +28,22 @@ from ct_pin.config.scenario import (
 from ct_pin.control.allocation import (
     HEADROOM_SHARE_ABOVE,
     HEADROOM_SHARE_BELOW,
+    HOVER_ROOM_SHARE,
+    AllocationLimits,
+    QpAllocator,
+    build_allocation_qp,
     derived_margin,
+    hover_margin_below,
+    limits_holding_hover,
 )
 from ct_pin.control.drone import DroneControllers
 from ct_pin.control.fuzzy import paper_rule_base
 from ct_pin.control.reference import Reference
 from ct_pin.errors import ConfigError
 from ct_pin.experiments.loading import load_with_overrides
+from ct_pin.model.feasibility import hover_feasibility
+from ct_pin.model.geometry import AssemblyGeometry
+from ct_pin.model.shapes import write_shape
 from ct_pin.model.urdf import AssemblyModel
 from ct_pin.signals import object_state
 from ct_pin.sim.run import build, run
@@ -42,6 +52,7 @@ from tests.conftest import CONFIGS
 
 TUNED = CONFIGS / "paper_triangle_tuned.yaml"
 CASES = CONFIGS / "allocation"
+ROOT = CONFIGS.parent
 
 
 # ------------------------------------------------------------------------ thrust law
@@ -148,3 +159,64 @@ def test_lower_bound_case_qp_flies_where_clipping_tips_over() -> None:
     assert qp["exit_status"] == "completed"
     assert qp["final_position_error_m"] < 0.02
     assert qp["saturated_fraction"] < 0.01
+
+
+# ------------------------------------------------------------------------ box holding hover
+def _plate(tmp_path: Path, mass_kg: float, cg_m: tuple[float, float]) -> AssemblyGeometry:
+    """rectangle_4's plate (urdf/shapes/rectangle_4.yaml) with another mass and CG."""
+    shape = yaml.safe_load((ROOT / "urdf" / "shapes" / "rectangle_4.yaml").read_text())
+    shape.update(mass=mass_kg, cg=[cg_m[0], cg_m[1], 0.0])
+    urdf = tmp_path / "plate.urdf"
+    write_shape(shape, urdf)
+    return AssemblyModel(urdf).geometry
+
+
+def test_the_qp_box_holds_a_binding_hover_with_room_above(tmp_path: Path) -> None:
+    """A heavy payload 0.23 m off centre toward drone 3 (the allocation envelope's rectangle,
+    1.8 kg, rotors [0, 5] N, contact torques within the FL's 0.28 N m): with the margins
+    derived side by side (the drones' allowance is far above either headroom) the box holds
+    the level hover with almost no room, and the run's first demand (a 4 % climb and 1.08 N
+    toward the goal on each axis) is out of reach for the hard QP (daqp: infeasible); the
+    QP's own box (margin below capped) holds it exactly, and holds a hover split that keeps
+    half the room to the box's top."""
+    qpsolvers = pytest.importorskip("qpsolvers")
+    geo = _plate(tmp_path, 1.8, (0.2318 * 0.3 / 0.3606, 0.2318 * 0.2 / 0.3606))
+    hi, drag, allowance = 5.0, 0.016, 6.5  # allowance: the envelope's gain-scaled drones (N)
+    hover = hover_feasibility(geo, 0.0, hi, drag)
+    above, below = derived_margin(
+        allowance, hi - hover.min_max_thrust, hover.max_min_thrust, shared_bounds=True
+    )
+    assert hover.feasible and 0.0 < above < allowance and 0.0 < below < allowance
+    derived = AllocationLimits(0.0, hi, margin=above, margin_below=below, torque_max=0.28)
+    weight = geo.payload_mass * geo.gravity
+    wrench = np.array([1.08, 1.08, 1.04 * weight, 0.0, 0.0, 0.0])
+
+    def hard_qp_holds(limits: AllocationLimits) -> bool:
+        problem = build_allocation_qp(geo, limits, np.eye(3), wrench, with_slack=False)
+        return bool(qpsolvers.solve_problem(problem, solver="daqp").found)
+
+    assert not hard_qp_holds(derived)
+    qp = QpAllocator(geo, derived)
+    capped = qp.limits.lower_margin
+    assert 0.0 < capped < below and qp.limits.margin == above
+    assert hard_qp_holds(qp.limits)
+    res = qp.allocate(np.eye(3), wrench)
+    assert res.status == "ok"
+    assert res.rotor_thrusts.min() >= capped - 1e-6
+    assert res.rotor_thrusts.max() <= hi - above + 1e-6
+    # a hover split below the box's top by half the room lies above the capped margin
+    room = hi - hover.min_max_thrust - above
+    split = hover_feasibility(geo, 0.0, hi - above - HOVER_ROOM_SHARE * room, drag)
+    assert split.feasible and split.max_min_thrust * HEADROOM_SHARE_BELOW >= capped - 1e-9
+
+
+def test_a_box_that_holds_its_hover_keeps_its_margins(tmp_path: Path) -> None:
+    """A light, centred payload: the cap lies above the margin below, which stands; above a
+    physical rotor minimum there is no cap."""
+    geo = _plate(tmp_path, 0.5, (0.0, 0.0))
+    limits = AllocationLimits(0.0, 5.0, margin=0.5, margin_below=0.5)
+    cap = hover_margin_below(geo, limits)
+    assert cap is not None and cap > 0.5
+    assert hover_margin_below(geo, dataclasses.replace(limits, thrust_min=0.5)) is None
+    assert limits_holding_hover(geo, limits) is limits
+    assert QpAllocator(geo, limits).limits == limits

@@ -53,6 +53,7 @@ __all__ = [
     "ALLOCATORS",
     "HEADROOM_SHARE_ABOVE",
     "HEADROOM_SHARE_BELOW",
+    "HOVER_ROOM_SHARE",
     "STATUSES",
     "STRUCTURED",
     "AllocationLimits",
@@ -345,6 +346,9 @@ class AllocationResult:
 #: (:func:`derived_margin`).
 HEADROOM_SHARE_ABOVE = 1.0 / 3.0
 HEADROOM_SHARE_BELOW = 0.95
+#: The share of the room between the min-max split and the box's top that a hover split inside
+#: the QP's box keeps free above it (:func:`hover_margin_below`).
+HOVER_ROOM_SHARE = 0.5
 
 
 def derived_margin(
@@ -385,24 +389,32 @@ def derived_margin(
 
 
 def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> float | None:
-    """The largest margin below (N) whose thrust box still holds a level hover with room above.
+    """A cap on the margin below (N) so that the QP's thrust box holds a level hover with room.
 
     :func:`derived_margin` takes each side's margin from its own LP (the min-max split for the
     margin above, the max-min split for the one below), but the box both leave, ``[thrust_min
     + margin_below, thrust_max - margin]``, need not hold any hover: a heavy, offset payload
     needs its far drones' rotors low for the near drone's to stay below the top (measured on
-    the rectangle, 1.8 kg, CG 0.23 m: margins 0.28 / 2.43 N, and the plan is ``best_effort``,
-    0.12 N m of moment short, from the first step). This is the margin below that leaves a
-    hover split inside the box with every rotor at most half way from the min-max split to the
-    box's top (``thrust_max - margin``): ``HEADROOM_SHARE_BELOW`` times the max-min LP's
-    headroom below under that upper bound (the LPs of :func:`ct_pin.model.feasibility
-    .hover_feasibility`, for the geometry's payload, every rotor healthy).
+    the rectangle, 1.8 kg, CG 0.23 m, rotors [0, 5] N: margins 0.28 / 2.43 N, and the plan is
+    ``best_effort``, 0.12 N m of moment short, from the first step; the drones' feedback then
+    pins rotors and the payload leaves the tracking envelope at 5.8 s). The cap is the margin
+    below that leaves a hover split inside the box with every rotor at most
+    ``thrust_max - margin - HOVER_ROOM_SHARE * room`` (``room``: from the min-max split to the
+    box's top): ``HEADROOM_SHARE_BELOW`` times the max-min LP's headroom below under that
+    upper bound (:func:`ct_pin.model.feasibility.hover_feasibility`, the geometry's payload,
+    every rotor healthy). With the cap that point ends 0.4 mm from its goal.
+
+    It applies only where the rotors can idle (every ``thrust_min`` 0): above a physical minimum (``configs/allocation/both_bounds.yaml``,
+    rotors >= 2.3 N) the margin below is what keeps the plan off a bound the plant enforces,
+    and capping it there was measured worse (18 um -> 3.6 mm at 30 s).
 
     Returns:
-        The cap (N), or None when no cap applies: the hover is infeasible, or the margin
-        above already leaves no room above the min-max split.
+        The cap (N), or None when none applies: a rotor minimum above 0, the hover infeasible,
+        or no room above the min-max split under the margin above.
     """
     bounds = limits.rotor_bounds(geometry.n)  # (2, n, 4) each rotor's own [min; max]
+    if np.any(bounds[0] > 0.0):
+        return None  # a physical minimum: the margin below keeps the plan off it (see above)
     drag = limits.drag_coefficient
     hover = hover_feasibility(geometry, bounds[0], bounds[1], drag)
     if not hover.feasible:
@@ -411,7 +423,7 @@ def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> 
     room = hover.thrust_max - hover.min_max_thrust - limits.margin
     if not room > 0.0:
         return None
-    top = bounds[1] - limits.margin - 0.5 * room
+    top = bounds[1] - limits.margin - HOVER_ROOM_SHARE * room
     held = hover_feasibility(geometry, bounds[0], top, drag)
     if not held.feasible:  # pragma: no cover - top lies above the min-max split
         return None
@@ -419,7 +431,7 @@ def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> 
 
 
 def limits_holding_hover(geometry: AssemblyGeometry, limits: AllocationLimits) -> AllocationLimits:
-    """``limits`` with the margin below lowered to :func:`hover_margin_below` where it is larger.
+    """``limits`` with the margin below lowered to :func:`hover_margin_below` where that is lower.
 
     What :class:`QpAllocator` plans with: its thrust box then holds the level hover of the
     geometry's payload, with room above, whatever the margins were (derived or fixed).
