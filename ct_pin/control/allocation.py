@@ -389,24 +389,27 @@ def derived_margin(
 
 
 def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> float | None:
-    """A cap on the margin below (N) so that the QP's thrust box holds a level hover with room.
+    """A cap on the margin below (N) so that the QP's thrust box holds a hover with room above.
 
     :func:`derived_margin` takes each side's margin from its own LP (the min-max split for the
     margin above, the max-min split for the one below), but the box both leave, ``[thrust_min
-    + margin_below, thrust_max - margin]``, need not hold any hover: a heavy, offset payload
-    needs its far drones' rotors low for the near drone's to stay below the top (measured on
-    the rectangle, 1.8 kg, CG 0.23 m, rotors [0, 5] N: margins 0.28 / 2.43 N, and the plan is
-    ``best_effort``, 0.12 N m of moment short, from the first step; the drones' feedback then
-    pins rotors and the payload leaves the tracking envelope at 5.8 s). The cap is the margin
-    below that leaves a hover split inside the box with every rotor at most
+    + margin_below, thrust_max - margin]``, may hold the level hover with no room to spare: a
+    heavy, offset payload needs its far drones' rotors low for the near drone's to stay below
+    the top. Measured on the rectangle (1.8 kg, CG 0.23 m, rotors [0, 5] N): margins 0.28 /
+    2.43 N leave a box whose best hover split needs 4.717 of its 4.722 N top, so the first
+    demand (a climb and a lateral force) is ``best_effort``, 0.12 N m of moment short, with the
+    far drone's rotors on the lower bound and the near drone's on the upper; the drones'
+    feedback then pins rotors and the payload leaves the tracking envelope at 5.8 s. The cap
+    is the margin below that leaves a hover split inside the box with every rotor at most
     ``thrust_max - margin - HOVER_ROOM_SHARE * room`` (``room``: from the min-max split to the
     box's top): ``HEADROOM_SHARE_BELOW`` times the max-min LP's headroom below under that
     upper bound (:func:`ct_pin.model.feasibility.hover_feasibility`, the geometry's payload,
-    every rotor healthy). With the cap that point ends 0.4 mm from its goal.
+    every rotor healthy). With it (1.75 N) that point ends 0.4 mm from its goal at 30 s.
 
-    It applies only where the rotors can idle (every ``thrust_min`` 0): above a physical minimum (``configs/allocation/both_bounds.yaml``,
-    rotors >= 2.3 N) the margin below is what keeps the plan off a bound the plant enforces,
-    and capping it there was measured worse (18 um -> 3.6 mm at 30 s).
+    It applies only where every rotor can idle (``thrust_min`` 0). Above a physical minimum
+    the margin below is what keeps the plan off a bound the plant enforces: capped the same
+    way, ``configs/allocation/lower_bound.yaml`` (rotors >= 2.3 N) ended 8.9 cm off instead of
+    8 um, and ``both_bounds.yaml`` no longer reached 2 cm in 20 s.
 
     Returns:
         The cap (N), or None when none applies: a rotor minimum above 0, the hover infeasible,
