@@ -178,7 +178,7 @@ def test_the_qp_box_holds_a_binding_hover_with_room_above(tmp_path: Path) -> Non
     the level hover with almost no room, and the run's first demand (a 4 % climb and 1.08 N
     toward the goal on each axis) is out of reach for the hard QP (daqp: infeasible); the
     QP's own box (margin below capped) holds it exactly, and holds a hover split that keeps
-    half the room to the box's top."""
+    ``HOVER_ROOM_SHARE`` of the room to the box's top free."""
     qpsolvers = pytest.importorskip("qpsolvers")
     geo = _plate(tmp_path, 1.8, (0.2318 * 0.3 / 0.3606, 0.2318 * 0.2 / 0.3606))
     hi, drag, allowance = 5.0, 0.016, 6.5  # allowance: the envelope's gain-scaled drones (N)
@@ -204,7 +204,7 @@ def test_the_qp_box_holds_a_binding_hover_with_room_above(tmp_path: Path) -> Non
     assert res.status == "ok"
     assert res.rotor_thrusts.min() >= capped - 1e-6
     assert res.rotor_thrusts.max() <= hi - above + 1e-6
-    # a hover split below the box's top by half the room lies above the capped margin
+    # a hover split that keeps that share of the room free lies above the capped margin
     room = hi - hover.min_max_thrust - above
     split = hover_feasibility(geo, 0.0, hi - above - HOVER_ROOM_SHARE * room, drag)
     assert split.feasible and split.max_min_thrust * HEADROOM_SHARE_BELOW >= capped - 1e-9

@@ -347,8 +347,12 @@ class AllocationResult:
 HEADROOM_SHARE_ABOVE = 1.0 / 3.0
 HEADROOM_SHARE_BELOW = 0.95
 #: The share of the room between the min-max split and the box's top that a hover split inside
-#: the QP's box keeps free above it (:func:`hover_margin_below`).
-HOVER_ROOM_SHARE = 0.5
+#: the QP's box keeps free above it (:func:`hover_margin_below`). Measured on the allocation
+#: envelope (odd-symmetric rules, qp, 30 s): 0 (the box just holds the hover) left the
+#: rectangle at 1.8 kg, CG 0.23 m, leaving the tracking envelope at 7.7 s; 0.5 flew it but the
+#: triangle at 2.1 kg, CG 0.061 m, then left the envelope at 9.3 s (uncapped: 2.7 cm off);
+#: 0.25 flies both (0.26 mm, 8.7 mm).
+HOVER_ROOM_SHARE = 0.25
 
 
 def derived_margin(
@@ -404,12 +408,13 @@ def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> 
     ``thrust_max - margin - HOVER_ROOM_SHARE * room`` (``room``: from the min-max split to the
     box's top): ``HEADROOM_SHARE_BELOW`` times the max-min LP's headroom below under that
     upper bound (:func:`ct_pin.model.feasibility.hover_feasibility`, the geometry's payload,
-    every rotor healthy). With it (1.75 N) that point ends 0.4 mm from its goal at 30 s.
+    every rotor healthy). With it (2.06 N) that point ends 0.26 mm from its goal at 30 s.
 
     It applies only where every rotor can idle (``thrust_min`` 0). Above a physical minimum
     the margin below is what keeps the plan off a bound the plant enforces: capped the same
-    way, ``configs/allocation/lower_bound.yaml`` (rotors >= 2.3 N) ended 8.9 cm off instead of
-    8 um, and ``both_bounds.yaml`` no longer reached 2 cm in 20 s.
+    way, ``configs/allocation/both_bounds.yaml`` (rotors in [2.3, 6] N) ended 3.6 mm off
+    instead of 18 um, and with a room share of 0.5 ``lower_bound.yaml`` (rotors >= 2.3 N)
+    ended 8.9 cm off instead of 8 um.
 
     Returns:
         The cap (N), or None when none applies: a rotor minimum above 0, the hover infeasible,
