@@ -30,13 +30,14 @@ from __future__ import annotations
 import abc
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from ct_pin.errors import AllocationError
 from ct_pin.jit import njit
+from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
 from ct_pin.model.mixer import rotor_thrust_bounds, rotor_wrench_matrix
@@ -52,6 +53,7 @@ __all__ = [
     "ALLOCATORS",
     "HEADROOM_SHARE_ABOVE",
     "HEADROOM_SHARE_BELOW",
+    "HOVER_ROOM_SHARE",
     "STATUSES",
     "STRUCTURED",
     "AllocationLimits",
@@ -63,7 +65,9 @@ __all__ = [
     "available_qp_solvers",
     "build_allocation_qp",
     "derived_margin",
+    "hover_margin_below",
     "implied_thrust_map",
+    "limits_holding_hover",
     "make_allocator",
     "pinv_allocate",
     "pinv_up_allocate",
@@ -342,6 +346,13 @@ class AllocationResult:
 #: (:func:`derived_margin`).
 HEADROOM_SHARE_ABOVE = 1.0 / 3.0
 HEADROOM_SHARE_BELOW = 0.95
+#: The share of the room between the min-max split and the box's top that a hover split inside
+#: the QP's box keeps free above it (:func:`hover_margin_below`). Measured on the allocation
+#: envelope (odd-symmetric rules, qp, 30 s): 0 (the box just holds the hover) left the
+#: rectangle at 1.8 kg, CG 0.23 m, leaving the tracking envelope at 7.7 s; 0.5 flew it but the
+#: triangle at 2.1 kg, CG 0.061 m, then left the envelope at 9.3 s (uncapped: 2.7 cm off);
+#: 0.25 flies both (0.26 mm, 8.7 mm).
+HOVER_ROOM_SHARE = 0.25
 
 
 def derived_margin(
@@ -379,6 +390,64 @@ def derived_margin(
     share_below = HEADROOM_SHARE_BELOW if shared_bounds else 1.0 - HEADROOM_SHARE_ABOVE
     below = min(allowance, share_below * headroom_below)
     return float(max(0.0, above)), float(max(0.0, below))
+
+
+def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> float | None:
+    """A cap on the margin below (N) so that the QP's thrust box holds a hover with room above.
+
+    :func:`derived_margin` takes each side's margin from its own LP (the min-max split for the
+    margin above, the max-min split for the one below), but the box both leave, ``[thrust_min
+    + margin_below, thrust_max - margin]``, may hold the level hover with no room to spare: a
+    heavy, offset payload needs its far drones' rotors low for the near drone's to stay below
+    the top. Measured on the rectangle (1.8 kg, CG 0.23 m, rotors [0, 5] N): margins 0.28 /
+    2.43 N leave a box whose best hover split needs 4.717 of its 4.722 N top, so the first
+    demand (a climb and a lateral force) is ``best_effort``, 0.12 N m of moment short, with the
+    far drone's rotors on the lower bound and the near drone's on the upper; the drones'
+    feedback then pins rotors and the payload leaves the tracking envelope at 5.8 s. The cap
+    is the margin below that leaves a hover split inside the box with every rotor at most
+    ``thrust_max - margin - HOVER_ROOM_SHARE * room`` (``room``: from the min-max split to the
+    box's top): ``HEADROOM_SHARE_BELOW`` times the max-min LP's headroom below under that
+    upper bound (:func:`ct_pin.model.feasibility.hover_feasibility`, the geometry's payload,
+    every rotor healthy). With it (2.06 N) that point ends 0.26 mm from its goal at 30 s.
+
+    It applies only where every rotor can idle (``thrust_min`` 0). Above a physical minimum
+    the margin below is what keeps the plan off a bound the plant enforces: capped the same
+    way, ``configs/allocation/both_bounds.yaml`` (rotors in [2.3, 6] N) ended 3.6 mm off
+    instead of 18 um, and with a room share of 0.5 ``lower_bound.yaml`` (rotors >= 2.3 N)
+    ended 8.9 cm off instead of 8 um.
+
+    Returns:
+        The cap (N), or None when none applies: a rotor minimum above 0, the hover infeasible,
+        or no room above the min-max split under the margin above.
+    """
+    bounds = limits.rotor_bounds(geometry.n)  # (2, n, 4) each rotor's own [min; max]
+    if np.any(bounds[0] > 0.0):
+        return None  # a physical minimum: the margin below keeps the plan off it (see above)
+    drag = limits.drag_coefficient
+    hover = hover_feasibility(geometry, bounds[0], bounds[1], drag)
+    if not hover.feasible:
+        return None
+    # room between the min-max split and the box's top, common to every rotor (N)
+    room = hover.thrust_max - hover.min_max_thrust - limits.margin
+    if not room > 0.0:
+        return None
+    top = bounds[1] - limits.margin - HOVER_ROOM_SHARE * room
+    held = hover_feasibility(geometry, bounds[0], top, drag)
+    if not held.feasible:  # pragma: no cover - top lies above the min-max split
+        return None
+    return float(max(0.0, HEADROOM_SHARE_BELOW * (held.max_min_thrust - held.thrust_min)))
+
+
+def limits_holding_hover(geometry: AssemblyGeometry, limits: AllocationLimits) -> AllocationLimits:
+    """``limits`` with the margin below lowered to :func:`hover_margin_below` where that is lower.
+
+    What :class:`QpAllocator` plans with: its thrust box then holds the level hover of the
+    geometry's payload, with room above, whatever the margins were (derived or fixed).
+    """
+    cap = hover_margin_below(geometry, limits)
+    if cap is None or not limits.lower_margin > cap:
+        return limits
+    return replace(limits, margin_below=cap)
 
 
 def available_qp_solvers() -> list[str]:
@@ -1019,6 +1088,9 @@ class QpAllocator(Allocator):
         if limits.solver not in ("osqp", "daqp", STRUCTURED):
             _check_solver(limits.solver)
         self._kernel: KernelData | None = None
+        #: what the QP plans with: ``limits`` with its margin below capped so that the box
+        #: holds the level hover (:func:`limits_holding_hover`; the run loop reads this)
+        limits = limits_holding_hover(geometry, limits)
         super().__init__(geometry, limits)
         m = self._model
         self._tilted = bool(m.shift_wpinv.any())
