@@ -380,7 +380,9 @@ class AllocatorConfig:
             thrust_max and above thrust_min (N); null (the default) derives one for each
             side: what the drones' attitude loops can add per rotor, capped at 1/3 of the
             static hover headroom above and 0.95 of it below (docs/allocation.md,
-            "Margin").
+            "Margin"). Where every rotor can idle (thrust_min 0) the qp lowers the margin
+            below, derived or given, so that its box holds the level hover with room above
+            (docs/allocation.md, "A box that holds the hover").
         torque_max: bound on each contact-torque component (N m); 0 means auto (the FL
             torque universe).
         lateral_force_max: bound on body-x/y contact forces (N); 0 means none.
