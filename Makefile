@@ -15,6 +15,9 @@ $(PY):
 $(STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
+	@# byte-compile the sources now, as a wheel's install does (an editable one does not): the
+	@# first run would otherwise spend its first second writing them
+	$(PY) -m compileall -q ct_pin viz
 	@touch $@
 
 run: $(STAMP)
