@@ -155,6 +155,18 @@ def test_exact_broadcasts_and_saturates(rb: FuzzyRuleBase) -> None:
     assert np.isnan(nan[0]) and np.isfinite(nan[1])
 
 
+def test_exact_in_a_batch_equals_each_input_alone(rb: FuzzyRuleBase) -> None:
+    """A batch computes each distinct set of cut levels once and maps it back: every element
+    equals the same input evaluated alone, to the bit, saturated and repeated inputs included
+    (a wrong mapping would hand one input another's output)."""
+    rng = np.random.default_rng(7)
+    u_force = np.concatenate([rng.uniform(-1.3, 1.3, 150), [1.0, 2.0, -1.0, 0.0, 0.0]])
+    u_torque = np.concatenate([rng.uniform(-1.3, 1.3, 150), [1.0, 1.5, -3.0, 0.0, 0.0]])
+    batch = mamdani_exact(rb, u_force, u_torque)
+    alone = [float(mamdani_exact(rb, f, t)) for f, t in zip(u_force, u_torque, strict=True)]
+    assert batch.tolist() == alone
+
+
 def test_single_rule_outputs_are_set_centroids(rb: FuzzyRuleBase) -> None:
     # At the MF peaks exactly one rule fires with strength 1: the output is the centroid of
     # the consequent's set on the output universe (triangle: its peak; shoulder: 1 - 1/6).

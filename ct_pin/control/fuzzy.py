@@ -667,7 +667,8 @@ def mamdani_exact(rb: FuzzyRuleBase, u_force: npt.ArrayLike, u_torque: npt.Array
     its cut level are added). Input memberships are the analytic MFs, which equal
     scikit-fuzzy's interpolated ones whenever its antecedent grid contains the MF breakpoints.
     Measured agreement with scikit-fuzzy 0.5.0: a few 1e-14. Vectorised over the inputs (in
-    blocks); about 7 us per sample for large arrays, about 0.5 ms for one scalar call.
+    blocks), each distinct set of cut levels once: a 401 x 401 surface of Table 1 in about
+    0.7 s (1.4 s before, evaluating all 160 801 samples); about 0.5 ms for one scalar call.
 
     Args:
         rb: the rule base.
@@ -689,10 +690,27 @@ def mamdani_exact(rb: FuzzyRuleBase, u_force: npt.ArrayLike, u_torque: npt.Array
     nan = np.isnan(uf) | np.isnan(ut)
     if nan.any():
         uf, ut = np.where(nan, comp.in_lo, uf), np.where(nan, comp.in_lo, ut)
-    out = np.empty(uf.size)
-    for start in range(0, uf.size, _CHUNK):
+    # The output depends on the inputs only through the output terms' cut levels, and many
+    # inputs share them (where an input's MFs are flat: a 401 x 401 surface of Table 1 has
+    # 41 497 distinct rows of 160 801): each distinct row's centroid is computed once. Each
+    # row's arithmetic is its own, so the result is the same to the bit.
+    if uf.size == 0:
+        return np.empty(shape)
+    all_cuts = np.concatenate(
+        [comp.cuts(uf[k : k + _CHUNK], ut[k : k + _CHUNK]) for k in range(0, uf.size, _CHUNK)]
+    )
+    order = np.lexsort(all_cuts.T)  # equal rows next to one another (np.unique's is slower)
+    ordered = all_cuts[order]
+    first = np.ones(len(ordered), dtype=bool)  # the first of each run of equal rows
+    first[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    cuts = ordered[first]
+    inverse = np.empty(len(ordered), dtype=np.intp)
+    inverse[order] = np.cumsum(first) - 1
+    unique = np.empty(cuts.shape[0])
+    for start in range(0, cuts.shape[0], _CHUNK):
         sl = slice(start, start + _CHUNK)
-        out[sl] = comp.centroid(comp.cuts(uf[sl], ut[sl]))
+        unique[sl] = comp.centroid(cuts[sl])
+    out = unique[inverse]
     out[nan] = np.nan
     return out.reshape(shape)
 
