@@ -45,7 +45,7 @@ from ct_pin.spatial import FloatArray
 
 @functools.lru_cache(maxsize=8)
 def fuzzy_surface(rule_base: FuzzyRuleBase, n_grid: int) -> FuzzySurface:
-    """The precomputed control surface of a rule base (cached: building it takes about 0.5-0.7 s)."""
+    """The precomputed control surface of a rule base (cached: building one: 0.5-0.7 s)."""
     return FuzzySurface(rule_base, n_grid=n_grid)
 
 
