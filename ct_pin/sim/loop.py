@@ -561,13 +561,14 @@ class Simulation:
             "rkmk_stage": (1, float(p.dt), p._ws[0], p._ws[0], p._ws),
         }
 
-    @staticmethod
-    def kernel(name: str) -> Any:
-        """The compiled function of :meth:`_calls` called ``name`` (numba's dispatcher)."""
-        return S.kernel(name)
+    def _signature(self, name: str) -> tuple[Any, ...]:
+        """The argument types (numba's) this scenario calls kernel ``name`` with."""
+        import numba
+
+        return tuple(numba.typeof(x) for x in self._calls()[name])
 
     def compile_plan(self) -> list[tuple[str, tuple[Any, ...]]]:
-        """What this scenario's step calls from Python, by kernel name (:meth:`kernel`).
+        """What this scenario's step calls from Python, by kernel name (``S.kernel``).
 
         Each with its arguments: the whole-step function of the allocation, or the parts
         around a Python allocator or controller; and the divergence check.
@@ -603,12 +604,9 @@ class Simulation:
             meanwhile: other work of the caller's, done while the helper finishes (or at the
                 end when there is none).
         """
-        import numba
 
-        calls = self._calls()
-
-        def compile_one(name: str, args: tuple[Any, ...]) -> None:
-            self.kernel(name).compile(tuple(numba.typeof(x) for x in args))
+        def compile_one(name: str) -> None:
+            S.kernel(name).compile(self._signature(name))
 
         if self.estimation is not None:  # the feedback's own call, not inside the first one
             self.estimation.compile()
@@ -626,7 +624,7 @@ class Simulation:
         helper = self.start_compile_helper(helper_part) if helper_part else None
         try:
             for name in own_parts:
-                compile_one(name, calls[name])
+                compile_one(name)
             if meanwhile is not None:
                 meanwhile()
             if helper is not None:
@@ -636,18 +634,16 @@ class Simulation:
         finally:
             if helper is not None:
                 helper.close()
-        for name, args in plan:
-            compile_one(name, args)
+        for name, _ in plan:
+            compile_one(name)
 
     def _cached(self, name: str) -> bool:
         """Whether kernel ``name``, for this scenario's argument types, needs no compile.
 
         Either this process has it or numba's on-disk cache does.
         """
-        import numba
-
-        sig = tuple(numba.typeof(x) for x in self._calls()[name])
-        fn = self.kernel(name)
+        sig = self._signature(name)
+        fn = S.kernel(name)
         if sig in fn.overloads:
             return True
         try:  # numba's own lookup (what compile() tries first); private, hence the guard
@@ -662,7 +658,7 @@ class Simulation:
         return cold_start_aids() and not self._cached(name)
 
     def start_compile_helper(self, names: list[str]) -> jit.CompileHelper | None:
-        """Start a process compiling kernels ``names`` (:meth:`kernel`) into numba's cache.
+        """Start a process compiling kernels ``names`` (``S.kernel``) into numba's cache.
 
         Only where it can save time (:func:`compile_helper_wanted`: the quick tier, two or
         more cores) and when some of them is neither in this process nor in numba's
@@ -672,11 +668,8 @@ class Simulation:
             return None
         if all(map(self._cached, names)):
             return None
-        import numba
-
-        calls = self._calls()
         # the argument types only: the helper then builds no simulation of its own
-        jobs = [(name, tuple(numba.typeof(x) for x in calls[name])) for name in names]
+        jobs = [(name, self._signature(name)) for name in names]
         return jit.CompileHelper("ct_pin.sim.precompile", jobs)
 
     def _compile_split(self, plan: list[str]) -> tuple[list[str], list[str]]:
