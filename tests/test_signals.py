@@ -97,6 +97,55 @@ def _assert_clean_stderr(cli: Cli) -> None:
     assert len(cli.error_lines()) <= 1, text
 
 
+_FRAGILE = """
+import importlib, os, signal, sys
+cli = importlib.import_module("ct_pin.cli.main")  # ct_pin.cli.main is also the function
+
+class Fragile:  # llvmlite's OutputString: __del__ reads a field __init__ sets last
+    def __init__(self, stop):
+        if stop:
+            os.kill(os.getpid(), signal.SIGTERM)  # lands here, before the field is set
+            for _ in range(10**7):  # the handler runs at the next bytecode
+                pass
+        self._ptr = None
+
+    def __del__(self):
+        self._ptr
+
+def fake_main(argv):
+    if sys.argv[1] == "stop":
+        Fragile(stop=True)
+    f = Fragile(stop=False)
+    del f._ptr
+    del f  # a failing finalizer with no stop: reported as usual
+    return 0
+
+cli._main = fake_main
+sys.exit(cli.main())
+"""
+
+
+@pytest.mark.parametrize("stop", [True, False], ids=["SIGTERM in a constructor", "no signal"])
+def test_a_signal_inside_a_library_constructor_is_one_line(tmp_path: Path, stop: bool) -> None:
+    """CI caught SIGTERM landing in llvmlite's ``OutputString.__init__`` while numba compiled:
+    the half-built object's ``__del__`` failed and Python printed "Exception ignored" with a
+    traceback under "ct-pin: terminated". After a stop that is quiet; before one it is not."""
+    script = tmp_path / "fragile.py"
+    script.write_text(_FRAGILE)
+    proc = subprocess.run(
+        [sys.executable, str(script), "stop" if stop else "go"],
+        capture_output=True,
+        text=True,
+        timeout=WAIT_BUDGET_S,
+    )
+    if stop:
+        assert proc.returncode == EXIT_OF[signal.SIGTERM], proc.stderr
+        assert proc.stderr.strip() == "ct-pin: terminated", proc.stderr
+    else:
+        assert proc.returncode == 0, proc.stderr
+        assert "Exception ignored" in proc.stderr and "AttributeError" in proc.stderr
+
+
 # ---------------------------------------------------------------------------- a run
 def _staged(parent: Path, name: str) -> Callable[[], bool]:
     return lambda: any(parent.glob(f".{name}.part-*")) or (parent / name).is_dir()

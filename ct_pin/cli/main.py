@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import gc
 import os
 import signal
 import sys
@@ -388,11 +389,16 @@ def _redeliver_later(signum: int) -> None:
     threading.Timer(0.05, os.kill, (os.getpid(), signum)).start()
 
 
+#: Set once a stop signal's exception has been raised; see :func:`_unraisable`.
+_STOPPING = threading.Event()
+
+
 def _terminate(signum: int, frame: FrameType | None) -> None:
     """SIGTERM handler: stop like Ctrl-C does (results are written, exit status 143)."""
     if _in_finalizer(frame):
         _redeliver_later(signum)
         return
+    _STOPPING.set()
     raise Terminated
 
 
@@ -401,7 +407,29 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
     if _in_finalizer(frame):
         _redeliver_later(signum)
         return
+    _STOPPING.set()
     raise KeyboardInterrupt
+
+
+def _unraisable_hook(
+    previous: Callable[[Any], object],
+) -> Callable[[Any], object]:
+    """``sys.unraisablehook`` that is silent once a stop signal has been raised.
+
+    The signal's exception can land inside a library's constructor (llvmlite's
+    ``OutputString.__init__`` while numba compiles, for one) before the object has the fields
+    its ``__del__`` reads; that finalizer then fails when the object is collected, and Python
+    would print "Exception ignored in ..." with a traceback under the one-line "ct-pin:
+    terminated". Such a failure is a consequence of the stop, not news; before a stop every
+    unraisable exception is reported as usual.
+    """
+
+    def hook(unraisable: Any) -> object:
+        if _STOPPING.is_set():
+            return None
+        return previous(unraisable)
+
+    return hook
 
 
 def _one_line(exc: BaseException) -> str:
@@ -411,9 +439,12 @@ def _one_line(exc: BaseException) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (:data:`~ct_pin.errors.EXIT_STATUS_TEXT`)."""
     previous = previous_int = None
+    previous_hook = sys.unraisablehook
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
         previous_int = signal.signal(signal.SIGINT, _interrupt)
+        _STOPPING.clear()
+        sys.unraisablehook = _unraisable_hook(previous_hook)
     try:
         return _main(argv)
     except Terminated:
@@ -430,6 +461,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ct-pin: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     finally:
+        if _STOPPING.is_set():  # half-built objects in reference cycles: finalized now, quietly
+            gc.collect()
+        sys.unraisablehook = previous_hook
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
         if previous_int is not None:
