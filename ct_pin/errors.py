@@ -5,8 +5,9 @@ one-line message and the error's :attr:`~CtPinError.exit_status` (2, bad input, 
 class says otherwise). Input errors also subclass :class:`ValueError` so that library users can
 catch them the usual way.
 
-Also here: the command line's exit statuses (``docs/reliability.md``) and :class:`Terminated`,
-the exception SIGTERM raises in the command line (like ``KeyboardInterrupt`` for Ctrl-C).
+Also here: the command line's exit statuses (``docs/reliability.md``), :class:`Terminated`,
+the exception SIGTERM raises in the command line (like ``KeyboardInterrupt`` for Ctrl-C), and
+the record of a stop signal the command line's handlers raised (:func:`note_stop`).
 """
 
 from __future__ import annotations
@@ -151,3 +152,29 @@ class Terminated(KeyboardInterrupt):
     Not a :class:`CtPinError`: like ``KeyboardInterrupt`` it is a request to stop, and code that
     catches ``KeyboardInterrupt`` to save its results handles it the same way.
     """
+
+
+# ---------------------------------------------------------------------------- stop signals
+_STOP: list[type[KeyboardInterrupt]] = []
+
+
+def note_stop(kind: type[KeyboardInterrupt]) -> None:
+    """Record that a stop signal's exception is being raised (the command line's handlers).
+
+    The exception can be lost: raised inside a ctypes callback (llvmlite's object-code hook
+    while numba compiles), it is printed and swallowed, and the library fails later for want
+    of what the callback would have stored. :func:`stop_noted` lets a run still stop, as
+    interrupted or terminated, and not report that failure as its own.
+    """
+    if kind not in _STOP:
+        _STOP.append(kind)
+
+
+def stop_noted() -> type[KeyboardInterrupt] | None:
+    """The first stop signal's exception class noted since :func:`clear_stop`, or None."""
+    return _STOP[0] if _STOP else None
+
+
+def clear_stop() -> None:
+    """Forget the stop signals noted (the command line, at the start of a command)."""
+    _STOP.clear()

@@ -146,6 +146,68 @@ def test_a_signal_inside_a_library_constructor_is_one_line(tmp_path: Path, stop:
         assert "Exception ignored" in proc.stderr and "AttributeError" in proc.stderr
 
 
+_IN_LIBRARY = """
+import ctypes, importlib, os, signal, sys
+cli = importlib.import_module("ct_pin.cli.main")
+from ct_pin.sim.loop import Simulation
+
+def ctrl_c_here():
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(10**7):  # the handler runs at the next bytecode
+        pass
+
+where, then, out, config = sys.argv[1:]
+if where == "exec":  # numba runs generated source through exec(); no other exec after it
+    cli._main = lambda argv: exec("ctrl_c_here()", {"ctrl_c_here": ctrl_c_here})
+    sys.exit(cli.main([]))
+callback = ctypes.CFUNCTYPE(None)(ctrl_c_here)  # llvmlite's object-code hook: a ctypes
+# callback, which swallows the exception
+
+
+def compile_(self, meanwhile=None):
+    callback()
+    if then == "fails":  # numba's cache, lacking what the hook stores
+        raise RuntimeError("no compiled object yet for <Library '_s'>")
+
+
+Simulation.compile = compile_
+sys.exit(cli.main(["run", config, "--out", out, "--no-plots", "--set", "duration=0.05"]))
+"""
+
+
+@pytest.mark.parametrize(
+    ("where", "then"),
+    [("exec", "-"), ("callback", "fails"), ("callback", "goes on")],
+    ids=["in exec()", "in a ctypes callback, then the library fails", "in a ctypes callback"],
+)
+def test_ctrl_c_inside_compiler_machinery_stops_the_run_as_interrupted(
+    tmp_path: Path, where: str, then: str
+) -> None:
+    """Two ways CI-like stress (Ctrl-C at random moments of a cold compile) went wrong.
+
+    In ``exec()``, CPython 3.11 remembers the KeyboardInterrupt as unhandled although the
+    command line caught it, and the process died by SIGINT (-2) instead of exiting 130 (unless
+    a later ``exec()`` happened to reset the flag). In a ctypes callback
+    (llvmlite's object-code hook) the exception is swallowed; numba then failed with "no compiled
+    object yet" and the run reported that error (exit 1) and not the interrupt.
+    """
+    (tmp_path / "in_library.py").write_text(_IN_LIBRARY)
+    out = tmp_path / "r"
+    proc = subprocess.run(  # with -m, as `python -m ct_pin` runs: a script's sys.exit would
+        [sys.executable, "-m", "in_library", where, then, str(out), TUNED],  # not show it
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=WAIT_BUDGET_S,
+        env=dict(os.environ, PYTHONWARNINGS="ignore::RuntimeWarning"),
+    )
+    assert proc.returncode == EXIT_OF[signal.SIGINT], proc.stderr
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr, proc.stderr
+    if where == "callback":
+        _, summary = check_complete(out)
+        assert summary["exit_status"] == "interrupted"
+
+
 # ---------------------------------------------------------------------------- a run
 def _staged(parent: Path, name: str) -> Callable[[], bool]:
     return lambda: any(parent.glob(f".{name}.part-*")) or (parent / name).is_dir()

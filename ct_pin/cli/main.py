@@ -28,7 +28,10 @@ from ct_pin.errors import (
     EXIT_TERMINATED,
     CtPinError,
     Terminated,
+    clear_stop,
+    note_stop,
     run_exit_status,
+    stop_noted,
 )
 
 
@@ -389,16 +392,12 @@ def _redeliver_later(signum: int) -> None:
     threading.Timer(0.05, os.kill, (os.getpid(), signum)).start()
 
 
-#: Set once a stop signal's exception has been raised; see :func:`_unraisable`.
-_STOPPING = threading.Event()
-
-
 def _terminate(signum: int, frame: FrameType | None) -> None:
     """SIGTERM handler: stop like Ctrl-C does (results are written, exit status 143)."""
     if _in_finalizer(frame):
         _redeliver_later(signum)
         return
-    _STOPPING.set()
+    note_stop(Terminated)
     raise Terminated
 
 
@@ -407,7 +406,7 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
     if _in_finalizer(frame):
         _redeliver_later(signum)
         return
-    _STOPPING.set()
+    note_stop(KeyboardInterrupt)
     raise KeyboardInterrupt
 
 
@@ -420,16 +419,35 @@ def _unraisable_hook(
     ``OutputString.__init__`` while numba compiles, for one) before the object has the fields
     its ``__del__`` reads; that finalizer then fails when the object is collected, and Python
     would print "Exception ignored in ..." with a traceback under the one-line "ct-pin:
-    terminated". Such a failure is a consequence of the stop, not news; before a stop every
-    unraisable exception is reported as usual.
+    terminated". Such a failure is a consequence of the stop, not news, and so is the stop's
+    own exception when a ctypes callback swallows it ("Exception ignored on calling ctypes
+    callback function"; the run still stops: :func:`~ct_pin.errors.note_stop`). Before a stop
+    every unraisable exception is reported as usual.
     """
 
     def hook(unraisable: Any) -> object:
-        if _STOPPING.is_set():
+        if stop_noted() is not None:
             return None
         return previous(unraisable)
 
     return hook
+
+
+def _forget_caught_keyboard_interrupt() -> None:
+    """Clear CPython's "unhandled KeyboardInterrupt" flag (a no-op where it does not exist).
+
+    CPython 3.11 sets it when a ``KeyboardInterrupt`` leaves code that ``exec()`` runs from a
+    string (numba compiles through such code), even when the exception is caught further up;
+    at exit the interpreter then kills itself with SIGINT instead of exiting with
+    :func:`main`'s status (a parent process sees -2, not 130). :func:`main` has handled every
+    interrupt by the time it returns.
+    """
+    try:
+        import ctypes
+
+        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
+    except (AttributeError, ImportError, OSError, ValueError):  # not CPython, or no such flag
+        pass
 
 
 def _one_line(exc: BaseException) -> str:
@@ -443,7 +461,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
         previous_int = signal.signal(signal.SIGINT, _interrupt)
-        _STOPPING.clear()
+        clear_stop()
         sys.unraisablehook = _unraisable_hook(previous_hook)
     try:
         return _main(argv)
@@ -461,8 +479,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ct-pin: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     finally:
-        if _STOPPING.is_set():  # half-built objects in reference cycles: finalized now, quietly
-            gc.collect()
+        if stop_noted() is not None:  # half-built objects in reference cycles: finalized now,
+            gc.collect()  # quietly
+            _forget_caught_keyboard_interrupt()
         sys.unraisablehook = previous_hook
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

@@ -31,6 +31,7 @@ from ct_pin.errors import (
     RunFailedError,
     SimulationError,
     Terminated,
+    stop_noted,
 )
 from ct_pin.io import (
     RunDirectory,
@@ -484,13 +485,22 @@ def _fly(
 
         with compiling:  # before the clock starts: reported apart (compile_time_s); the LP
             sim.compile(meanwhile=report_feasibility)  # while a compile helper finishes
+        lost = stop_noted()
+        if lost is not None:  # a stop signal whose exception a library's callback swallowed
+            raise lost
         wall0 = time.perf_counter()
         status = _loop(sim, steps, decim, log, on_step, bar)
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM in the command line
         status = ExitStatus.TERMINATED if isinstance(exc, Terminated) else ExitStatus.INTERRUPTED
     except Exception as exc:  # a bug or a numerical failure: save what we have, then re-raise
-        status = ExitStatus.ERROR
-        crash = exc
+        lost = stop_noted()
+        if lost is not None:  # a stop's exception lost in a callback, and the library then
+            # failed for want of what the callback would have stored (numba: "no compiled
+            # object yet"): the stop is what happened
+            status = ExitStatus.TERMINATED if lost is Terminated else ExitStatus.INTERRUPTED
+        else:
+            status = ExitStatus.ERROR
+            crash = exc
     finally:
         if bar is not None:
             bar.close()
