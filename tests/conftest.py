@@ -10,7 +10,17 @@ import pytest
 os.environ.setdefault("CT_PIN_JIT", "quick")
 os.environ.setdefault("CT_PIN_COMPILE_HELPER", "0")  # one test turns it on (test_jit_tiers)
 
+from hypothesis import settings
+
 from ct_pin.model.urdf import AssemblyModel
+
+# Property tests draw the same examples on every run (CI caught a new counterexample on one run
+# and not the next): a failure is reproducible, and the suite's verdict is the code's, not the
+# draw's. HYPOTHESIS_PROFILE=explore draws new examples, to search for counterexamples on
+# purpose; add what it finds as an @example.
+settings.register_profile("ct-pin", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ct-pin"))
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_URDF = ROOT / "urdf" / "paper_triangle.urdf"

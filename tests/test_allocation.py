@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 import qpsolvers
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from ct_pin.control.allocation import (
@@ -158,11 +158,15 @@ def implied_thrusts(geometry: AssemblyGeometry, R: np.ndarray, wrenches_world: n
 def assert_bounds(
     result: AllocationResult, limits: AllocationLimits, eff: np.ndarray | None = None
 ) -> None:
-    """Thrusts inside the margin box, to the tolerance the allocator accepts from a solver."""
+    """Thrusts inside the margin box, to the tolerance the allocator accepts from a solver.
+
+    ``limits``: the box the allocator planned with (a :class:`QpAllocator`'s ``limits``, whose
+    margin below may be capped so that the box holds the hover: ``limits_holding_hover``).
+    """
     tol = BOUND_TOL * (limits.thrust_max - limits.thrust_min)
     e = np.ones_like(result.rotor_thrusts) if eff is None else eff
     t = result.rotor_thrusts
-    assert np.all(t >= e * (limits.thrust_min + limits.margin) - tol), t
+    assert np.all(t >= e * (limits.thrust_min + limits.lower_margin) - tol), t
     assert np.all(t <= e * (limits.thrust_max - limits.margin) + tol), t
 
 
@@ -335,9 +339,10 @@ def test_heavy_offset_pinv_saturates_qp_respects_bounds() -> None:
         assert t.max() > lim.thrust_max or t.min() < lim.thrust_min
         assert r_pinv.status == "saturated" and not r_pinv.feasible
         assert r_pinv.active_bounds.any()
-        r_qp = QpAllocator(geometry, lim).allocate(R, F_o)
+        qp = QpAllocator(geometry, lim)
+        r_qp = qp.allocate(R, F_o)
         assert r_qp.status == "ok", r_qp.detail
-        assert_bounds(r_qp, lim)
+        assert_bounds(r_qp, qp.limits)
         # exact, not merely close: a slack-only QP would leave ~1e-5 here
         np.testing.assert_allclose(object_wrench(geometry, R, r_qp), F_o, atol=1e-9)
         # active_bounds reports exactly the rotors sitting on the margin box
@@ -388,10 +393,11 @@ def test_infeasible_demand_is_best_effort_with_the_leftover_reported() -> None:
     hi = lim.thrust_max - lim.margin
     reachable = 16 * hi - 4 * 1.0 * G  # all rotors at the top of the box, minus drone weights
     F_o = np.array([0, 0, 2 * reachable, 0, 0, 0])
-    res = QpAllocator(geometry, lim).allocate(np.eye(3), F_o)
+    qp = QpAllocator(geometry, lim)
+    res = qp.allocate(np.eye(3), F_o)
     assert res.status == "best_effort" and not res.feasible
     assert np.all(np.isfinite(res.wrenches_world))
-    assert_bounds(res, lim)
+    assert_bounds(res, qp.limits)
     np.testing.assert_array_equal(res.active_bounds, 1)
     allocated = object_wrench(geometry, np.eye(3), res)
     np.testing.assert_allclose(allocated + res.unallocated_world, F_o, atol=1e-9)
@@ -451,7 +457,7 @@ def test_every_installed_solver_agrees_on_wrench_and_objective(solver: str) -> N
         np.testing.assert_allclose(
             object_wrench(geometry, R, res), object_wrench(geometry, R, ref), atol=tol
         )
-        assert_bounds(res, lim)
+        assert_bounds(res, qp_solver.limits)
         assert np.all(np.abs(res.wrenches_world.reshape(-1, 3)[1::2] @ R) <= 0.6 + 1e-5)
     assert statuses == {"ok", "best_effort"}
 
@@ -469,7 +475,7 @@ def test_torque_and_lateral_bounds_hold() -> None:
         F_body = (res.wrenches_world.reshape(-1, 3) @ R).reshape(-1, 6)
         assert np.all(np.abs(F_body[:, 3:]) <= 0.4 + 1e-6)
         assert np.all(np.abs(F_body[:, :2]) <= 0.5 + 1e-6)
-        assert_bounds(res, lim)
+        assert_bounds(res, alloc.limits)
         r_pinv = PinvAllocator(geometry, lim).allocate(R, wrench)
         assert r_pinv.status == "saturated"
 
@@ -490,7 +496,7 @@ def test_drone_health_zero_rotor_gets_zero_thrust() -> None:
     assert abs(res.rotor_thrusts[1, 2]) < 1e-6
     assert res.active_bounds[1, 2] == -1
     assert res.rotor_thrusts[0, 0] <= 0.5 * (lim.thrust_max - lim.margin) + 1e-6
-    assert_bounds(res, lim, eff)
+    assert_bounds(res, qp.limits, eff)
     np.testing.assert_allclose(object_wrench(geometry, R, res), F_o, atol=1e-6)
     # the fresh problem carries the same bounds
     problem = build_allocation_qp(geometry, lim, R, F_o, effectiveness=eff)
@@ -616,6 +622,9 @@ def test_unknown_solver_lists_installed_ones() -> None:
     lateral=st.one_of(st.none(), st.floats(0.5, 3.0)),
     scale=st.floats(0.0, 3.0),
 )
+# CI's counterexample: the QP's box held the hover with its margin below capped (0.044 N of
+# 0.05 N), and this test checked the requested box
+@example(seed=483722, n=4, factor=1.3, torque_max=None, lateral=None, scale=0.0)
 def test_random_geometries_finite_and_bounded(
     seed: int, n: int, factor: float, torque_max: float | None, lateral: float | None, scale: float
 ) -> None:
@@ -628,6 +637,8 @@ def test_random_geometries_finite_and_bounded(
         lateral_force_max=lateral,
     )
     pinv, qp = PinvAllocator(geometry, lim), QpAllocator(geometry, lim)
+    # the box the QP plans with: the requested one, its margin below lowered at most
+    assert qp.limits.margin == lim.margin and qp.limits.lower_margin <= lim.lower_margin
     for _ in range(3):
         R = random_rotation(rng, 0.5)
         F_o = np.array([0, 0, geometry.payload_mass * G, 0, 0, 0])
@@ -640,7 +651,7 @@ def test_random_geometries_finite_and_bounded(
         for arr in (res.wrenches_world, res.unallocated_world, res.rotor_thrusts):
             assert np.all(np.isfinite(arr))
         assert res.status in ("ok", "best_effort"), res.detail
-        assert_bounds(res, lim)
+        assert_bounds(res, qp.limits)
         F_body = (res.wrenches_world.reshape(-1, 3) @ R).reshape(-1, 6)
         if torque_max is not None:
             assert np.all(np.abs(F_body[:, 3:]) <= torque_max * (1 + 1e-12))
