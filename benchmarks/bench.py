@@ -13,6 +13,10 @@ Measures, for each number of drones n:
   sensor from t = 0.1 s), ``qp`` (each QP solver) with no bound active, ``qp`` on a heavy
   payload in a narrow thrust box, whose bounds are active (the share of steps is reported),
   and the two plug-in examples (a Python allocator, a Python per-drone controller);
+- **paired**: the structured QP with bounds active against pinv, stepped in alternating
+  rounds of whole flights in this process, each timed by the thread's CPU time; the median of
+  the rounds' ratios (``--paired-rounds``), the ratio issue 14's 1.3x target is read from
+  (one-off cells of the table above swing by tens of per cent on a shared machine);
 - a breakdown of one step into its calls from Python, and the FL paths;
 - peak memory (tracemalloc of a short run; resident set of the 600 s paper run in a subprocess);
 - the live meshcat viewer's cost at its default rate (if ``ct_pin.viz.live`` is available).
@@ -180,6 +184,50 @@ def full_us(sc: Scenario, repeat_below_s: float = 0.0) -> tuple[float, dict[str,
     return float(np.median(times)), s
 
 
+def _flight_cpu_us(sc: Scenario) -> tuple[float, int, int]:
+    """One flight of ``sc`` stepped from Python: CPU us per step (this thread), steps, and
+    steps whose allocation had a rotor bound active (its kernels compiled beforehand)."""
+    from ct_pin.sim.layout import Stat
+
+    sim = Simulation(sc)
+    sim.compile()
+    steps = round(sc.duration * sc.rates.control_hz)
+    done = 0
+    t0 = time.thread_time()
+    for _ in range(steps):
+        done += 1
+        if sim.step():
+            break
+    us = (time.thread_time() - t0) / done * 1e6
+    return us, done, int(sim.stats[Stat.BOUND_STEPS])
+
+
+def paired_ratio(base: Scenario, other: Scenario, rounds: int) -> dict[str, Any]:
+    """``other``'s cost per step over ``base``'s, from ``rounds`` alternating pairs of flights.
+
+    Each round flies both (order alternating), so a slow minute of a shared machine falls on
+    both sides of most ratios; the median of the per-round ratios is the figure.
+    """
+    ratios, us_base, us_other, bound_share = [], [], [], []
+    for k in range(rounds):
+        pair = (base, other) if k % 2 == 0 else (other, base)
+        res = {id(sc): _flight_cpu_us(sc) for sc in pair}
+        (b, _, _), (o, steps, bound) = res[id(base)], res[id(other)]
+        ratios.append(o / b)
+        us_base.append(b)
+        us_other.append(o)
+        bound_share.append(bound / steps)
+    return {
+        "median": float(np.median(ratios)),
+        "min": float(min(ratios)),
+        "max": float(max(ratios)),
+        "rounds": rounds,
+        "base_us_median": float(np.median(us_base)),
+        "other_us_median": float(np.median(us_other)),
+        "bound_active_share": float(np.median(bound_share)),
+    }
+
+
 def fl_paths_us(n: int) -> dict[str, float]:
     """Time (us) to evaluate the FL for n drones (2n input pairs) on each path."""
     from ct_pin.control.drone import fuzzy_surface
@@ -345,6 +393,10 @@ def main(argv: list[str] | None = None) -> int:
         "--cold-repeats", type=int, default=3,
         help="cold runs of each command, each from an empty cache (the median is reported)",
     )  # fmt: skip
+    ap.add_argument(
+        "--paired-rounds", type=int, default=9,
+        help="alternating pinv / qp-with-bounds flights for the paired ratio (0: skip)",
+    )  # fmt: skip
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
@@ -409,6 +461,10 @@ def main(argv: list[str] | None = None) -> int:
                     "allocation_us_mean": summary["allocation_time_s"]["mean"] * 1e6,
                 }
             row["active_bounds_fraction_qp"] = _active_fraction(cases["qp daqp, bounds active"])
+            if "structured" in solvers and args.paired_rounds > 0:
+                row["paired_qp_bounds_over_pinv"] = paired_ratio(
+                    sc_pinv, cases["qp structured, bounds active"], args.paired_rounds
+                )
             row["breakdown_us"] = breakdown_us(sc_pinv, int(seconds * 500))
             row["fl_us"] = fl_paths_us(n)
             results["sizes"][str(n)] = row
@@ -417,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
                     {
                         k: (v["us_per_step"] if isinstance(v, dict) and "us_per_step" in v else v)
                         for k, v in row.items()
-                        if k not in ("breakdown_us", "fl_us")
+                        if k not in ("breakdown_us", "fl_us", "paired_qp_bounds_over_pinv")
                     }
                 ),
                 flush=True,
@@ -514,6 +570,23 @@ def markdown(r: dict[str, Any]) -> str:
             + " | ".join(cells)
             + f" | {row['active_bounds_fraction_qp']:.0%} |"
         )
+    paired = {n: row["paired_qp_bounds_over_pinv"] for n, row in sizes.items()
+              if "paired_qp_bounds_over_pinv" in row}  # fmt: skip
+    if paired:
+        lines += [
+            "",
+            "Structured QP with bounds active over pinv, paired (alternating flights, thread CPU "
+            "time; the median of the rounds' ratios, issue 14's target 1.3x):",
+            "",
+            "| n | median | min..max | rounds | pinv [us] | qp, bounds active [us] | steps with a bound active |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for n, x in paired.items():
+            lines.append(
+                f"| {n} | {x['median']:.2f}x | {x['min']:.2f}..{x['max']:.2f} | {x['rounds']} | "
+                f"{x['base_us_median']:.1f} | {x['other_us_median']:.1f} | "
+                f"{x['bound_active_share']:.0%} |"
+            )
     lines += ["", "Exit status of each measured run:", ""]
     for n, row in sizes.items():
         lines.append(f"- n = {n}: " + ", ".join(f"{c}: {row[c]['exit_status']}" for c in cols))

@@ -30,7 +30,7 @@ from ct_pin.config.scenario import load_scenario, replace_field
 from ct_pin.io import MARKER
 from ct_pin.sim.run import run
 from tests.conftest import CONFIGS, WAIT_BUDGET_S
-from tests.rundir_invariants import check_complete, check_tree, state
+from tests.rundir_invariants import check_complete, check_tree
 
 TUNED = str(CONFIGS / "paper_triangle_tuned.yaml")
 SIGNALS = {"kill -9": signal.SIGKILL, "SIGTERM": signal.SIGTERM, "Ctrl-C": signal.SIGINT}
@@ -370,7 +370,8 @@ def test_a_sweep_stopped_every_way_resumes_each_point_exactly_once(tmp_path: Pat
             _assert_clean_stderr(cli)
         rows = _rows(out)
         assert len(rows) == len({r["id"] for r in rows}), "a point has two rows"
-        assert {state(d) for d in (out / "runs").iterdir()} <= {"complete", "staging"}
+        # directories only: kill -9 during a point leaves its lock file (.ID.lock, CI)
+        assert set(check_tree(out / "runs").values()) <= {"complete", "staging"}
     # a full disk (a file size limit just above what is written): one line, exit 1
     size = max(p.stat().st_size for p in (out / "results.csv", out / "sweep.json"))
     cli = Cli(args, limit_file_size=size + 1500)
