@@ -399,22 +399,24 @@ def _solve_coupling(
 ) -> None:
     """``nu = (M (+ I/s))^-1 (b - sum_i W_i V_i^T L_i^-1 beta_i)``."""
     vg = scr[38]
-    w = scr[46]
     for c in range(6):
         nu[c] = b[c]
-    for i in range(drone.shape[0]):
+    for i in range(drone.shape[0]):  # indexed, never sliced (see _primal_dual)
         k = ws_i[i, 0]
         if k == 0:
             continue
-        wf = ws_f[i]
         for c in range(6):
             s = 0.0
             for j in range(k):
-                s += wf[_V + j, c] * wf[_GAM, j]
+                s += ws_f[i, _V + j, c] * ws_f[i, _GAM, j]
             vg[c] = s
-        _w_mul(drone[i, 0:3], vg, w)
-        for c in range(6):
-            nu[c] -= w[c]
+        d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]  # nu -= W_i vg (_w_mul's order)
+        nu[0] -= vg[0]
+        nu[1] -= vg[1]
+        nu[2] -= vg[2]
+        nu[3] -= d1 * vg[2] - d2 * vg[1] + vg[3]
+        nu[4] -= d2 * vg[0] - d0 * vg[2] + vg[4]
+        nu[5] -= d0 * vg[1] - d1 * vg[0] + vg[5]
     _solve6(LM, nu, nu)
 
 
@@ -436,50 +438,65 @@ def _primal_dual(
     leaves a large wrench unallocated: this restores ``N F = beta`` to round-off of F and
     keeps stationarity exact); ``u = L^-T t``. Returns True if a multiplier is negative.
     """
-    q = scr[45]
+    # indexed, never sliced: a view per drone costs a reference count each (numba), a third
+    # of this pass at n = 48 (docs/performance.md); the arithmetic is _wt_mul's, _rhs's,
+    # _forward's and _back's, in their order (the same results to the bit)
     t = scr[38]
     r = scr[39]
     negative = False
+    nu0, nu1, nu2, nu3, nu4, nu5 = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
     for i in range(drone.shape[0]):
-        _wt_mul(drone[i, 0:3], nu, q)
-        wf = ws_f[i]
-        F = wf[_F]
+        d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]
+        q = (
+            nu0 + nu4 * d2 - nu5 * d1,
+            nu1 + nu5 * d0 - nu3 * d2,
+            nu2 + nu3 * d1 - nu4 * d0,
+            nu3,
+            nu4,
+            nu5,
+        )  # W_i^T nu
         for c in range(6):
-            F[c] = drone[i, 9 + c] * q[c]
+            ws_f[i, _F, c] = drone[i, 9 + c] * q[c]
         k = ws_i[i, 0]
         if k == 0:
             continue
         for j in range(k):
-            s = wf[_GAM, j]
+            s = ws_f[i, _GAM, j]
             for c in range(6):
-                s -= wf[_V + j, c] * q[c]
+                s -= ws_f[i, _V + j, c] * q[c]
             t[j] = s
         for c in range(6):
             s = 0.0
             for j in range(k):
-                s += wf[_V + j, c] * t[j]
-            F[c] += s
-        L = wf[_L : _L + 6]
+                s += ws_f[i, _V + j, c] * t[j]
+            ws_f[i, _F, c] += s
         for j in range(k):
             code = ws_i[i, 2 + j]
             row = code >> 1
             sg = 1.0 - 2.0 * (code & 1)
-            s = _rhs(ws_b[i], code)
+            s = ws_b[i, 0, row] if (code & 1) == 0 else -ws_b[i, 1, row]
             for c in range(6):
-                s -= sg * rows[i, row, c] * F[c]
+                s -= sg * rows[i, row, c] * ws_f[i, _F, c]
             r[j] = s
-        _forward(L, k, r, r)
+        for j in range(k):  # r = L^-1 r
+            s = r[j]
+            for q2 in range(j):
+                s -= ws_f[i, _L + j, q2] * r[q2]
+            r[j] = s / ws_f[i, _L + j, j]
         for c in range(6):
             s = 0.0
             for j in range(k):
-                s += wf[_V + j, c] * r[j]
-            F[c] += s
+                s += ws_f[i, _V + j, c] * r[j]
+            ws_f[i, _F, c] += s
         for j in range(k):
             t[j] += r[j]
-        u = wf[_U]
-        _back(L, k, t, u)
+        for j in range(k - 1, -1, -1):  # u = L^-T t
+            s = t[j]
+            for q2 in range(j + 1, k):
+                s -= ws_f[i, _L + q2, j] * ws_f[i, _U, q2]
+            ws_f[i, _U, j] = s / ws_f[i, _L + j, j]
         for j in range(k):
-            if u[j] < 0.0:
+            if ws_f[i, _U, j] < 0.0:
                 negative = True
     return negative
 
@@ -602,20 +619,23 @@ def _most_violated(
     bs = 0
     for i in range(n):
         mask = ws_i[i, 1]
-        F = ws_f[i, _F]
-        f0, f1, f2, f3, f4, f5 = F[0], F[1], F[2], F[3], F[4], F[5]
+        f0, f1, f2 = ws_f[i, _F, 0], ws_f[i, _F, 1], ws_f[i, _F, 2]
+        f3, f4, f5 = ws_f[i, _F, 3], ws_f[i, _F, 4], ws_f[i, _F, 5]
         for row in range(m):
             if (mask >> (2 * row)) & 3:
                 continue
-            c = rows[i, row]
-            a = c[0] * f0 + c[1] * f1 + c[2] * f2 + c[3] * f3 + c[4] * f4 + c[5] * f5
-            v = (ws_b[i, 0, row] - a) * c[9]
+            a = (
+                rows[i, row, 0] * f0 + rows[i, row, 1] * f1 + rows[i, row, 2] * f2
+                + rows[i, row, 3] * f3 + rows[i, row, 4] * f4 + rows[i, row, 5] * f5
+            )  # fmt: skip
+            inv_norm = rows[i, row, 9]
+            v = (ws_b[i, 0, row] - a) * inv_norm
             if v > best:
                 best = v
                 bi = i
                 br = row
                 bs = 0
-            v = (a - ws_b[i, 1, row]) * c[9]
+            v = (a - ws_b[i, 1, row]) * inv_norm
             if v > best:
                 best = v
                 bi = i
@@ -645,7 +665,6 @@ def _kkt(
     """
     nu = scr[36]
     res = scr[37]
-    w = scr[46]
     _solve_coupling(b, drone, ws_f, ws_i, LM, nu, scr)
     negative = _primal_dual(rows, drone, ws_f, ws_i, ws_b, nu, scr)
     scale = 0.0
@@ -655,10 +674,15 @@ def _kkt(
     for _ in range(3):
         for c in range(6):
             res[c] = b[c] - inv_s * nu[c]
-        for i in range(drone.shape[0]):
-            _w_mul(drone[i, 0:3], ws_f[i, _F], w)
-            for c in range(6):
-                res[c] -= w[c]
+        for i in range(drone.shape[0]):  # res -= W_i F_i (_w_mul's arithmetic, unsliced)
+            d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]
+            f0, f1, f2 = ws_f[i, _F, 0], ws_f[i, _F, 1], ws_f[i, _F, 2]
+            res[0] -= f0
+            res[1] -= f1
+            res[2] -= f2
+            res[3] -= d1 * f2 - d2 * f1 + ws_f[i, _F, 3]
+            res[4] -= d2 * f0 - d0 * f2 + ws_f[i, _F, 4]
+            res[5] -= d0 * f1 - d1 * f0 + ws_f[i, _F, 5]
         rn = _norm6(res)
         if rn <= 1e-14 * max(1.0, scale) or rn > 0.25 * previous:  # done, or at round-off
             break
@@ -791,8 +815,13 @@ def _stage(
             if ws_i[i, slot + 2 + j] != ws_i[i, 2 + j]:
                 same = False
         if same:
-            if k > 0:
-                _gamma(ws_f[i], ws_i[i, 2:8], k, ws_b[i])
+            for j in range(k):  # _gamma's arithmetic, indexed (see _primal_dual)
+                code = ws_i[i, 2 + j]
+                row = code >> 1
+                g = ws_b[i, 0, row] if (code & 1) == 0 else -ws_b[i, 1, row]
+                for q2 in range(j):
+                    g -= ws_f[i, _L + j, q2] * ws_f[i, _GAM, q2]
+                ws_f[i, _GAM, j] = g / ws_f[i, _L + j, j]
         else:
             for j in range(k):
                 ws_i[i, 2 + j] = ws_i[i, slot + 2 + j]
@@ -1011,7 +1040,7 @@ def _prepare(
     return _PTOL * (1.0 + bscale)
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def _thrusts_residual(
     rows: np.ndarray,
     limits: np.ndarray,
