@@ -288,11 +288,18 @@ def _rhs(bnd: np.ndarray, code: int) -> float:
 
 @njit(cache=True, fastmath=False)
 def _gamma(wf: np.ndarray, codes: np.ndarray, k: int, bnd: np.ndarray) -> None:
-    """``L^-1 beta`` of a drone's working set (after its bounds changed)."""
-    g = wf[_GAM]
+    """``L^-1 beta`` of a drone's working set (after its bounds changed).
+
+    ``_rhs`` and ``_forward``'s arithmetic in their order, on ``wf`` indexed: a view costs a
+    reference count (numba), and the warm start calls this for every constrained drone.
+    """
     for j in range(k):
-        g[j] = _rhs(bnd, codes[j])
-    _forward(wf[_L : _L + 6], k, g, g)
+        code = codes[j]
+        row = code >> 1
+        g = bnd[0, row] if (code & 1) == 0 else -bnd[1, row]
+        for q in range(j):
+            g -= wf[_L + j, q] * wf[_GAM, q]
+        wf[_GAM, j] = g / wf[_L + j, j]
 
 
 @njit(cache=True, fastmath=False)
@@ -815,13 +822,8 @@ def _stage(
             if ws_i[i, slot + 2 + j] != ws_i[i, 2 + j]:
                 same = False
         if same:
-            for j in range(k):  # _gamma's arithmetic, indexed (see _primal_dual)
-                code = ws_i[i, 2 + j]
-                row = code >> 1
-                g = ws_b[i, 0, row] if (code & 1) == 0 else -ws_b[i, 1, row]
-                for q2 in range(j):
-                    g -= ws_f[i, _L + j, q2] * ws_f[i, _GAM, q2]
-                ws_f[i, _GAM, j] = g / ws_f[i, _L + j, j]
+            if k > 0:
+                _gamma(ws_f[i], ws_i[i, 2:8], k, ws_b[i])
         else:
             for j in range(k):
                 ws_i[i, 2 + j] = ws_i[i, slot + 2 + j]
