@@ -1,8 +1,6 @@
-"""``python -m ct_pin``: the ``ct-pin`` command line (:func:`ct_pin.cli.main.main`)."""
+"""``python -m ct_pin``: the ``ct-pin`` command line (:func:`ct_pin.cli.main.entry`)."""
 
-import sys
-
-from ct_pin.cli.main import main
+from ct_pin.cli.main import entry
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -9,6 +9,7 @@ SIGTERM stops a run like Ctrl-C (:class:`~ct_pin.errors.Terminated`).
 from __future__ import annotations
 
 import argparse
+import atexit
 import functools
 import gc
 import os
@@ -18,7 +19,7 @@ import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, NoReturn
 
 from ct_pin.errors import (
     EXIT_BAD_INPUT,
@@ -505,7 +506,34 @@ def _main(argv: Sequence[str] | None) -> int:
     return int(args.func(args))
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+def entry() -> NoReturn:
+    """The installed ``ct-pin`` command and ``python -m ct_pin``: :func:`main`, then exit at once.
 
-__all__ = ["main"]
+    Once :func:`main` returns, everything is written and flushed to disk; what is left is the
+    interpreter's teardown of what a run loaded (numba's and LLVM's compiled code, Pinocchio's
+    models, matplotlib), 0.7 s of a 12.6 s first ``ct-pin run`` on this project's machine
+    (``docs/performance.md``, "Cold start"). It is skipped: the exit handlers still run (the
+    full tier's background build starts from one), the output streams are flushed, then the
+    process ends with :func:`main`'s status. When another (non-daemon) thread is still running,
+    which the interpreter would wait for, the exit is the usual one.
+    """
+    status = main()
+    others = [t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon]
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)  # CPython's, called by exit
+    if others or run_exit_handlers is None:
+        sys.exit(status)
+    try:
+        run_exit_handlers()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe (``ct-pin ... | head``), a closed stream
+                pass
+        os._exit(status)
+
+
+if __name__ == "__main__":
+    entry()
+
+__all__ = ["entry", "main"]
