@@ -14,7 +14,9 @@ transfer) four ways:
 - ``estimated (centralised)``: one reference estimator on every drone's reading (all ten
   parameters), fed back as the shared belief;
 - ``estimated (decentralised, own belief)``: ``per_drone_belief``: each drone flies on its own
-  estimate (its own object wrench and allocation rows).
+  estimate (its own object wrench, allocation rows, lever, share and gains), with the
+  agreement pull (``agreement_pull``, ``agreement_s``): no communication at all;
+- ``estimated (decentralised, own belief, no pull)``: the same with ``agreement_pull: 0``.
 
 Then flies ``moving_mass`` (a 0.1 kg mass on a rail moving the payload's CG 10 cm at 2 cm/s
 during the transfer; docs/estimation.md, "Moving CG") with the decentralised estimator and its
@@ -59,6 +61,7 @@ VARIANTS = (
     "estimated (decentralised)",
     "estimated (centralised)",
     "estimated (decentralised, own belief)",
+    "estimated (decentralised, own belief, no pull)",
 )
 
 
@@ -70,9 +73,10 @@ def variant(sc: Scenario, name: str) -> Scenario:
         return replace_field(sc, "estimation.type", "none")
     if name == "believed wrong":
         return replace_field(sc, "estimation.type", "none")
-    if name == VARIANTS[4]:
+    if name in (VARIANTS[4], VARIANTS[5]):
         sc = replace_field(sc, "estimation.type", "decentralised")
-        return replace_field(sc, "estimation.per_drone_belief", True)
+        sc = replace_field(sc, "estimation.per_drone_belief", True)
+        return replace_field(sc, "estimation.agreement_pull", 0.0) if name == VARIANTS[5] else sc
     if name == "estimated (centralised)":
         sc = replace_field(sc, "estimation.type", "centralised")
         return replace_field(sc, "estimation.parameters", "all")
@@ -111,8 +115,8 @@ HEADER = (
 
 
 def figure(results: dict[str, dict[str, RunResult]], path: Path) -> None:
-    """Each drone's mass and CG estimate against the truth, per scenario (decentralised, fed
-    back; the centralised estimate dashed)."""
+    """Each drone's mass and CG estimate against the truth, per scenario (decentralised, each
+    drone on its own estimate; the centralised estimate dashed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -120,7 +124,7 @@ def figure(results: dict[str, dict[str, RunResult]], path: Path) -> None:
 
     fig, axes = plt.subplots(len(results), 3, figsize=(13, 3.0 * len(results)), sharex=True)
     for r, (scenario, runs) in enumerate(results.items()):
-        dec, cen = runs[VARIANTS[2]], runs[VARIANTS[3]]
+        dec, cen = runs[VARIANTS[4]], runs[VARIANTS[3]]
         est = dec.summary["estimation"]
         truth = [est["true_mass_kg"], *est["true_cg_m"][:2]]
         for c, (label, unit, factor) in enumerate(
@@ -273,6 +277,8 @@ def moving() -> str:
     ]
     for label, v in (("decentralised (like_me, mass_cg_xy)", sc),
                      ("decentralised, no forgetting", replace_field(sc, "estimation.forgetting", 1.0)),
+                     ("decentralised, own belief",
+                      replace_field(sc, "estimation.per_drone_belief", True)),
                      ("centralised (all 10)", variant(sc, VARIANTS[3]))):  # fmt: skip
         res = run(v)
         log, s = res.log, res.summary

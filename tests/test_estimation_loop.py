@@ -154,6 +154,80 @@ def test_decentralised_estimates_converge_with_feedback_on_the_tuned_preset() ->
     assert res.log["estimate_cg"].shape == (len(res.log["t"]), 3, 3)
 
 
+def test_per_drone_beliefs_agree_and_converge_with_the_agreement_pull() -> None:
+    """both_wrong with each drone flying its own estimate (no communication), 6 s.
+
+    The drones' disagreement is an internal force no drone's own reading can see
+    (docs/estimation.md section 6, "Agreement"); the common pull toward the prior over the
+    first 4 s removes most of it. With it every drone ends within the issue's 5 % and 1 cm
+    (measured 0.5 % and 3.3 mm), having converged by the first solve after the pull ends;
+    without it the worst drone ends more than twice as far off in mass and CG (measured
+    4.8 % and 12.1 mm).
+    """
+    sc = _with(load_scenario(BOTH_WRONG), duration=6.0, estimation__per_drone_belief=True)
+    pulled, unpulled = run(sc), run(_with(sc, estimation__agreement_pull=0.0))
+    est = pulled.summary["estimation"]
+    assert pulled.summary["exit_status"] == "completed"
+    assert max(est["mass_error_relative"]) < 0.05
+    assert max(est["cg_error_m"]) < 0.01
+    pull_end = sc.estimation.start_time + sc.estimation.agreement_s
+    first_solve_after = pull_end + 1.0 / sc.estimation.rate_hz
+    assert all(t is not None and t <= first_solve_after + 1e-9 for t in est["time_to_converge_s"])
+    alone = unpulled.summary["estimation"]
+    assert max(est["mass_error_relative"]) < 0.5 * max(alone["mass_error_relative"])
+    assert max(est["cg_error_m"]) < 0.5 * max(alone["cg_error_m"])
+
+
+def test_per_drone_feedback_writes_each_drones_own_belief() -> None:
+    """With ``per_drone_belief`` drone i's rows are those the constructors build for its own
+    estimate, bit for bit: its gains (``gain_scaling: payload``, the automatic FL force scale
+    and eq. 26's offset from its own mass), CG lever and share; its object wrench and its rows
+    of its own pseudo-inverse; its eq. 18 gains as a factor on the prior's ``REF_PARAMS``,
+    which no drone's estimate rewrites (nothing is shared)."""
+    sc = _with(load_scenario(BOTH_WRONG), estimation__per_drone_belief=True)
+    sim = Simulation(sc)
+    est = sim.estimation
+    assert est is not None
+    V = sim.views
+    ref_params_before = V[Seg.REF_PARAMS].copy()
+    mass = np.array([0.21, 0.23, 0.19])
+    cg = np.array([[0.081, 0.069, 0.0], [0.079, 0.071, 0.0], [0.092, 0.062, 0.0]])
+    V[Seg.EST_THETA][:3, 0] = mass
+    V[Seg.EST_THETA][:3, 1:4] = mass[:, None] * cg
+    est._pull = 0.0  # the estimates as written (the pull is tested in a flight above)
+    est.feed_back()
+    np.testing.assert_array_equal(V[Seg.REF_PARAMS], ref_params_before)
+    r, c = sc.rotors, sc.controller
+    prior = sim.geometry
+    prior_ref = ReferenceModel(
+        *(lambda g: (g.kp, g.kd, g.kp_eta, g.kd_eta))(sim.controllers.gain_set),
+        prior.payload_inertia_cg, c.reference_velocity, sim.controllers.gain_set.lam,
+        prior.gravity,
+    )  # fmt: skip
+    np.testing.assert_array_equal(V[Seg.REF_PARAMS], prior_ref.params)
+    limits0 = allocation_limits(sc, sim.controllers, prior)
+    K0 = make_allocator(sc.allocator.type, prior, limits0).K_body
+    for i in range(3):
+        own = dataclasses.replace(prior, payload_mass=float(mass[i]), p_body_cg=cg[i], _cache={})
+        ctrl = DroneControllers(own, c, sim.controllers.rule_base, r.thrust_min, r.thrust_max,
+                                r.drag_coefficient)  # fmt: skip
+        np.testing.assert_array_equal(V[Seg.GAINS][i], ctrl.gains)
+        np.testing.assert_array_equal(V[Seg.D_BODY][i], ctrl.d_body[i])
+        np.testing.assert_array_equal(V[Seg.M_SHARE][i], ctrl.m_share[i])
+        g = ctrl.gain_set  # its eq. 18 gains: the factor times the prior's
+        np.testing.assert_allclose(V[Seg.BELIEF_ALPHA_SCALE][i] * ref_params_before[6:12],
+                                   np.concatenate([g.kp_eta, g.kd_eta]), rtol=1e-14)  # fmt: skip
+        assert V[Seg.BELIEF_ALPHA_SCALE][i] != 1.0  # the mass differs from the prior's
+        K = make_allocator(sc.allocator.type, own, allocation_limits(sc, ctrl, own)).K_body
+        rows = V[Seg.BELIEF_PINV_ROWS][i]
+        np.testing.assert_allclose(rows, K[6 * i : 6 * i + 6], rtol=0,
+                                   atol=1e-12 * np.abs(K).max())  # fmt: skip
+        assert not np.allclose(rows, K0[6 * i : 6 * i + 6])
+        inertia = pin.Inertia(mass[i], cg[i], prior.payload_inertia_cg).matrix()
+        np.testing.assert_array_equal(V[Seg.BELIEF_OBJ_INERTIA][i], inertia)
+        np.testing.assert_array_equal(V[Seg.BELIEF_OBJ_CG][i], cg[i])
+
+
 def test_feed_back_flies_within_twice_the_known_payload_run() -> None:
     """cg_wrong_10cm over 12 s (the manoeuvre and part of the transfer): fed back, the
     distance to the goal at the end is within 2x that of the run that knows the payload."""
@@ -239,7 +313,9 @@ def test_feedback_writes_what_the_constructors_build(allocator: str) -> None:
                          c.reference_velocity, g.lam, believed.gravity)  # fmt: skip
     for seg, value in ((Seg.GAINS, ctrl.gains), (Seg.REF_PARAMS, ref.params),
                        (Seg.D_BODY, ctrl.d_body), (Seg.M_SHARE, ctrl.m_share)):  # fmt: skip
-        np.testing.assert_array_equal(V[seg], value, err_msg=seg.name)
+        np.testing.assert_array_equal(
+            V[seg], np.broadcast_to(value, V[seg].shape), err_msg=seg.name
+        )
     limits = allocation_limits(sc, ctrl, believed)
     K = make_allocator(sc.allocator.type, believed, limits).K_body
     np.testing.assert_allclose(V[Seg.PINV], K, rtol=0, atol=1e-12 * np.abs(K).max())

@@ -509,9 +509,15 @@ class EstimationConfig:
             wrench, allocation, drones' CG levers, gain scaling); needs a ``pinv`` or
             ``weighted_pinv`` allocator.
         per_drone_belief: with ``feed_back`` and a decentralised bank, each drone flies on
-            its own estimate (its own object wrench and rows of its own allocation); false:
-            every drone flies on the mean of the drones' estimates (which needs them
-            communicated: not decentralised feedback; docs/estimation.md section 6).
+            its own estimate (its own object wrench, rows of its own allocation, CG lever,
+            share and gains); false: every drone flies on the mean of the drones' estimates
+            (which needs them communicated: not decentralised feedback; docs/estimation.md
+            section 6).
+        agreement_pull: with ``per_drone_belief``: the fraction by which every drone pulls
+            each solved estimate toward the common prior during the first ``agreement_s``
+            seconds of estimation, so that the drones' estimates come to agree with no
+            communication (docs/estimation.md section 6, "Agreement"); 0: no pull.
+        agreement_s: how long the pull lasts, from ``start_time`` (s).
         start_time: first sample (s).
     """
 
@@ -523,6 +529,8 @@ class EstimationConfig:
     forgetting: Annotated[float, Range(gt=0, le=1)] = 1.0
     feed_back: bool = False
     per_drone_belief: bool = False
+    agreement_pull: Annotated[float, Range(ge=0, lt=1)] = 0.8
+    agreement_s: NonNeg = 4.0
     start_time: NonNeg = 0.0
 
 

@@ -237,7 +237,7 @@ def drone_step(
     mixers: np.ndarray,  # (n, 4, 4) static
     m_i: np.ndarray,  # (n,) static drone masses
     m_share: np.ndarray,  # (n,) static m_i + m_o / n
-    gains: np.ndarray,  # (32,) DroneControllers.gains: K, K Omega, K Psi, FL scales, ...
+    gains: np.ndarray,  # (n, 32) row i drone i's DroneControllers.gains: K, K Omega, ...
     surface: np.ndarray,  # (m, m) FL surface values [torque, force]
     surface_range: np.ndarray,  # (3,) lo, hi, inv_h
     linear: bool,
@@ -263,13 +263,6 @@ def drone_step(
     demand's part along the thrust axis at the nominal share ``m_o g / n``.
     """
     n = F_des.shape[0]
-    K = gains[0:6]
-    KO = gains[6:12]
-    KP = gains[12:18]
-    fs_p, fs_r, ts_p, ts_r = gains[18], gains[19], gains[20], gains[21]
-    theta_max, kpz, z_off, g = gains[22], gains[23], gains[24], gains[25]
-    kp_att = gains[26:29]
-    kd_att = gains[29:32]
     lo, hi, inv_h = surface_range[0], surface_range[1], surface_range[2]
     phi, theta, psi = eta[0], eta[1], eta[2]
     # shared quantities: s_ang in body axes, body rates, tilt compensation, yaw error
@@ -291,6 +284,10 @@ def drone_step(
     Rt = np.empty((3, 3))  # a tilted drone's mount tilt frame M, payload axes
     mf = np.empty(3)  # its planned rotor force in M axes
     for i in range(n):
+        # drone i's own gains (rows agree unless each drone flies its own belief of the
+        # payload, docs/estimation.md section 6); indexed, not sliced: no views per drone
+        fs_p, fs_r, ts_p, ts_r = gains[i, 18], gains[i, 19], gains[i, 20], gains[i, 21]
+        theta_max, kpz, z_off, g = gains[i, 22], gains[i, 23], gains[i, 24], gains[i, 25]
         # the drone's thrust axis a = R_BS e_z in payload axes; tilted: a_x or a_y nonzero
         a0, a1, a2 = R_body_sensor[i, 0, 2], R_body_sensor[i, 1, 2], R_body_sensor[i, 2, 2]
         tilted = a0 != 0.0 or a1 != 0.0
@@ -306,7 +303,12 @@ def drone_step(
         for k in range(6):
             dF = F_des[i, k] - F_meas[i, k]
             eta_F[i, k] += dF * dt
-            u[k] = F_des[i, k] - K[k] * WTs[k] + KO[k] * dF + KP[k] * eta_F[i, k]
+            u[k] = (
+                F_des[i, k]
+                - gains[i, k] * WTs[k]
+                + gains[i, 6 + k] * dF
+                + gains[i, 12 + k] * eta_F[i, k]
+            )
             u_out[i, k] = u[k]
         # --- eq. 26 and the thrust law
         rz = kpz * (u[2] - z_off)
@@ -375,9 +377,9 @@ def drone_step(
             coll /= tilt
         coll_out[i] = coll
         # --- attitude PD (body axes), yaw demand fed forward, into sensor axes, mixer
-        torque[0] = kp_att[0] * (phi_d - phi) - kd_att[0] * ob0
-        torque[1] = kp_att[1] * (theta_d - theta) - kd_att[1] * ob1
-        torque[2] = kp_att[2] * yaw_err - kd_att[2] * ob2 + R[2, 2] * u[5]
+        torque[0] = gains[i, 26] * (phi_d - phi) - gains[i, 29] * ob0
+        torque[1] = gains[i, 27] * (theta_d - theta) - gains[i, 30] * ob1
+        torque[2] = gains[i, 28] * yaw_err - gains[i, 31] * ob2 + R[2, 2] * u[5]
         if fl_feedback:
             # the planned roll and pitch contact torques in body axes, 1:1: through the FL and
             # the PD a steady torque costs an attitude error of torque / kp_att, which all

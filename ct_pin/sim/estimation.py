@@ -46,7 +46,7 @@ from ct_pin.estimation.online import (
 )
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.grasp import shifted_pseudo_inverse
-from ct_pin.sim.layout import Flag, Seg
+from ct_pin.sim.layout import Flag, Seg, Stat
 from ct_pin.spatial import FloatArray
 
 
@@ -123,6 +123,13 @@ class OnlineEstimation:
         # what the gains' rebuild needs and does not depend on the payload
         self._written_gains = ControllerGains.from_config(sim.sc.controller)
         self._drones = drone_bodies(geo)
+        self._prior_gains = payload_parameters(
+            geo, sim.sc.controller, self._written_gains, self._drones
+        ).gain_set
+        V(Seg.BELIEF_ALPHA_SCALE)[:] = 1.0
+        # per-drone beliefs agree by a common pull toward the prior, for a while ("Agreement")
+        self._pull = cfg.agreement_pull if self.beliefs else 0.0
+        self._pull_steps = round((cfg.start_time + cfg.agreement_s) * control_hz)
         fed = V(Seg.EST_FED)  # the last fed-back belief of each estimator: views of it
         fed[:, 0], fed[:, 1:] = geo.payload_mass, geo.p_body_cg
         self._fed_mass, self._fed_cg = fed[: self.k, 0], fed[: self.k, 1:]
@@ -169,6 +176,9 @@ class OnlineEstimation:
         integration; it does nothing unless some usable estimate moved.
         """
         V = self.views
+        if self._pull > 0.0 and V[Seg.STATS][Stat.STEPS] < self._pull_steps:  # "Agreement"
+            theta = V[Seg.EST_THETA][: self.k]
+            theta += self._pull * (V[Seg.EST_THETA_BELIEF][: self.k] - theta)
         if not estimates_moved(
             self.k, V[Seg.EST_THETA], V[Seg.EST_FED], FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M,
             self._ok, self._moved,
@@ -176,12 +186,21 @@ class OnlineEstimation:
             return
         mass, cg, _ = self.estimates()
         ok = self._ok[: self.k] > 0.0
+        if self.beliefs:  # each drone whose own estimate moved rebuilds its own belief
+            ok &= self._moved[: self.k] > 0.0
         self._fed_mass[ok], self._fed_cg[ok] = mass[ok], cg[ok]
-        sim, n = self.sim, self.n
         I_cg = self.geometry.payload_inertia_cg
         shared = self._believed(float(np.mean(mass[ok])), np.mean(cg[ok], axis=0))
+        # the shared belief: what every drone flies on without per-drone beliefs; with them,
+        # only the log's shared F_o^d (no drone uses it), the mean of those just fed back
         V[Seg.OBJ_INERTIA][:] = pin.Inertia(shared.payload_mass, shared.p_body_cg, I_cg).matrix()
         V[Seg.OBJ_CG][:] = shared.p_body_cg
+        if self.beliefs:
+            for i in np.nonzero(ok)[0]:
+                self._own_belief(int(i), self._believed(mass[i], cg[i]))
+            self.feedbacks += 1
+            return
+        sim = self.sim
         # only what depends on the mass and the CG, by the constructors' own functions
         # (DroneControllers, ReferenceModel): not their mixers, surface or inertia
         pp = payload_parameters(shared, sim.sc.controller, self._written_gains, self._drones)
@@ -193,21 +212,44 @@ class OnlineEstimation:
         V[Seg.D_BODY][:] = pp.d_body
         V[Seg.M_SHARE][:] = pp.m_share
         V[Seg.PINV][:] = self._allocation(shared.p_body_cg)
-        if self.beliefs:
-            m_i = self.geometry.drone_masses
-            for i in np.nonzero(ok)[0]:
-                geo = self._believed(mass[i], cg[i])
-                K = self._allocation(cg[i])
-                V[Seg.BELIEF_OBJ_INERTIA][i] = pin.Inertia(geo.payload_mass, cg[i], I_cg).matrix()
-                V[Seg.BELIEF_OBJ_CG][i] = cg[i]
-                V[Seg.BELIEF_PINV_ROWS][i] = K[6 * i : 6 * i + 6]
-                V[Seg.D_BODY][i] = geo.d_body_cg_mounts[i]
-                V[Seg.M_SHARE][i] = m_i[i] + mass[i] / n
-                if self.law == EST_SHARE:
-                    V[Seg.EST_SHARE][i] = share_maps(geo, K)[i]
-        elif self.law == EST_SHARE:
+        if self.law == EST_SHARE:
             V[Seg.EST_SHARE][:] = share_maps(shared, V[Seg.PINV])
         self.feedbacks += 1
+
+    def _own_belief(self, i: int, geo: AssemblyGeometry) -> None:
+        """Drone i's belief from its own estimate ``geo`` (its rows of the step's parameters).
+
+        Its F_o^d (spatial inertia and CG), its rows of its own pseudo-inverse about its CG,
+        its CG lever and share, its gains (rescaled with ``gain_scaling: payload``, with the
+        automatic FL force scale and eq. 26's offset from its own mass) and its eq. 18 gains
+        (the factor on the shared ``REF_PARAMS``' alpha, which stays the prior's).
+        """
+        V = self.views
+        cg = geo.p_body_cg
+        K = self._allocation(cg)
+        V[Seg.BELIEF_OBJ_INERTIA][i] = pin.Inertia(
+            geo.payload_mass, cg, self.geometry.payload_inertia_cg
+        ).matrix()
+        V[Seg.BELIEF_OBJ_CG][i] = cg
+        V[Seg.BELIEF_PINV_ROWS][i] = K[6 * i : 6 * i + 6]
+        pp = payload_parameters(geo, self.sim.sc.controller, self._written_gains, self._drones)
+        V[Seg.D_BODY][i] = pp.d_body[i]
+        V[Seg.M_SHARE][i] = pp.m_share[i]
+        V[Seg.GAINS][i] = pp.gains
+        V[Seg.BELIEF_ALPHA_SCALE][i] = self._alpha_scale(pp.gain_set)
+        if self.law == EST_SHARE:
+            V[Seg.EST_SHARE][i] = share_maps(geo, K)[i]
+
+    def _alpha_scale(self, gains: ControllerGains) -> float:
+        """Eq. 18's gains ``gains`` over those in ``REF_PARAMS`` (the prior's): one factor.
+
+        The gain rule scales ``kp_eta`` and ``kd_eta`` by the same mass factor
+        (:func:`~ct_pin.control.gains.scale_gains`); 1 when the prior's are all zero.
+        """
+        prior = np.concatenate([self._prior_gains.kp_eta, self._prior_gains.kd_eta])
+        own = np.concatenate([gains.kp_eta, gains.kd_eta])
+        k = np.flatnonzero(prior)
+        return float(own[k[0]] / prior[k[0]]) if k.size else 1.0
 
     # ------------------------------------------------------------------ the report
     def report(self, log: dict[str, np.ndarray], truth: AssemblyGeometry) -> dict[str, Any]:

@@ -72,7 +72,7 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("MIXERS", lambda n, m: (n, 4, 4), "[collective, torques] -> rotor thrusts per drone"),
     ("M_I", lambda n, m: (n,), "drone masses (kg)"),
     ("M_SHARE", lambda n, m: (n,), "m_i + m_o / n (kg)"),
-    ("GAINS", lambda n, m: (32,), "drone controller gains (DroneControllers.gains)"),
+    ("GAINS", lambda n, m: (n, 32), "drone i's controller gains (DroneControllers.gains)"),
     ("SURFACE", lambda n, m: (m, m), "FL control surface [torque index, force index]"),
     ("SURFACE_RANGE", lambda n, m: (3,), "FL surface: lo, hi, 1 / grid step"),
     ("B_JOINT", lambda n, m: (6, 4 * n), "rotor thrusts -> root-joint wrench (B origin, B axes)"),
@@ -153,6 +153,7 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("BELIEF_OBJ_CG", lambda n, m: (n, 3), "drone i's believed CG in B (m)"),
     ("BELIEF_PINV_ROWS", lambda n, m: (n, 6, 6), "rows 6i..6i+5 of drone i's own PINV"),
     ("BELIEF_WRENCH_OBJ_DES", lambda n, m: (n, 6), "drone i's F_o^d about its CG, world"),
+    ("BELIEF_ALPHA_SCALE", lambda n, m: (n,), "drone i's eq. 18 gains over REF_PARAMS' (1)"),
 )
 
 
@@ -248,6 +249,7 @@ class Seg(enum.IntEnum):
     BELIEF_OBJ_CG = enum.auto()
     BELIEF_PINV_ROWS = enum.auto()
     BELIEF_WRENCH_OBJ_DES = enum.auto()
+    BELIEF_ALPHA_SCALE = enum.auto()
 
 
 class Flag(enum.IntEnum):

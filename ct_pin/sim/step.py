@@ -138,7 +138,8 @@ def allocate_pinv(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> None:
     """Stage 6 with the precomputed (weighted) pseudo-inverse (``PINV``).
 
     With per-drone beliefs (``Flag.BELIEFS``, decentralised estimation fed back) drone i
-    computes its own F_o^d (eq. 20 with ``BELIEF_OBJ_INERTIA[i]``, ``BELIEF_OBJ_CG[i]``, into
+    computes its own F_o^d (eq. 20 with ``BELIEF_OBJ_INERTIA[i]``, ``BELIEF_OBJ_CG[i]`` and
+    its own eq. 18 gains, ``BELIEF_ALPHA_SCALE[i]`` times the shared alpha, into
     ``BELIEF_WRENCH_OBJ_DES[i]``) and applies its own rows ``BELIEF_PINV_ROWS[i]`` of its own
     pseudo-inverse; ``UNALLOCATED`` is then 0 by definition.
     """
@@ -170,9 +171,14 @@ def _allocate_beliefs(buf: np.ndarray, off: np.ndarray, n: int) -> None:
     rows = _s(buf, off, Seg.BELIEF_PINV_ROWS).reshape((n, 6, 6))
     fod = _s(buf, off, Seg.BELIEF_WRENCH_OBJ_DES).reshape((n, 6))
     fdes = _s(buf, off, Seg.F_DES).reshape((n, 6))
+    alpha_scale = _s(buf, off, Seg.BELIEF_ALPHA_SCALE)
     one = np.empty((1, 6))
+    alpha_i = np.empty(3)
     for i in range(n):
-        object_wrench(R, ref_vel, acc, alpha, inertia[i], cg[i], gvec, fod[i])
+        # eq. 18's alpha is linear in kp_eta and kd_eta, which drone i's gain scaling rescales
+        for k in range(3):
+            alpha_i[k] = alpha[k] * alpha_scale[i]
+        object_wrench(R, ref_vel, acc, alpha_i, inertia[i], cg[i], gvec, fod[i])
         pinv_allocate(R, fod[i], rows[i], one)
         for k in range(6):  # not ``fdes[i, :] = one[0]`` (docs/performance.md, "Cold start")
             fdes[i, k] = one[0, k]
@@ -325,7 +331,7 @@ def control_drones(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np
         _s(buf, off, Seg.DT)[0], _s(buf, off, Seg.D_BODY).reshape((n, 3)),
         _s(buf, off, Seg.R_BODY_SENSOR).reshape((n, 3, 3)),
         _s(buf, off, Seg.MIXERS).reshape((n, 4, 4)), _s(buf, off, Seg.M_I),
-        _s(buf, off, Seg.M_SHARE), _s(buf, off, Seg.GAINS),
+        _s(buf, off, Seg.M_SHARE), _s(buf, off, Seg.GAINS).reshape((n, 32)),
         _s(buf, off, Seg.SURFACE).reshape((m, m)), _s(buf, off, Seg.SURFACE_RANGE),
         flags[Flag.LINEAR] != 0, flags[Flag.FEEDFORWARD] != 0,
         _s(buf, off, Seg.THRUST_CMD).reshape((n, 4)),
