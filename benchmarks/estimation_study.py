@@ -163,10 +163,15 @@ def _bank_cost(sc: Scenario, rounds: int, steps: int = 5000) -> tuple[float, flo
     """
     from ct_pin.sim.loop import Simulation
 
+    beliefs = sc.estimation.feed_back and sc.estimation.per_drone_belief
     sims = [
         Simulation(replace_field(sc, "estimation.type", "none")),
-        Simulation(replace_field(sc, "estimation.feed_back", False)),
+        # per-drone beliefs: their allocation stage runs, their Python rebuild does not (the
+        # beliefs stay the prior, as the shared one does)
+        Simulation(sc if beliefs else replace_field(sc, "estimation.feed_back", False)),
     ]
+    if beliefs:
+        sims[1]._feed_back = None
     for sim in sims:
         sim.compile()
         for _ in range(1000):
@@ -213,20 +218,24 @@ def cost(rounds: int) -> str:
         "flight average | total |",
         "|---|---|---|---|---|---|",
     ]
+    own = variant(base, VARIANTS[4])
     steps, calls, rebuilds, spent = _feedback_cost(base)
     fb = spent / steps  # s per control step, on average over the flight
-    for label, sc in (
-        ("decentralised bank (3 drones, mass_cg_xy)", base),
-        ("centralised (all 10)", variant(base, VARIANTS[3])),
-    ):
+    own_steps, own_calls, own_rebuilds, own_spent = _feedback_cost(own)
+    rows: list[tuple[str, Scenario, float | None]] = [  # the feedback's s per control step
+        ("decentralised bank (3 drones, mass_cg_xy)", base, fb),
+        ("decentralised, own belief (3 drones, mass_cg_xy)", own, own_spent / own_steps),
+        ("centralised (all 10)", variant(base, VARIANTS[3]), None),
+    ]
+    for label, sc, fb_sc in rows:
         e = sc.estimation
         label += (
             f", sample at {e.sample_hz or sc.rates.control_hz:g} Hz (control "
             f"{sc.rates.control_hz:g} Hz), solve at {e.rate_hz:g} Hz"
         )
         off, on = _bank_cost(sc, rounds)
-        fb_cell = f"{100 * fb / off:+.1f} %" if sc is base else "-"
-        total = on - off + (fb if sc is base else 0.0)
+        fb_cell = "-" if fb_sc is None else f"{100 * fb_sc / off:+.1f} %"
+        total = on - off + (fb_sc or 0.0)
         lines.append(
             f"| {label} | {1e6 * off:.2f} | {1e6 * on:.2f} | {100 * (on / off - 1):+.1f} % | "
             f"{fb_cell} | {100 * total / off:+.1f} % |"
@@ -236,7 +245,10 @@ def cost(rounds: int) -> str:
         f"Feedback (Python, after each solve; decentralised, fed back): {calls} calls in the "
         f"{base.duration:g} s flight ({steps} control steps), {rebuilds} of them rebuilding the "
         f"belief; {1e3 * spent:.1f} ms CPU in all, {1e6 * spent / max(rebuilds, 1):.0f} us per "
-        f"rebuild, {1e6 * fb:.3f} us per control step on average.",
+        f"rebuild, {1e6 * fb:.3f} us per control step on average. Own beliefs: "
+        f"{own_calls} calls, {own_rebuilds} rebuilding some drone's belief; "
+        f"{1e3 * own_spent:.1f} ms CPU in all, {1e6 * own_spent / own_steps:.3f} us per "
+        "control step on average.",
     ]
     return "\n".join(lines)
 
