@@ -512,10 +512,10 @@ def entry() -> NoReturn:
     Once :func:`main` returns, everything is written and flushed to disk; what is left is the
     interpreter's teardown of what a run loaded (numba's and LLVM's compiled code, Pinocchio's
     models, matplotlib), 0.7 s of a 12.6 s first ``ct-pin run`` on this project's machine
-    (``docs/performance.md``, "Cold start"). It is skipped: the exit handlers still run (the
-    full tier's background build starts from one), the output streams are flushed, then the
-    process ends with :func:`main`'s status. When another (non-daemon) thread is still running,
-    which the interpreter would wait for, the exit is the usual one.
+    (``docs/performance.md``, "Cold start: the exit"). It is skipped: the exit handlers still
+    run (the full tier's background build starts from one), the output streams are flushed,
+    then the process ends with :func:`main`'s status. When another (non-daemon) thread is still
+    running, which the interpreter would wait for, the exit is the usual one.
     """
     status = main()
     others = [t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon]
