@@ -210,9 +210,12 @@ def paired_ratio(base: Scenario, other: Scenario, rounds: int) -> dict[str, Any]
     """
     ratios, us_base, us_other, bound_share = [], [], [], []
     for k in range(rounds):
-        pair = (base, other) if k % 2 == 0 else (other, base)
-        res = {id(sc): _flight_cpu_us(sc) for sc in pair}
-        (b, _, _), (o, steps, bound) = res[id(base)], res[id(other)]
+        if k % 2 == 0:
+            b, _, _ = _flight_cpu_us(base)
+            o, steps, bound = _flight_cpu_us(other)
+        else:
+            o, steps, bound = _flight_cpu_us(other)
+            b, _, _ = _flight_cpu_us(base)
         ratios.append(o / b)
         us_base.append(b)
         us_other.append(o)

@@ -199,11 +199,9 @@ def test_per_drone_feedback_writes_each_drones_own_belief() -> None:
     np.testing.assert_array_equal(V[Seg.REF_PARAMS], ref_params_before)
     r, c = sc.rotors, sc.controller
     prior = sim.geometry
-    prior_ref = ReferenceModel(
-        *(lambda g: (g.kp, g.kd, g.kp_eta, g.kd_eta))(sim.controllers.gain_set),
-        prior.payload_inertia_cg, c.reference_velocity, sim.controllers.gain_set.lam,
-        prior.gravity,
-    )  # fmt: skip
+    g0 = sim.controllers.gain_set
+    prior_ref = ReferenceModel(g0.kp, g0.kd, g0.kp_eta, g0.kd_eta, prior.payload_inertia_cg,
+                               c.reference_velocity, g0.lam, prior.gravity)  # fmt: skip
     np.testing.assert_array_equal(V[Seg.REF_PARAMS], prior_ref.params)
     limits0 = allocation_limits(sc, sim.controllers, prior)
     K0 = make_allocator(sc.allocator.type, prior, limits0).K_body

@@ -69,6 +69,11 @@ class ExitStatus(enum.StrEnum):
 SETTLE_TOLERANCE_M = 0.05
 
 
+def _stop_status(kind: type[KeyboardInterrupt]) -> ExitStatus:
+    """How a run stopped by a signal ended: SIGTERM (:class:`Terminated`) or Ctrl-C."""
+    return ExitStatus.TERMINATED if issubclass(kind, Terminated) else ExitStatus.INTERRUPTED
+
+
 @dataclass
 class RunResult:
     """A finished (or stopped) run.
@@ -491,13 +496,13 @@ def _fly(
         wall0 = time.perf_counter()
         status = _loop(sim, steps, decim, log, on_step, bar)
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM in the command line
-        status = ExitStatus.TERMINATED if isinstance(exc, Terminated) else ExitStatus.INTERRUPTED
+        status = _stop_status(type(exc))
     except Exception as exc:  # a bug or a numerical failure: save what we have, then re-raise
         lost = stop_noted()
         if lost is not None:  # a stop's exception lost in a callback, and the library then
             # failed for want of what the callback would have stored (numba: "no compiled
             # object yet"): the stop is what happened
-            status = ExitStatus.TERMINATED if lost is Terminated else ExitStatus.INTERRUPTED
+            status = _stop_status(lost)
         else:
             status = ExitStatus.ERROR
             crash = exc
