@@ -83,6 +83,7 @@ def step(
         c.cfg.type == "linear", c.cfg.thrust_law == "feedforward", out["thrust"], out["u"],
         out["fl_inputs"], out["attitude_des"], out["rddot_z_des"], out["collective"],
         out["saturated"], np.ascontiguousarray(c.thrust_bounds[:, idx], dtype=float),
-        c.cfg.saturation == "keep_collective", c.cfg.fl_inputs == "feedback",
+        c.cfg.saturation == "keep_collective", c.cfg.fl_inputs == "feedback", sel(c.couple),
+        c.cfg.attitude_torque == "couple",
     )  # fmt: skip
     return out

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.control.drone import DroneControllers
@@ -67,14 +68,16 @@ def _control(
     return out
 
 
+@pytest.mark.parametrize("attitude_torque", ["own", "couple"])
 def test_one_drones_reading_does_not_change_another_drones_command(
-    paper_model: AssemblyModel,
+    paper_model: AssemblyModel, attitude_torque: str
 ) -> None:
     """Drone 2's reading differs (finite, then NaN): drones 1 and 3 command the same, bit for
-    bit, over several steps (integral state, held readings and the F/T filter included)."""
+    bit, over several steps (integral state, held readings and the F/T filter included), with
+    attitude torques of their own or as a couple across the payload."""
     rng = np.random.default_rng(5)
     st, ref, F_des, F_meas = _inputs(rng, 3)
-    c = _bank(paper_model, ft_filter_time_constant=0.02)
+    c = _bank(paper_model, ft_filter_time_constant=0.02, attitude_torque=attitude_torque)
     a, b = calls.DroneState(3), calls.DroneState(3)
     for k in range(8):
         out_a = _control(c, a, st, ref, F_des, F_meas)

@@ -341,6 +341,11 @@ class ControllerConfig:
             the thrust axis at the nominal share ``m_o g / n``; for assemblies whose drones
             carry far from equal shares, such as one drone lost: docs/controller.md, "FL
             inputs").
+        attitude_torque: how each drone realises its attitude PD's roll and pitch torques:
+            ``own`` (its own rotors' thrust differences, the paper's) or ``couple`` (a change
+            of its collective, its part of a couple across the payload that every drone makes
+            with the same demand; the yaw torque stays its own; docs/controller.md, "Attitude
+            torque as a couple").
     """
 
     type: str = "fuzzy"
@@ -354,6 +359,7 @@ class ControllerConfig:
     reference_mass: NonNeg = 0.0
     saturation: Literal["clip", "keep_collective"] = "clip"
     fl_inputs: Literal["demand", "feedback"] = "demand"
+    attitude_torque: Literal["own", "couple"] = "own"
 
     def __post_init__(self) -> None:
         _check_plugin_name("type", self.type, ("fuzzy", "linear"))

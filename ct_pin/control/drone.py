@@ -39,7 +39,7 @@ from ct_pin.control.fuzzy import FuzzyRuleBase, FuzzySurface, surface_lookup
 from ct_pin.control.gains import ControllerGains, DroneBodies, controller_gains
 from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
-from ct_pin.model.mixer import mixer_matrix, rotor_thrust_bounds
+from ct_pin.model.mixer import couple_distribution, mixer_matrix, rotor_thrust_bounds
 from ct_pin.spatial import FloatArray
 
 
@@ -179,6 +179,9 @@ class DroneControllers:
         self.d_body = pp.d_body  # (n, 3)
         self.R_body_sensor = np.stack([d.R_body_sensor for d in geometry.drones])
         self.mixers = np.stack([mixer_matrix(d, drag_coefficient) for d in geometry.drones])
+        #: each drone's collective per unit roll and pitch torque (B axes) of a couple across
+        #: the payload (n, 2) (``attitude_torque: couple``; ``COUPLE`` of the run loop)
+        self.couple = couple_distribution(list(geometry.drones), drag_coefficient)
         self.thrust_min, self.thrust_max = self.thrust_bounds[0], self.thrust_bounds[1]
         fz = cfg.fuzzy
         self.theta_max = pp.theta_max
@@ -252,6 +255,8 @@ def drone_step(
     thrust_bounds: np.ndarray,  # (2, n, 4) static: each rotor's [min; max] (N)
     keep_collective: bool,  # a drone out of its bounds gives up torque first
     fl_feedback: bool,  # controller.fl_inputs: feedback
+    couple: np.ndarray,  # (n, 2) static: collective per unit roll, pitch torque (N / N m)
+    as_couple: bool,  # controller.attitude_torque: couple
 ) -> None:
     """All drones' eq. 23-26, FL FT-FC, attitude PD and mixer (row i = drone i).
 
@@ -375,7 +380,6 @@ def drone_step(
             coll /= tilt_i
         else:
             coll /= tilt
-        coll_out[i] = coll
         # --- attitude PD (body axes), yaw demand fed forward, into sensor axes, mixer
         torque[0] = gains[i, 26] * (phi_d - phi) - gains[i, 29] * ob0
         torque[1] = gains[i, 27] * (theta_d - theta) - gains[i, 30] * ob1
@@ -386,6 +390,16 @@ def drone_step(
             # drones share (docs/controller.md, "FL inputs")
             for r in range(2):
                 torque[r] += R[0, r] * F_des[i, 3] + R[1, r] * F_des[i, 4] + R[2, r] * F_des[i, 5]
+        if as_couple:
+            # the roll and pitch torques beyond the planned contact torques as drone i's part of
+            # a couple across the payload that every drone makes alike (a lever of the payload's
+            # size, not of the drone's arms); the planned torques stay its own, as its F/T
+            # feedback expects them
+            for r in range(2):
+                planned = R[0, r] * F_des[i, 3] + R[1, r] * F_des[i, 4] + R[2, r] * F_des[i, 5]
+                coll += couple[i, r] * (torque[r] - planned)
+                torque[r] = planned
+        coll_out[i] = coll
         wc[0] = coll
         for r in range(3):
             wc[1 + r] = (

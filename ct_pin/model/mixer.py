@@ -77,3 +77,36 @@ def rotor_thrust_bounds(
     if not np.all(np.isfinite(out)) or not np.all(out[1] > out[0]):
         raise ValueError(f"rotor bounds must be finite with thrust_max > thrust_min, got {out!r}")
     return out
+
+
+def couple_distribution(drones: list[DroneGeometry], drag_coefficient: float) -> FloatArray:
+    """Each drone's collective per unit roll and pitch torque of a couple across the payload.
+
+    Drone i's collective thrust ``c_i`` applies at B's origin the wrench ``c_i w_i`` (B axes),
+    ``w_i`` the wrench of its mixer's collective column (rotor thrusts ``M_i[:, 0]``). The
+    collectives ``delta_c = E [0; 0; 0; tau_x; tau_y]`` with ``E`` the pseudo-inverse of the
+    5 x n matrix of the ``w_i``'s force and roll and pitch torque rows give the payload a
+    roll and pitch torque ``(tau_x, tau_y)`` (B axes) with no net force, the smallest such
+    collectives (least squares where the rows cannot all be met, as with tilted mounts; a
+    couple is the same about every point, so the point does not matter). Row i, scaled by n,
+    is what drone i adds to its collective per unit of its own torque demand when it assumes
+    every drone demands the same (``controller.attitude_torque: couple``;
+    ``docs/controller.md``, "Attitude torque as a couple").
+
+    Args:
+        drones: the assembly's drones (n), mount poses in B.
+        drag_coefficient: rotor drag torque per unit thrust (m).
+
+    Returns: (n, 2): collective (N) per N m of roll and of pitch torque, B axes.
+    """
+    n = len(drones)
+    W = np.empty((5, n))
+    for i, d in enumerate(drones):
+        w_s = rotor_wrench_matrix(d, drag_coefficient) @ mixer_matrix(d, drag_coefficient)[:, 0]
+        R, p = d.R_body_sensor, d.p_body_sensor
+        force = R @ w_s[:3]
+        torque = R @ w_s[3:] + np.cross(p, force)
+        W[:3, i] = force
+        W[3:, i] = torque[:2]
+    E = np.linalg.pinv(W, rcond=1e-10)  # (n, 5)
+    return np.ascontiguousarray(n * E[:, 3:5])

@@ -73,6 +73,7 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("M_I", lambda n, m: (n,), "drone masses (kg)"),
     ("M_SHARE", lambda n, m: (n,), "m_i + m_o / n (kg)"),
     ("GAINS", lambda n, m: (n, 32), "drone i's controller gains (DroneControllers.gains)"),
+    ("COUPLE", lambda n, m: (n, 2), "collective per unit roll, pitch torque as a couple (N/N m)"),
     ("SURFACE", lambda n, m: (m, m), "FL control surface [torque index, force index]"),
     ("SURFACE_RANGE", lambda n, m: (3,), "FL surface: lo, hi, 1 / grid step"),
     ("B_JOINT", lambda n, m: (6, 4 * n), "rotor thrusts -> root-joint wrench (B origin, B axes)"),
@@ -177,6 +178,7 @@ class Seg(enum.IntEnum):
     M_I = enum.auto()
     M_SHARE = enum.auto()
     GAINS = enum.auto()
+    COUPLE = enum.auto()
     SURFACE = enum.auto()
     SURFACE_RANGE = enum.auto()
     B_JOINT = enum.auto()
@@ -274,6 +276,7 @@ class Flag(enum.IntEnum):
     TILTED = enum.auto()  #: 1: a mount is tilted; the pseudo-inverse adds PINV_UP
     KEEP_COLLECTIVE = enum.auto()  #: 1: a saturated drone gives up torque, not collective
     FL_FEEDBACK = enum.auto()  #: 1: planned torques 1:1, the FL reads the feedback (fl_inputs)
+    COUPLE = enum.auto()  #: 1: roll and pitch torques as a couple across the payload (COUPLE)
 
 
 #: Values of ``flags[Flag.ALLOCATION]``: the compiled (weighted) pseudo-inverse, an allocator

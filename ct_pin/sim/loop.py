@@ -352,6 +352,7 @@ class Simulation:
             (Flag.DRIFTING, self.faults.drifting), (Flag.TRAJECTORY, self.trajectory is not None),
             (Flag.TILTED, self.tilted), (Flag.KEEP_COLLECTIVE, c.saturation == "keep_collective"),
             (Flag.FL_FEEDBACK, c.fl_inputs == "feedback"),
+            (Flag.COUPLE, c.attitude_torque == "couple"),
         ):  # fmt: skip
             self.flags[flag] = int(value)
         # Draw noise only where some sensor can be noisy: a bias alone needs no draw.
@@ -454,7 +455,8 @@ class Simulation:
             (Seg.OBJ_CG, ow.p_body_cg), (Seg.GRAVITY_VEC, ow.gravity), (Seg.PINV, pinv),
             (Seg.PINV_UP, pinv_up),
             (Seg.D_BODY, c.d_body), (Seg.MIXERS, c.mixers), (Seg.M_I, c.m_i),
-            (Seg.M_SHARE, c.m_share), (Seg.GAINS, c.gains), (Seg.SURFACE, c.surface_values),
+            (Seg.M_SHARE, c.m_share), (Seg.GAINS, c.gains), (Seg.COUPLE, c.couple),
+            (Seg.SURFACE, c.surface_values),
             (Seg.SURFACE_RANGE, c.surface_range), (Seg.B_JOINT, self.plant.B_joint),
             (Seg.GOAL, self.goal), (Seg.GOAL_YAW, sc.goal.yaw), (Seg.DT, self.control_dt),
             (Seg.FT_ALPHA, c.filter_gain(self.control_dt)),

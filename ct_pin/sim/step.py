@@ -340,7 +340,8 @@ def control_drones(buf: np.ndarray, off: np.ndarray, flags: np.ndarray, fext: np
         _s(buf, off, Seg.ATT_DES).reshape((n, 2)), _s(buf, off, Seg.RZ_DES),
         _s(buf, off, Seg.COLLECTIVE), _s(buf, off, Seg.SATURATED),
         _s(buf, off, Seg.ROTOR_BOUNDS).reshape((2, n, 4)), flags[Flag.KEEP_COLLECTIVE] != 0,
-        flags[Flag.FL_FEEDBACK] != 0,
+        flags[Flag.FL_FEEDBACK] != 0, _s(buf, off, Seg.COUPLE).reshape((n, 2)),
+        flags[Flag.COUPLE] != 0,
     )  # fmt: skip
     _actuate(buf, off, flags, fext)
 
