@@ -39,6 +39,10 @@ allocator, colour = flies / completed off / diverged, with the 5 %-headroom feas
 boundary (solid) and the plain feasibility boundary (dashed) drawn as contours of the LP on a
 fine grid. At most ``--jobs`` runs at once (default 2).
 
+``--set FIELD=VALUE`` changes a field of every run (maps and named cases), for example
+``controller.attitude_torque=couple``; each value enters the cache keys and, after the rule
+base's stem, the figures' and the report's names (``_couple``).
+
 ``--rules PATH`` flies every run (maps and named cases) with that FL rule base instead of the
 preset's (Table 1), for example ``configs/fuzzy/odd_symmetric.yaml``. The rule base's content
 enters the cache keys, and the figures and the report take ``_<file stem>`` before their
@@ -614,10 +618,14 @@ def case_jobs(tag: str, sets: Iterable[str], rules: str | None = None) -> list[d
 
 
 def suffix_of(args: argparse.Namespace) -> str:
-    """The figures' and report's name suffix: none for the preset gains and rule base."""
+    """The figures' and report's name suffix: none for the preset gains and rule base, then
+    ``_unscaled``, the rule base's file stem and each ``--set``'s value, in that order."""
     suffix = "_unscaled" if args.gain_scaling == "none" else ""
     if args.rules is not None:
         suffix += f"_{Path(args.rules).stem}"
+    for setting in args.set:
+        value = setting.partition("=")[2]
+        suffix += "_" + "".join(ch if ch.isalnum() else "_" for ch in value)
     return suffix
 
 
