@@ -2,8 +2,8 @@
 
     python benchmarks/allocation_envelope.py [--masses N] [--offsets N] [--jobs 2]
         [--geometries rectangle triangle] [--thrust-max 5] [--duration 30] [--set FIELD=VALUE]
-        [--gain-scaling preset|none] [--rules PATH] [--cache FILE] [--report FILE] [--figures DIR]
-        [--no-cases]
+        [--presets tuned|any_payload] [--gain-scaling preset|none] [--rules PATH]
+        [--cache FILE] [--report FILE] [--figures DIR] [--no-cases]
 
 Two geometries, each flown from its shipped preset (gains, ``controller.gain_scaling`` as the
 preset sets it, rates, goal (1, 1, 1) m; ``--gain-scaling none`` flies the gains as written):
@@ -38,6 +38,10 @@ one figure per geometry (default ``docs/allocation_envelope_<geometry>.png``, wi
 allocator, colour = flies / completed off / diverged, with the 5 %-headroom feasibility
 boundary (solid) and the plain feasibility boundary (dashed) drawn as contours of the LP on a
 fine grid. At most ``--jobs`` runs at once (default 2).
+
+``--presets any_payload`` flies the maps from ``configs/any_payload/`` instead (the presets for
+any payload of 0.3-3 kg: the tuned gains with the odd-symmetric rules, attitude torques as a
+couple, the FL reading the feedback and the QP); the named cases fly as written either way.
 
 ``--set FIELD=VALUE`` changes a field of every run (maps and named cases), for example
 ``controller.attitude_torque=couple``; each value enters the cache keys and, after the rule
@@ -162,6 +166,24 @@ GEOMETRIES: dict[str, MapGeometry] = {
 }
 
 
+#: ``--presets``: the scenario (under configs/) each map flies, by geometry. ``tuned``: the
+#: shipped tuned presets (Table 1, attitude torques of their own); ``any_payload``: the presets
+#: for any payload of 0.3-3 kg (configs/any_payload/: the odd-symmetric rules, attitude torques
+#: as a couple, the FL reading the feedback, the QP).
+PRESETS: dict[str, dict[str, str]] = {
+    "tuned": {label: geo.preset for label, geo in GEOMETRIES.items()},
+    "any_payload": {
+        "rectangle": "any_payload/rectangle_4.yaml",
+        "triangle": "any_payload/paper_triangle.yaml",
+    },
+}
+
+
+def preset_of(geo: MapGeometry, args: argparse.Namespace) -> str:
+    """The scenario file (under configs/) that ``geo``'s map flies with ``--presets``."""
+    return PRESETS[args.presets][geo.label]
+
+
 def shape_at(geo: MapGeometry, mass_kg: float, offset_m: float) -> dict[str, Any]:
     """The geometry's shape with a uniform plate of ``mass_kg`` and its CG ``offset_m`` along
     the map's direction (m, in B)."""
@@ -274,6 +296,8 @@ def settings_tag(args: argparse.Namespace) -> str:
         "sets": args.set,
         "gain_scaling": args.gain_scaling,
     }
+    if args.presets != "tuned":  # the tuned presets add nothing: earlier tags stay valid
+        settings["presets"] = args.presets
     text = json.dumps(_with_rules(settings, args), sort_keys=True)
     return hashlib.sha1(text.encode()).hexdigest()[:10]
 
@@ -407,7 +431,7 @@ def map_report(m: MapResult, args: argparse.Namespace) -> str:
     out = [
         f"### {m.geo.title}",
         "",
-        f"Preset `configs/{m.geo.preset}`; payload {m.masses[0]:g}..{m.masses[-1]:g} kg "
+        f"Preset `configs/{preset_of(m.geo, args)}`; payload {m.masses[0]:g}..{m.masses[-1]:g} kg "
         f"({len(m.masses)} values) x CG offset 0..{m.offsets[-1]:.3f} m ({len(m.offsets)} "
         f"values; the mounts' edge lies at {m.edge:.3f} m in that direction); rotors "
         f"[0, {args.thrust_max:g}] N; {args.duration:g} s per run. Static hover is feasible "
@@ -578,7 +602,7 @@ def build_map(
             write_shape(shape_at(geo, float(mm), float(r)), urdf)
             for a, k in keys.items():
                 jobs.append({
-                    "key": k, "preset": str(CONFIGS / geo.preset), "allocator": a,
+                    "key": k, "preset": str(CONFIGS / preset_of(geo, args)), "allocator": a,
                     "urdf": str(urdf), "thrust_max": args.thrust_max, "duration": args.duration,
                     "sets": list(args.set), "unscaled": args.gain_scaling == "none",
                     "rules": rules_path(args),
@@ -618,9 +642,11 @@ def case_jobs(tag: str, sets: Iterable[str], rules: str | None = None) -> list[d
 
 
 def suffix_of(args: argparse.Namespace) -> str:
-    """The figures' and report's name suffix: none for the preset gains and rule base, then
-    ``_unscaled``, the rule base's file stem and each ``--set``'s value, in that order."""
-    suffix = "_unscaled" if args.gain_scaling == "none" else ""
+    """The figures' and report's name suffix: none for the tuned presets as they are, then
+    ``_any_payload``, ``_unscaled``, the rule base's file stem and each ``--set``'s value, in
+    that order."""
+    suffix = "" if args.presets == "tuned" else f"_{args.presets}"
+    suffix += "_unscaled" if args.gain_scaling == "none" else ""
     if args.rules is not None:
         suffix += f"_{Path(args.rules).stem}"
     for setting in args.set:
@@ -643,6 +669,13 @@ def main(argv: list[str] | None = None) -> int:
         default="preset",
         help="preset: controller.gain_scaling as the preset ships it; none: the gains as "
         "written at every payload mass (ct_pin/control/gains.py)",
+    )
+    ap.add_argument(
+        "--presets",
+        choices=list(PRESETS),
+        default="tuned",
+        help="tuned: configs/rectangle_4.yaml and configs/paper_triangle_tuned.yaml (Table 1); "
+        "any_payload: configs/any_payload/ (the presets for payloads of 0.3-3 kg)",
     )
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="change a field of every run (as ct-pin run --set)")  # fmt: skip
@@ -681,6 +714,7 @@ def main(argv: list[str] | None = None) -> int:
     parts = [
         f"Measured with `python benchmarks/allocation_envelope.py --masses {args.masses} "
         f"--offsets {args.offsets} --thrust-max {args.thrust_max:g} --duration {args.duration:g}"
+        + (f" --presets {args.presets}" if args.presets != "tuned" else "")
         + (" --gain-scaling none" if args.gain_scaling == "none" else "")
         + "".join(f" --set {s}" for s in args.set)
         + (f" --rules {args.rules}" if args.rules is not None else "")

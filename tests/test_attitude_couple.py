@@ -7,7 +7,8 @@ instead of thrust differences across its own arms (docs/controller.md, "Attitude
 couple"). The checks: the distribution is a pure couple, computed against the plant's own
 rotor wrenches (built from Pinocchio's frames, not the function's arithmetic); when every drone
 asks the same torque, the payload receives the same wrench either way; and on a heavy, offset
-plate whose rotors bind, ``own`` leaves the tracking envelope where ``couple`` flies.
+plate whose rotors bind, the preset for any payload (``configs/any_payload/rectangle_4.yaml``)
+flies with ``couple`` and leaves the tracking envelope with ``own``.
 """
 
 from __future__ import annotations
@@ -19,11 +20,10 @@ import numpy as np
 import pytest
 import yaml
 
-from ct_pin.config.scenario import ControllerConfig, replace_field
+from ct_pin.config.scenario import ControllerConfig, load_scenario, replace_field
 from ct_pin.control.drone import DroneControllers
 from ct_pin.control.fuzzy import paper_rule_base
 from ct_pin.control.reference import Reference
-from ct_pin.experiments.loading import load_with_overrides
 from ct_pin.model.mixer import couple_distribution, mixer_matrix
 from ct_pin.model.shapes import write_shape
 from ct_pin.model.urdf import AssemblyModel
@@ -100,26 +100,25 @@ def _heavy_plate(tmp_path: Path) -> Path:
     return urdf
 
 
-def test_a_heavy_offset_plate_flies_with_the_couple_where_own_torques_fall(
+def test_the_any_payload_preset_flies_a_heavy_offset_plate_where_own_torques_fall(
     tmp_path: Path,
 ) -> None:
-    """Rotors [0, 5] N, qp, the odd-symmetric rules: with ``own`` the drones' attitude torques
-    pin their rotors, lift is lost and the payload leaves the tracking envelope within 3 s;
-    with ``couple`` the same 3 s complete, tilted under 5 deg, the payload still climbing."""
+    """``configs/any_payload/rectangle_4.yaml`` on that plate, rotors [0, 5] N, 3 s: as shipped
+    (``couple``) it completes, tilted under 10 deg, rotors at a bound in under half the steps;
+    with ``own`` and nothing else changed the drones' attitude torques pin their rotors in
+    every step and the payload leaves the tracking envelope."""
     urdf = _heavy_plate(tmp_path)
-    rules = str(CONFIGS / "fuzzy" / "odd_symmetric.yaml")
     summaries = {}
-    for mode in ("own", "couple"):
-        sc = load_with_overrides(
-            CONFIGS / "rectangle_4.yaml", "qp",
-            ["controller.thrust_law=feedforward", f"controller.attitude_torque={mode}"],
-        )  # fmt: skip
+    for mode in ("couple", "own"):
+        sc = load_scenario(CONFIGS / "any_payload" / "rectangle_4.yaml")
         for field, value in (
             ("urdf", str(urdf)), ("rotors.thrust_max", 5.0), ("duration", 3.0),
-            ("controller.fuzzy.rules", rules),
+            ("controller.attitude_torque", mode),
         ):  # fmt: skip
             sc = replace_field(sc, field, value)
         summaries[mode] = run(sc).summary
-    assert summaries["own"]["exit_status"].startswith("diverged")
     assert summaries["couple"]["exit_status"] == "completed"
-    assert summaries["couple"]["max_tilt_rad"] < np.radians(5.0)
+    assert summaries["couple"]["max_tilt_rad"] < np.radians(10.0)
+    assert summaries["couple"]["saturated_fraction"] < 0.5
+    assert summaries["own"]["exit_status"].startswith("diverged")
+    assert summaries["own"]["saturated_fraction"] > 0.9
