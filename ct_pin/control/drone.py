@@ -21,8 +21,10 @@ Per drone, one control step:
    ``T = m_i (g + rddot_or,z) + F_iz^d + (m_i + m_o/n) k_pz (u_fz - F_iz^d)``;
    both divided by ``cos(phi) cos(theta)``.
 5. Attitude PD on the shared attitude (desired yaw 0) -> body torques (with ``fl_inputs:
-   feedback`` plus the planned roll and pitch torques ``R^T F_tau^d``); mixer -> 4 rotor thrusts,
-   clipped to the drone's own rotor limits.
+   feedback`` plus the planned roll and pitch torques ``R^T F_tau^d``); with ``attitude_torque:
+   couple`` the roll and pitch torques beyond the planned ones become a collective change (the
+   drone's part of a couple across the payload, ``couple_distribution``); mixer -> 4 rotor
+   thrusts, clipped to the drone's own rotor limits.
 """
 
 from __future__ import annotations
@@ -265,7 +267,10 @@ def drone_step(
     (:func:`keep_collective_first`, ``controller.saturation``). With ``fl_feedback``
     (``controller.fl_inputs: feedback``) the planned roll and pitch torques go to the attitude
     torques 1:1 and the FL reads the torque feedback; a level drone's lateral inputs take its
-    demand's part along the thrust axis at the nominal share ``m_o g / n``.
+    demand's part along the thrust axis at the nominal share ``m_o g / n``. With ``as_couple``
+    (``controller.attitude_torque: couple``) drone i keeps the planned roll and pitch torques
+    ``R^T F_tau^d`` on its own rotors and adds ``couple[i] . (tau - R^T F_tau^d)`` to its
+    collective instead of the rest (:func:`~ct_pin.model.mixer.couple_distribution`).
     """
     n = F_des.shape[0]
     lo, hi, inv_h = surface_range[0], surface_range[1], surface_range[2]
