@@ -1,11 +1,15 @@
 """Gain scaling (issue 14 item 4): the shipped presets at payload masses 0.3..3 kg.
 
     python benchmarks/gain_scaling.py [--out FILE] [--duration S] [--jobs N] [--masses M ...]
+        [--shapes LABEL ...] [--presets tuned|any_payload] [--allocator pinv|weighted_pinv|qp]
+        [--set FIELD=VALUE ...]
 
 Each shipped shape (rectangle_4, pentagon_5, l_shape_4, heavy_offset's triangle, the paper's
 triangle with the tuned gains) is rebuilt at each payload mass, once with its CG at the
 geometric centre and once with the shipped shape's CG offset (point masses scaled with the
-plate, so the CG stays), and flown with its preset's gains and the pseudo-inverse, with
+plate, so the CG stays), and flown with its preset's gains and the pseudo-inverse (or
+``--allocator``; ``--presets any_payload``: the shape's preset in ``configs/any_payload/``, with
+its own allocator, the qp), with
 ``controller.gain_scaling: none`` (the gains as written) and ``payload`` (the gains as written
 hold for the preset's own payload mass, rescaled to this one; ``ct_pin/control/gains.py``).
 Writes a Markdown table (default ``benchmarks/results/gain_scaling.md``) and prints it; the
@@ -77,13 +81,18 @@ def at_mass(shape: dict[str, Any], mass: float, centred: bool) -> dict[str, Any]
     return s
 
 
-def fly(job: tuple[str, str, str, float, str, str, float, tuple[str, ...]]) -> dict[str, Any]:
-    """One run: (label, preset file, URDF, mass, cg, scaling, duration, --set) -> its numbers."""
-    label, preset, urdf, mass, cg, scaling, duration, sets = job
+Job = tuple[str, str, str, float, str, str, float, tuple[str, ...], str | None]
+
+
+def fly(job: Job) -> dict[str, Any]:
+    """One run: (label, preset file, URDF, mass, cg, scaling, duration, --set, allocator) ->
+    its numbers."""
+    label, preset, urdf, mass, cg, scaling, duration, sets, allocator = job
     sc = load_with_overrides(CONFIGS / preset, None, list(sets))
     sc = replace_field(sc, "urdf", urdf)
     sc = replace_field(sc, "duration", duration)
-    sc = replace_field(sc, "allocator.type", "pinv")
+    if allocator:  # else the preset's own
+        sc = replace_field(sc, "allocator.type", allocator)
     sc = replace_field(sc, "name", f"{label}_{mass:g}_{cg}_{scaling}")
     if scaling == "none":
         sc = replace_field(sc, "controller.gain_scaling", "none")
@@ -108,8 +117,17 @@ def fly(job: tuple[str, str, str, float, str, str, float, tuple[str, ...]]) -> d
 
 PRESETS_BY_LABEL = {label: shape for label, _, shape in PRESETS}
 
+#: ``--presets any_payload``: the preset for any payload of each shape (configs/any_payload/)
+ANY_PAYLOAD = {
+    "rectangle_4": "any_payload/rectangle_4.yaml",
+    "pentagon_5": "any_payload/pentagon_5.yaml",
+    "l_shape_4": "any_payload/l_shape_4.yaml",
+    "heavy_offset": "any_payload/heavy_offset.yaml",
+    "paper_triangle_tuned": "any_payload/paper_triangle.yaml",
+}
 
-def table(rows: list[dict[str, Any]], duration: float) -> str:
+
+def table(rows: list[dict[str, Any]], duration: float, allocator: str = "pinv") -> str:
     """The Markdown table: one line per (shape, CG, mass), none and payload side by side."""
     by = {(r["shape"], r["cg"], r["mass"], r["scaling"]): r for r in rows}
 
@@ -122,7 +140,7 @@ def table(rows: list[dict[str, Any]], duration: float) -> str:
         )
 
     out = [
-        f"pinv allocator, {duration:g} s, goal (1, 1, 1) m. Final error [m], settle time [s] "
+        f"{allocator} allocator, {duration:g} s, goal (1, 1, 1) m. Final error [m], settle time [s] "
         "(within 5 cm for good; - never), max tilt [rad], saturated steps [%]; without "
         "(`none`) and with (`payload`) gain scaling.",
         "",
@@ -152,6 +170,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--masses", type=float, nargs="+", default=[0.3, 1.0, 2.0, 3.0])
     ap.add_argument("--shapes", nargs="+", default=[label for label, _, _ in PRESETS])
     ap.add_argument(
+        "--presets",
+        choices=["tuned", "any_payload"],
+        default="tuned",
+        help="tuned: each shape's preset in configs/; any_payload: configs/any_payload/",
+    )
+    ap.add_argument(
+        "--allocator",
+        default=None,
+        choices=["pinv", "weighted_pinv", "qp"],
+        help="default: pinv with the tuned presets, the preset's own (qp) with any_payload",
+    )
+    ap.add_argument(
         "--set",
         action="append",
         default=[],
@@ -159,12 +189,16 @@ def main(argv: list[str] | None = None) -> int:
         help="change a field of every preset first (as ct-pin run --set)",
     )
     args = ap.parse_args(argv)
+    if args.allocator is None and args.presets == "tuned":
+        args.allocator = "pinv"
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="ct-pin-gain-scaling-") as tmp:
         jobs = []
         for label, preset, shape in PRESETS:
             if label not in args.shapes:
                 continue
+            if args.presets == "any_payload":
+                preset = ANY_PAYLOAD[label]
             for mass in args.masses:
                 for cg in ("centred", "offset"):
                     urdf = Path(tmp) / f"{label}_{mass:g}_{cg}.urdf"
@@ -172,11 +206,11 @@ def main(argv: list[str] | None = None) -> int:
                     for scaling in ("none", "payload"):
                         jobs.append(
                             (label, preset, str(urdf), mass, cg, scaling, args.duration,
-                             tuple(args.set))
+                             tuple(args.set), args.allocator)
                         )  # fmt: skip
         with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
             rows = list(pool.map(fly, jobs))
-    text = table(rows, args.duration)
+    text = table(rows, args.duration, args.allocator or "the presets'")
     text += f"\n{len(rows)} runs in {time.perf_counter() - t0:.0f} s wall time.\n"
     write_text(args.out, text)
     sys.stdout.write(text)

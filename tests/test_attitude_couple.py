@@ -122,3 +122,17 @@ def test_the_any_payload_preset_flies_a_heavy_offset_plate_where_own_torques_fal
     assert summaries["couple"]["saturated_fraction"] < 0.5
     assert summaries["own"]["exit_status"].startswith("diverged")
     assert summaries["own"]["saturated_fraction"] > 0.9
+
+
+@pytest.mark.parametrize(
+    "path", sorted((CONFIGS / "any_payload").glob("*.yaml")), ids=lambda p: p.stem
+)
+def test_the_any_payload_presets_carry_the_settings_they_document(path: Path) -> None:
+    """Each preset of configs/any_payload/ sets what docs/controller.md ("The presets for any
+    payload") says of all of them, its attitude kp 8 N m/rad per kg of its reference payload."""
+    sc = load_scenario(path)
+    c = sc.controller
+    assert (c.attitude_torque, c.fl_inputs, c.thrust_law) == ("couple", "feedback", "feedforward")
+    assert c.gain_scaling == "payload" and sc.allocator.type == "qp"
+    assert Path(c.fuzzy.rules).name == "odd_symmetric.yaml"
+    assert c.attitude.kp[:2] == pytest.approx((8.0 * c.reference_mass,) * 2)

@@ -15,7 +15,7 @@ controller:
   attitude_torque: couple
   fl_inputs: feedback
   attitude:
-    kp: [4.0, 4.0, 0.5]
+    kp: [4.0, 4.0, 0.5]  # 8 N m/rad per kg of the 0.5 kg reference payload
   fuzzy:
     rules: ../fuzzy/odd_symmetric.yaml
 allocator:
