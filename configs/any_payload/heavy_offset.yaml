@@ -1,10 +1,10 @@
-# the heavy offset triangle (configs/heavy_offset.yaml) for any payload of 0.3-3 kg, with the settings of
-# configs/any_payload/rectangle_4.yaml (docs/allocation.md section 7, "The presets for any
-# payload"; measured on this shape in docs/controller.md, "Gain scaling"): the odd-symmetric
+# The heavy offset triangle (configs/heavy_offset.yaml) for any payload of 0.3-3 kg, with the
+# settings of configs/any_payload/rectangle_4.yaml (docs/allocation.md section 7, "The presets
+# for any payload"; measured on this shape in docs/controller.md, "Gain scaling"): the odd-symmetric
 # rules, attitude torques as a couple, the FL reading the feedback, the structured QP with the
-# feedforward thrust law, and an attitude PD written for this preset's 1.5 kg reference payload:
-# 12 N m/rad is the rectangle's 4 at its 0.5 kg, per kg of payload (at 0.3 kg the tuned
-# presets' 2 N m/rad, scaled to 0.4, leaves the light payload swinging 1.5-4 cm at 30 s).
+# feedforward thrust law, and an attitude PD of 8 N m/rad per kg of payload: 12 at this
+# preset's 1.5 kg reference (written as 4, the rectangle's, its 0.3 kg payload swung 2.7-4.2 cm
+# at 30 s).
 base: ../heavy_offset.yaml
 name: heavy_offset_any_payload
 controller:

@@ -1,8 +1,8 @@
-# the pentagon (configs/pentagon_5.yaml) for any payload of 0.3-3 kg, with the settings of
+# The pentagon (configs/pentagon_5.yaml) for any payload of 0.3-3 kg, with the settings of
 # configs/any_payload/rectangle_4.yaml (docs/allocation.md section 7, "The presets for any
 # payload"; measured on this shape in docs/controller.md, "Gain scaling"): the odd-symmetric
-# rules, attitude torques as a couple, the FL reading the feedback, an attitude PD twice as
-# stiff as the tuned presets', the structured QP with the feedforward thrust law.
+# rules, attitude torques as a couple, the FL reading the feedback, an attitude PD of
+# 8 N m/rad per kg of payload, the structured QP with the feedforward thrust law.
 base: ../pentagon_5.yaml
 name: pentagon_5_any_payload
 controller:

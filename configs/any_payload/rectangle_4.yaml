@@ -5,7 +5,8 @@
 # - the odd-symmetric rule base (Table 1 without its dead zone, docs/fuzzy.md);
 # - attitude torques as a couple across the payload (docs/controller.md, "Attitude torque as a
 #   couple"), the FL reading each drone's feedback at the nominal share (fl_inputs: feedback)
-#   and an attitude PD twice as stiff as the tuned preset's;
+#   and an attitude PD of 8 N m/rad per kg of payload (docs/controller.md, "The presets for
+#   any payload");
 # - the structured QP with the feedforward thrust law (docs/allocation.md section 6).
 # Another payload: ct-pin make-urdf ... then --set urdf=PATH (or a scenario with base: this).
 base: ../rectangle_4.yaml
