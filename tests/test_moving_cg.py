@@ -301,3 +301,26 @@ def test_a_belief_moving_in_a_hover_does_not_wind_up_the_reference_velocity() ->
     assert distance < 0.01
     vx_table1, _, _ = _hover_with_a_moving_belief("paper")
     assert vx_table1 < -0.9 * width  # the check catches the wind-up it is about
+
+
+def test_a_run_whose_state_turns_non_finite_still_reports_the_mass_where_it_was() -> None:
+    """A moving-mass run with estimation whose state turns non-finite mid-flight (its velocity
+    poisoned from a step callback) ends ``diverged`` with its summary, not an exception: the
+    estimation report's true CG is the mass's last finite position."""
+    sc = load_scenario(ROOT / "configs" / "estimation" / "moving_mass.yaml")
+    sc = replace_field(replace_field(sc, "duration", 1.0), "payload.rail.start", 0.0)
+    seen: list[float] = []
+
+    def poison(sim: Simulation, _record: object) -> None:
+        seen.append(sim.plant.rail_q)  # type: ignore[attr-defined]
+        if len(seen) == 500:
+            sim.plant.v[:] = np.nan
+
+    res = run(sc, on_step=poison)
+    assert res.summary["exit_status"].startswith("diverged")
+    est = res.summary["estimation"]
+    rail = AssemblyModel(URDF).rail
+    assert rail is not None
+    last = [s for s in seen if math.isfinite(s)][-1]
+    assert last < -0.005  # the mass was moving
+    np.testing.assert_allclose(est["true_cg_m"], rail.payload_cg(last), rtol=0, atol=1e-12)

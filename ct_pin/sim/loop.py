@@ -852,9 +852,15 @@ class Simulation:
         )
 
     def true_geometry(self) -> AssemblyGeometry:
-        """The payload as it is now (the URDF's; with a moving mass, its CG where the mass is)."""
+        """The payload as it is now (the URDF's; with a moving mass, its CG where the mass is).
+
+        After a step that left the state non-finite (a run that diverged so) the mass is where
+        it was at that step's start, the last finite position.
+        """
         rail = self.am.rail
         if rail is None:
             return self.am.geometry
         s = self.plant.rail_q  # type: ignore[attr-defined]
+        if not math.isfinite(s):
+            s = self._rail_s
         return dataclasses.replace(self.am.geometry, p_body_cg=rail.payload_cg(s), _cache={})
