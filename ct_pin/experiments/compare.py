@@ -33,8 +33,8 @@ COLUMNS: list[tuple[str, str]] = [
     ("final_position_error_m", "final error [m]"),
     ("max_tilt_rad", "max tilt [deg]"),
     ("peak_rotor_thrust_N", "peak thrust / limit [N]"),
-    ("saturated_fraction", "saturated fraction"),
-    ("bound_active_fraction", "steps with a thrust bound active"),
+    ("saturated_fraction", "steps with a rotor saturated [%]"),
+    ("bound_active_fraction", "steps with a thrust bound active [%]"),
     ("max_bound_violation_N", "largest implied thrust outside the box [N]"),
     ("contact_wrench_rms_error_last_5s", "contact RMS err (N, N m)"),
     ("allocation_time_s", "alloc time mean / max [us]"),
@@ -53,6 +53,8 @@ def _cell(key: str, s: dict[str, Any]) -> str:
             highs = [float(hi) for _, hi in per_drone]
             return f"{v:.2f} / {min(highs):.2f}-{max(highs):.2f}"
         return f"{v:.2f} / {s.get('rotor_thrust_max_N'):.2f}"
+    if key in ("saturated_fraction", "bound_active_fraction") and v is not None:
+        return f"{100.0 * v:.3g}"  # a fraction of the steps, shown in per cent
     if key == "contact_wrench_rms_error_last_5s":
         f, t = (v or {}).get("force_N"), (v or {}).get("torque_Nm")
         return "-" if f is None else f"{f:.3g}, {t:.3g}"
