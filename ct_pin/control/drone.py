@@ -293,6 +293,7 @@ def drone_step(
     wc = np.empty(4)
     Rt = np.empty((3, 3))  # a tilted drone's mount tilt frame M, payload axes
     mf = np.empty(3)  # its planned rotor force in M axes
+    planned = np.empty(2)  # a drone's planned roll and pitch contact torques, body axes
     for i in range(n):
         # drone i's own gains (rows agree unless each drone flies its own belief of the
         # payload, docs/estimation.md section 6); indexed, not sliced: no views per drone
@@ -389,21 +390,23 @@ def drone_step(
         torque[0] = gains[i, 26] * (phi_d - phi) - gains[i, 29] * ob0
         torque[1] = gains[i, 27] * (theta_d - theta) - gains[i, 30] * ob1
         torque[2] = gains[i, 28] * yaw_err - gains[i, 31] * ob2 + R[2, 2] * u[5]
-        if fl_feedback:
-            # the planned roll and pitch contact torques in body axes, 1:1: through the FL and
-            # the PD a steady torque costs an attitude error of torque / kp_att, which all
-            # drones share (docs/controller.md, "FL inputs")
+        if fl_feedback or as_couple:  # the planned roll and pitch contact torques, body axes
             for r in range(2):
-                torque[r] += R[0, r] * F_des[i, 3] + R[1, r] * F_des[i, 4] + R[2, r] * F_des[i, 5]
+                planned[r] = R[0, r] * F_des[i, 3] + R[1, r] * F_des[i, 4] + R[2, r] * F_des[i, 5]
+        if fl_feedback:
+            # the planned torques 1:1: through the FL and the PD a steady torque costs an
+            # attitude error of torque / kp_att, which all drones share (docs/controller.md,
+            # "FL inputs")
+            for r in range(2):
+                torque[r] += planned[r]
         if as_couple:
             # the roll and pitch torques beyond the planned contact torques as drone i's part of
             # a couple across the payload that every drone makes alike (a lever of the payload's
             # size, not of the drone's arms); the planned torques stay its own, as its F/T
             # feedback expects them
             for r in range(2):
-                planned = R[0, r] * F_des[i, 3] + R[1, r] * F_des[i, 4] + R[2, r] * F_des[i, 5]
-                coll += couple[i, r] * (torque[r] - planned)
-                torque[r] = planned
+                coll += couple[i, r] * (torque[r] - planned[r])
+                torque[r] = planned[r]
         coll_out[i] = coll
         wc[0] = coll
         for r in range(3):
