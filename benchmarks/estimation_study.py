@@ -1,7 +1,8 @@
 """On-line payload estimation (issue 18 items 4-5): known | believed wrong | estimated.
 
     python benchmarks/estimation_study.py [--out FILE] [--figure FILE] [--cost-repeats N]
-                                          [--moving-only | --cost-only | --drift-only]
+                                          [--moving-only | --cost-only | --drift-only |
+                                           --qp-only]
 
 Flies each scenario of ``configs/estimation/`` (``cg_wrong_10cm``, ``mass_wrong_30``,
 ``both_wrong``: the tuned preset, feedforward thrust law, the excitation manoeuvre, then the
@@ -27,7 +28,10 @@ of the truth for good, and the flight's final position error (``--moving-only`` 
 alone). ``--drift-only`` flies it eight ways (:func:`drift`: estimated and fed back, the same
 under the paper's Table 1 (whose dead zone made the excursion), centralised, not fed back, no
 estimation, the true CG fed back at once and 1 s late, the rail locked) and reports the
-distance from the goal over the flight.
+distance from the goal over the flight. Then flies ``upper_bound_cg_wrong`` (the upper rotor
+bound binding, the CG believed 10 cm off) with the qp and clipped weighted_pinv, each known,
+believed wrong and estimated (decentralised and centralised, fed back: the QP's model is
+rebuilt for the belief; :func:`qp_study`, ``--qp-only`` alone).
 
 Writes a Markdown table (default ``benchmarks/results/estimation_study.md``) and prints it, and
 a figure of each drone's estimate against the truth (default ``docs/estimation_study.png``).
@@ -363,6 +367,35 @@ def _fly_drift(sc: Scenario, true_cg_lag_s: float | None) -> tuple[dict[float, f
 DRIFT_TIMES = (15.0, 17.2, 20.0, 22.0, 24.0, 25.0, 28.0, 30.0)
 
 
+#: The QP with the belief fed back where its bounds bind (``--qp-only``).
+QP_SCENARIO = "upper_bound_cg_wrong"
+QP_VARIANTS = VARIANTS[:4]  # a QP allocates for every drone at once: no per-drone beliefs
+
+
+def qp_study() -> str:
+    """``upper_bound_cg_wrong`` with the qp and clipped weighted_pinv, each as known, believed
+    wrong and estimated (decentralised, centralised; the estimates fed back): the table rows
+    with the steps with a rotor saturated and the feedbacks."""
+    sc = load_scenario(ROOT / "configs" / "estimation" / f"{QP_SCENARIO}.yaml")
+    lines = [
+        f"{QP_SCENARIO} ({sc.duration:g} s; rotors <= {sc.rotors.thrust_max:g} N): the RMS "
+        "errors over the last 5 s, of the true contact wrench against the allocated one.",
+        "",
+        HEADER.replace("| scenario |", "| allocator |").replace(
+            " [s] |\n|---|", " [s] | steps with a rotor saturated [%] | feedbacks |\n|---|---|---|"
+        ),
+    ]
+    for allocator in ("qp", "weighted_pinv"):
+        for name in QP_VARIANTS:
+            res = run(variant(replace_field(sc, "allocator.type", allocator), name))
+            est = res.summary.get("estimation")
+            feedbacks = "-" if est is None else str(est["feedbacks"])
+            sat = _fmt(100 * res.summary["saturated_fraction"], ".1f")
+            lines.append(row(allocator, name, res) + f" {sat} | {feedbacks} |")
+            print(lines[-1], file=sys.stderr)
+    return "\n".join(lines)
+
+
 def drift() -> str:
     """The moving-CG scenario's excursion after the motion, flown eight ways (Markdown)."""
     sc = load_scenario(ROOT / "configs" / "estimation" / "moving_mass.yaml")
@@ -401,11 +434,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--moving-only", action="store_true", help="fly moving_mass alone")
     ap.add_argument("--cost-only", action="store_true", help="measure the cost alone")
     ap.add_argument("--drift-only", action="store_true", help="the moving CG's excursion")
+    ap.add_argument("--qp-only", action="store_true", help="the QP with the belief fed back")
     args = ap.parse_args(argv)
     for only, part, suffix in (
         (args.drift_only, drift, "_drift"),
         (args.cost_only, lambda: cost(args.cost_repeats), "_cost"),
         (args.moving_only, moving, "_moving"),
+        (args.qp_only, qp_study, "_qp"),
     ):
         if only:  # one part alone, into its own report
             text = part() + "\n"
@@ -434,6 +469,8 @@ def main(argv: list[str] | None = None) -> int:
         *rows,
         "",
         moving(),
+        "",
+        qp_study(),
     ]
     if args.cost_repeats > 0:
         parts += ["", "Cost (both_wrong, median of alternating rounds of 5000 steps):", "",

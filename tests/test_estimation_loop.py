@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from ct_pin.config.scenario import Scenario, load_scenario, replace_field
-from ct_pin.control.allocation import make_allocator
+from ct_pin.control.allocation import QpAllocator, make_allocator
 from ct_pin.control.drone import DroneControllers
 from ct_pin.control.reference import ReferenceModel
 from ct_pin.errors import ConfigError
@@ -21,6 +21,7 @@ from ct_pin.estimation.estimators import (
     decentralised_estimators,
 )
 from ct_pin.estimation.online import estimates_moved
+from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.sim.estimation import FEEDBACK_CG_TOL_M, FEEDBACK_MASS_TOL, OnlineEstimation
 from ct_pin.sim.layout import Seg
 from ct_pin.sim.loop import Simulation, allocation_limits
@@ -31,6 +32,7 @@ TUNED = CONFIGS / "paper_triangle_tuned.yaml"
 EXCITATION = CONFIGS / "estimation" / "triangle_excitation.yaml"
 CG_WRONG = CONFIGS / "estimation" / "cg_wrong_10cm.yaml"
 BOTH_WRONG = CONFIGS / "estimation" / "both_wrong.yaml"
+UPPER_BOUND = CONFIGS / "estimation" / "upper_bound_cg_wrong.yaml"
 
 
 def _with(sc: Scenario, **fields: Any) -> Scenario:
@@ -244,8 +246,9 @@ def test_estimation_section_is_validated() -> None:
     for sample_hz in (300.0, 5.0, 25.0):  # not a divisor of 1 kHz; below 10 Hz; not a multiple
         with pytest.raises(ConfigError, match="sample_hz"):
             _with(sc, estimation__sample_hz=sample_hz)
-    with pytest.raises(ConfigError, match="feed_back"):
-        _with(sc, allocator__type="qp")
+    _with(sc, allocator__type="qp")  # the QP's model is rebuilt for the belief
+    with pytest.raises(ConfigError, match="per_drone_belief"):  # one solve for every drone
+        _with(sc, allocator__type="qp", estimation__per_drone_belief=True)
     with pytest.raises(ConfigError, match="type"):
         _with(sc, estimation__type="central")
 
@@ -318,3 +321,85 @@ def test_feedback_writes_what_the_constructors_build(allocator: str) -> None:
     K = make_allocator(sc.allocator.type, believed, limits).K_body
     np.testing.assert_allclose(V[Seg.PINV], K, rtol=0, atol=1e-12 * np.abs(K).max())
     np.testing.assert_array_equal(V[Seg.OBJ_CG], believed.p_body_cg)
+
+
+def _feed(sim: Simulation, mass: np.ndarray, cg: np.ndarray) -> AssemblyGeometry:
+    """Write the estimators' solved ``mass`` (k,) and ``cg`` (k, 3), feed them back, and
+    return the shared belief they make (their mean)."""
+    V = sim.views
+    V[Seg.EST_THETA][: len(mass), 0] = mass
+    V[Seg.EST_THETA][: len(mass), 1:4] = mass[:, None] * cg
+    assert sim.estimation is not None
+    sim.estimation.feed_back()
+    return dataclasses.replace(
+        sim.geometry, payload_mass=float(np.mean(mass)), p_body_cg=np.mean(cg, axis=0), _cache={}
+    )
+
+
+def test_qp_feedback_plans_as_a_qp_built_for_the_belief() -> None:
+    """With the upper rotor bound binding and a rotor at half its thrust, a fed-back belief
+    gives the QP (compiled solver, its arrays rewritten in place) the allocations of a QP
+    constructed for that belief with the same health: to 1e-9 N, bounds active. A second,
+    small move keeps the limits (no LP) and still rebuilds the grasp matrix."""
+    sc = load_scenario(UPPER_BOUND)
+    sim = Simulation(sc)
+    al = sim.allocator
+    assert isinstance(al, QpAllocator)
+    health = np.ones((sim.n, 4))
+    health[2, 1] = 0.5
+    al.set_drone_health(health)
+    rng = np.random.default_rng(3)
+    R = pin.rpy.rpyToMatrix(0.05, -0.03, 0.4)
+    weight = sim.geometry.total_mass * sim.geometry.gravity
+    demands = [np.r_[0.2 * rng.normal(size=2), weight * f, 0.05 * rng.normal(size=3)]
+               for f in (0.9, 1.0, 1.05)]  # fmt: skip
+    mass = np.full(sim.n, sim.geometry.payload_mass * 1.02)
+    cg = sim.geometry.p_body_cg + np.array([[0.03, -0.01, 0.0]] * sim.n)
+    for step, (m, c) in enumerate(((mass, cg), (mass * 1.001, cg + 0.001))):
+        believed = _feed(sim, m, c)
+        if step == 0:
+            limits = allocation_limits(sc, sim.controllers, believed)
+            fresh = make_allocator("qp", believed, limits)
+        else:  # within the limits' tolerance: the limits it plans with are kept
+            fresh = QpAllocator(believed, al.limits, hover_capped=True)
+        fresh.set_drone_health(health)
+        active = 0
+        for w in demands:
+            ours, theirs = al.allocate(R, w), fresh.allocate(R, w)
+            np.testing.assert_allclose(ours.rotor_thrusts, theirs.rotor_thrusts, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(ours.wrenches_world, theirs.wrenches_world, atol=1e-9)
+            top = fresh.limits.thrust_max - fresh.limits.margin - 1e-6
+            active += int(np.any(theirs.rotor_thrusts >= top))
+        assert active > 0  # the comparison covers an upper bound in use
+    assert sim.estimation is not None and sim.estimation.feedbacks == 2
+
+
+def test_qp_with_feedback_flies_as_the_weighted_pseudo_inverse_while_no_bound_is_active() -> None:
+    """both_wrong with the qp and with weighted_pinv, the estimates fed back, 4 s: a QP with
+    no bound active is the weighted pseudo-inverse, so the two flights (and their estimates)
+    agree to 1e-8, through every rebuild of the QP's model. (No margin: the derived one is
+    active at take-off, 12 % of these steps, and the flights then differ by 0.6 mm.)"""
+    sc = _with(load_scenario(BOTH_WRONG), duration=4.0, allocator__margin=0.0)
+    qp = run(_with(sc, allocator__type="qp"))
+    wpinv = run(_with(sc, allocator__type="weighted_pinv"))
+    assert qp.summary["estimation"]["feedbacks"] >= 3
+    assert qp.summary["bound_active_fraction"] == 0.0
+    for key in ("position", "q", "estimate_mass", "estimate_cg"):
+        np.testing.assert_allclose(qp.log[key], wpinv.log[key], rtol=0, atol=1e-8, err_msg=key)
+
+
+def test_qp_with_the_belief_estimated_beats_the_wrong_belief_where_bounds_bind() -> None:
+    """upper_bound_cg_wrong, 15 s: believed 10 cm off, the qp's plan is clipped in every step
+    and the payload is still 0.5 m off; with the estimates fed back (the QP rebuilt for them)
+    the plan is flown in most steps again, the payload is within a tenth of that distance, and
+    the contact-wrench errors over the last 5 s are under a quarter of the wrong belief's."""
+    sc = _with(load_scenario(UPPER_BOUND), duration=15.0)
+    wrong = run(_with(sc, estimation__type="none")).summary
+    estimated = run(sc).summary
+    assert wrong["saturated_fraction"] > 0.9
+    assert estimated["saturated_fraction"] < 0.6
+    assert estimated["final_position_error_m"] < 0.1 * wrong["final_position_error_m"]
+    rms_w = wrong["contact_wrench_rms_error_last_5s"]
+    rms_e = estimated["contact_wrench_rms_error_last_5s"]
+    assert rms_e["force_N"] < 0.25 * rms_w["force_N"]
+    assert rms_e["torque_Nm"] < 0.25 * rms_w["torque_Nm"]

@@ -512,11 +512,12 @@ class EstimationConfig:
             ``rates.control_hz`` and a multiple of ``rate_hz``; null: every control step.
         forgetting: forgetting factor per sample, in (0, 1] (1: none).
         feed_back: the controllers use the estimates as their belief of the payload (object
-            wrench, allocation, drones' CG levers, gain scaling); needs a ``pinv`` or
-            ``weighted_pinv`` allocator.
+            wrench, allocation, drones' CG levers, gain scaling); needs a ``pinv``,
+            ``weighted_pinv`` or ``qp`` allocator (the QP's model is rebuilt for the belief).
         per_drone_belief: with ``feed_back`` and a decentralised bank, each drone flies on
             its own estimate (its own object wrench, rows of its own allocation, CG lever,
-            share and gains); false: every drone flies on the mean of the drones' estimates
+            share and gains; needs ``pinv`` or ``weighted_pinv``: a QP allocates for every
+            drone in one solve); false: every drone flies on the mean of the drones' estimates
             (which needs them communicated: not decentralised feedback; docs/estimation.md
             section 6).
         agreement_pull: with ``per_drone_belief``: the fraction by which every drone pulls
@@ -750,8 +751,11 @@ def _check_trajectory(sc: Scenario) -> None:
         )
 
 
-#: The allocators whose matrices ``feed_back`` recomputes from the estimated CG.
-FEEDBACK_ALLOCATORS = ("pinv", "weighted_pinv")
+#: The allocators that ``feed_back`` rebuilds for the estimated payload (a QP's model too).
+FEEDBACK_ALLOCATORS = ("pinv", "weighted_pinv", "qp")
+#: The allocators with which each drone can fly its own belief: its own rows of its own
+#: pseudo-inverse. A QP couples every drone's rows through one solve.
+PER_DRONE_ALLOCATORS = ("pinv", "weighted_pinv")
 
 
 def _check_estimation(sc: Scenario) -> None:
@@ -780,9 +784,17 @@ def _check_estimation(sc: Scenario) -> None:
     if e.feed_back and e.type != "none" and sc.allocator.type not in FEEDBACK_ALLOCATORS:
         raise InvalidError(
             "estimation.feed_back",
-            f"needs allocator.type {' or '.join(FEEDBACK_ALLOCATORS)} (their matrices are "
-            f"recomputed from the estimated CG); allocator {sc.allocator.type!r} keeps the "
-            "grasp matrix of the initial belief (docs/estimation.md, section 6)",
+            f"needs allocator.type {', '.join(FEEDBACK_ALLOCATORS)} (rebuilt for the "
+            f"estimated payload); allocator {sc.allocator.type!r} keeps the payload it was "
+            "built with (docs/estimation.md, section 6)",
+        )
+    per_drone = e.feed_back and e.per_drone_belief and e.type == "decentralised"
+    if per_drone and sc.allocator.type not in PER_DRONE_ALLOCATORS:
+        raise InvalidError(
+            "estimation.per_drone_belief",
+            f"needs allocator.type {' or '.join(PER_DRONE_ALLOCATORS)} (each drone flies its "
+            f"own rows of its own pseudo-inverse); allocator {sc.allocator.type!r} solves one "
+            "allocation for every drone, so drones cannot fly different beliefs through it",
         )
 
 

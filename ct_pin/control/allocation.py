@@ -1084,13 +1084,17 @@ class QpAllocator(Allocator):
 
     name = "qp"
 
-    def __init__(self, geometry: AssemblyGeometry, limits: AllocationLimits) -> None:
+    def __init__(
+        self, geometry: AssemblyGeometry, limits: AllocationLimits, *, hover_capped: bool = False
+    ) -> None:
         if limits.solver not in ("osqp", "daqp", STRUCTURED):
             _check_solver(limits.solver)
         self._kernel: KernelData | None = None
         #: what the QP plans with: ``limits`` with its margin below capped so that the box
-        #: holds the level hover (:func:`limits_holding_hover`; the run loop reads this)
-        limits = limits_holding_hover(geometry, limits)
+        #: holds the level hover (:func:`limits_holding_hover`; the run loop reads this);
+        #: ``hover_capped``: they already are (two LPs fewer)
+        if not hover_capped:
+            limits = limits_holding_hover(geometry, limits)
         super().__init__(geometry, limits)
         m = self._model
         self._tilted = bool(m.shift_wpinv.any())
@@ -1156,6 +1160,41 @@ class QpAllocator(Allocator):
         )
         if self._kernel is not None:
             self._kernel.set_thrust_box(self._lo, self._hi)
+
+    def set_believed_payload(
+        self, geometry: AssemblyGeometry, limits: AllocationLimits | None = None
+    ) -> None:
+        """Plan from now on for the believed payload ``geometry`` (on-line estimation's feedback).
+
+        Rebuilds everything the constructor derives from the payload (the grasp matrix about
+        the believed CG, the QP's model and, with ``limits``, the margin capped to hold the
+        believed hover) by the constructor itself, and keeps the rotor health. The compiled
+        solver's arrays are overwritten in place, so a run loop that holds them (``step_qp``)
+        sees the new model; its warm start is dropped (the old working sets' factors belong
+        to the old grasp matrix), so the next call solves from scratch.
+
+        Args:
+            geometry: the same assembly with the believed payload mass and CG.
+            limits: the limits for it, before the hover cap (as given to the constructor);
+                None keeps the limits it plans with (no LP: 1-2 ms instead of 10-15 ms).
+
+        Raises:
+            AllocationError: as the constructor.
+
+        """
+        if limits is None:
+            fresh = QpAllocator(geometry, self.limits, hover_capped=True)
+        else:
+            fresh = QpAllocator(geometry, limits)
+        fresh._effectiveness = self._effectiveness
+        kernel = self._kernel
+        if kernel is not None and fresh._kernel is not None:
+            for old, new in zip(kernel.model, fresh._kernel.model, strict=True):
+                old[...] = new
+            kernel.reset_warm_start()
+            fresh._kernel = kernel
+        self.__dict__.update(fresh.__dict__)
+        self._health_changed()
 
     def _update_bounds(
         self, wrench_body: FloatArray, up_body: FloatArray, shift: FloatArray | None = None

@@ -60,6 +60,8 @@ class _Loop(Protocol):
     flags: np.ndarray
     _v: Callable[[Seg], FloatArray]
 
+    def believe_allocator(self, geo: AssemblyGeometry) -> None: ...
+
 
 #: Tolerances of the summary's time to converge: relative mass, CG distance (m).
 CONVERGED_MASS, CONVERGED_CG_M = 0.05, 0.01
@@ -212,6 +214,7 @@ class OnlineEstimation:
         V[Seg.D_BODY][:] = pp.d_body
         V[Seg.M_SHARE][:] = pp.m_share
         V[Seg.PINV][:] = self._allocation(shared.p_body_cg)
+        sim.believe_allocator(shared)  # a QP's model (the pseudo-inverses need nothing more)
         if self.law == EST_SHARE:
             V[Seg.EST_SHARE][:] = share_maps(shared, V[Seg.PINV])
         self.feedbacks += 1

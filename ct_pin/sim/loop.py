@@ -183,6 +183,11 @@ def allocation_limits(
     )
 
 
+#: A QP's limits are derived again for the believed payload (estimation's feedback) once the
+#: belief moved by more than this since they last were: relative mass, CG distance (m)
+#: (:meth:`Simulation.believe_allocator`).
+LIMITS_MASS_TOL, LIMITS_CG_TOL_M = 0.01, 0.005
+
 #: The tracking envelope's default radius (``limits.max_position_error: 0``): the larger of
 #: this distance (m) and :data:`ENVELOPE_FACTOR` times the initial distance to the goal.
 ENVELOPE_MIN_M = 1.0
@@ -315,6 +320,7 @@ class Simulation:
         )  # fmt: skip
         self.object_wrench = ObjectWrench(am, belief_inertia)
         self.allocator: Any = self._make_allocator(sc, geo)
+        self._limits_belief = (geo.payload_mass, np.array(geo.p_body_cg))  # its limits' payload
         self.control_dt = 1.0 / sc.rates.control_hz
         self.goal = np.array(sc.goal.position)
         self._write_parameters()
@@ -481,6 +487,32 @@ class Simulation:
         lo = np.array(lim.workspace_min) - lim.workspace_margin
         hi = np.array(lim.workspace_max) + lim.workspace_margin
         return np.r_[math.radians(lim.max_tilt_deg), lim.ground_z, self.envelope_m, lo, hi]
+
+    def believe_allocator(self, geo: AssemblyGeometry) -> None:
+        """Let a QP allocator plan for the believed payload ``geo`` (estimation's feedback).
+
+        The QP's model always follows ``geo``. Its limits are derived again for ``geo`` as at
+        construction (the margin from the believed payload's hover headroom; the drones'
+        feedback allowance of the initial gains) only once the belief has moved by more than
+        :data:`LIMITS_MASS_TOL` or :data:`LIMITS_CG_TOL_M` since they last were: the derivation
+        solves six LPs (10-15 ms), more than the feedback's whole budget at every solve. The
+        thrust box the step checks the realised thrusts against follows (``ALLOC_BOX``). The
+        pseudo-inverses (``PINV``) the feedback rewrites itself.
+        """
+        al = self.allocator
+        if not isinstance(al, QpAllocator):
+            return
+        m0, cg0 = self._limits_belief
+        moved = (
+            abs(geo.payload_mass - m0) > LIMITS_MASS_TOL * m0
+            or float(np.linalg.norm(geo.p_body_cg - cg0)) > LIMITS_CG_TOL_M
+        )
+        if moved:
+            al.set_believed_payload(geo, allocation_limits(self.sc, self.controllers, geo))
+            self._limits_belief = (geo.payload_mass, geo.p_body_cg.copy())
+            self.layout.write(self.buf, Seg.ALLOC_BOX, self._alloc_box())
+        else:
+            al.set_believed_payload(geo)
 
     def _implied_thrust_map(self) -> FloatArray:
         """``IMPLIED_THRUST_MAP``: ``[A_i | C_i]`` of the allocation model (docs/allocation.md).
