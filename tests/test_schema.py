@@ -27,6 +27,7 @@ from ct_pin.config.schema import Length, Range
 from ct_pin.control.fuzzy import LABELS, load_rule_base, paper_rule_base, rule_base_to_dict
 from ct_pin.errors import ConfigError, CtPinError
 from ct_pin.model.shapes import SHAPE_KEYS, ShapeError, load_shape
+from tests.conftest import CONFIGS
 
 
 # ---------------------------------------------------------------------------- random trees
@@ -391,3 +392,25 @@ def test_set_and_base_follow_one_merge_rule_and_base_paths_mean_the_base_folder(
             or (Path(sc.source).parent / sc.controller.fuzzy.rules).resolve()
             == (lib / "rules.yaml").resolve()
         )
+
+
+def test_overrides_are_validated_together_so_their_order_does_not_matter() -> None:
+    """``--allocator qp`` on a scenario with ``per_drone_belief`` is invalid alone and valid
+    with ``--set estimation.per_drone_belief=false``: the overrides are set, then the
+    scenario is checked once, whichever comes first; one bad value still names its field,
+    and the same result comes from replacing the fields one at a time in a valid order."""
+    from ct_pin.config.scenario import load_scenario, replace_field, replace_fields
+    from ct_pin.experiments.loading import load_with_overrides
+
+    path = CONFIGS / "estimation" / "both_wrong.yaml"
+    sets = ["estimation.per_drone_belief=true", "estimation.per_drone_belief=false"]
+    sc = load_with_overrides(path, "qp", sets)
+    assert sc.allocator.type == "qp" and not sc.estimation.per_drone_belief
+    with pytest.raises(ConfigError, match="per_drone_belief"):
+        load_with_overrides(path, "qp", sets[:1])
+    with pytest.raises(ConfigError, match="duration"):
+        load_with_overrides(path, "qp", [*sets, "duration=-1"])
+    one_by_one = replace_field(load_scenario(path), "allocator.type", "qp")
+    together = replace_fields(load_scenario(path), [("estimation.feed_back", True),
+                                                    ("allocator.type", "qp")])  # fmt: skip
+    assert scenario_to_dict(together) == scenario_to_dict(one_by_one)

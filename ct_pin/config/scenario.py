@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import typing
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -1027,6 +1028,21 @@ def replace_field(sc: Scenario, dotted: str, value: Any) -> Scenario:
     return scenario_from_dict(d, sc.source)
 
 
+def replace_fields(sc: Scenario, items: Sequence[tuple[str, Any]]) -> Scenario:
+    """:func:`replace_field` for several ``(dotted, value)`` items, in order, validated once.
+
+    The scenario is checked only with every item set, so fields that are valid only together
+    (``allocator.type=qp`` with ``estimation.per_drone_belief=false``) can be set in any order.
+
+    Raises:
+        ConfigError: no such field, or the scenario with every item set is not valid.
+    """
+    d = scenario_to_dict(sc)
+    for dotted, value in items:
+        d = schema.assign(Scenario, d, dotted, value, sc.source)
+    return scenario_from_dict(d, sc.source)
+
+
 def _default_text(f: dataclasses.Field[Any]) -> str:
     if f.default is dataclasses.MISSING:
         return "-"
@@ -1048,7 +1064,9 @@ def config_reference_markdown() -> str:
         "`ct-pin run --set FIELD=VALUE` changes one field (`controller.gains.kp[2]=0.2`). "
         "Both follow one rule: a mapping merges field by field into the current one, a value "
         "or a list replaces it. Relative paths (`urdf`, `controller.fuzzy.rules`) are relative "
-        "to the file that writes them.",
+        "to the file that writes them. `--allocator` and every `--set` are applied in order "
+        "and the scenario is validated once, with all of them set, so settings that are "
+        "valid only together may come in any order.",
         "",
     ]
 

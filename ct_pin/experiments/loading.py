@@ -13,6 +13,7 @@ from ct_pin.config.scenario import (
     check_thrust_law,
     load_scenario,
     replace_field,
+    replace_fields,
     thrust_law_conflict,
 )
 from ct_pin.errors import ConfigError, CtPinError
@@ -45,8 +46,7 @@ def load_with_overrides(
         ConfigError: the file, or a field or value it does not accept.
     """
     sc = load_scenario(config, check=False)
-    if allocator:
-        sc = replace_field(sc, "allocator.type", allocator)
+    items: list[tuple[str, object]] = [("allocator.type", allocator)] if allocator else []
     for item in overrides:
         if "=" not in item:
             raise CtPinError(f"--set expects FIELD=VALUE (e.g. duration=5), got {item!r}")
@@ -57,7 +57,9 @@ def load_with_overrides(
             raise CtPinError(
                 f"--set {key}: cannot parse value {_short(value)}: {' '.join(exc.detail.split())}"
             ) from None
-        sc = replace_field(sc, key, parsed)
+        items.append((key, parsed))
+    if items:  # validated with every override set: fields valid only together, in any order
+        sc = replace_fields(sc, items)
     if adapt_thrust_law and thrust_law_conflict(sc) is not None:
         sc = replace_field(sc, "controller.thrust_law", "feedforward")
     check_thrust_law(sc)
