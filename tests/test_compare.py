@@ -78,3 +78,24 @@ def test_compare_rejects_an_unknown_allocator(capsys: pytest.CaptureFixture[str]
     assert main(["compare", str(CONFIGS / "heavy_offset.yaml"), "--allocators", "pinv,magic"]) == 2
     err = capsys.readouterr().err
     assert "magic" in err and "valid" in err and "Traceback" not in err
+
+
+def test_compare_flies_the_qp_on_the_shared_belief_where_drones_fly_their_own(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An estimation scenario with ``per_drone_belief``: ``ct-pin run --allocator qp`` refuses
+    it (one solve for every drone), ``compare`` flies the qp on the mean of the estimates,
+    the pseudo-inverses on their own beliefs, and the notes say which flew which."""
+    path = str(CONFIGS / "estimation" / "both_wrong.yaml")
+    own = ["--set", "estimation.per_drone_belief=true", "--set", "duration=1"]
+    assert main(["run", path, "--allocator", "qp", "--out", str(tmp_path / "r"), *own]) == 2
+    assert "per_drone_belief" in capsys.readouterr().err
+    out = tmp_path / "cmp"
+    assert main(["compare", path, "--out", str(out), "--quiet", "--no-plots", *own]) == 0
+    data = json.loads((out / "comparison.json").read_text())
+    assert [data[a]["per_drone_belief"] for a in ("pinv", "weighted_pinv", "qp")] == [
+        True, True, False,
+    ]  # fmt: skip
+    assert data["qp"]["exit_status"] == "completed"
+    text = (out / "comparison.md").read_text()
+    assert "beliefs: pinv per drone, weighted_pinv per drone, qp shared" in text

@@ -176,6 +176,14 @@ def comparison_notes(results: dict[str, dict[str, Any]]) -> list[str]:
             + " (the paper law gives every drone m_o/n of the weight and fights an allocation "
             "of unequal shares: docs/allocation.md section 6)"
         )
+    beliefs = {n: s["per_drone_belief"] for n, s in results.items() if "per_drone_belief" in s}
+    if len(set(beliefs.values())) > 1:
+        lines.append(
+            "beliefs: "
+            + ", ".join(f"{n} {'per drone' if own else 'shared'}" for n, own in beliefs.items())
+            + " (the QP allocates for every drone in one solve, so it flies the mean of the "
+            'drones\' estimates: docs/estimation.md, "The QP with the belief fed back")'
+        )
     feas = next((s["feasibility"] for s in results.values() if s.get("feasibility")), None)
     if feas is not None and "hover" in feas:
         h = feas["hover"]
@@ -268,7 +276,9 @@ def compare(
     scenarios = {
         # an allocator the scenario's paper thrust law cannot fly gets the feedforward law
         # (docs/allocation.md section 6); comparison.md says so
-        name: load_with_overrides(str(config), name, overrides or [], adapt_thrust_law=True)
+        name: load_with_overrides(
+            str(config), name, overrides or [], adapt_thrust_law=True, adapt_belief=True
+        )
         for name in allocators
     }
     rd = RunDirectory(out, replace=replace, kind="comparison")
@@ -304,6 +314,8 @@ def compare(
                     raise
                 summary = exc.summary
             summary["thrust_law"] = sc.controller.thrust_law
+            if sc.estimation.type == "decentralised" and sc.estimation.feed_back:
+                summary["per_drone_belief"] = sc.estimation.per_drone_belief
             results[name] = summary
             runs[name] = run_dir
             # Keep what is done so far if a later allocator is interrupted or fails.

@@ -30,6 +30,7 @@ def load_with_overrides(
     allocator: str | None = None,
     overrides: Sequence[str] = (),
     adapt_thrust_law: bool = False,
+    adapt_belief: bool = False,
 ) -> Scenario:
     """Load a scenario YAML, then set ``allocator.type`` and each ``FIELD=VALUE`` override.
 
@@ -40,6 +41,9 @@ def load_with_overrides(
             the value parsed as YAML (``duration=5``, ``sensors.force_bias=[0, 0, 1]``).
         adapt_thrust_law: fly ``thrust_law: feedforward`` where the scenario's ``paper`` law
             cannot fly the allocator (``compare`` does, and says so) instead of refusing.
+        adapt_belief: fly the shared belief (``estimation.per_drone_belief: false``) where the
+            allocator cannot fly per-drone beliefs (the QP; ``compare`` does, and says so)
+            instead of refusing.
 
     Raises:
         CtPinError: an item without ``=`` or with a value that is not YAML.
@@ -59,7 +63,12 @@ def load_with_overrides(
             ) from None
         items.append((key, parsed))
     if items:  # validated with every override set: fields valid only together, in any order
-        sc = replace_fields(sc, items)
+        try:
+            sc = replace_fields(sc, items)
+        except ConfigError as exc:
+            if not (adapt_belief and exc.field == "estimation.per_drone_belief"):
+                raise
+            sc = replace_fields(sc, [*items, ("estimation.per_drone_belief", False)])
     if adapt_thrust_law and thrust_law_conflict(sc) is not None:
         sc = replace_field(sc, "controller.thrust_law", "feedforward")
     check_thrust_law(sc)
