@@ -107,3 +107,36 @@ def test_surface_run_close_to_exact_mamdani_run(monkeypatch: pytest.MonkeyPatch)
     assert np.abs(fast["attitude_des"] - exact["attitude_des"]).max() < 2 * bound
     assert np.abs(fast["position"] - exact["position"]).max() < 1e-3
     assert np.abs(fast["attitude_des"]).max() > 10 * bound  # the FL was working, not idle
+
+
+@pytest.mark.parametrize("case", ["upper_bound", "both_bounds"])
+def test_the_qps_own_implied_thrusts_give_the_bound_statistics_recomputed(case: str) -> None:
+    """``allocate_qp`` writes its implied rotor thrusts into ``IMPLIED_THRUST`` and
+    ``record_allocation`` then only checks them: through a flight with bounds active, they
+    equal the thrusts ``record_allocation`` computes itself from ``F_DES`` (the marker
+    cleared) to 1e-12 N, and either way the step's bound statistics come out the same."""
+    from ct_pin.sim import step as S  # noqa: N812
+    from ct_pin.sim.layout import Seg, Stat
+
+    sim = Simulation(replace_field(load_scenario(CONFIGS / "allocation" / f"{case}.yaml"),
+                                   "duration", 1.0))  # fmt: skip
+    sim.compile()
+    V = sim.views
+    for step in range(400):
+        sim.step()
+        assert V[Seg.IMPLIED_STEP][0] == sim.stats[Stat.STEPS]  # the QP wrote them
+        if step % 40:
+            continue
+        saved = sim.buf.copy()
+        runs = []
+        for marker in (sim.stats[Stat.STEPS], -1.0):  # checked as given, then recomputed
+            sim.buf[:] = saved
+            V[Seg.IMPLIED_STEP][0] = marker
+            S.record_allocation(sim.buf, sim.off, sim.flags)
+            runs.append((V[Seg.IMPLIED_THRUST].copy(), V[Seg.STATS].copy()))
+        sim.buf[:] = saved
+        (t_given, st_given), (t_own, st_own) = runs
+        np.testing.assert_allclose(t_given, t_own, rtol=0, atol=1e-12)
+        for stat in (Stat.BOUND_STEPS, Stat.MAX_BOUND_VIOLATION):
+            assert st_given[stat] == st_own[stat], stat.name
+    assert sim.stats[Stat.BOUND_STEPS] > 0  # bounds were active: the checks were exercised

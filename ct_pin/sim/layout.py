@@ -135,6 +135,11 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     ("SATURATED", lambda n, m: (n,), "1: a rotor of the drone at a bound"),
     ("HELD", lambda n, m: (n,), "1: the drone's reading was not finite and was held"),
     ("IMPLIED_THRUST", lambda n, m: (n, 4), "rotor thrusts the allocation implies (static, N)"),
+    (
+        "IMPLIED_STEP",
+        lambda n, m: (1,),
+        "the step (STEPS once counted) whose IMPLIED_THRUST the allocation wrote",
+    ),
     # -- on-line payload estimation (ct_pin.estimation.online; estimation: in the scenario);
     #    k = n estimators (a centralised one uses row 0), theta = [m, m r_G, I_o] (10,)
     ("EST_SCALE", lambda n, m: (10,), "size of each parameter of theta (kg, kg m, kg m^2)"),
@@ -235,6 +240,7 @@ class Seg(enum.IntEnum):
     SATURATED = enum.auto()
     HELD = enum.auto()
     IMPLIED_THRUST = enum.auto()
+    IMPLIED_STEP = enum.auto()
     EST_SCALE = enum.auto()
     EST_ROW_SCALE = enum.auto()
     EST_CONFIG = enum.auto()

@@ -276,6 +276,12 @@ def allocate_qp(
         if flags[Flag.TILTED]:
             pinv_up_allocate(R, _s(buf, off, Seg.PINV_UP).reshape((6 * n, 3)), fdes)
         unalloc[:] = 0.0
+    else:  # the QP's implied thrusts are record_allocation's (round-off): not computed twice
+        implied = _s(buf, off, Seg.IMPLIED_THRUST).reshape((n, 4))
+        for i in range(n):
+            for k in range(4):
+                implied[i, k] = thrusts[i, k]
+        _s(buf, off, Seg.IMPLIED_STEP)[0] = _s(buf, off, Seg.STATS)[Stat.STEPS] + 1.0
     return status
 
 
@@ -467,7 +473,9 @@ def record_allocation(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> No
     ``EFFECTIVENESS * [ALLOC_BOX[4i + k], ALLOC_BOX[4n + 4i + k]]`` of rotor k of drone i;
     ``STATS[MAX_BOUND_VIOLATION]`` keeps the largest distance (N) of a thrust outside the
     physical box ``EFFECTIVENESS * ROTOR_BOUNDS`` (each rotor's own). A non-finite allocation
-    counts in neither.
+    counts in neither. An allocation that wrote ``IMPLIED_THRUST`` itself this step (the
+    structured QP computes the same thrusts to round-off; ``IMPLIED_STEP`` holds the step,
+    counted by :func:`record_statistics` before this) is only checked.
     """
     n = flags[Flag.N]
     R = _s(buf, off, Seg.R).reshape((3, 3))
@@ -479,16 +487,20 @@ def record_allocation(buf: np.ndarray, off: np.ndarray, flags: np.ndarray) -> No
     tol = box[8 * n]
     bounds = _s(buf, off, Seg.ROTOR_BOUNDS).reshape((2, n, 4))
     stats = _s(buf, off, Seg.STATS)
+    given = _s(buf, off, Seg.IMPLIED_STEP)[0] == stats[Stat.STEPS]
     at_bound = False
     worst = 0.0
     for i in range(n):
         for k in range(4):
-            t = 0.0
-            for a in range(3):  # [R^T f; R^T tau; R^T e_z] component a, times its columns
-                fa = R[0, a] * fdes[i, 0] + R[1, a] * fdes[i, 1] + R[2, a] * fdes[i, 2]
-                ta = R[0, a] * fdes[i, 3] + R[1, a] * fdes[i, 4] + R[2, a] * fdes[i, 5]
-                t += T[i, k, a] * fa + T[i, k, 3 + a] * ta + T[i, k, 6 + a] * R[2, a]
-            out[i, k] = t
+            if given:
+                t = out[i, k]
+            else:
+                t = 0.0
+                for a in range(3):  # [R^T f; R^T tau; R^T e_z] component a, times its columns
+                    fa = R[0, a] * fdes[i, 0] + R[1, a] * fdes[i, 1] + R[2, a] * fdes[i, 2]
+                    ta = R[0, a] * fdes[i, 3] + R[1, a] * fdes[i, 4] + R[2, a] * fdes[i, 5]
+                    t += T[i, k, a] * fa + T[i, k, 3 + a] * ta + T[i, k, 6 + a] * R[2, a]
+                out[i, k] = t
             e = eff[i, k]
             if t >= e * box[4 * n + 4 * i + k] - tol or t <= e * box[4 * i + k] + tol:
                 at_bound = True
