@@ -662,3 +662,35 @@ def test_random_geometries_finite_and_bounded(
         )
         if res.status == "ok":
             assert np.linalg.norm(res.unallocated_world) <= 1e-6 * max(1, np.linalg.norm(F_o))
+
+
+@pytest.mark.parametrize("config", ["rectangle_4.yaml", "rectangle_canted_20.yaml"])
+def test_a_model_moved_to_another_payload_equals_one_built_for_it(config: str) -> None:
+    """``_AllocationModel.for_payload`` (estimation's feedback recomputes only the payload's
+    part) gives every array a model constructed for the moved payload has, to 1e-12: level
+    and tilted mounts (the shift), a CG moved 3 cm and a heavier payload."""
+    import dataclasses
+
+    from ct_pin.config.scenario import load_scenario
+    from ct_pin.control.allocation import _AllocationModel
+    from ct_pin.sim.loop import Simulation
+    from tests.conftest import CONFIGS
+
+    sim = Simulation(load_scenario(CONFIGS / config))
+    geo, limits = sim.geometry, sim.allocator.limits
+    moved = dataclasses.replace(
+        geo, payload_mass=geo.payload_mass * 1.2, p_body_cg=geo.p_body_cg + np.array([0.03, -0.02, 0.0]),
+        _cache={},
+    )  # fmt: skip
+    ours = _AllocationModel(geo, limits).for_payload(moved)
+    fresh = _AllocationModel(moved, limits)
+    assert ours.geometry is moved
+    for name in ("W", "weights", "pinv", "wpinv", "A3", "A_blk", "C", "T_pinv", "T_wpinv",
+                 "shift_pinv", "shift_wpinv", "box_index", "box_bound", "rotor_min",
+                 "rotor_max"):  # fmt: skip
+        a, b = getattr(ours, name), getattr(fresh, name)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max(initial=0)),
+                                   err_msg=name)  # fmt: skip
+    assert ours.slack_penalty == pytest.approx(fresh.slack_penalty, rel=1e-12)
+    if config == "rectangle_canted_20.yaml":
+        assert np.abs(fresh.shift_wpinv).max() > 0.0  # the tilted case is exercised

@@ -28,6 +28,7 @@ matrix; ``A_i`` (4x6) and ``C_i`` (4x3) are constant.
 from __future__ import annotations
 
 import abc
+import copy
 import time
 import warnings
 from dataclasses import dataclass, field, replace
@@ -500,10 +501,28 @@ class _AllocationModel:
         self.n = n
         bounds = limits.rotor_bounds(n)
         self.rotor_min, self.rotor_max = bounds[0].ravel(), bounds[1].ravel()
-        self.W = grasp_matrix(geometry.d_body_cg_mounts)
         self.weights = np.tile(
             np.repeat([limits.force_weight, limits.torque_weight], 3).astype(np.float64), n
         )
+        self._drones_part()
+        self._payload_part()
+
+    def for_payload(self, geometry: AssemblyGeometry) -> _AllocationModel:
+        """This model for ``geometry``, the same drones with another believed payload.
+
+        Only what depends on the payload's CG (the grasp matrix and what is derived from it)
+        is computed again; the drones' rotor maps are shared with this model (never written).
+        What on-line estimation's feedback rebuilds at every moved belief.
+        """
+        moved = copy.copy(self)
+        moved.geometry = geometry
+        moved._payload_part()
+        return moved
+
+    def _payload_part(self) -> None:
+        """The grasp matrix about the CG and what follows from it (the payload's part)."""
+        geometry, limits, n = self.geometry, self.limits, self.n
+        self.W = grasp_matrix(geometry.d_body_cg_mounts)
         self.pinv = pseudo_inverse(self.W)
         try:
             self.wpinv = weighted_pseudo_inverse(self.W, self.weights)
@@ -516,6 +535,22 @@ class _AllocationModel:
                 "(the mounts themselves are fine); keep the ratio within [1e-8, 1e8]"
             ) from None
 
+        self.T_pinv = self.A_blk @ self.pinv
+        self.T_wpinv = self.A_blk @ self.wpinv
+        self.shift_pinv = tilted_mount_shift(geometry, self.W, self.pinv, np.ones(6 * n))
+        self.shift_wpinv = tilted_mount_shift(geometry, self.W, self.wpinv, self.weights)
+
+        # Slack penalty normalised by the weakest direction of G = W M^-1 W^T (G is the same in
+        # every frame), so slack_weight means the same for any geometry and weights: with no
+        # bound active the slack QP would leave (I + s G)^-1 F_o, at most
+        # ||F_o|| / (1 + slack_weight).
+        G = (self.W / self.weights) @ self.W.T
+        lam_min = float(np.linalg.eigvalsh(G)[0])
+        self.slack_penalty = limits.slack_weight / lam_min
+
+    def _drones_part(self) -> None:
+        """The drones' rotor maps and the simple boxes: nothing of the payload."""
+        geometry, limits, n = self.geometry, self.limits, self.n
         self.A3 = np.zeros((n, 4, 6))
         self.C = np.zeros((4 * n, 3))
         for i, drone in enumerate(geometry.drones):
@@ -535,18 +570,6 @@ class _AllocationModel:
         self.A_blk = np.zeros((4 * n, 6 * n))
         for i in range(n):
             self.A_blk[4 * i : 4 * i + 4, 6 * i : 6 * i + 6] = self.A3[i]
-        self.T_pinv = self.A_blk @ self.pinv
-        self.T_wpinv = self.A_blk @ self.wpinv
-        self.shift_pinv = tilted_mount_shift(geometry, self.W, self.pinv, np.ones(6 * n))
-        self.shift_wpinv = tilted_mount_shift(geometry, self.W, self.wpinv, self.weights)
-
-        # Slack penalty normalised by the weakest direction of G = W M^-1 W^T (G is the same in
-        # every frame), so slack_weight means the same for any geometry and weights: with no
-        # bound active the slack QP would leave (I + s G)^-1 F_o, at most
-        # ||F_o|| / (1 + slack_weight).
-        G = (self.W / self.weights) @ self.W.T
-        lam_min = float(np.linalg.eigvalsh(G)[0])
-        self.slack_penalty = limits.slack_weight / lam_min
 
         index: list[np.ndarray] = []
         bound: list[np.ndarray] = []
@@ -806,10 +829,17 @@ class Allocator(abc.ABC):
 
     name: ClassVar[str]
 
-    def __init__(self, geometry: AssemblyGeometry, limits: AllocationLimits) -> None:
+    def __init__(
+        self,
+        geometry: AssemblyGeometry,
+        limits: AllocationLimits,
+        *,
+        _model: _AllocationModel | None = None,
+    ) -> None:
         self.geometry = geometry
         self.limits = limits
-        self._model = _AllocationModel(geometry, limits)
+        # _model: one already built for this geometry and these limits (a QP's rebuild)
+        self._model = _AllocationModel(geometry, limits) if _model is None else _model
         self._effectiveness = np.ones((geometry.n, 4))
 
     def implied_thrust_map(self) -> FloatArray:
@@ -1085,7 +1115,12 @@ class QpAllocator(Allocator):
     name = "qp"
 
     def __init__(
-        self, geometry: AssemblyGeometry, limits: AllocationLimits, *, hover_capped: bool = False
+        self,
+        geometry: AssemblyGeometry,
+        limits: AllocationLimits,
+        *,
+        hover_capped: bool = False,
+        _model: _AllocationModel | None = None,
     ) -> None:
         if limits.solver not in ("osqp", "daqp", STRUCTURED):
             _check_solver(limits.solver)
@@ -1095,7 +1130,7 @@ class QpAllocator(Allocator):
         #: ``hover_capped``: they already are (two LPs fewer)
         if not hover_capped:
             limits = limits_holding_hover(geometry, limits)
-        super().__init__(geometry, limits)
+        super().__init__(geometry, limits, _model=_model)
         m = self._model
         self._tilted = bool(m.shift_wpinv.any())
         if limits.torque_max == 0.0:
@@ -1176,14 +1211,16 @@ class QpAllocator(Allocator):
         Args:
             geometry: the same assembly with the believed payload mass and CG.
             limits: the limits for it, before the hover cap (as given to the constructor);
-                None keeps the limits it plans with (no LP: 1-2 ms instead of 10-15 ms).
+                None keeps the limits it plans with and the drones' part of its model (no
+                LP, no rotor maps: well under a millisecond instead of 10-15 ms).
 
         Raises:
             AllocationError: as the constructor.
 
         """
-        if limits is None:
-            fresh = QpAllocator(geometry, self.limits, hover_capped=True)
+        if limits is None:  # the same limits: the drones' part of the model is kept too
+            model = self._model.for_payload(geometry)
+            fresh = QpAllocator(geometry, self.limits, hover_capped=True, _model=model)
         else:
             fresh = QpAllocator(geometry, limits)
         fresh._effectiveness = self._effectiveness
