@@ -678,10 +678,8 @@ def test_a_model_moved_to_another_payload_equals_one_built_for_it(config: str) -
 
     sim = Simulation(load_scenario(CONFIGS / config))
     geo, limits = sim.geometry, sim.allocator.limits
-    moved = dataclasses.replace(
-        geo, payload_mass=geo.payload_mass * 1.2, p_body_cg=geo.p_body_cg + np.array([0.03, -0.02, 0.0]),
-        _cache={},
-    )  # fmt: skip
+    cg = geo.p_body_cg + np.array([0.03, -0.02, 0.0])
+    moved = dataclasses.replace(geo, payload_mass=geo.payload_mass * 1.2, p_body_cg=cg, _cache={})
     ours = _AllocationModel(geo, limits).for_payload(moved)
     fresh = _AllocationModel(moved, limits)
     assert ours.geometry is moved
