@@ -1203,7 +1203,9 @@ class QpAllocator(Allocator):
 
         Rebuilds everything the constructor derives from the payload (the grasp matrix about
         the believed CG, the QP's model and, with ``limits``, the margin capped to hold the
-        believed hover) by the constructor itself, and keeps the rotor health. The compiled
+        believed hover) by the constructor itself (without ``limits``, on the model's
+        payload part only, :meth:`_AllocationModel.for_payload`), and keeps the rotor health.
+        The compiled
         solver's arrays are overwritten in place, so a run loop that holds them (``step_qp``)
         sees the new model; its warm start is dropped (the old working sets' factors belong
         to the old grasp matrix), so the next call solves from scratch.
