@@ -168,22 +168,19 @@ def comparison_notes(results: dict[str, dict[str, Any]]) -> list[str]:
         f"diverged {c['diverged']}, failed {c['failed']}"
         + (f", stopped {c['stopped']}" if c["stopped"] else "")
     ]
-    laws = {name: s.get("thrust_law") for name, s in results.items() if s.get("thrust_law")}
-    if len(set(laws.values())) > 1:
-        lines.append(
-            "thrust laws: "
-            + ", ".join(f"{name} {law}" for name, law in laws.items())
-            + " (the paper law gives every drone m_o/n of the weight and fights an allocation "
-            "of unequal shares: docs/allocation.md section 6)"
-        )
-    beliefs = {n: s["per_drone_belief"] for n, s in results.items() if "per_drone_belief" in s}
-    if len(set(beliefs.values())) > 1:
-        lines.append(
-            "beliefs: "
-            + ", ".join(f"{n} {'per drone' if own else 'shared'}" for n, own in beliefs.items())
-            + " (the QP allocates for every drone in one solve, so it flies the mean of the "
-            'drones\' estimates: docs/estimation.md, "The QP with the belief fed back")'
-        )
+    laws = {name: s["thrust_law"] for name, s in results.items() if s.get("thrust_law")}
+    own = {n: s["per_drone_belief"] for n, s in results.items() if "per_drone_belief" in s}
+    beliefs = {n: "per drone" if v else "shared" for n, v in own.items()}
+    for label, values, why in (
+        ("thrust laws", laws, "the paper law gives every drone m_o/n of the weight and fights "
+         "an allocation of unequal shares: docs/allocation.md section 6"),
+        ("beliefs", beliefs, "the QP allocates for every drone in one solve, so it flies the "
+         'mean of the drones\' estimates: docs/estimation.md, "The QP with the belief fed back"'),
+    ):  # fmt: skip
+        if len(set(values.values())) > 1:  # the runs differ in it: say how
+            lines.append(
+                f"{label}: " + ", ".join(f"{n} {v}" for n, v in values.items()) + f" ({why})"
+            )
     feas = next((s["feasibility"] for s in results.values() if s.get("feasibility")), None)
     if feas is not None and "hover" in feas:
         h = feas["hover"]
