@@ -31,7 +31,8 @@ estimation, the true CG fed back at once and 1 s late, the rail locked) and repo
 distance from the goal over the flight. Then flies ``upper_bound_cg_wrong`` (the upper rotor
 bound binding, the CG believed 10 cm off) with the qp and clipped weighted_pinv, each known,
 believed wrong and estimated (decentralised and centralised, fed back: the QP's model is
-rebuilt for the belief; :func:`qp_study`, ``--qp-only`` alone).
+rebuilt for the belief; :func:`qp_study`, ``--qp-only`` alone), and measures what estimation
+adds to a QP step (:func:`qp_cost`).
 
 Writes a Markdown table (default ``benchmarks/results/estimation_study.md``) and prints it, and
 a figure of each drone's estimate against the truth (default ``docs/estimation_study.png``).
@@ -393,6 +394,48 @@ def qp_study() -> str:
             sat = _fmt(100 * res.summary["saturated_fraction"], ".1f")
             lines.append(row(allocator, name, res) + f" {sat} | {feedbacks} |")
             print(lines[-1], file=sys.stderr)
+    lines += ["", qp_cost()]
+    return "\n".join(lines)
+
+
+def _step_cpu_us(sc: Scenario) -> float:
+    """Thread CPU time per control step (us) of one whole flight stepped from Python."""
+    from ct_pin.sim.loop import Simulation
+
+    sim = Simulation(sc)
+    sim.compile()
+    steps = round(sc.duration * sc.rates.control_hz)
+    t0 = time.thread_time()
+    done = 0
+    while done < steps:
+        done += 1
+        if sim.step():
+            break
+    return (time.thread_time() - t0) / done * 1e6
+
+
+def qp_cost() -> str:
+    """A QP step without estimation and with the bank and its feedback, on
+    ``upper_bound_cg_wrong`` and on ``both_wrong`` with the qp: the middle of three flights
+    each, alternating."""
+    lines = [
+        "Cost with the qp (thread CPU time per control step, the middle of three whole flights "
+        "each, alternating):",
+        "",
+        "| scenario | no estimation [us] | estimated and fed back [us] | added |",
+        "|---|---|---|---|",
+    ]
+    for name in (QP_SCENARIO, "both_wrong"):
+        sc = replace_field(
+            load_scenario(ROOT / "configs" / "estimation" / f"{name}.yaml"), "allocator.type", "qp"
+        )
+        plain = replace_field(sc, "estimation.type", "none")
+        times: dict[str, list[float]] = {"plain": [], "estimated": []}
+        for _ in range(3):
+            times["plain"].append(_step_cpu_us(plain))
+            times["estimated"].append(_step_cpu_us(sc))
+        p, e = (sorted(times[k])[1] for k in ("plain", "estimated"))
+        lines.append(f"| {name} | {p:.1f} | {e:.1f} | {100 * (e / p - 1):+.0f} % |")
     return "\n".join(lines)
 
 
