@@ -12,6 +12,11 @@ Fly it (``docs/api.md``)::
         --set allocator.type=examples/equal_share_allocator.py:EqualShareAllocator
     ct-pin compare configs/paper_triangle_tuned.yaml \
         --allocators pinv,qp,examples/equal_share_allocator.py:EqualShareAllocator
+
+With on-line estimation fed back, ``set_believed_payload`` gets the estimated payload::
+
+    ct-pin run configs/estimation/both_wrong.yaml \
+        --set allocator.type=examples/equal_share_allocator.py:EqualShareAllocator
 """
 
 from __future__ import annotations
@@ -36,6 +41,14 @@ class EqualShareAllocator:
     def __init__(self, geometry: AssemblyGeometry, limits: AllocationLimits) -> None:
         self.n = geometry.n
         self.d_mean_body = geometry.d_body_cg_mounts.mean(axis=0)  # (3,), B axes
+
+    def set_believed_payload(self, geometry: AssemblyGeometry) -> None:
+        """Plan for the believed payload ``geometry`` from now on.
+
+        On-line estimation's feedback (``estimation.feed_back``) calls it: the mounts
+        relative to the believed CG change.
+        """
+        self.d_mean_body = geometry.d_body_cg_mounts.mean(axis=0)
 
     def allocate(
         self, R_world_body: np.ndarray, wrench_world_at_cg: np.ndarray

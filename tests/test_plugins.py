@@ -147,3 +147,48 @@ def test_a_bad_plugin_name_is_a_config_error(value: str, message: str) -> None:
     with pytest.raises(ConfigError, match=message) as e:
         Simulation(ct_pin.load_scenario(TUNED, {"allocator.type": value}))
     assert e.value.field == "allocator.type"
+
+
+def test_a_plug_in_allocator_is_told_the_estimated_payload(tmp_path: Path) -> None:
+    """both_wrong (CG believed 10 cm off) with the equal-share plug-in, 3 s, the estimates fed
+    back: the plug-in's set_believed_payload gets the drones' mean belief at each feedback, so
+    its allocation is exact about the *estimated* CG (``W F = F_o^d`` with the grasp matrix
+    about it, the example's closed form); a plug-in without the method is refused when built,
+    naming the field, and with the belief per drone at load."""
+    sc = ct_pin.load_scenario(
+        CONFIGS / "estimation" / "both_wrong.yaml", {"duration": 3.0, "allocator.type": EQUAL}
+    )
+    sim = Simulation(sc)
+    told: list[np.ndarray] = []
+    tell = sim.allocator.set_believed_payload
+    sim.allocator.set_believed_payload = lambda g: (told.append(g.p_body_cg.copy()), tell(g))
+    while sim.t < sc.duration - 1e-9:
+        if sim.step():
+            break
+    assert sim.estimation is not None and len(told) == sim.estimation.feedbacks >= 2
+    believed = sim.views[Seg.OBJ_CG]  # the shared belief the step flies
+    np.testing.assert_allclose(told[-1], believed, rtol=0, atol=1e-15)
+    geo = sim.geometry  # the initial belief: its mounts relative to the CG now believed
+    d_now = geo.d_body_cg_mounts + geo.p_body_cg - believed
+    np.testing.assert_allclose(sim.allocator.d_mean_body, d_now.mean(axis=0), atol=1e-12)
+    bare = tmp_path / "bare.py"
+    bare.write_text(
+        "import numpy as np\n"
+        "from ct_pin import AllocationResult\n"
+        "class Bare:\n"
+        "    def __init__(self, geometry, limits):\n"
+        "        self.n = geometry.n\n"
+        "    def allocate(self, R, wrench):\n"
+        "        return AllocationResult.from_wrenches(np.tile(wrench / self.n, (self.n, 1)))\n"
+    )
+    no_method = ct_pin.load_scenario(
+        CONFIGS / "estimation" / "both_wrong.yaml", {"allocator.type": f"{bare}:Bare"}
+    )
+    with pytest.raises(ConfigError, match="set_believed_payload") as err:
+        Simulation(no_method)
+    assert err.value.field == "estimation.feed_back"
+    with pytest.raises(ConfigError, match="per_drone_belief"):
+        ct_pin.load_scenario(
+            CONFIGS / "estimation" / "both_wrong.yaml",
+            {"allocator.type": EQUAL, "estimation.per_drone_belief": True},
+        )

@@ -514,7 +514,8 @@ class EstimationConfig:
         forgetting: forgetting factor per sample, in (0, 1] (1: none).
         feed_back: the controllers use the estimates as their belief of the payload (object
             wrench, allocation, drones' CG levers, gain scaling); needs a ``pinv``,
-            ``weighted_pinv`` or ``qp`` allocator (the QP's model is rebuilt for the belief).
+            ``weighted_pinv`` or ``qp`` allocator (the QP's model is rebuilt for the belief), or
+            a plug-in with ``set_believed_payload(geometry)`` (docs/api.md).
         per_drone_belief: with ``feed_back`` and a decentralised bank, each drone flies on
             its own estimate (its own object wrench, rows of its own allocation, CG lever,
             share and gains; needs ``pinv`` or ``weighted_pinv``: a QP allocates for every
@@ -782,12 +783,19 @@ def _check_estimation(sc: Scenario) -> None:
                 f"of estimation.rate_hz = {e.rate_hz:g} Hz (a sample every k-th control step, "
                 f"the same samples in every solve), got {e.sample_hz:g}",
             )
-    if e.feed_back and e.type != "none" and sc.allocator.type not in FEEDBACK_ALLOCATORS:
+    plugin = ":" in sc.allocator.type  # told of the belief if it can be (checked when built)
+    if (
+        e.feed_back
+        and e.type != "none"
+        and not plugin
+        and sc.allocator.type not in FEEDBACK_ALLOCATORS
+    ):
         raise InvalidError(
             "estimation.feed_back",
             f"needs allocator.type {', '.join(FEEDBACK_ALLOCATORS)} (rebuilt for the "
-            f"estimated payload); allocator {sc.allocator.type!r} keeps the payload it was "
-            "built with (docs/estimation.md, section 6)",
+            f"estimated payload) or a plug-in with set_believed_payload(geometry); allocator "
+            f"{sc.allocator.type!r} keeps the payload it was built with (docs/estimation.md, "
+            "section 6)",
         )
     per_drone = e.feed_back and e.per_drone_belief and e.type == "decentralised"
     if per_drone and sc.allocator.type not in PER_DRONE_ALLOCATORS:

@@ -419,6 +419,15 @@ class Simulation:
                 sc.source,
                 "allocator.type",
             )
+        fed_back = sc.estimation.type != "none" and sc.estimation.feed_back
+        if fed_back and not callable(getattr(allocator, "set_believed_payload", None)):
+            raise ConfigError(
+                f"needs the plug-in allocator to have a set_believed_payload(geometry) method, "
+                f"which {sc.allocator.type} has not: it would keep the payload it was built with "
+                "(docs/api.md)",
+                sc.source,
+                "estimation.feed_back",
+            )
         return allocator
 
     def _make_controllers(self, spec: str) -> list[Any]:
@@ -491,6 +500,8 @@ class Simulation:
     def believe_allocator(self, geo: AssemblyGeometry) -> None:
         """Let a QP allocator plan for the believed payload ``geo`` (estimation's feedback).
 
+        A plug-in allocator is given ``geo`` through its ``set_believed_payload(geometry)``.
+
         The QP's model always follows ``geo``. Its limits are derived again for ``geo`` as at
         construction (the margin from the believed payload's hover headroom; the drones'
         feedback allowance of the initial gains) only once the belief has moved by more than
@@ -501,6 +512,8 @@ class Simulation:
         """
         al = self.allocator
         if not isinstance(al, QpAllocator):
+            if not isinstance(al, Allocator):  # a plug-in: told of the belief (docs/api.md)
+                al.set_believed_payload(geo)
             return
         m0, cg0 = self._limits_belief
         moved = (
