@@ -184,7 +184,7 @@ def full_us(sc: Scenario, repeat_below_s: float = 0.0) -> tuple[float, dict[str,
     return float(np.median(times)), s
 
 
-def _flight_cpu_us(sc: Scenario) -> tuple[float, int, int]:
+def flight_cpu_us(sc: Scenario) -> tuple[float, int, int]:
     """One flight of ``sc`` stepped from Python: CPU us per step (this thread), steps, and
     steps whose allocation had a rotor bound active (its kernels compiled beforehand)."""
     from ct_pin.sim.layout import Stat
@@ -211,11 +211,11 @@ def paired_ratio(base: Scenario, other: Scenario, rounds: int) -> dict[str, Any]
     ratios, us_base, us_other, bound_share = [], [], [], []
     for k in range(rounds):
         if k % 2 == 0:
-            b, _, _ = _flight_cpu_us(base)
-            o, steps, bound = _flight_cpu_us(other)
+            b, _, _ = flight_cpu_us(base)
+            o, steps, bound = flight_cpu_us(other)
         else:
-            o, steps, bound = _flight_cpu_us(other)
-            b, _, _ = _flight_cpu_us(base)
+            o, steps, bound = flight_cpu_us(other)
+            b, _, _ = flight_cpu_us(base)
         ratios.append(o / b)
         us_base.append(b)
         us_other.append(o)

@@ -58,6 +58,9 @@ from ct_pin.config.scenario import Scenario, load_scenario, replace_field
 from ct_pin.io import write_text
 from ct_pin.sim.run import RunResult, run
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench import flight_cpu_us  # one flight's CPU time per step, as bench pairs it
+
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ("cg_wrong_10cm", "mass_wrong_30", "both_wrong")
 VARIANTS = (
@@ -398,22 +401,6 @@ def qp_study() -> str:
     return "\n".join(lines)
 
 
-def _step_cpu_us(sc: Scenario) -> float:
-    """Thread CPU time per control step (us) of one whole flight stepped from Python."""
-    from ct_pin.sim.loop import Simulation
-
-    sim = Simulation(sc)
-    sim.compile()
-    steps = round(sc.duration * sc.rates.control_hz)
-    t0 = time.thread_time()
-    done = 0
-    while done < steps:
-        done += 1
-        if sim.step():
-            break
-    return (time.thread_time() - t0) / done * 1e6
-
-
 def qp_cost() -> str:
     """A QP step without estimation and with the bank and its feedback, on
     ``upper_bound_cg_wrong`` and on ``both_wrong`` with the qp: the middle of three flights
@@ -432,8 +419,8 @@ def qp_cost() -> str:
         plain = replace_field(sc, "estimation.type", "none")
         times: dict[str, list[float]] = {"plain": [], "estimated": []}
         for _ in range(3):
-            times["plain"].append(_step_cpu_us(plain))
-            times["estimated"].append(_step_cpu_us(sc))
+            times["plain"].append(flight_cpu_us(plain)[0])
+            times["estimated"].append(flight_cpu_us(sc)[0])
         p, e = (sorted(times[k])[1] for k in ("plain", "estimated"))
         lines.append(f"| {name} | {p:.1f} | {e:.1f} | {100 * (e / p - 1):+.0f} % |")
     return "\n".join(lines)

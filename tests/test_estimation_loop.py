@@ -285,6 +285,19 @@ def test_compiled_feedback_test_equals_the_numpy_one() -> None:
         assert due == bool(moved_old.any())
 
 
+def _feed(sim: Simulation, mass: np.ndarray, cg: np.ndarray) -> AssemblyGeometry:
+    """Write the estimators' solved ``mass`` (k,) and ``cg`` (k, 3), feed them back, and
+    return the shared belief they make (their mean)."""
+    V = sim.views
+    V[Seg.EST_THETA][: len(mass), 0] = mass
+    V[Seg.EST_THETA][: len(mass), 1:4] = mass[:, None] * cg
+    assert sim.estimation is not None
+    sim.estimation.feed_back()
+    return dataclasses.replace(
+        sim.geometry, payload_mass=float(np.mean(mass)), p_body_cg=np.mean(cg, axis=0), _cache={}
+    )
+
+
 @pytest.mark.parametrize("allocator", ["pinv", "weighted_pinv"])
 def test_feedback_writes_what_the_constructors_build(allocator: str) -> None:
     """The feedback rewrites only the belief's mass- and CG-dependent parameters, by the
@@ -294,18 +307,11 @@ def test_feedback_writes_what_the_constructors_build(allocator: str) -> None:
     to 1e-12."""
     sc = _with(load_scenario(BOTH_WRONG), allocator__type=allocator)
     sim = Simulation(sc)
-    est = sim.estimation
-    assert est is not None
     V = sim.views
     mass = np.array([0.21, 0.205, 0.198])
     cg = np.array([[0.081, 0.069, 0.0], [0.079, 0.071, 0.0], [0.082, 0.072, 0.0]])
-    V[Seg.EST_THETA][:3, 0] = mass
-    V[Seg.EST_THETA][:3, 1:4] = mass[:, None] * cg
-    est.feed_back()
-    assert est.feedbacks == 1
-    believed = dataclasses.replace(
-        sim.geometry, payload_mass=float(np.mean(mass)), p_body_cg=np.mean(cg, axis=0), _cache={}
-    )
+    believed = _feed(sim, mass, cg)
+    assert sim.estimation is not None and sim.estimation.feedbacks == 1
     r, c = sc.rotors, sc.controller
     ctrl = DroneControllers(believed, c, sim.controllers.rule_base, r.thrust_min, r.thrust_max,
                             r.drag_coefficient)  # fmt: skip
@@ -321,19 +327,6 @@ def test_feedback_writes_what_the_constructors_build(allocator: str) -> None:
     K = make_allocator(sc.allocator.type, believed, limits).K_body
     np.testing.assert_allclose(V[Seg.PINV], K, rtol=0, atol=1e-12 * np.abs(K).max())
     np.testing.assert_array_equal(V[Seg.OBJ_CG], believed.p_body_cg)
-
-
-def _feed(sim: Simulation, mass: np.ndarray, cg: np.ndarray) -> AssemblyGeometry:
-    """Write the estimators' solved ``mass`` (k,) and ``cg`` (k, 3), feed them back, and
-    return the shared belief they make (their mean)."""
-    V = sim.views
-    V[Seg.EST_THETA][: len(mass), 0] = mass
-    V[Seg.EST_THETA][: len(mass), 1:4] = mass[:, None] * cg
-    assert sim.estimation is not None
-    sim.estimation.feed_back()
-    return dataclasses.replace(
-        sim.geometry, payload_mass=float(np.mean(mass)), p_body_cg=np.mean(cg, axis=0), _cache={}
-    )
 
 
 def test_qp_feedback_plans_as_a_qp_built_for_the_belief() -> None:

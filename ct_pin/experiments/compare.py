@@ -169,8 +169,11 @@ def comparison_notes(results: dict[str, dict[str, Any]]) -> list[str]:
         + (f", stopped {c['stopped']}" if c["stopped"] else "")
     ]
     laws = {name: s["thrust_law"] for name, s in results.items() if s.get("thrust_law")}
-    own = {n: s["per_drone_belief"] for n, s in results.items() if "per_drone_belief" in s}
-    beliefs = {n: "per drone" if v else "shared" for n, v in own.items()}
+    beliefs = {
+        n: "per drone" if s["per_drone_belief"] else "shared"
+        for n, s in results.items()
+        if "per_drone_belief" in s
+    }
     for label, values, why in (
         ("thrust laws", laws, "the paper law gives every drone m_o/n of the weight and fights "
          "an allocation of unequal shares: docs/allocation.md section 6"),
