@@ -79,7 +79,7 @@ from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.shapes import write_shape
 from ct_pin.model.urdf import AssemblyModel
-from ct_pin.sim.run import run
+from ct_pin.sim.run import ExitStatus, run
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
@@ -103,6 +103,8 @@ HEADROOM = 0.05
 QP_TARGET = 0.95
 #: Target: no completed run ends farther than this (m) from its goal.
 COMPLETED_FAR_M = 0.5
+#: The exit status of a run that flew its whole duration and ended beyond the final bound.
+FINAL_BOUND_STATUS = str(ExitStatus.FINAL_ERROR)
 #: "qp ends worse than weighted_pinv": a worse outcome class, or both completed and qp's final
 #: error more than this (m) above weighted_pinv's.
 WORSE_TOL_M = 0.01
@@ -410,6 +412,13 @@ def verdicts(m: MapResult) -> dict[str, Any]:
         for i, j in np.ndindex(m.outcomes[a].shape):
             if m.outcomes[a][i, j] < 2 and m.errors[a][i, j] > COMPLETED_FAR_M:
                 far.append((a, float(m.masses[i]), float(m.offsets[j]), float(m.errors[a][i, j])))
+    ended_far = []  # diverged by the final bound: flew the whole run, did not arrive
+    for a in ALLOCATORS:
+        for i, j in np.ndindex(m.outcomes[a].shape):
+            if m.statuses[a][i][j] == FINAL_BOUND_STATUS:
+                ended_far.append(
+                    (a, float(m.masses[i]), float(m.offsets[j]), float(m.errors[a][i, j]))
+                )
     return {
         "n_points": int(feasible.size),
         "n_feasible": n_feasible,
@@ -417,6 +426,7 @@ def verdicts(m: MapResult) -> dict[str, Any]:
         "qp_target_met": bool(n_feasible and share >= QP_TARGET),
         "qp_worse": worse,
         "far": far,
+        "ended_far": ended_far,
     }
 
 
@@ -472,6 +482,16 @@ def map_report(m: MapResult, args: argparse.Namespace) -> str:
             "none."
             if not far
             else ", ".join(f"{a} at ({mm:g} kg, {r:.3f} m): {e:.2f} m" for a, mm, r, e in far) + "."
+        ),
+        "- diverged at the end, beyond the final bound (flew the whole run, ended more than "
+        "`limits.max_final_error` from the goal): "
+        + (
+            "none."
+            if not v["ended_far"]
+            else ", ".join(
+                f"{a} at ({mm:g} kg, {r:.3f} m): {e:.2f} m" for a, mm, r, e in v["ended_far"]
+            )
+            + "."
         ),
         "",
     ]

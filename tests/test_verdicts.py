@@ -17,7 +17,7 @@ from ct_pin.config.scenario import Scenario, load_scenario, replace_field
 from ct_pin.errors import EXIT_COMPLETED, EXIT_FAILED
 from ct_pin.sim import step as S  # noqa: N812
 from ct_pin.sim.layout import Seg
-from ct_pin.sim.loop import Simulation
+from ct_pin.sim.loop import Simulation, final_error_bound
 from ct_pin.sim.run import SETTLE_TOLERANCE_M, run
 from tests.conftest import CONFIGS
 from tests.oracles.loop import run_oracle
@@ -106,6 +106,50 @@ def test_completed_and_converged_are_apart() -> None:
     err = np.linalg.norm(at_goal.log["position"] - at_goal.log["goal"], axis=1)
     assert s["final_position_error_m"] <= SETTLE_TOLERANCE_M and s["settle_time_s"] is not None
     assert err.max() < s["tracking_envelope_m"] == 1.0  # the 1 m floor of the envelope
+
+
+def test_a_run_that_does_not_arrive_ends_diverged_by_the_final_bound(tmp_path: Path) -> None:
+    """1 s from the start the tuned triangle is still far from its goal. Given 0.5 s to arrive
+    and the 0.5 m final bound, it ends diverged (exit 1, its whole duration flown and logged);
+    given more time than it flew, or no bound, or a bound it is within, it completes; and the
+    flight is the same to the bit in all of them (the verdict is read at the end)."""
+    out = tmp_path / "far"
+    code = main(
+        [
+            "run", str(TUNED), "--out", str(out), "--quiet", "--no-plots",
+            "--set", "duration=1", "--set", "limits.arrival_time=0.5",
+        ]
+    )  # fmt: skip
+    assert code == EXIT_FAILED
+    s = json.loads((out / "summary.json").read_text())
+    assert s["exit_status"] == "diverged: payload ended beyond the final bound"
+    assert s["final_bound_m"] == 0.5 < s["final_position_error_m"]
+    assert s["converged"] is False and s["duration_s"] == pytest.approx(1.0)
+    log = dict(np.load(out / "log.npz"))
+    final = s["final_position_error_m"]
+    for fields, bound in (
+        ({"limits__arrival_time": 1.5}, None),  # it had less than its arrival time
+        ({"limits__arrival_time": 0.5, "limits__max_final_error": 0.0}, None),  # no bound
+        ({"limits__arrival_time": 0.5, "limits__max_final_error": final + 0.01}, final + 0.01),
+    ):
+        res = run(_scenario(TUNED, duration=1.0, **fields))
+        assert res.summary["exit_status"] == "completed", fields
+        assert res.summary["final_bound_m"] == bound
+        assert res.summary["final_position_error_m"] == final
+        _same_logs(log, res.log)
+
+
+def test_a_trajectorys_arrival_is_its_end_time() -> None:
+    """With a trajectory the arrival time counts from the reference's arrival at the goal."""
+    sc = load_scenario(CONFIGS / "trajectory_square.yaml")
+    sim = Simulation(sc)
+    assert sim.trajectory is not None
+    end = sim.trajectory.end_time
+    assert sim.arrival_s == end > 0.0
+    wait = sc.limits.arrival_time
+    assert final_error_bound(sc, sim.arrival_s, end + wait - 0.01) is None
+    assert final_error_bound(sc, sim.arrival_s, end + wait) == sc.limits.max_final_error
+    assert final_error_bound(load_scenario(TUNED), 0.0, wait - 0.01) is None  # a fixed goal: 0
 
 
 def test_bound_statistics_equal_the_oracle_and_the_allocators() -> None:

@@ -600,6 +600,12 @@ class LimitsConfig:
             than this from the current goal (m); 0 means auto, the larger of 1 m and twice
             the initial distance to ``goal.position`` (a converging flight overshoots less
             than its initial distance; docs/reliability.md, "Verdicts").
+        max_final_error: the final bound: a run that flew ``arrival_time`` or more past the
+            reference's arrival at its goal (t = 0 for a fixed goal, the trajectory's end
+            time) and ends farther than this from its goal ends diverged (m); 0: no final
+            bound (docs/reliability.md, "Verdicts").
+        arrival_time: how long a flight is given to arrive before the final bound applies
+            (s).
         workspace_min: lower corner of the allowed goal box (m).
         workspace_max: upper corner (m).
         workspace_margin: stop when the payload's origin leaves the workspace box grown by
@@ -609,6 +615,8 @@ class LimitsConfig:
     max_tilt_deg: Annotated[float, Range(gt=0, le=180)] = 60.0
     ground_z: float = -5.0
     max_position_error: NonNeg = 0.0
+    max_final_error: NonNeg = 0.5
+    arrival_time: NonNeg = 20.0
     workspace_min: Vec3 = (-50.0, -50.0, -10.0)
     workspace_max: Vec3 = (50.0, 50.0, 50.0)
     workspace_margin: NonNeg = 10.0

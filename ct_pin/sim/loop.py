@@ -206,6 +206,20 @@ def tracking_envelope(sc: Scenario) -> float:
     return max(ENVELOPE_MIN_M, ENVELOPE_FACTOR * d0)
 
 
+def final_error_bound(sc: Scenario, arrival_s: float, flown_s: float) -> float | None:
+    """The largest distance from the goal a completed run may end at (m), or None: not judged.
+
+    ``arrival_s``: when the reference reaches its goal (s; 0 for a fixed goal, a trajectory's
+    end time); ``flown_s``: the simulated time at the end (s). A run is judged once it has flown
+    ``limits.arrival_time`` past that arrival, against ``limits.max_final_error`` (0: never;
+    ``docs/reliability.md``, "Verdicts").
+    """
+    lim = sc.limits
+    if lim.max_final_error <= 0.0 or flown_s < arrival_s + lim.arrival_time - 1e-9:
+        return None
+    return float(lim.max_final_error)
+
+
 def belief_geometry(
     sc: Scenario, geo: AssemblyGeometry
 ) -> tuple[AssemblyGeometry, pin.Inertia | None]:
@@ -283,6 +297,8 @@ class Simulation:
         ini = sc.initial_state
         # the reference trajectory (None: a fixed goal), evaluated in the compiled step
         self.trajectory = trajectory_from_config(sc.trajectory, ini.position, ini.euler_zxy[2])
+        # when the reference reaches its goal (s): where the final bound's arrival time starts
+        self.arrival_s = 0.0 if self.trajectory is None else self.trajectory.end_time
         pieces = 0 if self.trajectory is None else self.trajectory.pieces.shape[0]
         L = self.layout = Layout(n, m, pieces)
         buf = self.buf = L.allocate()

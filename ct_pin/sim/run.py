@@ -48,7 +48,7 @@ from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.urdf import AssemblyModel
 from ct_pin.sim import step as S  # noqa: N812
 from ct_pin.sim.layout import Stat
-from ct_pin.sim.loop import Simulation, rotor_bounds
+from ct_pin.sim.loop import Simulation, final_error_bound, rotor_bounds
 from ct_pin.sim.records import RunLog, StepRecord
 
 
@@ -61,6 +61,7 @@ class ExitStatus(enum.StrEnum):
     BELOW_GROUND = "diverged: payload below the ground plane"
     ENVELOPE = "diverged: payload left the tracking envelope"
     WORKSPACE = "diverged: payload left the workspace"
+    FINAL_ERROR = "diverged: payload ended beyond the final bound"
     INTERRUPTED = "interrupted"
     TERMINATED = "terminated"
     ERROR = "error"
@@ -140,6 +141,7 @@ def summarize(
         "settle_time_s": settle,
         "tracking_error_m": tracking,
         "tracking_envelope_m": float(stats["envelope_m"]),
+        "final_bound_m": stats["final_bound_m"],
         "max_abs_yaw_rad": float(stats["max_abs_yaw"]),
         "max_tilt_rad": float(stats["max_tilt"]),
         "peak_rotor_thrust_N": float(stats["peak_thrust"]),
@@ -512,6 +514,7 @@ def _fly(
 
     def results() -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """The run's summary and log arrays (called where a signal waits: see below)."""
+        nonlocal status  # a completed run that ends beyond the final bound is diverged
         wall = time.perf_counter() - wall0 if wall0 is not None else 0.0
         st = sim.stats
         stats: dict[str, Any] = {
@@ -541,6 +544,10 @@ def _fly(
             if np.all(np.isfinite(q_end))
             else float("nan")
         )
+        bound = final_error_bound(sc, sim.arrival_s, sim.plant.t)
+        stats["final_bound_m"] = bound
+        if status == ExitStatus.COMPLETED and bound is not None and stats["final_error"] > bound:
+            status = ExitStatus.FINAL_ERROR  # it flew its time and did not arrive
         arrays = log.arrays()
         arrays["goal"] = sim.goal
         summary = summarize(sc, n, arrays, stats, status, wall)
