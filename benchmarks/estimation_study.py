@@ -401,13 +401,14 @@ def qp_study() -> str:
     return "\n".join(lines)
 
 
-def qp_cost() -> str:
+def qp_cost(rounds: int = 5) -> str:
     """A QP step without estimation and with the bank and its feedback, on
-    ``upper_bound_cg_wrong`` and on ``both_wrong`` with the qp: the middle of three flights
-    each, alternating."""
+    ``upper_bound_cg_wrong`` and on ``both_wrong`` with the qp: ``rounds`` rounds of the two
+    whole flights, the order alternating; the medians of each side and of the rounds' ratios
+    (a slow minute of a shared machine then falls on both sides of most ratios)."""
     lines = [
-        "Cost with the qp (thread CPU time per control step, the middle of three whole flights "
-        "each, alternating):",
+        "Cost with the qp (thread CPU time per control step; whole flights, the two sides "
+        f"alternating, {rounds} rounds; the median of each side and of the rounds' ratios):",
         "",
         "| scenario | no estimation [us] | estimated and fed back [us] | added |",
         "|---|---|---|---|",
@@ -418,11 +419,12 @@ def qp_cost() -> str:
         )
         plain = replace_field(sc, "estimation.type", "none")
         times: dict[str, list[float]] = {"plain": [], "estimated": []}
-        for _ in range(3):
-            times["plain"].append(flight_cpu_us(plain)[0])
-            times["estimated"].append(flight_cpu_us(sc)[0])
-        p, e = (sorted(times[k])[1] for k in ("plain", "estimated"))
-        lines.append(f"| {name} | {p:.1f} | {e:.1f} | {100 * (e / p - 1):+.0f} % |")
+        for k in range(rounds):
+            for side in ("plain", "estimated") if k % 2 == 0 else ("estimated", "plain"):
+                times[side].append(flight_cpu_us(plain if side == "plain" else sc)[0])
+        p, e = (float(np.median(times[k])) for k in ("plain", "estimated"))
+        ratio = float(np.median(np.divide(times["estimated"], times["plain"])))
+        lines.append(f"| {name} | {p:.1f} | {e:.1f} | {100 * (ratio - 1):+.0f} % |")
     return "\n".join(lines)
 
 

@@ -396,3 +396,25 @@ def test_qp_with_the_belief_estimated_beats_the_wrong_belief_where_bounds_bind()
     rms_e = estimated["contact_wrench_rms_error_last_5s"]
     assert rms_e["force_N"] < 0.25 * rms_w["force_N"]
     assert rms_e["torque_Nm"] < 0.25 * rms_w["torque_Nm"]
+
+
+def test_the_qp_and_estimation_in_one_kernel_fly_as_the_parts() -> None:
+    """upper_bound_cg_wrong, 3 s: stepped by one kernel (``step_qp_estimate``) and by the
+    parts it is made of, the flight, the estimates and every feedback are the same to the
+    bit (the kernel only saves the calls)."""
+    sc = _with(load_scenario(UPPER_BOUND), duration=3.0, estimation__rate_hz=10.0)
+    logs = []
+    for parts in (False, True):
+        sim = Simulation(sc)
+        if parts:
+            sim._fast = -1
+        sim.compile()
+        assert sim.describe()["step"] == ("in parts" if parts else "one kernel (step_qp_estimate)")
+        states = []
+        for _ in range(round(sc.duration * sc.rates.control_hz)):
+            assert sim.step() == 0
+            states.append(np.concatenate([sim.plant.q, sim.views[Seg.EST_THETA].ravel()]))
+        logs.append((np.array(states), sim.estimation.feedbacks if sim.estimation else 0))
+    (whole, fb_whole), (parts_, fb_parts) = logs
+    assert fb_whole == fb_parts >= 5
+    np.testing.assert_array_equal(whole, parts_)

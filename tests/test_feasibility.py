@@ -11,6 +11,7 @@ import pytest
 from ct_pin.config.scenario import load_scenario
 from ct_pin.control.allocation import AllocationLimits, make_allocator
 from ct_pin.model.feasibility import (
+    HoverFeasibility,
     gravity_wrench_at_cg,
     hover_feasibility,
     rotor_wrench_matrix_at_cg,
@@ -249,3 +250,31 @@ def test_heavy_offset_report() -> None:
         assert d["min_thrust_N"] <= hover["max_min_thrust_N"] + 1e-9
     pinv = allocator_hover_demand(sc, am.geometry, "pinv")
     assert pinv["below_box_N"] == pytest.approx(sc.rotors.thrust_min - pinv["min_thrust_N"])
+
+
+def test_a_repeated_question_is_answered_from_the_geometrys_cache() -> None:
+    """The same geometry asked the same hover twice gets the first answer back (the QP's margin
+    and its cap ask it at every belief); any other question (bounds, drag, health, payload) is
+    solved afresh and equals the answer of a geometry that was never asked before."""
+    geo = rectangle(0.4, 0.25, 1.0, (0.1, 0.0, 0.0))
+    first = hover_feasibility(geo, 0.0, 8.0, 0.016)
+    assert hover_feasibility(geo, 0.0, 8.0, 0.016) is first
+    assert not first.thrusts_min_max.flags.writeable  # shared: nobody may change it
+    health = np.ones((4, 4))
+    health[2, 1] = 0.5
+    for args, kwargs in (
+        ((0.0, 6.0, 0.016), {}),
+        ((0.5, 8.0, 0.016), {}),
+        ((0.0, 8.0, 0.0), {}),
+        ((0.0, 8.0, 0.016, health), {}),
+        ((0.0, 8.0, 0.016), {"payload_mass": 1.5}),
+        ((0.0, 8.0, 0.016), {"p_body_cg": [0.0, 0.1, 0.0]}),
+    ):
+        got = hover_feasibility(geo, *args, **kwargs)
+        fresh = hover_feasibility(rectangle(0.4, 0.25, 1.0, (0.1, 0.0, 0.0)), *args, **kwargs)
+
+        def answer(f: HoverFeasibility) -> tuple[float, ...]:
+            return (f.min_max_thrust, f.max_min_thrust, f.headroom_above, f.headroom_below)
+
+        assert answer(got) == answer(fresh), (args, kwargs)
+        assert answer(got) != answer(first), (args, kwargs)  # a stale answer would be caught

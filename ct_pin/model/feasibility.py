@@ -278,6 +278,18 @@ def hover_feasibility(
     if e.shape != (n4,) or not np.all((e >= 0.0) & (e <= 1.0)):
         raise ValueError(f"effectiveness must be ({geometry.n}, 4) values in [0, 1], got {e!r}")
     mass, cg = _with_payload(geometry, payload_mass, p_body_cg)
+    # The geometry is immutable: the same question asked of it again (the QP's margin and its
+    # cap ask the same hover, at each feedback of a belief) is answered from its cache.
+    key = (
+        f"hover:{id(geometry.drones)}:"
+        + b"".join(
+            np.ascontiguousarray(x, dtype=np.float64).tobytes()
+            for x in (lo, hi, e, cg, [mass, drag_coefficient, geometry.gravity])
+        ).hex()
+    )
+    cached: HoverFeasibility | None = geometry._cache.get(key)
+    if cached is not None:
+        return cached
     H = rotor_wrench_matrix_at_cg(geometry, drag_coefficient, cg)
     w = gravity_wrench_at_cg(geometry, mass, cg)
     # Variables x = [t (4n); s]. A_eq x = -w: the rotors cancel the weight.
@@ -299,7 +311,7 @@ def hover_feasibility(
     min_max = float(x_up[-1]) if x_up is not None else math.inf
     max_min = float(x_down[-1]) if x_down is not None else -math.inf
     tol = FEASIBILITY_TOL * thrust_max
-    return HoverFeasibility(
+    result = HoverFeasibility(
         feasible=bool(min_max <= thrust_max + tol),
         min_max_thrust=min_max,
         max_min_thrust=max_min,
@@ -315,6 +327,9 @@ def hover_feasibility(
         total_weight=float(-w[2]),
         **_differing(bounds),
     )
+    result.thrusts_min_max.flags.writeable = False  # shared by the cache's askers
+    geometry._cache[key] = result
+    return result
 
 
 def _differing(bounds: FloatArray) -> dict[str, tuple[float, ...]]:

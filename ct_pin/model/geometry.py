@@ -8,6 +8,7 @@ centre), S_i is drone i's F/T sensor frame, whose origin is the mount point.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -103,7 +104,7 @@ class AssemblyGeometry:
     payload_inertia_cg: FloatArray
     drones: tuple[DroneGeometry, ...]
     gravity: float = 9.81
-    _cache: dict[str, FloatArray] = field(default_factory=dict, compare=False, repr=False)
+    _cache: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "p_body_cg", _frozen(self.p_body_cg, (3,), "p_body_cg"))

@@ -102,9 +102,10 @@ COMPILE_CPU_S = {
 #: stages' imports.
 HELPER_START_CPU_S = 0.7
 
-#: ``Simulation._fast`` of a run stepped by :func:`~ct_pin.sim.step.step_pinv_estimate` (the
-#: others: ``ALLOC_PINV`` for ``step_pinv``, ``ALLOC_QP`` for ``step_qp``, -1 in parts).
-WHOLE_PINV_ESTIMATE = -2
+#: ``Simulation._fast`` of a run stepped by :func:`~ct_pin.sim.step.step_pinv_estimate` or
+#: :func:`~ct_pin.sim.step.step_qp_estimate` (the others: ``ALLOC_PINV`` for ``step_pinv``,
+#: ``ALLOC_QP`` for ``step_qp``, -1 in parts).
+WHOLE_PINV_ESTIMATE, WHOLE_QP_ESTIMATE = -2, -3
 
 
 def load_rules(sc: Scenario) -> FuzzyRuleBase:
@@ -185,8 +186,11 @@ def allocation_limits(
 
 #: A QP's limits are derived again for the believed payload (estimation's feedback) once the
 #: belief moved by more than this since they last were: relative mass, CG distance (m)
-#: (:meth:`Simulation.believe_allocator`).
-LIMITS_MASS_TOL, LIMITS_CG_TOL_M = 0.01, 0.005
+#: (:meth:`Simulation.believe_allocator`). The derivation solves LPs (about 10 ms), and the
+#: margin it gives moves slowly with the belief: on ``upper_bound_cg_wrong`` 0.9 mN per mm of
+#: CG (0.142 to 0.226 N over 96 mm), so 2 cm moves it by under 0.4 % of the 4.6 N bound
+#: (docs/estimation.md, "The QP with the belief fed back").
+LIMITS_MASS_TOL, LIMITS_CG_TOL_M = 0.03, 0.02
 
 #: The tracking envelope's default radius (``limits.max_position_error: 0``): the larger of
 #: this distance (m) and :data:`ENVELOPE_FACTOR` times the initial distance to the goal.
@@ -384,16 +388,17 @@ class Simulation:
         self._drone_plugins: list[Any] | None = None
         if not builtin_controller:
             self._drone_plugins = self._make_controllers(c.type)
-        # On-line estimation has a whole-step kernel of its own with the pseudo-inverse
-        # (step_pinv_estimate): compiling that stage into step_pinv and step_qp would make
-        # every first run pay for it (docs/performance.md, "Cold start"). With the QP (no
-        # feedback) a run that estimates steps in parts.
+        # On-line estimation has whole-step kernels of its own (step_pinv_estimate,
+        # step_qp_estimate): compiling that stage into step_pinv and step_qp would make
+        # every first run pay for it (docs/performance.md, "Cold start").
         whole = self._drone_plugins is None
         estimating = sc.estimation.type != "none"
         if whole and alloc == ALLOC_PINV:
             self._fast = WHOLE_PINV_ESTIMATE if estimating else ALLOC_PINV
+        elif whole and alloc == ALLOC_QP:
+            self._fast = WHOLE_QP_ESTIMATE if estimating else ALLOC_QP
         else:
-            self._fast = ALLOC_QP if whole and alloc == ALLOC_QP and not estimating else -1
+            self._fast = -1
         self.views: dict[Seg, FloatArray] = {seg: V(seg) for seg in Seg}
         self.stats = self.views[Seg.STATS]
         # on-line payload estimation (estimation:), and its feedback after a step that solved
@@ -596,6 +601,7 @@ class Simulation:
                 ALLOC_PINV: "one kernel (step_pinv)",
                 WHOLE_PINV_ESTIMATE: "one kernel (step_pinv_estimate)",
                 ALLOC_QP: "one kernel (step_qp)",
+                WHOLE_QP_ESTIMATE: "one kernel (step_qp_estimate)",
             }.get(self._fast, "in parts"),
         }
 
@@ -618,6 +624,7 @@ class Simulation:
             "step_pinv": (*args, fext),
             "step_pinv_estimate": (*args, fext),
             "step_qp": (*args, fext, *qp),
+            "step_qp_estimate": (*args, fext, *qp),
             "state_check": (q, v, self.buf, self.off),
             "estimate_payload": args,
             # the plant's RKMK4 stage (called from Python four times a step), Plant or RailPlant
@@ -644,6 +651,8 @@ class Simulation:
             entries = ["step_pinv_estimate"]
         elif self._fast == ALLOC_QP:
             entries = ["step_qp"]
+        elif self._fast == WHOLE_QP_ESTIMATE:
+            entries = ["step_qp_estimate"]
         else:
             allocate = {ALLOC_PINV: ["allocate_pinv"], ALLOC_QP: ["allocate_qp"]}.get(alloc, [])
             drones = (
@@ -716,7 +725,11 @@ class Simulation:
 
     def _cold_quick_tier(self) -> bool:
         """A first run at the quick tier on a cold cache: its whole-step kernel is not cached."""
-        whole = {ALLOC_PINV: "step_pinv", WHOLE_PINV_ESTIMATE: "step_pinv_estimate"}
+        whole = {
+            ALLOC_PINV: "step_pinv",
+            WHOLE_PINV_ESTIMATE: "step_pinv_estimate",
+            WHOLE_QP_ESTIMATE: "step_qp_estimate",
+        }
         name = whole.get(self._fast, "step_qp")
         return cold_start_aids() and not self._cached(name)
 
@@ -745,7 +758,7 @@ class Simulation:
         A whole-step kernel (a warm quick tier: it is cached, or compiled after its parts) is
         not split. Empty when nothing is worth it.
         """
-        whole = {"step_pinv", "step_pinv_estimate", "step_qp"}
+        whole = {"step_pinv", "step_pinv_estimate", "step_qp", "step_qp_estimate"}
         if whole & set(plan) or not compile_helper_wanted():
             return [], []  # before any cache probe: a probe loads the kernel from disk
         parts = [name for name in plan if not self._cached(name)]
@@ -786,6 +799,10 @@ class Simulation:
         elif fast == ALLOC_QP:
             assert self._qp is not None
             self.qp_status = S.step_qp(q, v, a, buf, off, flags, fext, *self._qp)
+        elif fast == WHOLE_QP_ESTIMATE:
+            assert self._qp is not None
+            packed = S.step_qp_estimate(q, v, a, buf, off, flags, fext, *self._qp)
+            self.qp_status, solved = packed >> 1, packed & 1
         else:
             S.sense(q, v, a, buf, off, flags)
             alloc = flags[Flag.ALLOCATION]

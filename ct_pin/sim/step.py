@@ -7,7 +7,7 @@ order. The run loop (:mod:`ct_pin.sim.loop`) calls, per control step, around Pin
 
 - :func:`step_pinv` or :func:`step_qp`: the whole step in one call when the allocation and
   the drones' controllers are built in and nothing is estimated (the common case);
-  :func:`step_pinv_estimate` the same with the pseudo-inverse and ``estimation:``;
+  :func:`step_pinv_estimate` and :func:`step_qp_estimate` the same with ``estimation:``;
 - otherwise the parts, with a Python allocator or per-drone controller in between:
   :func:`sense` -> allocation (:func:`allocate_pinv`, :func:`allocate_qp` or Python) ->
   :func:`estimate_payload` (with ``estimation:``) -> :func:`control_drones` (built-in
@@ -435,6 +435,46 @@ def step_qp(
     )  # fmt: skip
     control_drones(buf, off, flags, fext)
     return status
+
+
+@njit(cache=True, fastmath=False)
+def step_qp_estimate(
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    buf: np.ndarray,
+    off: np.ndarray,
+    flags: np.ndarray,
+    fext: np.ndarray,
+    rows: np.ndarray,
+    limits: np.ndarray,
+    drone: np.ndarray,
+    params: np.ndarray,
+    ws_f: np.ndarray,
+    ws_i: np.ndarray,
+    ws_b: np.ndarray,
+    scratch: np.ndarray,
+    thrusts: np.ndarray,
+    active: np.ndarray,
+    info: np.ndarray,
+) -> int:
+    """:func:`step_qp` with stage 6b, the payload estimation (``estimation:``), in one call.
+
+    A kernel of its own, like :func:`step_pinv_estimate` (only a run that estimates with the
+    QP compiles it). Returns ``2 status + solved``: the QP's status (:func:`allocate_qp`) and
+    :func:`estimate_payload`'s flag (1 when the feedback is due; 0 while the estimation flag
+    is clear), packed in one integer so that the call returns no tuple.
+    """
+    sense(q, v, a, buf, off, flags)
+    status = allocate_qp(
+        buf, off, flags, rows, limits, drone, params, ws_f, ws_i, ws_b, scratch, thrusts,
+        active, info,
+    )  # fmt: skip
+    solved = 0
+    if flags[Flag.ESTIMATION]:
+        solved = estimate_payload(q, v, a, buf, off, flags)
+    control_drones(buf, off, flags, fext)
+    return 2 * status + solved
 
 
 @njit(cache=True, fastmath=False)

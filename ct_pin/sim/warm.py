@@ -21,8 +21,8 @@ def warm_up() -> None:
     """Compile every kernel a built-in scenario can call at the full tier, then mark it done.
 
     The paper triangle's step with the pseudo-inverse, with the structured QP, in parts
-    around a Python allocator, and with on-line estimation (``step_pinv_estimate``; the
-    kernels' types do not depend on the assembly); the READY
+    around a Python allocator, and with on-line estimation (``step_pinv_estimate``,
+    ``step_qp_estimate``; the kernels' types do not depend on the assembly); the READY
     marker sits in the folder of the sources it was built from; the caches of earlier sources are
     removed.
     """
@@ -36,7 +36,9 @@ def warm_up() -> None:
         ff = replace_field(base, "controller.thrust_law", "feedforward")
         qp = replace_field(ff, "allocator.type", "qp")
         estimating = replace_field(ff, "estimation.type", "decentralised")
-        for sc in (base, qp, replace_field(qp, "allocator.solver", "daqp"), estimating):
+        qp_estimating = replace_field(estimating, "allocator.type", "qp")
+        for sc in (base, qp, replace_field(qp, "allocator.solver", "daqp"), estimating,
+                   qp_estimating):  # fmt: skip
             Simulation(sc).compile()
     if stamp == jit.source_stamp():  # no source changed while compiling
         (jit.tier_folder(root, "full", stamp) / "READY").write_text(time.strftime("%FT%T"))
