@@ -53,8 +53,10 @@ Layout of the arrays (built by :func:`make_kernel_data`; n drones, m rows per dr
   working set ``[k, flag, codes (6)]`` of the previous call: the warm starts (the soft slot's
   flag: it is from the previous call).
 - ``ws_b`` (n, 2, m): the row bounds ``[lo; hi]`` of the current call (offsets applied).
-- ``scratch`` (:data:`SCRATCH_ROWS`, 6): scratch vectors and 6x6 matrices; its last two rows
-  keep the hard stage's infeasibility certificate between calls.
+- ``scratch`` (:data:`SCRATCH_ROWS`, 6): scratch vectors and 6x6 matrices; its last three rows
+  persist between calls: which stage the Schur complement M and its factor (rows 12-23) were
+  assembled for (a stage whose warm start changes no drone's factors keeps them: they are
+  what assembling them again would give), and the hard stage's infeasibility certificate.
 
 Infeasibility certificate: when GI finds the hard stage infeasible, the row p it could not
 add satisfies ``n_p = sum_i N_i^T r_i + W^T r_nu`` with every ``r_i <= 0`` (Farkas): on the
@@ -127,8 +129,10 @@ WS_F_ROWS = 24
 _SLOT_HARD = 8
 _SLOT_SOFT = 16
 WS_I_COLS = 24
-# scratch rows 0-51 are scratch; rows 52-53 persist between calls: the certificate's coupling
-# multipliers and [valid, drone, row, side] of its row
+# scratch rows 0-50 are scratch; rows 51-53 persist between calls: which stage's Schur
+# complement M and factor (rows 12-23) were last assembled (see _stage), the certificate's
+# coupling multipliers and [valid, drone, row, side] of its row
+_M_OF = 51  # [0]: 1 + the stage (0 hard, 1 soft) whose final working sets M was assembled for
 _CERT_NU = 52
 _CERT_ROW = 53
 SCRATCH_ROWS = 54
@@ -288,10 +292,11 @@ def _rhs(bnd: np.ndarray, code: int) -> float:
 
 @njit(cache=True, fastmath=False)
 def _gamma(wf: np.ndarray, codes: np.ndarray, k: int, bnd: np.ndarray) -> None:
-    """``L^-1 beta`` of a drone's working set (after its bounds changed).
+    """``L^-1 beta`` of a drone's working set (after its bounds changed or it was refactored).
 
     ``_rhs`` and ``_forward``'s arithmetic in their order, on ``wf`` indexed: a view costs a
-    reference count (numba), and the warm start calls this for every constrained drone.
+    reference count (numba). :func:`_stage`'s warm start has the same loop on the whole
+    arrays (it runs for every constrained drone of every call: no views at all there).
     """
     for j in range(k):
         code = codes[j]
@@ -428,6 +433,32 @@ def _solve_coupling(
 
 
 @njit(cache=True, fastmath=False)
+def _add_vt(
+    ws_f: np.ndarray,
+    i: int,
+    k: int,
+    t: np.ndarray,
+    f0: float,
+    f1: float,
+    f2: float,
+    f3: float,
+    f4: float,
+    f5: float,
+) -> tuple[float, float, float, float, float, float]:
+    """``f + V_i^T t[:k]`` of drone i: per component ``f_c + (sum_j V_jc t_j)``, j in order."""
+    s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+    for j in range(k):
+        tj = t[j]
+        s0 += ws_f[i, _V + j, 0] * tj
+        s1 += ws_f[i, _V + j, 1] * tj
+        s2 += ws_f[i, _V + j, 2] * tj
+        s3 += ws_f[i, _V + j, 3] * tj
+        s4 += ws_f[i, _V + j, 4] * tj
+        s5 += ws_f[i, _V + j, 5] * tj
+    return f0 + s0, f1 + s1, f2 + s2, f3 + s3, f4 + s4, f5 + s5
+
+
+@njit(cache=True, fastmath=False)
 def _primal_dual(
     rows: np.ndarray,
     drone: np.ndarray,
@@ -462,49 +493,53 @@ def _primal_dual(
             nu4,
             nu5,
         )  # W_i^T nu
-        for c in range(6):
-            ws_f[i, _F, c] = drone[i, 9 + c] * q[c]
+        # F_i in locals until it is final: to LLVM a store into ws_f may alias every other
+        # array (numba marks none as distinct), so F kept in ws_f is stored and loaded again
+        # around each step; the sums are formed in the same order (_add_vt)
+        f0, f1, f2 = drone[i, 9] * q[0], drone[i, 10] * q[1], drone[i, 11] * q[2]
+        f3, f4, f5 = drone[i, 12] * q[3], drone[i, 13] * q[4], drone[i, 14] * q[5]
         k = ws_i[i, 0]
-        if k == 0:
-            continue
-        for j in range(k):
-            s = ws_f[i, _GAM, j]
-            for c in range(6):
-                s -= ws_f[i, _V + j, c] * q[c]
-            t[j] = s
-        for c in range(6):
-            s = 0.0
+        if k > 0:
             for j in range(k):
-                s += ws_f[i, _V + j, c] * t[j]
-            ws_f[i, _F, c] += s
-        for j in range(k):
-            code = ws_i[i, 2 + j]
-            row = code >> 1
-            sg = 1.0 - 2.0 * (code & 1)
-            s = ws_b[i, 0, row] if (code & 1) == 0 else -ws_b[i, 1, row]
-            for c in range(6):
-                s -= sg * rows[i, row, c] * ws_f[i, _F, c]
-            r[j] = s
-        for j in range(k):  # r = L^-1 r
-            s = r[j]
-            for q2 in range(j):
-                s -= ws_f[i, _L + j, q2] * r[q2]
-            r[j] = s / ws_f[i, _L + j, j]
-        for c in range(6):
-            s = 0.0
+                s = ws_f[i, _GAM, j]
+                for c in range(6):
+                    s -= ws_f[i, _V + j, c] * q[c]
+                t[j] = s
+            f0, f1, f2, f3, f4, f5 = _add_vt(ws_f, i, k, t, f0, f1, f2, f3, f4, f5)
             for j in range(k):
-                s += ws_f[i, _V + j, c] * r[j]
-            ws_f[i, _F, c] += s
-        for j in range(k):
-            t[j] += r[j]
-        for j in range(k - 1, -1, -1):  # u = L^-T t
-            s = t[j]
-            for q2 in range(j + 1, k):
-                s -= ws_f[i, _L + q2, j] * ws_f[i, _U, q2]
-            ws_f[i, _U, j] = s / ws_f[i, _L + j, j]
-        for j in range(k):
-            if ws_f[i, _U, j] < 0.0:
-                negative = True
+                code = ws_i[i, 2 + j]
+                row = code >> 1
+                sg = 1.0 - 2.0 * (code & 1)
+                s = ws_b[i, 0, row] if (code & 1) == 0 else -ws_b[i, 1, row]
+                s -= sg * rows[i, row, 0] * f0
+                s -= sg * rows[i, row, 1] * f1
+                s -= sg * rows[i, row, 2] * f2
+                s -= sg * rows[i, row, 3] * f3
+                s -= sg * rows[i, row, 4] * f4
+                s -= sg * rows[i, row, 5] * f5
+                r[j] = s
+            for j in range(k):  # r = L^-1 r
+                s = r[j]
+                for q2 in range(j):
+                    s -= ws_f[i, _L + j, q2] * r[q2]
+                r[j] = s / ws_f[i, _L + j, j]
+            f0, f1, f2, f3, f4, f5 = _add_vt(ws_f, i, k, r, f0, f1, f2, f3, f4, f5)
+            for j in range(k):
+                t[j] += r[j]
+            for j in range(k - 1, -1, -1):  # u = L^-T t
+                s = t[j]
+                for q2 in range(j + 1, k):
+                    s -= ws_f[i, _L + q2, j] * ws_f[i, _U, q2]
+                ws_f[i, _U, j] = s / ws_f[i, _L + j, j]
+            for j in range(k):
+                if ws_f[i, _U, j] < 0.0:
+                    negative = True
+        ws_f[i, _F, 0] = f0
+        ws_f[i, _F, 1] = f1
+        ws_f[i, _F, 2] = f2
+        ws_f[i, _F, 3] = f3
+        ws_f[i, _F, 4] = f4
+        ws_f[i, _F, 5] = f5
     return negative
 
 
@@ -617,7 +652,10 @@ def _most_violated(
 ) -> tuple[int, int, int]:
     """``(drone, row, side)`` of the row furthest outside its bounds, or drone -1.
 
-    Distances are scaled by 1/|c| (so in units of F); rows within ``tol`` do not count.
+    Distances are scaled by 1/|c| (so in units of F); rows within ``tol`` do not count. The
+    boxes (rows 4 on) are unit rows: ``c^T F`` is the bounded component of F itself and
+    ``1/|c| = 1``, which for a finite F gives the full dot product's distances to the bit (up
+    to the sign of a zero), at a sixth of the work.
     """
     n, m = rows.shape[0], rows.shape[1]
     best = tol
@@ -631,11 +669,15 @@ def _most_violated(
         for row in range(m):
             if (mask >> (2 * row)) & 3:
                 continue
-            a = (
-                rows[i, row, 0] * f0 + rows[i, row, 1] * f1 + rows[i, row, 2] * f2
-                + rows[i, row, 3] * f3 + rows[i, row, 4] * f4 + rows[i, row, 5] * f5
-            )  # fmt: skip
-            inv_norm = rows[i, row, 9]
+            if row < 4:
+                a = (
+                    rows[i, row, 0] * f0 + rows[i, row, 1] * f1 + rows[i, row, 2] * f2
+                    + rows[i, row, 3] * f3 + rows[i, row, 4] * f4 + rows[i, row, 5] * f5
+                )  # fmt: skip
+                inv_norm = rows[i, row, 9]
+            else:
+                a = ws_f[i, _F, int(rows[i, row, 10])]
+                inv_norm = 1.0
             v = (ws_b[i, 0, row] - a) * inv_norm
             if v > best:
                 best = v
@@ -796,10 +838,12 @@ def _stage(
     """Solve one stage from the working sets saved at column ``slot`` of ws_i.
 
     ``factored``: every drone's L, V, P match the working set in ws_i's first columns (only
-    drones whose saved set differs are refactored). On return ws_f holds the solution (code
-    ``_OK``: the final working set's KKT solution, refined) or the last iterate, and the
-    final working set is in ws_i (first columns and the slot). Returns ``(code, steps)``:
-    steps counts rows added to or dropped from the working sets.
+    drones whose saved set differs are refactored). If none is, and this stage's previous call
+    ended on the Schur complement assembled for these working sets (scratch row ``_M_OF``),
+    M and its factor are kept instead of being assembled again. On return ws_f holds the
+    solution (code ``_OK``: the final working set's KKT solution, refined) or the last
+    iterate, and the final working set is in ws_i (first columns and the slot). Returns
+    ``(code, steps)``: steps counts rows added to or dropped from the working sets.
     """
     n, m = rows.shape[0], rows.shape[1]
     inv_s = 1.0 / params[0, P_SLACK] if soft else 0.0
@@ -815,6 +859,8 @@ def _stage(
     vw = scr[47]
     lrow = scr[40]
     # --- warm start: the previous working sets, refactored if needed, dual feasible
+    m_of = 2.0 if soft else 1.0
+    changed = False
     for i in range(n):
         k = ws_i[i, slot]
         same = factored and k == ws_i[i, 0]
@@ -822,17 +868,30 @@ def _stage(
             if ws_i[i, slot + 2 + j] != ws_i[i, 2 + j]:
                 same = False
         if same:
-            if k > 0:
-                _gamma(ws_f[i], ws_i[i, 2:8], k, ws_b[i])
+            for j in range(k):  # _gamma's loop, on the whole arrays (no views per drone)
+                code = ws_i[i, 2 + j]
+                row = code >> 1
+                g = ws_b[i, 0, row] if (code & 1) == 0 else -ws_b[i, 1, row]
+                for q2 in range(j):
+                    g -= ws_f[i, _L + j, q2] * ws_f[i, _GAM, q2]
+                ws_f[i, _GAM, j] = g / ws_f[i, _L + j, j]
         else:
+            changed = True
             for j in range(k):
                 ws_i[i, 2 + j] = ws_i[i, slot + 2 + j]
             k, mask = _rebuild(rows[i], drone[i], ws_f[i], ws_b[i], ws_i[i, 2:8], k, M, scr)
             ws_i[i, 0] = k
             ws_i[i, 1] = mask
-    _assemble(params, inv_s, ws_f, ws_i, M)
-    if _chol6(M, LM, floor):
-        _greedy(rows, drone, params, inv_s, ws_f, ws_i, ws_b, M, LM, floor, scr)
+    # assembled: M and LM are _assemble's and _chol6's (no pivot raised) for the working sets
+    # in ws_i; if they were at the end of this stage's previous call and no factor changed
+    # since, they are kept (the same to the bit; most control steps change no working set)
+    assembled = not changed and scr[_M_OF, 0] == m_of
+    scr[_M_OF, 0] = 0.0
+    if not assembled:
+        _assemble(params, inv_s, ws_f, ws_i, M)
+        assembled = not _chol6(M, LM, floor)
+        if not assembled:
+            _greedy(rows, drone, params, inv_s, ws_f, ws_i, ws_b, M, LM, floor, scr)
     steps = 0
     max_steps = 4 * n * m + 50
     while True:
@@ -853,7 +912,7 @@ def _stage(
                 ws_i[i, 0] = k2
                 ws_i[i, 1] = mask
         _assemble(params, inv_s, ws_f, ws_i, M)
-        _chol6(M, LM, floor)
+        assembled = not _chol6(M, LM, floor)
     tol = tol_base
     code = _MAXITER
     gi_steps = 0
@@ -864,7 +923,7 @@ def _stage(
             # the working set's KKT solution afresh (the iterate carries round-off); GI
             # goes on if it shows a violation
             _assemble(params, inv_s, ws_f, ws_i, M)
-            _chol6(M, LM, floor)
+            assembled = not _chol6(M, LM, floor)
             _kkt(b, inv_s, rows, drone, ws_f, ws_i, ws_b, LM, scr)
             gi_steps = 0
             j, p, side = _most_violated(rows, ws_f, ws_i, ws_b, tol)
@@ -990,6 +1049,7 @@ def _stage(
                 ws_i[j, 1] |= 1 << code_p
                 wf[_U, kj] = up
                 _chol6(M, LM, floor)
+                assembled = False
                 added = True
                 break
             # partial step: the blocking row leaves its drone's working set
@@ -997,11 +1057,14 @@ def _stage(
                 sp += t * zn
             _drop(rows[bl], drone[bl], ws_f[bl], ws_b[bl], ws_i[bl], bj, M, scr)
             _chol6(M, LM, floor)
+            assembled = False
         if infeasible:
             code = _INFEASIBLE
             break
         if not added:
             break
+    if code == _OK and assembled:
+        scr[_M_OF, 0] = m_of
     for i in range(n):
         k = ws_i[i, 0]
         ws_i[i, slot] = k
@@ -1209,6 +1272,7 @@ def allocate_body(
         info[2 * stage + 1] = _BOUNDS_VIOLATED if not within else _RESIDUAL
     # weighted pseudo-inverse F_i = H_i^-1 W_i^T G^-1 b; forget the working sets
     scr[_CERT_ROW, 0] = 0.0
+    scr[_M_OF, 0] = 0.0
     for i in range(n):
         for j in range(WS_I_COLS):
             ws_i[i, j] = 0
