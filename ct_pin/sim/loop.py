@@ -527,7 +527,7 @@ class Simulation:
         construction (the margin from the believed payload's hover headroom; the drones'
         feedback allowance of the initial gains) only once the belief has moved by more than
         :data:`LIMITS_MASS_TOL` or :data:`LIMITS_CG_TOL_M` since they last were: the derivation
-        solves six LPs (10-15 ms), more than the feedback's whole budget at every solve. The
+        solves four LPs (about 10 ms), more than the feedback's whole budget at every solve. The
         thrust box the step checks the realised thrusts against follows (``ALLOC_BOX``). The
         pseudo-inverses (``PINV``) the feedback rewrites itself.
         """
