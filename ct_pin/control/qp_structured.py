@@ -410,25 +410,35 @@ def _solve_coupling(
     scr: np.ndarray,
 ) -> None:
     """``nu = (M (+ I/s))^-1 (b - sum_i W_i V_i^T L_i^-1 beta_i)``."""
-    vg = scr[38]
-    for c in range(6):
-        nu[c] = b[c]
-    for i in range(drone.shape[0]):  # indexed, never sliced (see _primal_dual)
+    # indexed, never sliced (see _primal_dual); nu and g = V_i^T L_i^-1 beta_i in locals (a
+    # store into scratch may alias ws_f to LLVM: ws_f would be loaded again after each)
+    nu0, nu1, nu2, nu3, nu4, nu5 = b[0], b[1], b[2], b[3], b[4], b[5]
+    for i in range(drone.shape[0]):
         k = ws_i[i, 0]
         if k == 0:
             continue
-        for c in range(6):
-            s = 0.0
-            for j in range(k):
-                s += ws_f[i, _V + j, c] * ws_f[i, _GAM, j]
-            vg[c] = s
-        d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]  # nu -= W_i vg (_w_mul's order)
-        nu[0] -= vg[0]
-        nu[1] -= vg[1]
-        nu[2] -= vg[2]
-        nu[3] -= d1 * vg[2] - d2 * vg[1] + vg[3]
-        nu[4] -= d2 * vg[0] - d0 * vg[2] + vg[4]
-        nu[5] -= d0 * vg[1] - d1 * vg[0] + vg[5]
+        g0 = g1 = g2 = g3 = g4 = g5 = 0.0
+        for j in range(k):
+            gj = ws_f[i, _GAM, j]
+            g0 += ws_f[i, _V + j, 0] * gj
+            g1 += ws_f[i, _V + j, 1] * gj
+            g2 += ws_f[i, _V + j, 2] * gj
+            g3 += ws_f[i, _V + j, 3] * gj
+            g4 += ws_f[i, _V + j, 4] * gj
+            g5 += ws_f[i, _V + j, 5] * gj
+        d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]  # nu -= W_i g (_w_mul's order)
+        nu0 -= g0
+        nu1 -= g1
+        nu2 -= g2
+        nu3 -= d1 * g2 - d2 * g1 + g3
+        nu4 -= d2 * g0 - d0 * g2 + g4
+        nu5 -= d0 * g1 - d1 * g0 + g5
+    nu[0] = nu0
+    nu[1] = nu1
+    nu[2] = nu2
+    nu[3] = nu3
+    nu[4] = nu4
+    nu[5] = nu5
     _solve6(LM, nu, nu)
 
 
@@ -460,12 +470,15 @@ def _add_vt(
 
 @njit(cache=True, fastmath=False)
 def _primal_dual(
+    b: np.ndarray,
+    inv_s: float,
     rows: np.ndarray,
     drone: np.ndarray,
     ws_f: np.ndarray,
     ws_i: np.ndarray,
     ws_b: np.ndarray,
     nu: np.ndarray,
+    res: np.ndarray,
     scr: np.ndarray,
 ) -> bool:
     """Every drone's ``F_i`` and multipliers for the coupling multipliers nu.
@@ -474,7 +487,9 @@ def _primal_dual(
     onto the active rows, ``delta = L^-1 (beta - N F)``, ``F += V^T delta``, ``t += delta``
     (F is a difference of terms of size ``|H^-1 q|``, which is huge when the slack stage
     leaves a large wrench unallocated: this restores ``N F = beta`` to round-off of F and
-    keeps stationarity exact); ``u = L^-T t``. Returns True if a multiplier is negative.
+    keeps stationarity exact); ``u = L^-T t``. Also the coupling residual ``b - nu / s - sum_i
+    W_i F_i`` of the new F into res (the refinement's, formed here: no second pass over F).
+    Returns True if a multiplier is negative.
     """
     # indexed, never sliced: a view per drone costs a reference count each (numba), a third
     # of this pass at n = 48 (docs/performance.md); the arithmetic is _wt_mul's, _rhs's,
@@ -483,6 +498,9 @@ def _primal_dual(
     r = scr[39]
     negative = False
     nu0, nu1, nu2, nu3, nu4, nu5 = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    # the coupling residual (_w_mul's arithmetic, the drones in order), in locals
+    res0, res1, res2 = b[0] - inv_s * nu0, b[1] - inv_s * nu1, b[2] - inv_s * nu2
+    res3, res4, res5 = b[3] - inv_s * nu3, b[4] - inv_s * nu4, b[5] - inv_s * nu5
     for i in range(drone.shape[0]):
         d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]
         q = (
@@ -540,6 +558,18 @@ def _primal_dual(
         ws_f[i, _F, 3] = f3
         ws_f[i, _F, 4] = f4
         ws_f[i, _F, 5] = f5
+        res0 -= f0
+        res1 -= f1
+        res2 -= f2
+        res3 -= d1 * f2 - d2 * f1 + f3
+        res4 -= d2 * f0 - d0 * f2 + f4
+        res5 -= d0 * f1 - d1 * f0 + f5
+    res[0] = res0
+    res[1] = res1
+    res[2] = res2
+    res[3] = res3
+    res[4] = res4
+    res[5] = res5
     return negative
 
 
@@ -715,31 +745,20 @@ def _kkt(
     nu = scr[36]
     res = scr[37]
     _solve_coupling(b, drone, ws_f, ws_i, LM, nu, scr)
-    negative = _primal_dual(rows, drone, ws_f, ws_i, ws_b, nu, scr)
+    negative = _primal_dual(b, inv_s, rows, drone, ws_f, ws_i, ws_b, nu, res, scr)
     scale = 0.0
     for c in range(6):
         scale = max(scale, abs(b[c]), abs(inv_s * nu[c]))
     previous = _INF
     for _ in range(3):
-        for c in range(6):
-            res[c] = b[c] - inv_s * nu[c]
-        for i in range(drone.shape[0]):  # res -= W_i F_i (_w_mul's arithmetic, unsliced)
-            d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]
-            f0, f1, f2 = ws_f[i, _F, 0], ws_f[i, _F, 1], ws_f[i, _F, 2]
-            res[0] -= f0
-            res[1] -= f1
-            res[2] -= f2
-            res[3] -= d1 * f2 - d2 * f1 + ws_f[i, _F, 3]
-            res[4] -= d2 * f0 - d0 * f2 + ws_f[i, _F, 4]
-            res[5] -= d0 * f1 - d1 * f0 + ws_f[i, _F, 5]
-        rn = _norm6(res)
+        rn = _norm6(res)  # the residual of _primal_dual's F
         if rn <= 1e-14 * max(1.0, scale) or rn > 0.25 * previous:  # done, or at round-off
             break
         previous = rn
         _solve6(LM, res, res)
         for c in range(6):
             nu[c] += res[c]
-        negative = _primal_dual(rows, drone, ws_f, ws_i, ws_b, nu, scr)
+        negative = _primal_dual(b, inv_s, rows, drone, ws_f, ws_i, ws_b, nu, res, scr)
     return negative
 
 
@@ -1085,24 +1104,46 @@ def _prepare(
 ) -> float:
     """Bounds of this call, ``limits - offset . up`` (and the shift's offset), into ws_b.
 
-    Returns the absolute feasibility tolerance of the rows (N, or N m for torque boxes).
+    ``shifted``: some mount is tilted (``params[0, P_SHIFTED]``). Returns the absolute
+    feasibility tolerance of the rows (N, or N m for torque boxes).
     """
     n, m = rows.shape[0], rows.shape[1]
     bscale = 0.0
     u0, u1, u2 = up_body[0], up_body[1], up_body[2]
-    for i in range(n):
-        for r in range(m):
-            off = rows[i, r, 6] * u0 + rows[i, r, 7] * u1 + rows[i, r, 8] * u2
-            if shifted:
+    if shifted:
+        for i in range(n):
+            for r in range(m):
+                off = rows[i, r, 6] * u0 + rows[i, r, 7] * u1 + rows[i, r, 8] * u2
                 for c in range(6):
                     off += rows[i, r, 11 + c] * b[c]
                 off += rows[i, r, 17] * u0 + rows[i, r, 18] * u1 + rows[i, r, 19] * u2
+                lo = limits[i, r, 0] - off
+                hi = limits[i, r, 1] - off
+                ws_b[i, 0, r] = lo
+                ws_b[i, 1, r] = hi
+                bscale = max(bscale, abs(lo), abs(hi))
+        return _PTOL * (1.0 + bscale)
+    # every mount level (P_SHIFTED 0): the box rows' offset columns are 0, so their offset is
+    # the zero z (its sign as the full sum gives it) and their sums are skipped; their scale
+    # is kept in a maximum of its own (of values >= 0 or NaN, which max skips in any order:
+    # the same bscale) so that it does not wait for the thrust rows' one
+    z = 0.0 * u0 + 0.0 * u1 + 0.0 * u2
+    bbox = 0.0
+    for i in range(n):
+        for r in range(4):
+            off = rows[i, r, 6] * u0 + rows[i, r, 7] * u1 + rows[i, r, 8] * u2
             lo = limits[i, r, 0] - off
             hi = limits[i, r, 1] - off
             ws_b[i, 0, r] = lo
             ws_b[i, 1, r] = hi
             bscale = max(bscale, abs(lo), abs(hi))
-    return _PTOL * (1.0 + bscale)
+        for r in range(4, m):
+            lo = limits[i, r, 0] - z
+            hi = limits[i, r, 1] - z
+            ws_b[i, 0, r] = lo
+            ws_b[i, 1, r] = hi
+            bbox = max(bbox, abs(lo), abs(hi))
+    return _PTOL * (1.0 + max(bscale, bbox))
 
 
 @njit(cache=True, fastmath=False, inline="always")
@@ -1173,20 +1214,68 @@ def _collect(
     Returns True if every thrust is within its margin box to ``bound_tol``.
     """
     n, m = rows.shape[0], rows.shape[1]
-    for c in range(6):
-        res_out[c] = b[c]
+    # F_i, up and the residual in locals (each box clips its component of F_i, picked by a
+    # branch): to LLVM every store into F_out, thr_out or res_out may alias every other array,
+    # which would load them again after each; the clipping and _thrusts_residual's arithmetic
+    # in their order (the same results to the bit)
+    u0, u1, u2 = up_body[0], up_body[1], up_body[2]
+    res0, res1, res2, res3, res4, res5 = b[0], b[1], b[2], b[3], b[4], b[5]
     within = True
     for i in range(n):
-        for c in range(6):
-            F_out[i, c] = ws_f[i, _F, c]
         if shifted:
+            for c in range(6):
+                F_out[i, c] = ws_f[i, _F, c]
             _add_shift(drone, i, b, up_body, F_out)
+            f0, f1, f2 = F_out[i, 0], F_out[i, 1], F_out[i, 2]
+            f3, f4, f5 = F_out[i, 3], F_out[i, 4], F_out[i, 5]
+        else:
+            f0, f1, f2 = ws_f[i, _F, 0], ws_f[i, _F, 1], ws_f[i, _F, 2]
+            f3, f4, f5 = ws_f[i, _F, 3], ws_f[i, _F, 4], ws_f[i, _F, 5]
         for r in range(4, m):
             comp = int(rows[i, r, 10])
-            if comp >= 0:
-                F_out[i, comp] = min(max(F_out[i, comp], limits[i, r, 0]), limits[i, r, 1])
-        ok = _thrusts_residual(rows, limits, drone, i, up_body, F_out, res_out, thr_out, bound_tol)
-        within = within and ok
+            lo, hi = limits[i, r, 0], limits[i, r, 1]
+            if comp == 0:
+                f0 = min(max(f0, lo), hi)
+            elif comp == 1:
+                f1 = min(max(f1, lo), hi)
+            elif comp == 2:
+                f2 = min(max(f2, lo), hi)
+            elif comp == 3:
+                f3 = min(max(f3, lo), hi)
+            elif comp == 4:
+                f4 = min(max(f4, lo), hi)
+            elif comp == 5:
+                f5 = min(max(f5, lo), hi)
+        F_out[i, 0] = f0
+        F_out[i, 1] = f1
+        F_out[i, 2] = f2
+        F_out[i, 3] = f3
+        F_out[i, 4] = f4
+        F_out[i, 5] = f5
+        for k in range(4):
+            t = rows[i, k, 6] * u0 + rows[i, k, 7] * u1 + rows[i, k, 8] * u2
+            t += rows[i, k, 0] * f0
+            t += rows[i, k, 1] * f1
+            t += rows[i, k, 2] * f2
+            t += rows[i, k, 3] * f3
+            t += rows[i, k, 4] * f4
+            t += rows[i, k, 5] * f5
+            thr_out[i, k] = t
+            if t < limits[i, k, 0] - bound_tol or t > limits[i, k, 1] + bound_tol:
+                within = False
+        d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]
+        res0 -= f0
+        res1 -= f1
+        res2 -= f2
+        res3 -= d1 * f2 - d2 * f1 + f3
+        res4 -= d2 * f0 - d0 * f2 + f4
+        res5 -= d0 * f1 - d1 * f0 + f5
+    res_out[0] = res0
+    res_out[1] = res1
+    res_out[2] = res2
+    res_out[3] = res3
+    res_out[4] = res4
+    res_out[5] = res5
     return within
 
 
@@ -1368,12 +1457,19 @@ def allocate_world(
         res_world[r] = R[r, 0] * resb[0] + R[r, 1] * resb[1] + R[r, 2] * resb[2]
         res_world[3 + r] = R[r, 0] * resb[3] + R[r, 1] * resb[4] + R[r, 2] * resb[5]
     tol = params[0, P_BOUND_TOL]
+    # R in locals: to LLVM each store into F_world may alias R (loaded again after each)
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
     for i in range(n):
         f0, f1, f2 = F_world[i, 0], F_world[i, 1], F_world[i, 2]
         t0, t1, t2 = F_world[i, 3], F_world[i, 4], F_world[i, 5]
-        for r in range(3):
-            F_world[i, r] = R[r, 0] * f0 + R[r, 1] * f1 + R[r, 2] * f2
-            F_world[i, 3 + r] = R[r, 0] * t0 + R[r, 1] * t1 + R[r, 2] * t2
+        F_world[i, 0] = r00 * f0 + r01 * f1 + r02 * f2
+        F_world[i, 1] = r10 * f0 + r11 * f1 + r12 * f2
+        F_world[i, 2] = r20 * f0 + r21 * f1 + r22 * f2
+        F_world[i, 3] = r00 * t0 + r01 * t1 + r02 * t2
+        F_world[i, 4] = r10 * t0 + r11 * t1 + r12 * t2
+        F_world[i, 5] = r20 * t0 + r21 * t1 + r22 * t2
         for k in range(4):
             t = thrusts[i, k]
             if t <= limits[i, k, 0] + tol:
