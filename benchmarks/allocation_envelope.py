@@ -407,18 +407,16 @@ def verdicts(m: MapResult) -> dict[str, Any]:
     for i, j in np.ndindex(q.shape):
         if q[i, j] > w[i, j] or (q[i, j] == w[i, j] < 2 and qe[i, j] > we[i, j] + WORSE_TOL_M):
             worse.append((float(m.masses[i]), float(m.offsets[j])))
-    far = []
+    # completed far off; diverged by the final bound (flew its time, did not arrive)
+    far: list[tuple[str, float, float, float]] = []
+    ended_far: list[tuple[str, float, float, float]] = []
     for a in ALLOCATORS:
         for i, j in np.ndindex(m.outcomes[a].shape):
+            point = (a, float(m.masses[i]), float(m.offsets[j]), float(m.errors[a][i, j]))
             if m.outcomes[a][i, j] < 2 and m.errors[a][i, j] > COMPLETED_FAR_M:
-                far.append((a, float(m.masses[i]), float(m.offsets[j]), float(m.errors[a][i, j])))
-    ended_far = []  # diverged by the final bound: flew the whole run, did not arrive
-    for a in ALLOCATORS:
-        for i, j in np.ndindex(m.outcomes[a].shape):
+                far.append(point)
             if m.statuses[a][i][j] == FINAL_BOUND_STATUS:
-                ended_far.append(
-                    (a, float(m.masses[i]), float(m.offsets[j]), float(m.errors[a][i, j]))
-                )
+                ended_far.append(point)
     return {
         "n_points": int(feasible.size),
         "n_feasible": n_feasible,
@@ -432,6 +430,13 @@ def verdicts(m: MapResult) -> dict[str, Any]:
 
 def _pct(x: float) -> str:
     return "-" if math.isnan(x) else f"{100 * x:.0f} %"
+
+
+def _points(points: list[tuple[str, float, float, float]]) -> str:
+    """``(allocator, mass, offset, final error)`` runs as a sentence (``none.`` if none)."""
+    if not points:
+        return "none."
+    return ", ".join(f"{a} at ({mm:g} kg, {r:.3f} m): {e:.2f} m" for a, mm, r, e in points) + "."
 
 
 def map_report(m: MapResult, args: argparse.Namespace) -> str:
@@ -477,22 +482,9 @@ def map_report(m: MapResult, args: argparse.Namespace) -> str:
             + ", ".join(f"({a:g}, {b:.3f})" for a, b in worse)
             + "."
         ),
-        f"- completed runs ending more than {COMPLETED_FAR_M:g} m from the goal: "
-        + (
-            "none."
-            if not far
-            else ", ".join(f"{a} at ({mm:g} kg, {r:.3f} m): {e:.2f} m" for a, mm, r, e in far) + "."
-        ),
+        f"- completed runs ending more than {COMPLETED_FAR_M:g} m from the goal: " + _points(far),
         "- diverged at the end, beyond the final bound (flew the whole run, ended more than "
-        "`limits.max_final_error` from the goal): "
-        + (
-            "none."
-            if not v["ended_far"]
-            else ", ".join(
-                f"{a} at ({mm:g} kg, {r:.3f} m): {e:.2f} m" for a, mm, r, e in v["ended_far"]
-            )
-            + "."
-        ),
+        "`limits.max_final_error` from the goal): " + _points(v["ended_far"]),
         "",
     ]
     return "\n".join(out)

@@ -1040,8 +1040,7 @@ def replace_field(sc: Scenario, dotted: str, value: Any) -> Scenario:
     Raises:
         ConfigError: no such field, or the new value is not valid.
     """
-    d = schema.assign(Scenario, scenario_to_dict(sc), dotted, value, sc.source)
-    return scenario_from_dict(d, sc.source)
+    return replace_fields(sc, [(dotted, value)])
 
 
 def replace_fields(sc: Scenario, items: Sequence[tuple[str, Any]]) -> Scenario:

@@ -106,6 +106,13 @@ HELPER_START_CPU_S = 0.7
 #: :func:`~ct_pin.sim.step.step_qp_estimate` (the others: ``ALLOC_PINV`` for ``step_pinv``,
 #: ``ALLOC_QP`` for ``step_qp``, -1 in parts).
 WHOLE_PINV_ESTIMATE, WHOLE_QP_ESTIMATE = -2, -3
+#: The whole-step kernel (:mod:`ct_pin.sim.step`) of each ``Simulation._fast`` but -1 (parts).
+WHOLE_STEP_KERNELS = {
+    ALLOC_PINV: "step_pinv",
+    WHOLE_PINV_ESTIMATE: "step_pinv_estimate",
+    ALLOC_QP: "step_qp",
+    WHOLE_QP_ESTIMATE: "step_qp_estimate",
+}
 
 
 def load_rules(sc: Scenario) -> FuzzyRuleBase:
@@ -597,12 +604,11 @@ class Simulation:
                 else f"python ({self.sc.controller.type})"
             ),
             "integrator": self.sc.integrator,
-            "step": {
-                ALLOC_PINV: "one kernel (step_pinv)",
-                WHOLE_PINV_ESTIMATE: "one kernel (step_pinv_estimate)",
-                ALLOC_QP: "one kernel (step_qp)",
-                WHOLE_QP_ESTIMATE: "one kernel (step_qp_estimate)",
-            }.get(self._fast, "in parts"),
+            "step": (
+                f"one kernel ({WHOLE_STEP_KERNELS[self._fast]})"
+                if self._fast in WHOLE_STEP_KERNELS
+                else "in parts"
+            ),
         }
 
     # ------------------------------------------------------------------ stepping
@@ -645,14 +651,8 @@ class Simulation:
         """
         calls = self._calls()
         alloc = int(self.flags[Flag.ALLOCATION])
-        if self._fast == ALLOC_PINV:
-            entries = ["step_pinv"]
-        elif self._fast == WHOLE_PINV_ESTIMATE:
-            entries = ["step_pinv_estimate"]
-        elif self._fast == ALLOC_QP:
-            entries = ["step_qp"]
-        elif self._fast == WHOLE_QP_ESTIMATE:
-            entries = ["step_qp_estimate"]
+        if self._fast in WHOLE_STEP_KERNELS:
+            entries = [WHOLE_STEP_KERNELS[self._fast]]
         else:
             allocate = {ALLOC_PINV: ["allocate_pinv"], ALLOC_QP: ["allocate_qp"]}.get(alloc, [])
             drones = (
@@ -725,12 +725,7 @@ class Simulation:
 
     def _cold_quick_tier(self) -> bool:
         """A first run at the quick tier on a cold cache: its whole-step kernel is not cached."""
-        whole = {
-            ALLOC_PINV: "step_pinv",
-            WHOLE_PINV_ESTIMATE: "step_pinv_estimate",
-            WHOLE_QP_ESTIMATE: "step_qp_estimate",
-        }
-        name = whole.get(self._fast, "step_qp")
+        name = WHOLE_STEP_KERNELS[self._fast]  # called only for a whole-step run
         return cold_start_aids() and not self._cached(name)
 
     def start_compile_helper(self, names: list[str]) -> jit.CompileHelper | None:
@@ -758,8 +753,7 @@ class Simulation:
         A whole-step kernel (a warm quick tier: it is cached, or compiled after its parts) is
         not split. Empty when nothing is worth it.
         """
-        whole = {"step_pinv", "step_pinv_estimate", "step_qp", "step_qp_estimate"}
-        if whole & set(plan) or not compile_helper_wanted():
+        if set(WHOLE_STEP_KERNELS.values()) & set(plan) or not compile_helper_wanted():
             return [], []  # before any cache probe: a probe loads the kernel from disk
         parts = [name for name in plan if not self._cached(name)]
         if len(parts) < 2:
