@@ -272,6 +272,39 @@ def _w_mul(d: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(cache=True, fastmath=False)
+def _sub_w(
+    drone: np.ndarray,
+    i: int,
+    r0: float,
+    r1: float,
+    r2: float,
+    r3: float,
+    r4: float,
+    r5: float,
+    v0: float,
+    v1: float,
+    v2: float,
+    v3: float,
+    v4: float,
+    v5: float,
+) -> tuple[float, float, float, float, float, float]:
+    """``r - W_i v`` (:func:`_w_mul`'s arithmetic) on values held in locals.
+
+    The passes over the drones keep their sums in locals, not arrays: to LLVM a store into an
+    array may alias every other, which would load them again after each.
+    """
+    d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]
+    return (
+        r0 - v0,
+        r1 - v1,
+        r2 - v2,
+        r3 - (d1 * v2 - d2 * v1 + v3),
+        r4 - (d2 * v0 - d0 * v2 + v4),
+        r5 - (d0 * v1 - d1 * v0 + v5),
+    )
+
+
+@njit(cache=True, fastmath=False)
 def _wt_mul(d: np.ndarray, mu: np.ndarray, out: np.ndarray) -> None:
     """``out = W_i^T mu = [mu_f + mu_t x d; mu_t]``."""
     out[0] = mu[0] + mu[4] * d[2] - mu[5] * d[1]
@@ -426,13 +459,9 @@ def _solve_coupling(
             g3 += ws_f[i, _V + j, 3] * gj
             g4 += ws_f[i, _V + j, 4] * gj
             g5 += ws_f[i, _V + j, 5] * gj
-        d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]  # nu -= W_i g (_w_mul's order)
-        nu0 -= g0
-        nu1 -= g1
-        nu2 -= g2
-        nu3 -= d1 * g2 - d2 * g1 + g3
-        nu4 -= d2 * g0 - d0 * g2 + g4
-        nu5 -= d0 * g1 - d1 * g0 + g5
+        nu0, nu1, nu2, nu3, nu4, nu5 = _sub_w(
+            drone, i, nu0, nu1, nu2, nu3, nu4, nu5, g0, g1, g2, g3, g4, g5
+        )  # nu -= W_i g
     nu[0] = nu0
     nu[1] = nu1
     nu[2] = nu2
@@ -558,12 +587,9 @@ def _primal_dual(
         ws_f[i, _F, 3] = f3
         ws_f[i, _F, 4] = f4
         ws_f[i, _F, 5] = f5
-        res0 -= f0
-        res1 -= f1
-        res2 -= f2
-        res3 -= d1 * f2 - d2 * f1 + f3
-        res4 -= d2 * f0 - d0 * f2 + f4
-        res5 -= d0 * f1 - d1 * f0 + f5
+        res0, res1, res2, res3, res4, res5 = _sub_w(
+            drone, i, res0, res1, res2, res3, res4, res5, f0, f1, f2, f3, f4, f5
+        )
     res[0] = res0
     res[1] = res1
     res[2] = res2
@@ -1263,13 +1289,9 @@ def _collect(
             thr_out[i, k] = t
             if t < limits[i, k, 0] - bound_tol or t > limits[i, k, 1] + bound_tol:
                 within = False
-        d0, d1, d2 = drone[i, 0], drone[i, 1], drone[i, 2]
-        res0 -= f0
-        res1 -= f1
-        res2 -= f2
-        res3 -= d1 * f2 - d2 * f1 + f3
-        res4 -= d2 * f0 - d0 * f2 + f4
-        res5 -= d0 * f1 - d1 * f0 + f5
+        res0, res1, res2, res3, res4, res5 = _sub_w(
+            drone, i, res0, res1, res2, res3, res4, res5, f0, f1, f2, f3, f4, f5
+        )
     res_out[0] = res0
     res_out[1] = res1
     res_out[2] = res2
