@@ -692,3 +692,47 @@ def test_a_model_moved_to_another_payload_equals_one_built_for_it(config: str) -
     assert ours.slack_penalty == pytest.approx(fresh.slack_penalty, rel=1e-12)
     if config == "rectangle_canted_20.yaml":
         assert np.abs(fresh.shift_wpinv).max() > 0.0  # the tilted case is exercised
+
+
+@pytest.mark.parametrize("config", ["rectangle_4.yaml", "rectangle_canted_20.yaml"])
+def test_a_compiled_qp_told_a_belief_holds_the_arrays_of_one_built_for_it(config: str) -> None:
+    """A structured QP told a moved belief with its limits kept rewrites its kernel's arrays in
+    place (``KernelData.set_payload``, no new allocator): after two moves, the second told to
+    the model of the first, every model array equals that of a QP constructed for the last
+    belief with the same limits, to 1e-12, level and tilted mounts; the solver's state from
+    before (warm start, stored solution) is forgotten."""
+    import dataclasses
+
+    from ct_pin.config.scenario import load_scenario, replace_fields
+    from ct_pin.sim.loop import Simulation
+    from tests.conftest import CONFIGS
+
+    sc = replace_fields(
+        load_scenario(CONFIGS / config),
+        [
+            ("allocator.type", "qp"),
+            ("allocator.solver", "structured"),
+            ("controller.thrust_law", "feedforward"),
+        ],
+    )
+    sim = Simulation(sc)
+    al = sim.allocator
+    assert isinstance(al, QpAllocator) and al._kernel is not None
+    kernel, geo = al._kernel, sim.geometry
+    al.allocate(np.eye(3), np.r_[0.0, 0.0, geo.total_mass * geo.gravity, 0.0, 0.0, 0.0])
+    assert kernel.ws_f.any()  # a solve's state to forget
+    for shift in ([0.03, -0.02, 0.0], [-0.01, 0.04, 0.002]):
+        moved = dataclasses.replace(
+            geo, payload_mass=geo.payload_mass * 1.1, p_body_cg=geo.p_body_cg + shift, _cache={}
+        )
+        al.set_believed_payload(moved)
+    assert al._kernel is kernel and al.geometry is moved  # the arrays a step holds, rewritten
+    fresh = QpAllocator(moved, al.limits, hover_capped=True)
+    assert fresh._kernel is not None
+    names = ("rows", "limits", "drone", "params")
+    for name, ours, theirs in zip(names, kernel.model, fresh._kernel.model, strict=True):
+        tol = 1e-12 * max(1.0, np.abs(theirs).max())
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=tol, err_msg=name)
+    assert not kernel.ws_f.any() and not kernel.ws_i.any() and not kernel.scratch.any()
+    if config == "rectangle_canted_20.yaml":
+        assert kernel.params[0, 5] == 1.0  # the tilted mounts' shift is in use

@@ -40,7 +40,12 @@ from ct_pin.errors import AllocationError
 from ct_pin.jit import njit
 from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
-from ct_pin.model.grasp import grasp_matrix, pseudo_inverse, weighted_pseudo_inverse
+from ct_pin.model.grasp import (
+    grasp_matrix,
+    pseudo_inverse,
+    shifted_pseudo_inverse,
+    weighted_pseudo_inverse,
+)
 from ct_pin.model.mixer import rotor_thrust_bounds, rotor_wrench_matrix
 from ct_pin.spatial import FloatArray, skew
 
@@ -494,6 +499,9 @@ class _AllocationModel:
     box_bound: FloatArray = field(init=False)  # their (symmetric) bounds
     rotor_min: FloatArray = field(init=False)  # (4n,) each rotor's own thrust_min (N)
     rotor_max: FloatArray = field(init=False)  # (4n,) each rotor's own thrust_max (N)
+    # the model as its constructor built it, which for_payload moves (round-off does not add up
+    # over a flight's rebuilds)
+    _origin: _AllocationModel = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         geometry, limits = self.geometry, self.limits
@@ -506,6 +514,7 @@ class _AllocationModel:
         )
         self._drones_part()
         self._payload_part()
+        self._origin = self
 
     def for_payload(self, geometry: AssemblyGeometry) -> _AllocationModel:
         """This model for ``geometry``, the same drones with another believed payload.
@@ -513,10 +522,30 @@ class _AllocationModel:
         Only what depends on the payload's CG (the grasp matrix and what is derived from it)
         is computed again; the drones' rotor maps are shared with this model (never written).
         What on-line estimation's feedback rebuilds at every moved belief.
+
+        The payload's part is the constructed model's moved to the new CG: a CG shift s moves
+        every ``d_i`` by ``-s``, so ``W' = T W`` with ``T = [[1, 0], [-hat(s), 1]]``, and every
+        map of the object wrench derived from W (the pseudo-inverses, their thrust maps, the
+        tilted mounts' shift's wrench columns: W' has W's null space) is the old one times
+        ``T^-1`` (:func:`~ct_pin.model.grasp.shifted_pseudo_inverse`). The same arrays as
+        recomputing them to round-off (``test_a_model_moved_to_another_payload_equals_one_
+        built_for_it``), with no SVD or rank check: about a tenth of the cost.
         """
+        origin = self._origin
+        s = np.asarray(geometry.p_body_cg, dtype=np.float64) - origin.geometry.p_body_cg
         moved = copy.copy(self)
         moved.geometry = geometry
-        moved._payload_part()
+        moved.W = grasp_matrix(geometry.d_body_cg_mounts)
+        moved.pinv = shifted_pseudo_inverse(origin.pinv, s)
+        moved.wpinv = shifted_pseudo_inverse(origin.wpinv, s)
+        moved.T_pinv = shifted_pseudo_inverse(origin.T_pinv, s)
+        moved.T_wpinv = shifted_pseudo_inverse(origin.T_wpinv, s)
+        for name in ("shift_pinv", "shift_wpinv"):  # columns: [F_o^B (6) | z_B (3)]
+            shift = getattr(origin, name)
+            if shift.any():
+                shift = np.hstack([shifted_pseudo_inverse(shift[:, :6], s), shift[:, 6:]])
+            setattr(moved, name, shift)
+        moved.slack_penalty = moved._slack_penalty()
         return moved
 
     def _payload_part(self) -> None:
@@ -540,13 +569,19 @@ class _AllocationModel:
         self.shift_pinv = tilted_mount_shift(geometry, self.W, self.pinv, np.ones(6 * n))
         self.shift_wpinv = tilted_mount_shift(geometry, self.W, self.wpinv, self.weights)
 
-        # Slack penalty normalised by the weakest direction of G = W M^-1 W^T (G is the same in
-        # every frame), so slack_weight means the same for any geometry and weights: with no
-        # bound active the slack QP would leave (I + s G)^-1 F_o, at most
-        # ||F_o|| / (1 + slack_weight).
+        self.slack_penalty = self._slack_penalty()
+
+    def _slack_penalty(self) -> float:
+        """The slack's cost weight for the grasp matrix W.
+
+        Normalised by the weakest direction of ``G = W M^-1 W^T`` (G is the same in every
+        frame), so ``slack_weight`` means the same for any geometry and weights: with no bound
+        active the slack QP would leave ``(I + s G)^-1 F_o``, at most ``||F_o|| / (1 +
+        slack_weight)``.
+        """
         G = (self.W / self.weights) @ self.W.T
         lam_min = float(np.linalg.eigvalsh(G)[0])
-        self.slack_penalty = limits.slack_weight / lam_min
+        return float(self.limits.slack_weight / lam_min)
 
     def _drones_part(self) -> None:
         """The drones' rotor maps and the simple boxes: nothing of the payload."""
@@ -1203,18 +1238,19 @@ class QpAllocator(Allocator):
 
         Rebuilds everything the constructor derives from the payload (the grasp matrix about
         the believed CG, the QP's model and, with ``limits``, the margin capped to hold the
-        believed hover) by the constructor itself (without ``limits``, on the model's
-        payload part only, :meth:`_AllocationModel.for_payload`), and keeps the rotor health.
-        The compiled
-        solver's arrays are overwritten in place, so a run loop that holds them (``step_qp``)
-        sees the new model; its warm start is dropped (the old working sets' factors belong
-        to the old grasp matrix), so the next call solves from scratch.
+        believed hover) by the constructor itself; without ``limits``, only the model's
+        payload part (:meth:`_AllocationModel.for_payload`) and, for the compiled solver,
+        its payload's arrays (:meth:`~ct_pin.control.qp_structured.KernelData.set_payload`).
+        It keeps the rotor health. The compiled solver's arrays are overwritten in place, so
+        a run loop that holds them (``step_qp``) sees the new model; its warm start is
+        dropped (the old working sets' factors belong to the old grasp matrix), so the next
+        call solves from scratch.
 
         Args:
             geometry: the same assembly with the believed payload mass and CG.
             limits: the limits for it, before the hover cap (as given to the constructor);
                 None keeps the limits it plans with and the drones' part of its model (no
-                LP, no rotor maps: well under a millisecond instead of 10-15 ms).
+                LP, no rotor maps: about 0.1 ms with the compiled solver instead of 10-15 ms).
 
         Raises:
             AllocationError: as the constructor.
@@ -1222,6 +1258,17 @@ class QpAllocator(Allocator):
         """
         if limits is None:  # the same limits: the drones' part of the model is kept too
             model = self._model.for_payload(geometry)
+            if self._kernel is not None:
+                # the compiled solver: its payload's arrays rewritten in place, nothing else
+                # (what the constructor derives beyond the model follows the limits, or is
+                # the same for any CG: a CG shift keeps the force grasp's rank and the tilt)
+                self.geometry, self._model = geometry, model
+                self._kernel.set_payload(
+                    geometry.d_body_cg_mounts,
+                    model.slack_penalty,
+                    model.shift_wpinv if self._tilted else None,
+                )
+                return
             fresh = QpAllocator(geometry, self.limits, hover_capped=True, _model=model)
         else:
             fresh = QpAllocator(geometry, limits)

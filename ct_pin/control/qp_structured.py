@@ -1597,6 +1597,40 @@ class KernelData:
         self.ws_f[:] = 0.0
         self.scratch[:] = 0.0
 
+    def set_payload(
+        self, d_body: FloatArray, slack_penalty: float, shift: FloatArray | None = None
+    ) -> None:
+        """Rewrite, in place, what depends on the payload's CG, and forget the warm start.
+
+        The arguments are :func:`make_kernel_data`'s of the same names, for the moved CG: the
+        mount vectors, ``G`` and its factor, the slack's weight, the tilted mounts' shift and
+        its row offsets; the rotor rows, weights, boxes and thrust box stay. The same arrays
+        as :func:`make_kernel_data` builds for them (it calls this), so a run loop that holds
+        them sees the new model (estimation's feedback).
+        """
+        n = self.n
+        d = np.asarray(d_body, dtype=np.float64).reshape(n, 3)
+        S = np.zeros((n, 6, 9)) if shift is None else np.asarray(shift, dtype=np.float64)
+        S = S.reshape(n, 6, 9)
+        self.drone[:, 0:3] = d
+        self.drone[:, 15:] = S.reshape(n, 54)
+        # the shift's offsets of each row: c^T S_i (the row's normal times the drone's shift)
+        self.rows[:, :, 11:20] = np.einsum("nmc,ncj->nmj", self.rows[:, :, :6], S)
+        h = self.drone[:, 3:9]
+        G = np.zeros((6, 6))
+        for i in range(n):
+            Wi = np.eye(6)
+            Wi[3:, :3] = _skew(d[i])
+            G += (Wi / h[i]) @ Wi.T
+        params = self.params
+        params[0, P_SLACK] = slack_penalty
+        params[0, P_G_SCALE] = float(np.max(np.diag(G)))
+        params[0, P_PIV_TOL] = 1e-10 * params[0, P_G_SCALE]
+        params[0, P_SHIFTED] = 1.0 if shift is not None and np.any(S) else 0.0
+        params[1:7] = G
+        params[7:13] = np.linalg.cholesky(G)
+        self.reset_warm_start()
+
 
 def _skew(d: FloatArray) -> FloatArray:
     return np.array([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
@@ -1667,27 +1701,13 @@ def make_kernel_data(
         raise ValueError("a constraint row of the allocation QP is zero")
     rows[:, :, 9] = 1.0 / norms
     h = np.asarray(weights, dtype=np.float64).reshape(n, 6)
-    d = np.asarray(d_body, dtype=np.float64).reshape(n, 3)
-    S = np.zeros((n, 6, 9)) if shift is None else np.asarray(shift, dtype=np.float64)
-    S = S.reshape(n, 6, 9)
-    drone = np.ascontiguousarray(np.hstack([d, h, 1.0 / h, S.reshape(n, 54)]))
-    # the shift's offsets of each row: c^T S_i (the row's normal times the drone's shift)
-    rows[:, :, 11:20] = np.einsum("nmc,ncj->nmj", rows[:, :, :6], S)
-    G = np.zeros((6, 6))
-    for i in range(n):
-        Wi = np.eye(6)
-        Wi[3:, :3] = _skew(d[i])
-        G += (Wi / h[i]) @ Wi.T
+    drone = np.zeros((n, DRONE_COLS))
+    drone[:, 3:9] = h
+    drone[:, 9:15] = 1.0 / h
     params = np.zeros((PARAM_ROWS, 6))
-    params[0, P_SLACK] = slack_penalty
     params[0, P_BOUND_TOL] = bound_tol
     params[0, P_WRENCH_TOL] = wrench_tol
-    params[0, P_G_SCALE] = float(np.max(np.diag(G)))
-    params[0, P_PIV_TOL] = 1e-10 * params[0, P_G_SCALE]
-    params[0, P_SHIFTED] = 1.0 if shift is not None and np.any(S) else 0.0
-    params[1:7] = G
-    params[7:13] = np.linalg.cholesky(G)
-    return KernelData(
+    data = KernelData(
         rows=rows,
         limits=limits,
         drone=drone,
@@ -1697,6 +1717,8 @@ def make_kernel_data(
         ws_b=np.zeros((n, 2, m)),
         scratch=np.zeros((SCRATCH_ROWS, 6)),
     )
+    data.set_payload(d_body, slack_penalty, shift)  # the mounts, G and the shift
+    return data
 
 
 def stage_detail(info: np.ndarray) -> str:
