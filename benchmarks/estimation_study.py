@@ -295,10 +295,16 @@ def moving() -> str:
         "CG error, worst drone [mm] | final position error [m] |",
         "|---|---|---|---|---|---|---|---|",
     ]
+    own = replace_field(sc, "estimation.per_drone_belief", True)
+    scaled = load_scenario(ROOT / "configs" / "estimation" / "moving_mass_own_belief.yaml")
+    residual = scaled.estimation.forgetting_residual
     for label, v in (("decentralised (like_me, mass_cg_xy)", sc),
                      ("decentralised, no forgetting", replace_field(sc, "estimation.forgetting", 1.0)),
-                     ("decentralised, own belief",
-                      replace_field(sc, "estimation.per_drone_belief", True)),
+                     ("decentralised, own belief", own),
+                     ("decentralised, own belief, 60 s", replace_field(own, "duration", 60.0)),
+                     (f"decentralised, own belief, forgetting scaled by the residual ({residual:g} N;"
+                      " moving_mass_own_belief.yaml)", scaled),
+                     ("the same, 60 s", replace_field(scaled, "duration", 60.0)),
                      ("centralised (all 10)", variant(sc, VARIANTS[3]))):  # fmt: skip
         res = run(v)
         log, s = res.log, res.summary
@@ -403,20 +409,34 @@ def qp_study() -> str:
 
 def qp_cost(rounds: int = 5) -> str:
     """A QP step without estimation and with the bank and its feedback, on
-    ``upper_bound_cg_wrong`` and on ``both_wrong`` with the qp: ``rounds`` rounds of the two
-    whole flights, the order alternating; the medians of each side and of the rounds' ratios
-    (a slow minute of a shared machine then falls on both sides of most ratios)."""
+    ``upper_bound_cg_wrong`` and on ``both_wrong`` with the qp, measured two ways:
+
+    - as section 6 measures pinv's (:func:`cost`): the bank on the same states (its feedback
+      off, ``rounds`` alternating rounds of 5000 steps) plus the feedback timed over the whole
+      fed-back flight, per control step;
+    - whole flights: ``rounds`` rounds of the flight without estimation and the fed-back one,
+      the order alternating; the medians of each side and of the rounds' ratios (a slow minute
+      of a shared machine then falls on both sides of most ratios). This also counts what the
+      QP's own work changes because the fed-back flight flies other states (fewer steps with
+      a bound active, a warm start dropped at every rebuild).
+    """
     lines = [
-        "Cost with the qp (thread CPU time per control step; whole flights, the two sides "
-        f"alternating, {rounds} rounds; the median of each side and of the rounds' ratios):",
+        "Cost with the qp (thread CPU time per control step). Bank and feedback as section 6 "
+        f"measures them ({rounds} alternating rounds of 5000 steps on the same states; the "
+        "feedback over the fed-back flight), then whole flights (the two sides alternating, "
+        f"{rounds} rounds; the median of each side and of the rounds' ratios):",
         "",
-        "| scenario | no estimation [us] | estimated and fed back [us] | added |",
-        "|---|---|---|---|",
+        "| scenario | no estimation [us] | bank | feedback: rebuilds, ms in all | feedback, "
+        "flight average | total | whole flights: no estimation / fed back [us] | added |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name in (QP_SCENARIO, "both_wrong"):
         sc = replace_field(
             load_scenario(ROOT / "configs" / "estimation" / f"{name}.yaml"), "allocator.type", "qp"
         )
+        off, on = _bank_cost(sc, rounds)
+        steps, _, rebuilds, spent = _feedback_cost(sc)
+        fb = spent / steps
         plain = replace_field(sc, "estimation.type", "none")
         times: dict[str, list[float]] = {"plain": [], "estimated": []}
         for k in range(rounds):
@@ -424,7 +444,12 @@ def qp_cost(rounds: int = 5) -> str:
                 times[side].append(flight_cpu_us(plain if side == "plain" else sc)[0])
         p, e = (float(np.median(times[k])) for k in ("plain", "estimated"))
         ratio = float(np.median(np.divide(times["estimated"], times["plain"])))
-        lines.append(f"| {name} | {p:.1f} | {e:.1f} | {100 * (ratio - 1):+.0f} % |")
+        lines.append(
+            f"| {name} | {1e6 * off:.1f} | {100 * (on / off - 1):+.1f} % | {rebuilds}, "
+            f"{1e3 * spent:.1f} | {100 * fb / off:+.1f} % | "
+            f"{100 * (on - off + fb) / off:+.1f} % | {p:.1f} / {e:.1f} | {100 * (ratio - 1):+.0f} % |"
+        )
+        print(lines[-1], file=sys.stderr)
     return "\n".join(lines)
 
 

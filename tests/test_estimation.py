@@ -15,6 +15,7 @@ from ct_pin.estimation.estimators import (
     DecentralisedEstimator,
     PayloadMotion,
     decentralised_estimators,
+    sample_forgetting,
     share_maps,
 )
 from ct_pin.estimation.excitation import (
@@ -134,6 +135,45 @@ def test_centralised_recovers_mass_and_cg_to_1e6_on_an_exciting_noise_free_run()
     full = est["all"].estimate(1.5)
     assert full.inertia_cg is not None
     np.testing.assert_allclose(full.inertia_cg, true.payload_inertia_cg, atol=1e-8)
+
+
+def test_a_sample_forgets_by_how_badly_the_last_estimate_predicts_it() -> None:
+    """``sample_forgetting`` in closed form: a sample the estimate predicts exactly forgets
+    nothing, one off by half of r_ref (in N; a torque counts over the lever) forgets a
+    quarter of ``1 - lambda``, one off by r_ref or more forgets ``lambda``; r_ref 0 or
+    lambda 1 is plain forgetting. And an RLS fed samples its estimate predicts keeps all of
+    its information, where plain forgetting lets it decay by lambda per sample."""
+    rng = np.random.default_rng(4)
+    Y = rng.normal(size=(6, 10))
+    theta = rng.normal(size=10)
+    row_scale = np.array([1.0, 1.0, 1.0, 1 / 0.3, 1 / 0.3, 1 / 0.3])
+    lam, ref = 0.99, 0.2
+    b = Y @ theta
+    assert sample_forgetting(Y, b, theta, row_scale, lam, ref) == 1.0
+    for k, err, share in ((0, 0.1, 0.25), (4, 0.03, 0.25), (2, 0.2, 1.0), (1, 5.0, 1.0)):
+        off = b.copy()
+        off[k] += err  # row 4, a torque: 0.03 N m over the 0.3 m lever is 0.1 N
+        expect = 1.0 - (1.0 - lam) * share
+        assert sample_forgetting(Y, off, theta, row_scale, lam, ref) == pytest.approx(expect)
+    assert sample_forgetting(Y, b + 1.0, theta, row_scale, lam, 0.0) == lam
+    assert sample_forgetting(Y, b + 1.0, theta, row_scale, 1.0, ref) == 1.0
+    # an estimator on exact data (its prior the truth) keeps its information
+    am = AssemblyModel("urdf/paper_triangle.urdf")
+    geo = am.geometry
+    motion = PayloadMotion(
+        R_world_body=pin.rpy.rpyToMatrix(0.1, -0.05, 0.3), omega_body=np.array([0.1, 0.2, 0.0]),
+        alpha_body=np.array([0.3, -0.1, 0.2]), acc_body=np.array([0.2, 0.1, 9.9]),
+    )  # fmt: skip
+    infos = []
+    for residual in (0.0, 0.1):
+        est = CentralisedRLS(geo, "all", forgetting=lam, forgetting_residual=residual)
+        Yf = est._rls.regressor(motion)
+        exact = Yf @ est._rls.theta_belief  # the wrench the believed (true) payload needs
+        for _ in range(50):
+            est._rls.add(Yf, exact)
+        infos.append(est._rls.info.copy())
+    gram = infos[1] / 50.0  # one sample's Y^T Y, kept 50 times
+    np.testing.assert_allclose(infos[0], gram * sum(lam**k for k in range(50)), rtol=1e-12)
 
 
 def test_decentralised_estimates_use_only_their_own_reading() -> None:

@@ -55,10 +55,17 @@ def test_estimation_none_leaves_every_log_array_unchanged() -> None:
 
 
 def _fly_by_hand(
-    sc: Scenario, steps: int, offline: list[Any], centralised: bool, every: int = 1
+    sc: Scenario,
+    steps: int,
+    offline: list[Any],
+    centralised: bool,
+    every: int = 1,
+    solve_every: int | None = None,
 ) -> Simulation:
     """Step the loop, feeding ``offline`` estimators the same samples (pin.aba's acceleration),
-    those of every ``every``-th step from the first."""
+    those of every ``every``-th step from the first; with ``solve_every``, solving them where
+    the bank solves (after the sample of every ``solve_every``-th step), as a residual-scaled
+    forgetting needs (each sample is weighed against the last solve)."""
     sim = Simulation(sc)
     p = sim.plant
     for step in range(steps):
@@ -68,40 +75,58 @@ def _fly_by_hand(
         V = sim.views
         motion = PayloadMotion.from_pinocchio(q, v, a)
         F_meas, F_des = V[Seg.F_MEAS].copy(), V[Seg.F_DES].copy()
-        if step % every:
-            continue
-        for i, est in enumerate(offline):
-            est.add(motion, F_meas if centralised else F_meas[i], F_des)
+        if step % every == 0:
+            for est in offline:
+                est.add(motion, F_meas if centralised else F_meas[est.index], F_des)
+        if solve_every is not None and (step + 1) % solve_every == 0:
+            for est in offline:
+                est.estimate(0.0)
     return sim
 
 
 @pytest.mark.parametrize(
-    ("kind", "law", "parameters", "sample_hz"),
-    [("centralised", "like_me", "all", None), ("decentralised", "like_me", "mass_cg_xy", None),
-     ("decentralised", "share", "mass_cg", None),
-     ("decentralised", "like_me", "mass_cg_xy", 500.0), ("centralised", "like_me", "all", 200.0)],
+    ("kind", "law", "parameters", "sample_hz", "residual"),
+    [("centralised", "like_me", "all", None, 0.0),
+     ("decentralised", "like_me", "mass_cg_xy", None, 0.0),
+     ("decentralised", "share", "mass_cg", None, 0.0),
+     ("decentralised", "like_me", "mass_cg_xy", 500.0, 0.0),
+     ("centralised", "like_me", "all", 200.0, 0.0),
+     ("decentralised", "like_me", "mass_cg_xy", None, 0.05),
+     ("decentralised", "share", "mass_cg", 500.0, 0.05)],
 )  # fmt: skip
 def test_in_loop_estimates_equal_the_offline_estimators_on_the_same_samples(
-    kind: str, law: str, parameters: str, sample_hz: float | None
+    kind: str, law: str, parameters: str, sample_hz: float | None, residual: float
 ) -> None:
     """The compiled bank equals ``CentralisedRLS`` / ``DecentralisedEstimator`` fed by hand.
 
     1.5 s of the excitation manoeuvre at 1 kHz, solved at 100 Hz; the last step solves. With
     ``sample_hz`` the bank samples every k-th step from the first and the offline estimators
     are fed those steps only. The centralised fit of all ten parameters also recovers the
-    URDF's mass and CG (noise-free readings, exact accelerations).
+    URDF's mass and CG (noise-free readings, exact accelerations). With ``residual`` (the
+    forgetting scaled by each sample's prediction error, ``forgetting_residual``; forgetting
+    0.995 per sample), the offline estimators solve where the bank does, as the weights need.
     """
+    forgetting = 0.995 if residual else 1.0
     sc = _with(load_scenario(EXCITATION), duration=1.5, estimation__type=kind,
                estimation__law=law, estimation__parameters=parameters,
-               estimation__rate_hz=100.0, estimation__sample_hz=sample_hz)  # fmt: skip
+               estimation__rate_hz=100.0, estimation__sample_hz=sample_hz,
+               estimation__forgetting=forgetting,
+               estimation__forgetting_residual=residual)  # fmt: skip
     every = 1 if sample_hz is None else round(1000.0 / sample_hz)
     probe = Simulation(sc)
     believed = probe.geometry
     if kind == "centralised":
         offline: list[Any] = [CentralisedRLS(believed, parameters)]
     else:
-        offline = decentralised_estimators(believed, law, probe.views[Seg.PINV], parameters)
-    sim = _fly_by_hand(sc, 1500, offline, kind == "centralised", every)
+        offline = decentralised_estimators(believed, law, probe.views[Seg.PINV], parameters,
+                                           forgetting, forgetting_residual=residual)  # fmt: skip
+    # the same samples with plain forgetting: the residual's weights must change the estimates
+    plain = decentralised_estimators(believed, law, probe.views[Seg.PINV], parameters,
+                                     forgetting) if residual else []  # fmt: skip
+    sim = _fly_by_hand(sc, 1500, offline + plain, kind == "centralised", every,
+                       10 if residual else None)  # fmt: skip
+    for ours, theirs in zip(offline, plain, strict=False):
+        assert abs(ours.estimate(1.5).mass - theirs.estimate(1.5).mass) > 1e-6
     assert sim.estimation is not None
     mass, cg, cond = sim.estimation.estimates()
     for k, est in enumerate(offline):

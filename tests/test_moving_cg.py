@@ -324,3 +324,23 @@ def test_a_run_whose_state_turns_non_finite_still_reports_the_mass_where_it_was(
     last = [s for s in seen if math.isfinite(s)][-1]
     assert last < -0.005  # the mass was moving
     np.testing.assert_allclose(est["true_cg_m"], rail.payload_cg(last), rtol=0, atol=1e-12)
+
+
+def test_each_drone_on_its_own_estimate_follows_the_moved_cg_with_the_residual_forgetting() -> None:
+    """``moving_mass_own_belief.yaml`` (each drone on its own estimate, nothing communicated)
+    flown 40 s, the CG moved 10 cm from 12 to 17.2 s: with the forgetting scaled by the
+    residual every drone's CG estimate ends within 1 cm of the moved CG and the drones within
+    6 mm of each other; with the same forgetting at a constant rate (``forgetting_residual:
+    0``) the drones' estimates part (docs/estimation.md, "Moving CG": 0.26 m at 40 s)."""
+    sc = load_scenario(ROOT / "configs" / "estimation" / "moving_mass_own_belief.yaml")
+    assert sc.estimation.per_drone_belief and sc.estimation.forgetting_residual > 0.0
+    spreads = []
+    for residual in (sc.estimation.forgetting_residual, 0.0):
+        flown = replace_field(replace_field(sc, "duration", 40.0), "rates.log_hz", 10.0)
+        res = run(replace_field(flown, "estimation.forgetting_residual", residual))
+        assert res.summary["exit_status"] == "completed"
+        cg, truth = res.log["estimate_cg"][-1, :, :2], res.log["cg_true"][-1, :2]
+        if residual:
+            assert float(np.max(np.linalg.norm(cg - truth, axis=1))) < 0.01
+        spreads.append(float(np.max(np.ptp(cg, axis=0))))
+    assert spreads[0] < 0.006 and spreads[1] > 0.05

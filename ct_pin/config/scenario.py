@@ -512,6 +512,11 @@ class EstimationConfig:
         sample_hz: how often a sample is accumulated (Hz); a divisor of
             ``rates.control_hz`` and a multiple of ``rate_hz``; null: every control step.
         forgetting: forgetting factor per sample, in (0, 1] (1: none).
+        forgetting_residual: with ``forgetting`` below 1, scale each sample's forgetting by
+            how badly the last solved estimate predicts it: a sample off by this much (N;
+            torques over the mounts' largest lever) or more forgets ``forgetting``, a
+            predicted one nothing (``ct_pin.estimation.estimators.sample_forgetting``); 0: every
+            sample forgets ``forgetting`` (docs/estimation.md, "Moving CG").
         feed_back: the controllers use the estimates as their belief of the payload (object
             wrench, allocation, drones' CG levers, gain scaling); needs a ``pinv``,
             ``weighted_pinv`` or ``qp`` allocator (the QP's model is rebuilt for the belief), or
@@ -536,6 +541,7 @@ class EstimationConfig:
     rate_hz: Pos = 10.0
     sample_hz: Pos | None = None
     forgetting: Annotated[float, Range(gt=0, le=1)] = 1.0
+    forgetting_residual: NonNeg = 0.0
     feed_back: bool = False
     per_drone_belief: bool = False
     agreement_pull: Annotated[float, Range(ge=0, lt=1)] = 0.8

@@ -184,6 +184,36 @@ def rls_accumulate_gram(
 
 
 @njit(cache=True, fastmath=False)
+def sample_forgetting(
+    Y: np.ndarray,  # (6, 10) this sample's full regressor
+    b: np.ndarray,  # (6,) its target (N, N m)
+    theta: np.ndarray,  # (10,) the last solved estimate (full, fixed entries at the belief)
+    row_scale: np.ndarray,  # (6,) the rows' weights (1 for forces, 1 / L for torques)
+    forgetting: float,  # lambda in (0, 1]
+    residual_ref: float,  # r_ref (N); 0: every sample forgets lambda
+) -> float:
+    """This sample's forgetting factor: ``lambda`` scaled by how badly the last estimate fits it.
+
+    ``lambda_k = 1 - (1 - lambda) min(1, |r|^2 / r_ref^2)`` with ``r = row_scale (b - Y
+    theta)`` the sample's prediction error in N (torques over the lever L): a sample the last
+    estimate predicts forgets nothing, one off by ``r_ref`` or more forgets ``lambda``. The
+    information then decays only while the data disagree with the estimate (a moving CG),
+    not while they agree (a scheme of the variable-forgetting family: Fortescue, Kershenbaum
+    and Ydstie, Automatica 1981). Why: docs/estimation.md, "Moving CG".
+    """
+    if residual_ref <= 0.0 or forgetting >= 1.0:
+        return forgetting
+    e2 = 0.0
+    for r in range(6):
+        pred = 0.0
+        for j in range(Y.shape[1]):
+            pred += Y[r, j] * theta[j]
+        d = (b[r] - pred) * row_scale[r]
+        e2 += d * d
+    return 1.0 - (1.0 - forgetting) * min(1.0, e2 / (residual_ref * residual_ref))
+
+
+@njit(cache=True, fastmath=False)
 def rls_accumulate(
     info: np.ndarray,  # (p, p) information matrix sum Y^T Y, in place
     vec: np.ndarray,  # (p,) sum Y^T b, in place
@@ -261,6 +291,9 @@ class _Rls:
         forgetting: lambda in (0, 1]; the information decays by lambda per sample.
         prior_weight: weight of the belief, in the scaled units (0: none; directions without
             information keep the belief regardless).
+        forgetting_residual: r_ref (N) of :func:`sample_forgetting`: a sample forgets lambda
+            in proportion to the squared error of the last :meth:`estimate`'s prediction of
+            it, fully from r_ref on; 0: every sample forgets lambda.
     """
 
     def __init__(
@@ -269,6 +302,7 @@ class _Rls:
         parameters: str,
         forgetting: float,
         prior_weight: float,
+        forgetting_residual: float = 0.0,
     ) -> None:
         if parameters not in PARAMETER_SETS:
             raise ValueError(
@@ -278,6 +312,8 @@ class _Rls:
             raise ValueError(f"forgetting must lie in (0, 1], got {forgetting}")
         if not prior_weight >= 0.0:
             raise ValueError(f"prior_weight must be >= 0, got {prior_weight}")
+        if not forgetting_residual >= 0.0:
+            raise ValueError(f"forgetting_residual must be >= 0 (N), got {forgetting_residual}")
         self.theta_belief = theta_from_inertia(
             geometry.payload_mass, geometry.p_body_cg, geometry.payload_inertia_cg
         )
@@ -294,12 +330,14 @@ class _Rls:
         self.scale = self.scale_full[free]
         self.row_scale = np.array([1.0, 1.0, 1.0, 1 / L, 1 / L, 1 / L])
         self.forgetting = float(forgetting)
+        self.forgetting_residual = float(forgetting_residual)
         self.prior_weight = float(prior_weight)
         self.gravity_world = np.array([0.0, 0.0, -geometry.gravity])
         self.info = np.zeros((p, p))
         self.vec = np.zeros(p)
         self._prior = self.theta_belief[free] / self.scale
         self._theta = self._prior.copy()
+        self._theta_last = self.theta_belief.copy()  # the last estimate, full (10,)
         self.excitation = np.array([math.inf, 0.0])
         self.samples = 0
         self._Y = np.zeros((6, N_PARAMS))
@@ -312,10 +350,13 @@ class _Rls:
 
     def add(self, Y: FloatArray, b: FloatArray) -> None:
         """One sample of ``Y theta = b`` with Y (6, 10): the fixed parameters moved to ``b``."""
+        forgetting = sample_forgetting(
+            Y, b, self._theta_last, self.row_scale, self.forgetting, self.forgetting_residual
+        )
         if self.fixed.size:
             b = b - Y[:, self.fixed] @ self.theta_belief[self.fixed]
         Ys = Y[:, self.free] * self.row_scale[:, None] * self.scale[None, :]
-        rls_accumulate(self.info, self.vec, Ys, b * self.row_scale, self.forgetting)
+        rls_accumulate(self.info, self.vec, Ys, b * self.row_scale, forgetting)
         self.samples += 1
 
     def estimate(self, t: float) -> PayloadEstimate:
@@ -325,6 +366,7 @@ class _Rls:
         )  # fmt: skip
         full = self.theta_belief.copy()
         full[self.free] = self._theta * self.scale
+        self._theta_last = full.copy()
         mass, cg, inertia = inertia_from_theta(full)
         return PayloadEstimate(
             t=t,
@@ -345,9 +387,14 @@ class _RlsEstimator:
     """
 
     def __init__(
-        self, geometry: AssemblyGeometry, parameters: str, forgetting: float, prior_weight: float
+        self,
+        geometry: AssemblyGeometry,
+        parameters: str,
+        forgetting: float,
+        prior_weight: float,
+        forgetting_residual: float = 0.0,
     ) -> None:
-        self._rls = _Rls(geometry, parameters, forgetting, prior_weight)
+        self._rls = _Rls(geometry, parameters, forgetting, prior_weight, forgetting_residual)
         self.p_body_mounts = np.array([d.p_body_sensor for d in geometry.drones])
         self._at_mount = np.zeros((geometry.n, 6))
         self._at_origin = np.zeros(6)
@@ -388,6 +435,8 @@ class CentralisedRLS(_RlsEstimator):
         parameters: which parameters to fit (:data:`PARAMETER_SETS`; default all ten).
         forgetting: forgetting factor lambda in (0, 1] per sample (1: none).
         prior_weight: weight of the believed parameters (0: none).
+        forgetting_residual: r_ref (N): each sample forgets by how badly the last estimate
+            predicts it (:func:`sample_forgetting`); 0: every sample forgets lambda.
     """
 
     law = "centralised"
@@ -398,8 +447,9 @@ class CentralisedRLS(_RlsEstimator):
         parameters: str = "all",
         forgetting: float = 1.0,
         prior_weight: float = 0.0,
+        forgetting_residual: float = 0.0,
     ) -> None:
-        super().__init__(geometry, parameters, forgetting, prior_weight)
+        super().__init__(geometry, parameters, forgetting, prior_weight, forgetting_residual)
 
     def add(
         self,
@@ -469,6 +519,8 @@ class DecentralisedEstimator(_RlsEstimator):
         parameters: which parameters to fit (:data:`PARAMETER_SETS`; default ``mass_cg_xy``).
         forgetting: forgetting factor in (0, 1] per sample.
         prior_weight: weight of the belief (0: none).
+        forgetting_residual: r_ref (N) of :func:`sample_forgetting`; 0: every sample forgets
+            lambda.
     """
 
     def __init__(
@@ -480,10 +532,11 @@ class DecentralisedEstimator(_RlsEstimator):
         parameters: str = "mass_cg_xy",
         forgetting: float = 1.0,
         prior_weight: float = 0.0,
+        forgetting_residual: float = 0.0,
     ) -> None:
         if law not in DECENTRALISED_LAWS:
             raise ValueError(f"law must be one of {DECENTRALISED_LAWS}, got {law!r}")
-        super().__init__(geometry, parameters, forgetting, prior_weight)
+        super().__init__(geometry, parameters, forgetting, prior_weight, forgetting_residual)
         self.index = index
         self.law = law
         A = share_maps(geometry)[index] if share_map is None else np.asarray(share_map)
@@ -533,10 +586,13 @@ def decentralised_estimators(
     parameters: str = "mass_cg_xy",
     forgetting: float = 1.0,
     prior_weight: float = 0.0,
+    forgetting_residual: float = 0.0,
 ) -> list[DecentralisedEstimator]:
     """One :class:`DecentralisedEstimator` per drone (``K_body``: the allocation, for ``share``)."""
     A = share_maps(geometry, K_body)
     return [
-        DecentralisedEstimator(i, geometry, law, A[i], parameters, forgetting, prior_weight)
+        DecentralisedEstimator(
+            i, geometry, law, A[i], parameters, forgetting, prior_weight, forgetting_residual
+        )
         for i in range(geometry.n)
     ]

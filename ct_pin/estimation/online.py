@@ -28,6 +28,7 @@ from ct_pin.estimation.estimators import (
     rls_accumulate_gram,
     rls_gram,
     rls_solve,
+    sample_forgetting,
 )
 from ct_pin.estimation.regressor import N_PARAMS, body_regressor, wrenches_to_body
 from ct_pin.jit import njit
@@ -83,8 +84,11 @@ def _add(
     info: np.ndarray,  # (n, 10, 10) in place (row e's leading p x p block)
     vec: np.ndarray,  # (n, 10) in place (row e's leading p)
     bs: np.ndarray,  # (6,) scratch
+    theta_now: np.ndarray,  # (n, 10) every estimator's last solved theta
+    residual_ref: float,  # sample_forgetting's r_ref (N); 0: every sample forgets lambda
 ) -> None:
     """One sample ``Y theta = b`` into estimator ``e``, as ``_Rls.add`` does."""
+    forgetting = sample_forgetting(Y, b, theta_now[e], row_scale, forgetting, residual_ref)
     for r in range(6):
         s = b[r]
         for j in range(p, N_PARAMS):
@@ -116,6 +120,8 @@ def bank_sample(
     vec: np.ndarray,  # (n, 10) in place
     samples: np.ndarray,  # (n,) in place
     work: np.ndarray,  # (work_size(n),) scratch
+    theta_now: np.ndarray,  # (n, 10) every estimator's last solved theta (EST_THETA)
+    residual_ref: float,  # r_ref (N) of sample_forgetting; 0: every sample forgets lambda
 ) -> None:
     """Add this control step's sample to every estimator of the bank.
 
@@ -159,7 +165,8 @@ def bank_sample(
                 if not math.isfinite(F_meas[i, k]):
                     return  # a dropout: no sample
         wrenches_to_body(R, F_meas, p_body_mounts, at_mount, at_origin)
-        _add(Y, at_origin, p, 0, theta_belief, row_scale, forgetting, Ys, gram, info, vec, bs)
+        _add(Y, at_origin, p, 0, theta_belief, row_scale, forgetting, Ys, gram, info, vec, bs,
+             theta_now, residual_ref)  # fmt: skip
         samples[0] += 1.0
         return
     # like_me: sum_j G_j (F_j^d + dF_i) = sum_j G_j F_j^d + [n df; n dtau + P x df], B axes,
@@ -197,7 +204,8 @@ def bank_sample(
             at_origin[3] = s_des[3] + n * dt0 + P1 * df2 - P2 * df1
             at_origin[4] = s_des[4] + n * dt1 + P2 * df0 - P0 * df2
             at_origin[5] = s_des[5] + n * dt2 + P0 * df1 - P1 * df0
-            _add(Y, at_origin, p, i, theta_belief, row_scale, forgetting, Ys, gram, info, vec, bs)
+            _add(Y, at_origin, p, i, theta_belief, row_scale, forgetting, Ys, gram, info, vec, bs,
+             theta_now, residual_ref)  # fmt: skip
         else:  # share: F_i = A_i Y theta, at mount i, B axes
             wrenches_to_body(R, F_meas[i : i + 1], p_body_mounts[i : i + 1], at_mount[:1],
                              at_origin)  # fmt: skip
@@ -211,7 +219,7 @@ def bank_sample(
             _scaled(AY, p, scale, row_scale, Ys)
             rls_gram(Ys, gram)
             _add(AY, at_mount[0], p, i, theta_belief, row_scale, forgetting, Ys, gram, info, vec,
-                 bs)  # fmt: skip
+                 bs, theta_now, residual_ref)  # fmt: skip
         samples[i] += 1.0
 
 

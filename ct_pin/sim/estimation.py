@@ -102,7 +102,9 @@ class OnlineEstimation:
         self.start = math.ceil(cfg.start_time * control_hz - 1e-9)
         V(Seg.EST_SCALE)[:] = rls.scale_full
         V(Seg.EST_ROW_SCALE)[:] = rls.row_scale
-        V(Seg.EST_CONFIG)[:] = (cfg.forgetting, 0.0, FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M)
+        V(Seg.EST_CONFIG)[:] = (
+            cfg.forgetting, 0.0, FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M, cfg.forgetting_residual
+        )  # fmt: skip
         V(Seg.EST_THETA_BELIEF)[:] = rls.theta_belief
         V(Seg.EST_THETA)[:] = rls.theta_belief
         V(Seg.EST_EXCITATION)[:] = (math.inf, 0.0)

@@ -144,7 +144,11 @@ SEGMENTS: tuple[tuple[str, Shape, str], ...] = (
     #    k = n estimators (a centralised one uses row 0), theta = [m, m r_G, I_o] (10,)
     ("EST_SCALE", lambda n, m: (10,), "size of each parameter of theta (kg, kg m, kg m^2)"),
     ("EST_ROW_SCALE", lambda n, m: (6,), "row weights of the regressor: 1 (N), 1 / L (1/m)"),
-    ("EST_CONFIG", lambda n, m: (4,), "forgetting, prior weight; feedback tolerances (1, m)"),
+    (
+        "EST_CONFIG",
+        lambda n, m: (5,),
+        "forgetting, prior weight; feedback tolerances (1, m); forgetting residual (N)",
+    ),
     ("EST_THETA_BELIEF", lambda n, m: (n, 10), "each estimator's prior theta (the belief)"),
     ("EST_INFO", lambda n, m: (n, 10, 10), "information matrix sum Y^T Y (scaled parameters)"),
     ("EST_VEC", lambda n, m: (n, 10), "information vector sum Y^T b (scaled parameters)"),

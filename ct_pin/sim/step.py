@@ -224,6 +224,7 @@ def estimate_payload(
             _s(buf, off, Seg.BELIEF_OBJ_CG).reshape((n, 3)),
             _s(buf, off, Seg.EST_SHARE).reshape((n, 6, 6)), scale, row_scale, config[0], belief,
             info, vec, _s(buf, off, Seg.EST_SAMPLES), _s(buf, off, Seg.EST_WORK),
+            _s(buf, off, Seg.EST_THETA).reshape((n, 10)), config[4],
         )  # fmt: skip
     if (k + 1) % flags[Flag.EST_EVERY] == 0:
         bank_solve(
