@@ -472,32 +472,6 @@ def _solve_coupling(
 
 
 @njit(cache=True, fastmath=False)
-def _add_vt(
-    ws_f: np.ndarray,
-    i: int,
-    k: int,
-    t: np.ndarray,
-    f0: float,
-    f1: float,
-    f2: float,
-    f3: float,
-    f4: float,
-    f5: float,
-) -> tuple[float, float, float, float, float, float]:
-    """``f + V_i^T t[:k]`` of drone i: per component ``f_c + (sum_j V_jc t_j)``, j in order."""
-    s0 = s1 = s2 = s3 = s4 = s5 = 0.0
-    for j in range(k):
-        tj = t[j]
-        s0 += ws_f[i, _V + j, 0] * tj
-        s1 += ws_f[i, _V + j, 1] * tj
-        s2 += ws_f[i, _V + j, 2] * tj
-        s3 += ws_f[i, _V + j, 3] * tj
-        s4 += ws_f[i, _V + j, 4] * tj
-        s5 += ws_f[i, _V + j, 5] * tj
-    return f0 + s0, f1 + s1, f2 + s2, f3 + s3, f4 + s4, f5 + s5
-
-
-@njit(cache=True, fastmath=False)
 def _primal_dual(
     b: np.ndarray,
     inv_s: float,
@@ -508,8 +482,9 @@ def _primal_dual(
     ws_b: np.ndarray,
     nu: np.ndarray,
     res: np.ndarray,
+    tol: float,
     scr: np.ndarray,
-) -> bool:
+) -> tuple[bool, int, int, int]:
     """Every drone's ``F_i`` and multipliers for the coupling multipliers nu.
 
     ``q = W_i^T nu``, ``t = L^-1 beta - V q``, ``F = H^-1 q + V^T t``; then one projection
@@ -517,15 +492,21 @@ def _primal_dual(
     (F is a difference of terms of size ``|H^-1 q|``, which is huge when the slack stage
     leaves a large wrench unallocated: this restores ``N F = beta`` to round-off of F and
     keeps stationarity exact); ``u = L^-T t``. Also the coupling residual ``b - nu / s - sum_i
-    W_i F_i`` of the new F into res (the refinement's, formed here: no second pass over F).
-    Returns True if a multiplier is negative.
+    W_i F_i`` of the new F into res (the refinement's, formed here: no second pass over F),
+    and :func:`_most_violated`'s search on the new F (its arithmetic, the drones in order:
+    the same row to the bit, without a pass that loads F again). Returns ``(negative, drone,
+    row, side)``: True if a multiplier is negative, and the most violated row (drone -1: none
+    outside ``tol``).
     """
     # indexed, never sliced: a view per drone costs a reference count each (numba), a third
     # of this pass at n = 48 (docs/performance.md); the arithmetic is _wt_mul's, _rhs's,
     # _forward's and _back's, in their order (the same results to the bit)
     t = scr[38]
     r = scr[39]
+    m = rows.shape[1]
     negative = False
+    best = tol
+    bw = -1  # the most violated row as one int, 2 (m drone + row) + side (fewer live values)
     nu0, nu1, nu2, nu3, nu4, nu5 = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
     # the coupling residual (_w_mul's arithmetic, the drones in order), in locals
     res0, res1, res2 = b[0] - inv_s * nu0, b[1] - inv_s * nu1, b[2] - inv_s * nu2
@@ -542,17 +523,36 @@ def _primal_dual(
         )  # W_i^T nu
         # F_i in locals until it is final: to LLVM a store into ws_f may alias every other
         # array (numba marks none as distinct), so F kept in ws_f is stored and loaded again
-        # around each step; the sums are formed in the same order (_add_vt)
+        # around each step; ``F + V^T t`` is per component ``f_c + (sum_j V_jc t_j)``, j in
+        # order, with each pass's sums in locals
         f0, f1, f2 = drone[i, 9] * q[0], drone[i, 10] * q[1], drone[i, 11] * q[2]
         f3, f4, f5 = drone[i, 12] * q[3], drone[i, 13] * q[4], drone[i, 14] * q[5]
         k = ws_i[i, 0]
         if k > 0:
+            # t = L^-1 beta - V q, and the sums of V^T t in the same pass (row j of V in
+            # locals, loaded once for both), added to F after it
+            s0 = s1 = s2 = s3 = s4 = s5 = 0.0
             for j in range(k):
-                s = ws_f[i, _GAM, j]
-                for c in range(6):
-                    s -= ws_f[i, _V + j, c] * q[c]
-                t[j] = s
-            f0, f1, f2, f3, f4, f5 = _add_vt(ws_f, i, k, t, f0, f1, f2, f3, f4, f5)
+                v0, v1, v2 = ws_f[i, _V + j, 0], ws_f[i, _V + j, 1], ws_f[i, _V + j, 2]
+                v3, v4, v5 = ws_f[i, _V + j, 3], ws_f[i, _V + j, 4], ws_f[i, _V + j, 5]
+                tj = ws_f[i, _GAM, j]
+                tj -= v0 * q[0]
+                tj -= v1 * q[1]
+                tj -= v2 * q[2]
+                tj -= v3 * q[3]
+                tj -= v4 * q[4]
+                tj -= v5 * q[5]
+                t[j] = tj
+                s0 += v0 * tj
+                s1 += v1 * tj
+                s2 += v2 * tj
+                s3 += v3 * tj
+                s4 += v4 * tj
+                s5 += v5 * tj
+            f0, f1, f2, f3, f4, f5 = f0 + s0, f1 + s1, f2 + s2, f3 + s3, f4 + s4, f5 + s5
+            # delta = L^-1 (beta - N F), row by row (row j's forward step needs the rows
+            # before it only), with V^T delta's sums and t += delta in the same pass
+            s0 = s1 = s2 = s3 = s4 = s5 = 0.0
             for j in range(k):
                 code = ws_i[i, 2 + j]
                 row = code >> 1
@@ -564,22 +564,25 @@ def _primal_dual(
                 s -= sg * rows[i, row, 3] * f3
                 s -= sg * rows[i, row, 4] * f4
                 s -= sg * rows[i, row, 5] * f5
-                r[j] = s
-            for j in range(k):  # r = L^-1 r
-                s = r[j]
                 for q2 in range(j):
                     s -= ws_f[i, _L + j, q2] * r[q2]
-                r[j] = s / ws_f[i, _L + j, j]
-            f0, f1, f2, f3, f4, f5 = _add_vt(ws_f, i, k, r, f0, f1, f2, f3, f4, f5)
-            for j in range(k):
-                t[j] += r[j]
+                rj = s / ws_f[i, _L + j, j]
+                r[j] = rj
+                s0 += ws_f[i, _V + j, 0] * rj
+                s1 += ws_f[i, _V + j, 1] * rj
+                s2 += ws_f[i, _V + j, 2] * rj
+                s3 += ws_f[i, _V + j, 3] * rj
+                s4 += ws_f[i, _V + j, 4] * rj
+                s5 += ws_f[i, _V + j, 5] * rj
+                t[j] += rj
+            f0, f1, f2, f3, f4, f5 = f0 + s0, f1 + s1, f2 + s2, f3 + s3, f4 + s4, f5 + s5
             for j in range(k - 1, -1, -1):  # u = L^-T t
                 s = t[j]
                 for q2 in range(j + 1, k):
                     s -= ws_f[i, _L + q2, j] * ws_f[i, _U, q2]
-                ws_f[i, _U, j] = s / ws_f[i, _L + j, j]
-            for j in range(k):
-                if ws_f[i, _U, j] < 0.0:
+                uj = s / ws_f[i, _L + j, j]
+                ws_f[i, _U, j] = uj
+                if uj < 0.0:
                     negative = True
         ws_f[i, _F, 0] = f0
         ws_f[i, _F, 1] = f1
@@ -590,13 +593,36 @@ def _primal_dual(
         res0, res1, res2, res3, res4, res5 = _sub_w(
             drone, i, res0, res1, res2, res3, res4, res5, f0, f1, f2, f3, f4, f5
         )
+        mask = ws_i[i, 1]
+        for row in range(m):  # _most_violated's search of drone i, on F in locals
+            if (mask >> (2 * row)) & 3:
+                continue
+            if row < 4:
+                a = (
+                    rows[i, row, 0] * f0 + rows[i, row, 1] * f1 + rows[i, row, 2] * f2
+                    + rows[i, row, 3] * f3 + rows[i, row, 4] * f4 + rows[i, row, 5] * f5
+                )  # fmt: skip
+                inv_norm = rows[i, row, 9]
+            else:
+                a = ws_f[i, _F, int(rows[i, row, 10])]
+                inv_norm = 1.0
+            v = (ws_b[i, 0, row] - a) * inv_norm
+            if v > best:
+                best = v
+                bw = 2 * (m * i + row)
+            v = (a - ws_b[i, 1, row]) * inv_norm
+            if v > best:
+                best = v
+                bw = 2 * (m * i + row) + 1
     res[0] = res0
     res[1] = res1
     res[2] = res2
     res[3] = res3
     res[4] = res4
     res[5] = res5
-    return negative
+    if bw < 0:
+        return negative, -1, 0, 0
+    return negative, bw // (2 * m), (bw >> 1) % m, bw & 1
 
 
 @njit(cache=True, fastmath=False)
@@ -759,19 +785,28 @@ def _kkt(
     ws_i: np.ndarray,
     ws_b: np.ndarray,
     LM: np.ndarray,
+    rhs: bool,
+    tol: float,
     scr: np.ndarray,
-) -> bool:
+) -> tuple[bool, int, int, int]:
     """Solve the KKT system of the current working sets (factor LM of ``M + I/s`` given).
+
+    ``rhs``: nu (scratch row 36) holds the coupling's right-hand side of these working sets
+    already (:func:`_warm_start` forms it), else :func:`_solve_coupling` forms it.
 
     ``nu`` (scratch row 36) from the Schur complement, every drone's F and multipliers, then
     iterative refinement of nu on the coupling residual ``b - W F - nu / s`` computed from F
     (the slack stage's system has condition ~ s |G|; one or two refinement steps bring F to
-    round-off). Returns True if a multiplier is negative.
+    round-off). Returns ``(negative, drone, row, side)``: True if a multiplier is negative,
+    and the final F's most violated row outside ``tol`` (:func:`_primal_dual`'s search).
     """
     nu = scr[36]
     res = scr[37]
-    _solve_coupling(b, drone, ws_f, ws_i, LM, nu, scr)
-    negative = _primal_dual(b, inv_s, rows, drone, ws_f, ws_i, ws_b, nu, res, scr)
+    if rhs:
+        _solve6(LM, nu, nu)
+    else:
+        _solve_coupling(b, drone, ws_f, ws_i, LM, nu, scr)
+    negative, j, p, side = _primal_dual(b, inv_s, rows, drone, ws_f, ws_i, ws_b, nu, res, tol, scr)
     scale = 0.0
     for c in range(6):
         scale = max(scale, abs(b[c]), abs(inv_s * nu[c]))
@@ -784,8 +819,10 @@ def _kkt(
         _solve6(LM, res, res)
         for c in range(6):
             nu[c] += res[c]
-        negative = _primal_dual(b, inv_s, rows, drone, ws_f, ws_i, ws_b, nu, res, scr)
-    return negative
+        negative, j, p, side = _primal_dual(
+            b, inv_s, rows, drone, ws_f, ws_i, ws_b, nu, res, tol, scr
+        )
+    return negative, j, p, side
 
 
 @njit(cache=True, fastmath=False)
@@ -866,6 +903,75 @@ def _certified_infeasible(
 
 
 @njit(cache=True, fastmath=False)
+def _warm_start(
+    b: np.ndarray,
+    rows: np.ndarray,
+    drone: np.ndarray,
+    ws_f: np.ndarray,
+    ws_i: np.ndarray,
+    ws_b: np.ndarray,
+    M: np.ndarray,
+    scr: np.ndarray,
+    slot: int,
+    factored: bool,
+) -> bool:
+    """:func:`_stage`'s warm start: the working sets saved at ``slot`` into ws_i's first columns.
+
+    A drone whose set is the one its factors belong to (``factored``) gets its ``L^-1 beta``
+    for this call's bounds (``_gamma``'s loop, on the whole arrays: no views per drone); the
+    others are refactored (:func:`_rebuild`, M updated). With each drone's ``L^-1 beta`` also
+    the coupling's right-hand side ``b - sum_i W_i V_i^T L_i^-1 beta_i`` into nu (scratch row
+    36): :func:`_solve_coupling`'s sums, the drones in order, in locals (no second pass over
+    V and ``L^-1 beta`` when the working sets stay). Returns True if a drone was refactored.
+    """
+    changed = False
+    nu0, nu1, nu2, nu3, nu4, nu5 = b[0], b[1], b[2], b[3], b[4], b[5]
+    for i in range(rows.shape[0]):
+        k = ws_i[i, slot]
+        same = factored and k == ws_i[i, 0]
+        for j in range(k):
+            if ws_i[i, slot + 2 + j] != ws_i[i, 2 + j]:
+                same = False
+        if not same:
+            changed = True
+            for j in range(k):
+                ws_i[i, 2 + j] = ws_i[i, slot + 2 + j]
+            k, mask = _rebuild(rows[i], drone[i], ws_f[i], ws_b[i], ws_i[i, 2:8], k, M, scr)
+            ws_i[i, 0] = k
+            ws_i[i, 1] = mask
+        if k == 0:
+            continue
+        g0 = g1 = g2 = g3 = g4 = g5 = 0.0
+        for j in range(k):
+            if same:
+                code = ws_i[i, 2 + j]
+                row = code >> 1
+                g = ws_b[i, 0, row] if (code & 1) == 0 else -ws_b[i, 1, row]
+                for q2 in range(j):
+                    g -= ws_f[i, _L + j, q2] * ws_f[i, _GAM, q2]
+                gj = g / ws_f[i, _L + j, j]
+                ws_f[i, _GAM, j] = gj
+            else:
+                gj = ws_f[i, _GAM, j]  # _rebuild's
+            g0 += ws_f[i, _V + j, 0] * gj
+            g1 += ws_f[i, _V + j, 1] * gj
+            g2 += ws_f[i, _V + j, 2] * gj
+            g3 += ws_f[i, _V + j, 3] * gj
+            g4 += ws_f[i, _V + j, 4] * gj
+            g5 += ws_f[i, _V + j, 5] * gj
+        nu0, nu1, nu2, nu3, nu4, nu5 = _sub_w(
+            drone, i, nu0, nu1, nu2, nu3, nu4, nu5, g0, g1, g2, g3, g4, g5
+        )  # nu -= W_i g
+    scr[36, 0] = nu0
+    scr[36, 1] = nu1
+    scr[36, 2] = nu2
+    scr[36, 3] = nu3
+    scr[36, 4] = nu4
+    scr[36, 5] = nu5
+    return changed
+
+
+@njit(cache=True, fastmath=False)
 def _stage(
     soft: bool,
     b: np.ndarray,
@@ -905,42 +1011,27 @@ def _stage(
     lrow = scr[40]
     # --- warm start: the previous working sets, refactored if needed, dual feasible
     m_of = 2.0 if soft else 1.0
-    changed = False
-    for i in range(n):
-        k = ws_i[i, slot]
-        same = factored and k == ws_i[i, 0]
-        for j in range(k):
-            if ws_i[i, slot + 2 + j] != ws_i[i, 2 + j]:
-                same = False
-        if same:
-            for j in range(k):  # _gamma's loop, on the whole arrays (no views per drone)
-                code = ws_i[i, 2 + j]
-                row = code >> 1
-                g = ws_b[i, 0, row] if (code & 1) == 0 else -ws_b[i, 1, row]
-                for q2 in range(j):
-                    g -= ws_f[i, _L + j, q2] * ws_f[i, _GAM, q2]
-                ws_f[i, _GAM, j] = g / ws_f[i, _L + j, j]
-        else:
-            changed = True
-            for j in range(k):
-                ws_i[i, 2 + j] = ws_i[i, slot + 2 + j]
-            k, mask = _rebuild(rows[i], drone[i], ws_f[i], ws_b[i], ws_i[i, 2:8], k, M, scr)
-            ws_i[i, 0] = k
-            ws_i[i, 1] = mask
+    changed = _warm_start(b, rows, drone, ws_f, ws_i, ws_b, M, scr, slot, factored)
     # assembled: M and LM are _assemble's and _chol6's (no pivot raised) for the working sets
     # in ws_i; if they were at the end of this stage's previous call and no factor changed
     # since, they are kept (the same to the bit; most control steps change no working set)
     assembled = not changed and scr[_M_OF, 0] == m_of
     scr[_M_OF, 0] = 0.0
+    rhs = True  # nu holds the warm start's right-hand side
+    kept = not changed  # ws_i's first columns are the slot's
     if not assembled:
         _assemble(params, inv_s, ws_f, ws_i, M)
         assembled = not _chol6(M, LM, floor)
         if not assembled:
             _greedy(rows, drone, params, inv_s, ws_f, ws_i, ws_b, M, LM, floor, scr)
+            rhs = False  # the working sets changed: _kkt forms nu's right-hand side again
+            kept = False
     steps = 0
     max_steps = 4 * n * m + 50
     while True:
-        if not _kkt(b, inv_s, rows, drone, ws_f, ws_i, ws_b, LM, scr):
+        negative, j, p, side = _kkt(b, inv_s, rows, drone, ws_f, ws_i, ws_b, LM, rhs, tol_base, scr)
+        rhs = False
+        if not negative:
             break
         for i in range(n):  # drop every row with a negative multiplier, then solve again
             k = ws_i[i, 0]
@@ -962,16 +1053,18 @@ def _stage(
     code = _MAXITER
     gi_steps = 0
     # --- Goldfarb-Idnani: add the most violated row; drop rows whose multiplier reaches 0
+    # j, p, side: the most violated row of the last _kkt's F (its search), until a GI step
+    # moves F
     while steps < max_steps:
-        j, p, side = _most_violated(rows, ws_f, ws_i, ws_b, tol)
+        if gi_steps > 0:
+            j, p, side = _most_violated(rows, ws_f, ws_i, ws_b, tol)
         if j < 0 and gi_steps > 0:
             # the working set's KKT solution afresh (the iterate carries round-off); GI
             # goes on if it shows a violation
             _assemble(params, inv_s, ws_f, ws_i, M)
             assembled = not _chol6(M, LM, floor)
-            _kkt(b, inv_s, rows, drone, ws_f, ws_i, ws_b, LM, scr)
+            _, j, p, side = _kkt(b, inv_s, rows, drone, ws_f, ws_i, ws_b, LM, False, tol, scr)
             gi_steps = 0
-            j, p, side = _most_violated(rows, ws_f, ws_i, ws_b, tol)
         if j < 0:
             code = _OK
             break
@@ -1110,6 +1203,8 @@ def _stage(
             break
     if code == _OK and assembled:
         scr[_M_OF, 0] = m_of
+    if kept and steps == 0:  # no row added or dropped: the slot holds the final sets already
+        return code, steps
     for i in range(n):
         k = ws_i[i, 0]
         ws_i[i, slot] = k
