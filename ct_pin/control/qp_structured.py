@@ -593,36 +593,17 @@ def _primal_dual(
         res0, res1, res2, res3, res4, res5 = _sub_w(
             drone, i, res0, res1, res2, res3, res4, res5, f0, f1, f2, f3, f4, f5
         )
-        mask = ws_i[i, 1]
-        for row in range(m):  # _most_violated's search of drone i, on F in locals
-            if (mask >> (2 * row)) & 3:
-                continue
-            if row < 4:
-                a = (
-                    rows[i, row, 0] * f0 + rows[i, row, 1] * f1 + rows[i, row, 2] * f2
-                    + rows[i, row, 3] * f3 + rows[i, row, 4] * f4 + rows[i, row, 5] * f5
-                )  # fmt: skip
-                inv_norm = rows[i, row, 9]
-            else:
-                a = ws_f[i, _F, int(rows[i, row, 10])]
-                inv_norm = 1.0
-            v = (ws_b[i, 0, row] - a) * inv_norm
-            if v > best:
-                best = v
-                bw = 2 * (m * i + row)
-            v = (a - ws_b[i, 1, row]) * inv_norm
-            if v > best:
-                best = v
-                bw = 2 * (m * i + row) + 1
+        best, bw = _search_drone(
+            rows, ws_f, ws_b, i, ws_i[i, 1], f0, f1, f2, f3, f4, f5, best, bw
+        )  # _most_violated's search of drone i, on F in locals
     res[0] = res0
     res[1] = res1
     res[2] = res2
     res[3] = res3
     res[4] = res4
     res[5] = res5
-    if bw < 0:
-        return negative, -1, 0, 0
-    return negative, bw // (2 * m), (bw >> 1) % m, bw & 1
+    j, p, side = _decode_row(bw, m)
+    return negative, j, p, side
 
 
 @njit(cache=True, fastmath=False)
@@ -728,51 +709,80 @@ def _greedy(
         _gamma(wf, codes, k, ws_b[i])
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def _search_drone(
+    rows: np.ndarray,
+    ws_f: np.ndarray,
+    ws_b: np.ndarray,
+    i: int,
+    mask: int,
+    f0: float,
+    f1: float,
+    f2: float,
+    f3: float,
+    f4: float,
+    f5: float,
+    best: float,
+    bw: int,
+) -> tuple[float, int]:
+    """Drone i's rows outside the working set (``mask``) against the best so far.
+
+    Distances are scaled by 1/|c| (so in units of F); the boxes (rows 4 on) are unit rows:
+    ``c^T F`` is the bounded component of F itself and ``1/|c| = 1``, which for a finite F
+    gives the full dot product's distances to the bit (up to the sign of a zero), at a sixth
+    of the work. F is drone i's (in locals; the boxes read their component from ws_f, which
+    holds the same F). Returns ``(best, bw)``, the row as one int ``2 (m drone + row) +
+    side`` (fewer live values than three). The one search of :func:`_most_violated` and of
+    :func:`_primal_dual`'s fused pass.
+    """
+    m = rows.shape[1]
+    for row in range(m):
+        if (mask >> (2 * row)) & 3:
+            continue
+        if row < 4:
+            a = (
+                rows[i, row, 0] * f0 + rows[i, row, 1] * f1 + rows[i, row, 2] * f2
+                + rows[i, row, 3] * f3 + rows[i, row, 4] * f4 + rows[i, row, 5] * f5
+            )  # fmt: skip
+            inv_norm = rows[i, row, 9]
+        else:
+            a = ws_f[i, _F, int(rows[i, row, 10])]
+            inv_norm = 1.0
+        v = (ws_b[i, 0, row] - a) * inv_norm
+        if v > best:
+            best = v
+            bw = 2 * (m * i + row)
+        v = (a - ws_b[i, 1, row]) * inv_norm
+        if v > best:
+            best = v
+            bw = 2 * (m * i + row) + 1
+    return best, bw
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _decode_row(bw: int, m: int) -> tuple[int, int, int]:
+    """``(drone, row, side)`` of :func:`_search_drone`'s ``bw`` (drone -1 when bw < 0)."""
+    if bw < 0:
+        return -1, 0, 0
+    return bw // (2 * m), (bw >> 1) % m, bw & 1
+
+
 @njit(cache=True, fastmath=False)
 def _most_violated(
     rows: np.ndarray, ws_f: np.ndarray, ws_i: np.ndarray, ws_b: np.ndarray, tol: float
 ) -> tuple[int, int, int]:
     """``(drone, row, side)`` of the row furthest outside its bounds, or drone -1.
 
-    Distances are scaled by 1/|c| (so in units of F); rows within ``tol`` do not count. The
-    boxes (rows 4 on) are unit rows: ``c^T F`` is the bounded component of F itself and
-    ``1/|c| = 1``, which for a finite F gives the full dot product's distances to the bit (up
-    to the sign of a zero), at a sixth of the work.
+    Rows within ``tol`` do not count (:func:`_search_drone`, the drones in order).
     """
-    n, m = rows.shape[0], rows.shape[1]
     best = tol
-    bi = -1
-    br = 0
-    bs = 0
-    for i in range(n):
-        mask = ws_i[i, 1]
-        f0, f1, f2 = ws_f[i, _F, 0], ws_f[i, _F, 1], ws_f[i, _F, 2]
-        f3, f4, f5 = ws_f[i, _F, 3], ws_f[i, _F, 4], ws_f[i, _F, 5]
-        for row in range(m):
-            if (mask >> (2 * row)) & 3:
-                continue
-            if row < 4:
-                a = (
-                    rows[i, row, 0] * f0 + rows[i, row, 1] * f1 + rows[i, row, 2] * f2
-                    + rows[i, row, 3] * f3 + rows[i, row, 4] * f4 + rows[i, row, 5] * f5
-                )  # fmt: skip
-                inv_norm = rows[i, row, 9]
-            else:
-                a = ws_f[i, _F, int(rows[i, row, 10])]
-                inv_norm = 1.0
-            v = (ws_b[i, 0, row] - a) * inv_norm
-            if v > best:
-                best = v
-                bi = i
-                br = row
-                bs = 0
-            v = (a - ws_b[i, 1, row]) * inv_norm
-            if v > best:
-                best = v
-                bi = i
-                br = row
-                bs = 1
-    return bi, br, bs
+    bw = -1
+    for i in range(rows.shape[0]):
+        best, bw = _search_drone(
+            rows, ws_f, ws_b, i, ws_i[i, 1], ws_f[i, _F, 0], ws_f[i, _F, 1], ws_f[i, _F, 2],
+            ws_f[i, _F, 3], ws_f[i, _F, 4], ws_f[i, _F, 5], best, bw,
+        )  # fmt: skip
+    return _decode_row(bw, rows.shape[1])
 
 
 @njit(cache=True, fastmath=False)
