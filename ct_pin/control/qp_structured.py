@@ -432,6 +432,34 @@ def _drop(
 
 
 # ----------------------------------------------------------------------------- all drones
+@njit(cache=True, fastmath=False, inline="always")
+def _add_v_row(
+    ws_f: np.ndarray,
+    i: int,
+    j: int,
+    x: float,
+    g0: float,
+    g1: float,
+    g2: float,
+    g3: float,
+    g4: float,
+    g5: float,
+) -> tuple[float, float, float, float, float, float]:
+    """``g + x V_i[j]``, per component in locals.
+
+    One term of ``V_i^T L_i^-1 beta_i``'s sums (:func:`_solve_coupling` and
+    :func:`_warm_start` add them in the same order).
+    """
+    return (
+        g0 + ws_f[i, _V + j, 0] * x,
+        g1 + ws_f[i, _V + j, 1] * x,
+        g2 + ws_f[i, _V + j, 2] * x,
+        g3 + ws_f[i, _V + j, 3] * x,
+        g4 + ws_f[i, _V + j, 4] * x,
+        g5 + ws_f[i, _V + j, 5] * x,
+    )
+
+
 @njit(cache=True, fastmath=False)
 def _solve_coupling(
     b: np.ndarray,
@@ -453,12 +481,7 @@ def _solve_coupling(
         g0 = g1 = g2 = g3 = g4 = g5 = 0.0
         for j in range(k):
             gj = ws_f[i, _GAM, j]
-            g0 += ws_f[i, _V + j, 0] * gj
-            g1 += ws_f[i, _V + j, 1] * gj
-            g2 += ws_f[i, _V + j, 2] * gj
-            g3 += ws_f[i, _V + j, 3] * gj
-            g4 += ws_f[i, _V + j, 4] * gj
-            g5 += ws_f[i, _V + j, 5] * gj
+            g0, g1, g2, g3, g4, g5 = _add_v_row(ws_f, i, j, gj, g0, g1, g2, g3, g4, g5)
         nu0, nu1, nu2, nu3, nu4, nu5 = _sub_w(
             drone, i, nu0, nu1, nu2, nu3, nu4, nu5, g0, g1, g2, g3, g4, g5
         )  # nu -= W_i g
@@ -963,12 +986,7 @@ def _warm_start(
                 ws_f[i, _GAM, j] = gj
             else:
                 gj = ws_f[i, _GAM, j]  # _rebuild's
-            g0 += ws_f[i, _V + j, 0] * gj
-            g1 += ws_f[i, _V + j, 1] * gj
-            g2 += ws_f[i, _V + j, 2] * gj
-            g3 += ws_f[i, _V + j, 3] * gj
-            g4 += ws_f[i, _V + j, 4] * gj
-            g5 += ws_f[i, _V + j, 5] * gj
+            g0, g1, g2, g3, g4, g5 = _add_v_row(ws_f, i, j, gj, g0, g1, g2, g3, g4, g5)
         nu0, nu1, nu2, nu3, nu4, nu5 = _sub_w(
             drone, i, nu0, nu1, nu2, nu3, nu4, nu5, g0, g1, g2, g3, g4, g5
         )  # nu -= W_i g
