@@ -33,6 +33,15 @@ def _scenario(path: Path, **fields: Any) -> Scenario:
     return sc
 
 
+def _run_tuned(out: Path, *settings: str) -> tuple[int, dict[str, Any], dict[str, np.ndarray]]:
+    """``ct-pin run`` of the tuned triangle into ``out`` with ``--set`` ``settings``: the exit
+    status, summary.json and log.npz."""
+    sets = [arg for setting in settings for arg in ("--set", setting)]
+    code = main(["run", str(TUNED), "--out", str(out), "--quiet", "--no-plots", *sets])
+    summary = json.loads((out / "summary.json").read_text())
+    return code, summary, dict(np.load(out / "log.npz"))
+
+
 def _same_logs(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
     assert a.keys() == b.keys()
     for key in a:
@@ -44,15 +53,10 @@ def test_a_runaway_is_diverged_with_exit_status_1(tmp_path: Path) -> None:
     """Thrown off at 6 m/s, the tuned triangle passes twice its initial distance to the goal
     (the default envelope): the run stops there as diverged, exits 1, and flies like the
     oracle up to that step."""
-    out = tmp_path / "runaway"
-    code = main(
-        [
-            "run", str(TUNED), "--out", str(out), "--quiet", "--no-plots",
-            "--set", "duration=2", "--set", "initial_state.velocity=[6.0, 0.0, 0.0]",
-        ]
-    )  # fmt: skip
+    code, summary, log = _run_tuned(
+        tmp_path / "runaway", "duration=2", "initial_state.velocity=[6.0, 0.0, 0.0]"
+    )
     assert code == EXIT_FAILED
-    summary = json.loads((out / "summary.json").read_text())
     assert summary["exit_status"] == "diverged: payload left the tracking envelope"
     assert summary["converged"] is False and summary["settle_time_s"] is None
     sc = _scenario(TUNED, duration=2.0, initial_state__velocity=(6.0, 0.0, 0.0))
@@ -60,7 +64,6 @@ def test_a_runaway_is_diverged_with_exit_status_1(tmp_path: Path) -> None:
     assert summary["tracking_envelope_m"] == pytest.approx(max(1.0, 2.0 * d0))
     # it stopped at the first step beyond the envelope, long before the requested 2 s
     assert summary["final_position_error_m"] > summary["tracking_envelope_m"]
-    log = dict(np.load(out / "log.npz"))
     err = np.linalg.norm(log["position"] - log["goal"], axis=1)
     assert np.all(err <= summary["tracking_envelope_m"])  # the samples before that step
     assert summary["duration_s"] < 1.0
@@ -113,19 +116,11 @@ def test_a_run_that_does_not_arrive_ends_diverged_by_the_final_bound(tmp_path: P
     and the 0.5 m final bound, it ends diverged (exit 1, its whole duration flown and logged);
     given more time than it flew, or no bound, or a bound it is within, it completes; and the
     flight is the same to the bit in all of them (the verdict is read at the end)."""
-    out = tmp_path / "far"
-    code = main(
-        [
-            "run", str(TUNED), "--out", str(out), "--quiet", "--no-plots",
-            "--set", "duration=1", "--set", "limits.arrival_time=0.5",
-        ]
-    )  # fmt: skip
+    code, s, log = _run_tuned(tmp_path / "far", "duration=1", "limits.arrival_time=0.5")
     assert code == EXIT_FAILED
-    s = json.loads((out / "summary.json").read_text())
     assert s["exit_status"] == "diverged: payload ended beyond the final bound"
     assert s["final_bound_m"] == 0.5 < s["final_position_error_m"]
     assert s["converged"] is False and s["duration_s"] == pytest.approx(1.0)
-    log = dict(np.load(out / "log.npz"))
     final = s["final_position_error_m"]
     for fields, bound in (
         ({"limits__arrival_time": 1.5}, None),  # it had less than its arrival time
