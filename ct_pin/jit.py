@@ -108,6 +108,11 @@ TIER = _select_tier()
 
 from numba import njit  # noqa: E402 - after the tier's settings
 from numba.core import event  # noqa: E402
+from numba.extending import register_jitable  # noqa: E402
+
+# ``register_jitable``: a helper that njit callers compile inline and Python callers run as
+# plain Python (no compile). For arithmetic that a constructor runs once in Python and a
+# compiled kernel runs at a rate: written once, and a cold first run compiles nothing for it.
 
 __all__ = [
     "QUICK_OPT",
@@ -117,6 +122,7 @@ __all__ = [
     "cache_root",
     "count_compile_time",
     "njit",
+    "register_jitable",
     "source_stamp",
     "start_warm_up",
     "tier_folder",

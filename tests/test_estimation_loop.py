@@ -354,6 +354,55 @@ def test_feedback_writes_what_the_constructors_build(allocator: str) -> None:
     np.testing.assert_array_equal(V[Seg.OBJ_CG], believed.p_body_cg)
 
 
+@pytest.mark.parametrize(
+    ("config", "allocator"),
+    [(UPPER_BOUND, "qp"), (CONFIGS / "rectangle_canted_20.yaml", "qp"), (BOTH_WRONG, "pinv")],
+)
+def test_the_compiled_feedback_writes_what_the_python_rebuild_writes(
+    config: Any, allocator: str
+) -> None:
+    """The shared belief's compiled rebuild (``shared_belief``) against the same feedback in
+    Python (the constructors' functions, ``QpAllocator.set_believed_payload``), on level and
+    tilted mounts, twice (the second move within the limits' tolerance, no LP): every
+    parameter the step reads, the compiled QP's arrays and the allocator's settled geometry
+    and model agree to 1e-12 (the same arithmetic; only LAPACK's eigenvalues and Cholesky
+    factor, numba's and numpy's, may differ in the last bits)."""
+    base = _with(load_scenario(config), allocator__type=allocator)
+    if base.estimation.type == "none":  # the canted rectangle: estimate as both_wrong does
+        est = load_scenario(BOTH_WRONG).estimation
+        base = dataclasses.replace(base, estimation=est)
+    sims = [Simulation(base), Simulation(base)]
+    assert sims[0].estimation is not None and sims[1].estimation is not None
+    assert sims[0].estimation._compiled is not None
+    sims[1].estimation._compiled = None  # the Python rebuild
+    if config != BOTH_WRONG:  # level and tilted mounts both covered
+        assert sims[0].allocator._tilted == (config != UPPER_BOUND)
+    g = sims[0].geometry
+    for move in (0.012, 0.013):
+        drones = np.arange(sims[0].n)
+        mass = g.payload_mass * (1.0 + 0.01 * np.sin(drones))  # the drones disagree a little
+        cg = g.p_body_cg + move * np.array([1.0, -0.5, 0.0]) + 1e-3 * drones[:, None]
+        for sim in sims:
+            _feed(sim, mass, cg)
+        (a, b) = sims
+        for seg in (Seg.GAINS, Seg.REF_PARAMS, Seg.D_BODY, Seg.M_SHARE, Seg.PINV, Seg.OBJ_CG,
+                    Seg.OBJ_INERTIA, Seg.EST_FED):  # fmt: skip
+            np.testing.assert_allclose(a.views[seg], b.views[seg], rtol=0, atol=1e-12,
+                                       err_msg=seg.name)  # fmt: skip
+        if allocator != "qp":
+            continue
+        ka, kb = a.allocator._kernel, b.allocator._kernel
+        for x, y in zip(ka.model, kb.model, strict=True):
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12)
+        ma, mb = a.allocator._model, b.allocator._model  # a's settles here
+        np.testing.assert_allclose(a.allocator.geometry.p_body_cg, b.allocator.geometry.p_body_cg,
+                                   rtol=0, atol=1e-15)  # fmt: skip
+        for name in ("W", "pinv", "wpinv", "T_pinv", "T_wpinv", "shift_wpinv", "slack_penalty"):
+            np.testing.assert_allclose(getattr(ma, name), getattr(mb, name), rtol=1e-12,
+                                       atol=1e-12, err_msg=name)  # fmt: skip
+    assert sims[0].estimation.feedbacks == sims[1].estimation.feedbacks == 2
+
+
 def test_qp_feedback_plans_as_a_qp_built_for_the_belief() -> None:
     """With the upper rotor bound binding and a rotor at half its thrust, a fed-back belief
     gives the QP (compiled solver, its arrays rewritten in place) the allocations of a QP

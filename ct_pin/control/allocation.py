@@ -37,10 +37,11 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from ct_pin.errors import AllocationError
-from ct_pin.jit import njit
+from ct_pin.jit import njit, register_jitable
 from ct_pin.model.feasibility import hover_feasibility
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.grasp import (
+    grasp_gram,
     grasp_matrix,
     pseudo_inverse,
     shifted_pseudo_inverse,
@@ -473,6 +474,22 @@ def _check_solver(name: str) -> None:
         )
 
 
+@register_jitable
+def slack_penalty_of(
+    d_body: np.ndarray,  # (n, 3) CG to mount vectors, B axes (m)
+    weights: np.ndarray,  # (n, 6) each drone's cost weights of [f; tau]
+    slack_weight: float,  # AllocationLimits.slack_weight
+) -> float:
+    """The soft stage's slack weight: ``slack_weight / lambda_min(G)``, ``G = W M^-1 W^T``.
+
+    :meth:`_AllocationModel._slack_penalty`'s arithmetic (plain Python, or inline in the
+    compiled feedback, ``ct_pin.sim.estimation``); G by :func:`~ct_pin.model.grasp.grasp_gram`.
+    """
+    G = np.empty((6, 6))
+    grasp_gram(d_body, weights, G)
+    return slack_weight / np.linalg.eigvalsh(G)[0]
+
+
 @dataclass
 class _AllocationModel:
     """Everything that depends only on geometry and limits, in the payload frame B.
@@ -540,13 +557,21 @@ class _AllocationModel:
         moved.wpinv = shifted_pseudo_inverse(origin.wpinv, s)
         moved.T_pinv = shifted_pseudo_inverse(origin.T_pinv, s)
         moved.T_wpinv = shifted_pseudo_inverse(origin.T_wpinv, s)
-        for name in ("shift_pinv", "shift_wpinv"):  # columns: [F_o^B (6) | z_B (3)]
-            shift = getattr(origin, name)
-            if shift.any():
-                shift = np.hstack([shifted_pseudo_inverse(shift[:, :6], s), shift[:, 6:]])
-            setattr(moved, name, shift)
+        moved.shift_pinv = origin.moved_shift("shift_pinv", s)
+        moved.shift_wpinv = origin.moved_shift("shift_wpinv", s)
         moved.slack_penalty = moved._slack_penalty()
         return moved
+
+    def moved_shift(self, name: str, s: FloatArray) -> FloatArray:
+        """This model's tilted mounts' shift ``name``, for the CG moved by ``s`` (m, B).
+
+        ``name``: ``shift_pinv`` or ``shift_wpinv``, (6n, 9), columns ``[F_o^B (6) | z_B
+        (3)]``: its object wrench columns times ``T^-1``; unchanged (zero) with level mounts.
+        """
+        shift: FloatArray = getattr(self, name)
+        if not shift.any():
+            return shift
+        return np.hstack([shifted_pseudo_inverse(shift[:, :6], s), shift[:, 6:]])
 
     def _payload_part(self) -> None:
         """The grasp matrix about the CG and what follows from it (the payload's part)."""
@@ -579,9 +604,12 @@ class _AllocationModel:
         active the slack QP would leave ``(I + s G)^-1 F_o``, at most ``||F_o|| / (1 +
         slack_weight)``.
         """
-        G = (self.W / self.weights) @ self.W.T
-        lam_min = float(np.linalg.eigvalsh(G)[0])
-        return float(self.limits.slack_weight / lam_min)
+        return float(
+            slack_penalty_of(
+                np.ascontiguousarray(self.geometry.d_body_cg_mounts),
+                self.weights.reshape(self.n, 6), self.limits.slack_weight,
+            )
+        )  # fmt: skip
 
     def _drones_part(self) -> None:
         """The drones' rotor maps and the simple boxes: nothing of the payload."""
@@ -1231,6 +1259,59 @@ class QpAllocator(Allocator):
         if self._kernel is not None:
             self._kernel.set_thrust_box(self._lo, self._hi)
 
+    # A belief fed back to the compiled solver rewrites its arrays at once, and the geometry
+    # and the model only when first asked for (:meth:`_settle`): a run's step never asks, so
+    # the feedback pays for neither (about 0.1 ms of numpy a rebuild, docs/estimation.md
+    # section 6). ``_pending``: the believed geometry, or its payload's (mass, CG), not yet
+    # settled.
+    _pending: AssemblyGeometry | tuple[float, FloatArray] | None = None
+
+    @property
+    def geometry(self) -> AssemblyGeometry:
+        """The assembly with the payload the allocator plans for (the believed one)."""
+        if self._pending is not None:
+            self._settle()
+        return self._geometry
+
+    @geometry.setter
+    def geometry(self, geometry: AssemblyGeometry) -> None:
+        self._geometry, self._pending = geometry, None
+
+    @property
+    def _model(self) -> _AllocationModel:
+        if self._pending is not None:
+            self._settle()
+        return self._model_now
+
+    @_model.setter
+    def _model(self, model: _AllocationModel) -> None:
+        self._model_now = model
+
+    def _settle(self) -> None:
+        """Take the pending belief's geometry and its model.
+
+        The model is :meth:`_AllocationModel.for_payload`'s, as :meth:`set_believed_payload`
+        would have built it.
+        """
+        pending, self._pending = self._pending, None
+        if isinstance(pending, tuple):
+            pending = self._geometry.with_payload(*pending)
+        assert pending is not None
+        self._geometry, self._model_now = pending, self._model_now.for_payload(pending)
+
+    def payload_arrays_written(self, payload_mass: float, p_body_cg: FloatArray) -> None:
+        """The compiled feedback has rewritten the solver's payload arrays for this belief.
+
+        What :meth:`set_believed_payload` (without limits) does, when a compiled caller has
+        already written the arrays :meth:`~ct_pin.control.qp_structured.KernelData.set_payload`
+        writes (``ct_pin.sim.estimation``): the geometry and the model follow on first use.
+
+        Args:
+            payload_mass: the believed payload mass (kg).
+            p_body_cg: its CG in B (m), (3,).
+        """
+        self._pending = (float(payload_mass), np.array(p_body_cg, dtype=np.float64))
+
     def set_believed_payload(
         self, geometry: AssemblyGeometry, limits: AllocationLimits | None = None
     ) -> None:
@@ -1257,18 +1338,26 @@ class QpAllocator(Allocator):
 
         """
         if limits is None:  # the same limits: the drones' part of the model is kept too
-            model = self._model.for_payload(geometry)
             if self._kernel is not None:
                 # the compiled solver: its payload's arrays rewritten in place, nothing else
                 # (what the constructor derives beyond the model follows the limits, or is
-                # the same for any CG: a CG shift keeps the force grasp's rank and the tilt)
-                self.geometry, self._model = geometry, model
-                self._kernel.set_payload(
-                    geometry.d_body_cg_mounts,
-                    model.slack_penalty,
-                    model.shift_wpinv if self._tilted else None,
+                # the same for any CG: a CG shift keeps the force grasp's rank and the tilt);
+                # the model itself follows when first asked for (a QP step never asks)
+                model = self._model  # the one the moves are taken from
+                d_body = np.ascontiguousarray(geometry.d_body_cg_mounts)
+                s = (
+                    np.asarray(geometry.p_body_cg, dtype=np.float64)
+                    - model._origin.geometry.p_body_cg
                 )
+                self._kernel.set_payload(
+                    d_body,
+                    slack_penalty_of(d_body, model.weights.reshape(model.n, 6),
+                                     self.limits.slack_weight),
+                    model._origin.moved_shift("shift_wpinv", s) if self._tilted else None,
+                )  # fmt: skip
+                self._pending = geometry
                 return
+            model = self._model.for_payload(geometry)
             fresh = QpAllocator(geometry, self.limits, hover_capped=True, _model=model)
         else:
             fresh = QpAllocator(geometry, limits)

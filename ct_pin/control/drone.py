@@ -38,8 +38,20 @@ import numpy.typing as npt
 
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.control.fuzzy import FuzzyRuleBase, FuzzySurface, surface_lookup
-from ct_pin.control.gains import ControllerGains, DroneBodies, controller_gains
-from ct_pin.jit import njit
+from ct_pin.control.gains import (
+    G_FORCE_SCALE,
+    G_K,
+    G_KD_ATT,
+    G_KP_ATT,
+    G_KPZ,
+    G_OMEGA,
+    G_PSI,
+    G_TORQUE_SCALE,
+    ControllerGains,
+    DroneBodies,
+    controller_gains,
+)
+from ct_pin.jit import njit, register_jitable
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.mixer import couple_distribution, mixer_matrix, rotor_thrust_bounds
 from ct_pin.spatial import FloatArray
@@ -98,38 +110,67 @@ def payload_parameters(
             rebuild on every change of the belief).
         drones: :func:`~ct_pin.control.gains.drone_bodies` of ``geometry``, likewise.
     """
-    n, g = geometry.n, geometry.gravity
     gains = controller_gains(cfg, geometry, written, drones)
-    m_o = geometry.payload_mass
     theta_max = float(np.deg2rad(cfg.fuzzy.theta_max_deg))
-    force_scale = gains.force_scale or (m_o / n) * g * theta_max
-    # Torque scale per axis (roll, pitch): kp_att theta_max, so u_tau passes through the
-    # FL's identity-like Z column and the PD returns u_tau as torque at zero angle error.
-    torque_scale = np.where(
-        gains.torque_scale > 0, gains.torque_scale, gains.kp_att[:2] * theta_max
-    )
-    z_offset = m_o * g / n
-    # FL inputs [pitch force, roll force, pitch torque, roll torque] from u's columns
-    # 0, 1, 4, 3; roll is mirrored (docs/design.md section 4.5).
-    fl_scale = np.array(
-        [1.0 / force_scale, 1.0 / force_scale, 1.0 / torque_scale[1], -1.0 / torque_scale[0]]
-    )
-    vector = np.concatenate(
-        [
-            gains.K,
-            gains.K * gains.Omega,
-            gains.K * gains.Psi,
-            fl_scale,
-            [theta_max, gains.kpz, z_offset, g],
-            gains.kp_att,
-            gains.kd_att,
-        ]
-    )
-    return PayloadParameters(
-        gain_set=gains, m_share=geometry.drone_masses + m_o / n, d_body=geometry.d_body_cg_mounts,
-        theta_max=theta_max, force_scale=force_scale, torque_scale=torque_scale,
-        z_offset=z_offset, fl_scale=fl_scale, gains=vector,
+    vector, scales = np.empty(GAIN_VECTOR_SIZE), np.empty(3)
+    gain_vector_into(
+        gains.packed(), float(geometry.payload_mass), geometry.n, float(geometry.gravity),
+        theta_max, vector, scales,
     )  # fmt: skip
+    return PayloadParameters(
+        gain_set=gains, m_share=geometry.drone_masses + geometry.payload_mass / geometry.n,
+        d_body=geometry.d_body_cg_mounts, theta_max=theta_max, force_scale=float(scales[0]),
+        torque_scale=scales[1:].copy(), z_offset=float(vector[24]), fl_scale=vector[18:22].copy(),
+        gains=vector,
+    )  # fmt: skip
+
+
+#: Length of the drone kernel's gain vector (:func:`gain_vector_into`).
+GAIN_VECTOR_SIZE = 32
+
+
+@register_jitable
+def gain_vector_into(
+    gains: np.ndarray,  # (43,) the gains for the believed payload, packed (GAIN_PACK)
+    payload_mass: float,  # m_o (kg)
+    n: int,  # drones
+    gravity: float,  # g (m/s^2)
+    theta_max: float,  # the FL's largest tilt (rad)
+    vector: np.ndarray,  # (32,) out: the kernel's gain vector (see :func:`drone_step`)
+    scales: np.ndarray,  # (3,) out: the FL force scale (N), torque scales roll, pitch (N m)
+) -> None:
+    """:func:`payload_parameters`' arithmetic (plain Python, or inline in a kernel).
+
+    ``[K, K Omega, K Psi, fl_scale (4), theta_max, kpz, z_offset, g, kp_att, kd_att]``. The
+    automatic FL force scale is ``(m_o / n) g theta_max``; the torque scale per axis (roll,
+    pitch) ``kp_att theta_max``, so u_tau passes through the FL's identity-like Z column and
+    the PD returns u_tau as torque at zero angle error. The FL inputs are [pitch force, roll
+    force, pitch torque, roll torque] from u's columns 0, 1, 4, 3; roll is mirrored
+    (docs/design.md section 4.5).
+    """
+    force_scale = gains[G_FORCE_SCALE]
+    if force_scale == 0.0:
+        force_scale = (payload_mass / n) * gravity * theta_max
+    scales[0] = force_scale
+    for k in range(2):
+        t = gains[G_TORQUE_SCALE + k]
+        scales[1 + k] = t if t > 0.0 else gains[G_KP_ATT + k] * theta_max
+    for k in range(6):
+        K = gains[G_K + k]
+        vector[k] = K
+        vector[6 + k] = K * gains[G_OMEGA + k]
+        vector[12 + k] = K * gains[G_PSI + k]
+    vector[18] = 1.0 / force_scale
+    vector[19] = 1.0 / force_scale
+    vector[20] = 1.0 / scales[2]
+    vector[21] = -1.0 / scales[1]
+    vector[22] = theta_max
+    vector[23] = gains[G_KPZ]
+    vector[24] = payload_mass * gravity / n
+    vector[25] = gravity
+    for k in range(3):
+        vector[26 + k] = gains[G_KP_ATT + k]
+        vector[29 + k] = gains[G_KD_ATT + k]
 
 
 class DroneControllers:

@@ -38,12 +38,13 @@ reference payload every factor is exactly 1, so the gains are the written ones, 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.errors import ConfigError
-from ct_pin.jit import njit
+from ct_pin.jit import njit, register_jitable
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.spatial import FloatArray
 
@@ -125,6 +126,40 @@ class ControllerGains:
             torque_scale=v((fz.torque_scale, fz.torque_scale)),
         )  # fmt: skip
 
+    def packed(self) -> FloatArray:
+        """The gains as one vector in :data:`GAIN_PACK`'s order (43,), what the kernels read."""
+        out = np.empty(GAIN_PACK_SIZE)
+        for name, (start, size) in _PACK_SLICES.items():
+            out[start : start + size] = getattr(self, name)
+        return out
+
+    @classmethod
+    def from_packed(cls, packed: FloatArray) -> ControllerGains:
+        """The gains from a vector in :data:`GAIN_PACK`'s order (the inverse of :meth:`packed`)."""
+        p = np.asarray(packed, dtype=np.float64)
+        fields: dict[str, Any] = {
+            name: p[start : start + size] for name, (start, size) in _PACK_SLICES.items()
+        }
+        fields["kpz"], fields["force_scale"] = float(p[G_KPZ]), float(p[G_FORCE_SCALE])
+        return cls(**fields)
+
+
+#: :class:`ControllerGains` as one vector: each field's name and length, in order. It begins
+#: with the reference model's gains in :func:`~ct_pin.control.reference.reference_params`'
+#: order (``kp kd kp_eta kd_eta lam``), so their 15 entries are one slice of it.
+GAIN_PACK: tuple[tuple[str, int], ...] = (
+    ("kp", 3), ("kd", 3), ("kp_eta", 3), ("kd_eta", 3), ("lam", 3), ("kpz", 1), ("K", 6),
+    ("Omega", 6), ("Psi", 6), ("kp_att", 3), ("kd_att", 3), ("force_scale", 1),
+    ("torque_scale", 2),
+)  # fmt: skip
+_PACK_SLICES: dict[str, tuple[int, int]] = {}  # name: (start, length)
+for _name, _size in GAIN_PACK:
+    _PACK_SLICES[_name] = (sum(size for _, size in _PACK_SLICES.values()), _size)
+GAIN_PACK_SIZE = sum(size for _, size in GAIN_PACK)
+# the offsets the kernels index with (numba reads module constants as compile-time values)
+(G_KP, G_KD, G_KP_ETA, G_KD_ETA, G_LAM, G_KPZ, G_K, G_OMEGA, G_PSI, G_KP_ATT, G_KD_ATT,
+ G_FORCE_SCALE, G_TORQUE_SCALE) = (start for start, _ in _PACK_SLICES.values())  # fmt: skip
+
 
 @dataclass(frozen=True)
 class PayloadScales:
@@ -160,8 +195,8 @@ def drone_bodies(geometry: AssemblyGeometry) -> DroneBodies:
     return masses, coms, inertias
 
 
-@njit(cache=True, fastmath=False)
-def _assembly_inertia_cg(
+@register_jitable
+def assembly_inertia_into(
     payload_mass: float,
     p_body_cg: np.ndarray,  # (3,) the payload's CG in B (m)
     payload_inertia_cg: np.ndarray,  # (3, 3) the payload's inertia about its CG, B axes
@@ -170,11 +205,7 @@ def _assembly_inertia_cg(
     I_d: np.ndarray,  # (n, 3, 3) their inertias about their CoMs, B axes
     J: np.ndarray,  # (3, 3) out
 ) -> None:
-    """:func:`assembly_inertia_cg`'s arithmetic, compiled.
-
-    An estimator's feedback rebuilds the gains at the estimation rate; in numpy this cost
-    some 100 us a call.
-    """
+    """:func:`assembly_inertia_cg`'s arithmetic (plain Python, or inline in a kernel)."""
     n = m_d.shape[0]
     m = payload_mass
     cg = np.empty(3)
@@ -201,6 +232,87 @@ def _assembly_inertia_cg(
                 J[j, k] += mb * ((rr if j == k else 0.0) - r[j] * r[k])
                 if b > 0:
                     J[j, k] += I_d[b - 1, j, k]
+
+
+@njit(cache=True, fastmath=False)
+def _assembly_inertia_cg(
+    payload_mass: float,
+    p_body_cg: np.ndarray,
+    payload_inertia_cg: np.ndarray,
+    m_d: np.ndarray,
+    c_d: np.ndarray,
+    I_d: np.ndarray,
+    J: np.ndarray,
+) -> None:
+    """:func:`assembly_inertia_into`, compiled.
+
+    A per-drone belief's feedback calls it at its rate; in numpy this cost some 100 us a call.
+    """
+    assembly_inertia_into(payload_mass, p_body_cg, payload_inertia_cg, m_d, c_d, I_d, J)
+
+
+@register_jitable
+def payload_scales_into(
+    payload_mass: float,  # m_o, the believed payload's mass (kg, > 0)
+    reference_mass: float,  # m_ref (kg, > 0)
+    p_body_cg: np.ndarray,  # (3,) its CG in B (m)
+    payload_inertia_cg: np.ndarray,  # (3, 3) its inertia about the CG, B axes (kg m^2)
+    m_d: np.ndarray,  # (n,) :data:`DroneBodies`
+    c_d: np.ndarray,  # (n, 3)
+    I_d: np.ndarray,  # (n, 3, 3)
+    rho_J: np.ndarray,  # (3,) out: J_kk / J_ref,kk
+) -> float:
+    """:func:`payload_scales`' arithmetic; returns ``rho_m = m_o / m_ref``."""
+    J = np.empty((3, 3))
+    J_ref = np.empty((3, 3))
+    assembly_inertia_into(payload_mass, p_body_cg, payload_inertia_cg, m_d, c_d, I_d, J)
+    I_ref = payload_inertia_cg * (reference_mass / payload_mass)
+    assembly_inertia_into(reference_mass, p_body_cg, I_ref, m_d, c_d, I_d, J_ref)
+    for k in range(3):
+        rho_J[k] = J[k, k] / J_ref[k, k]
+    return payload_mass / reference_mass
+
+
+@njit(cache=True, fastmath=False)
+def _payload_scales(
+    payload_mass: float,
+    reference_mass: float,
+    p_body_cg: np.ndarray,
+    payload_inertia_cg: np.ndarray,
+    m_d: np.ndarray,
+    c_d: np.ndarray,
+    I_d: np.ndarray,
+    rho_J: np.ndarray,
+) -> float:
+    """:func:`payload_scales_into`, compiled."""
+    return payload_scales_into(
+        payload_mass, reference_mass, p_body_cg, payload_inertia_cg, m_d, c_d, I_d, rho_J
+    )
+
+
+@register_jitable
+def scale_packed(
+    reference: np.ndarray,  # (43,) the reference gains, packed (:data:`GAIN_PACK`)
+    rho_m: float,  # m_o / m_ref
+    rho_J: np.ndarray,  # (3,) J_kk / J_ref,kk
+    out: np.ndarray,  # (43,) out: the gains for the payload, packed
+) -> None:
+    """:func:`scale_gains`' rule on packed gains (plain Python, or inline in a kernel)."""
+    for k in range(GAIN_PACK_SIZE):
+        out[k] = reference[k]
+    for k in range(3):
+        out[G_KP_ETA + k] = reference[G_KP_ETA + k] * rho_m
+        out[G_KD_ETA + k] = reference[G_KD_ETA + k] * rho_m
+        out[G_KP_ATT + k] = reference[G_KP_ATT + k] * rho_m
+        out[G_KD_ATT + k] = reference[G_KD_ATT + k] * np.sqrt(rho_m * rho_J[k])
+    out[G_KPZ] = reference[G_KPZ] / rho_m
+    for k in range(6):
+        out[G_K + k] = reference[G_K + k] * rho_m
+        out[G_OMEGA + k] = reference[G_OMEGA + k] / rho_m
+        out[G_PSI + k] = reference[G_PSI + k] / rho_m
+    out[G_FORCE_SCALE] = reference[G_FORCE_SCALE] * rho_m
+    for k in range(2):
+        out[G_TORQUE_SCALE + k] = reference[G_TORQUE_SCALE + k] * rho_m
 
 
 def assembly_inertia_cg(
@@ -263,13 +375,16 @@ def payload_scales(
             f"gain_scaling: payload needs a positive believed payload mass, got {m_o!r} kg",
             field="controller.gain_scaling",
         )
-    c = geometry.p_body_cg
-    I_o = geometry.payload_inertia_cg
-    if drones is None:
-        drones = drone_bodies(geometry)
-    J = assembly_inertia_cg(m_o, c, I_o, geometry, drones)
-    J_ref = assembly_inertia_cg(m_ref, c, I_o * (m_ref / m_o), geometry, drones)
-    return PayloadScales(mass=m_o / m_ref, inertia=np.diag(J) / np.diag(J_ref))
+    m_d, c_d, I_d = drone_bodies(geometry) if drones is None else drones
+    rho_J = np.empty(3)
+    # the kernel once this process has it (a per-drone belief's feedback), else plain Python;
+    # writable copies: a read-only array (the geometry's own) is another type to numba
+    kernel = _payload_scales if _payload_scales.signatures else payload_scales_into
+    rho_m = kernel(
+        m_o, m_ref, np.array(geometry.p_body_cg, dtype=np.float64),
+        np.array(geometry.payload_inertia_cg, dtype=np.float64), m_d, c_d, I_d, rho_J,
+    )  # fmt: skip
+    return PayloadScales(mass=rho_m, inertia=rho_J)
 
 
 def scale_gains(reference: ControllerGains, scales: PayloadScales) -> ControllerGains:
@@ -278,18 +393,12 @@ def scale_gains(reference: ControllerGains, scales: PayloadScales) -> Controller
     ``K``, ``kp_eta``, ``kd_eta``, ``kp_att`` and the FL scales times ``rho_m``; ``Omega``,
     ``Psi`` and ``kpz`` divided by ``rho_m``; ``kd_att`` times ``sqrt(rho_m rho_J)`` per axis;
     ``kp``, ``kd``, ``lam`` unchanged. An automatic FL scale (0) stays automatic: the
-    automatic values already follow the believed payload and the scaled ``kp_att``.
+    automatic values already follow the believed payload and the scaled ``kp_att``. The
+    arithmetic is :func:`scale_packed`'s.
     """
-    rm = scales.mass
-    r = reference
-    return ControllerGains(
-        kp=r.kp, kd=r.kd, lam=r.lam,
-        kp_eta=r.kp_eta * rm, kd_eta=r.kd_eta * rm,
-        kpz=r.kpz / rm,
-        K=r.K * rm, Omega=r.Omega / rm, Psi=r.Psi / rm,
-        kp_att=r.kp_att * rm, kd_att=r.kd_att * np.sqrt(rm * scales.inertia),
-        force_scale=r.force_scale * rm, torque_scale=r.torque_scale * rm,
-    )  # fmt: skip
+    out = np.empty(GAIN_PACK_SIZE)
+    scale_packed(reference.packed(), scales.mass, np.asarray(scales.inertia), out)
+    return ControllerGains.from_packed(out)
 
 
 def payload_scaled_gains(

@@ -87,7 +87,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ct_pin.jit import njit
+from ct_pin.jit import njit, register_jitable
+from ct_pin.model.grasp import grasp_gram
 from ct_pin.spatial import FloatArray
 
 AVAILABLE = True  # numba is a dependency; kept for the callers that still ask
@@ -1732,31 +1733,66 @@ class KernelData:
         them sees the new model (estimation's feedback).
         """
         n = self.n
-        d = np.asarray(d_body, dtype=np.float64).reshape(n, 3)
+        d = np.ascontiguousarray(d_body, dtype=np.float64).reshape(n, 3)
         S = np.zeros((n, 6, 9)) if shift is None else np.asarray(shift, dtype=np.float64)
-        S = S.reshape(n, 6, 9)
-        self.drone[:, 0:3] = d
-        self.drone[:, 15:] = S.reshape(n, 54)
-        # the shift's offsets of each row: c^T S_i (the row's normal times the drone's shift)
-        self.rows[:, :, 11:20] = np.einsum("nmc,ncj->nmj", self.rows[:, :, :6], S)
-        h = self.drone[:, 3:9]
-        G = np.zeros((6, 6))
-        for i in range(n):
-            Wi = np.eye(6)
-            Wi[3:, :3] = _skew(d[i])
-            G += (Wi / h[i]) @ Wi.T
-        params = self.params
-        params[0, P_SLACK] = slack_penalty
-        params[0, P_G_SCALE] = float(np.max(np.diag(G)))
-        params[0, P_PIV_TOL] = 1e-10 * params[0, P_G_SCALE]
-        params[0, P_SHIFTED] = 1.0 if shift is not None and np.any(S) else 0.0
-        params[1:7] = G
-        params[7:13] = np.linalg.cholesky(G)
-        self.reset_warm_start()
+        set_payload_arrays(
+            self.drone, self.rows, self.params, self.ws_i, self.ws_f, self.scratch, d,
+            np.ascontiguousarray(S).reshape(n, 6, 9), shift is not None and bool(np.any(S)),
+            float(slack_penalty),
+        )  # fmt: skip
 
 
-def _skew(d: FloatArray) -> FloatArray:
-    return np.array([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
+@register_jitable
+def set_payload_arrays(
+    drone: np.ndarray,  # (n, DRONE_COLS) KernelData.drone, rewritten in place
+    rows: np.ndarray,  # (n, m, ROW_COLS) KernelData.rows: the shift's offsets rewritten
+    params: np.ndarray,  # (PARAM_ROWS, 6) KernelData.params: slack, G, its factor
+    ws_i: np.ndarray,  # KernelData's warm start, forgotten
+    ws_f: np.ndarray,
+    scratch: np.ndarray,
+    d_body: np.ndarray,  # (n, 3) CG to mount vectors, payload axes (m)
+    shift: np.ndarray,  # (n, 6, 9) each drone's rows of the tilted mounts' shift (zeros: level)
+    shifted: bool,  # some mount is tilted (the shift is used)
+    slack_penalty: float,  # the soft stage's slack weight s
+) -> None:
+    """:meth:`KernelData.set_payload`'s arithmetic (plain Python, or inline in a kernel).
+
+    The mount vectors, ``G = sum_i W_i H_i^-1 W_i^T`` (:func:`~ct_pin.model.grasp.grasp_gram`
+    on the weights ``h``) and its Cholesky factor, the slack's weight, the shift and each row's
+    offsets ``c^T S_i`` (the row's normal times the drone's shift); the warm start is zeroed.
+    """
+    drone[:, 0:3] = d_body
+    if shifted:
+        for i in range(d_body.shape[0]):
+            for r in range(6):
+                for j in range(9):
+                    drone[i, 15 + 9 * r + j] = shift[i, r, j]
+            for row in range(rows.shape[1]):
+                for j in range(9):
+                    acc = 0.0
+                    for c in range(6):
+                        acc += rows[i, row, c] * shift[i, c, j]
+                    rows[i, row, 11 + j] = acc
+    else:  # level mounts: no shift, no offsets
+        drone[:, 15:] = 0.0
+        rows[:, :, 11:20] = 0.0
+    G = np.empty((6, 6))
+    grasp_gram(d_body, drone[:, 3:9], G)
+    params[0, P_SLACK] = slack_penalty
+    scale = 0.0
+    for k in range(6):
+        scale = max(scale, G[k, k])
+    params[0, P_G_SCALE] = scale
+    params[0, P_PIV_TOL] = 1e-10 * scale
+    params[0, P_SHIFTED] = 1.0 if shifted else 0.0
+    L = np.linalg.cholesky(G)
+    for j in range(6):
+        for k in range(6):
+            params[1 + j, k] = G[j, k]
+            params[7 + j, k] = L[j, k]
+    ws_i[:] = 0
+    ws_f[:] = 0.0
+    scratch[:] = 0.0
 
 
 def make_kernel_data(

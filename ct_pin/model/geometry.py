@@ -7,7 +7,7 @@ centre), S_i is drone i's F/T sensor frame, whose origin is the mount point.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -115,6 +115,16 @@ class AssemblyGeometry:
         )
         if not self.drones:
             raise ValueError("an assembly needs at least one drone")
+
+    def with_payload(self, payload_mass: float, p_body_cg: FloatArray) -> AssemblyGeometry:
+        """The same assembly with another payload mass (kg) and CG (in B, m, (3,)): a belief.
+
+        The payload's inertia about its CG and the drones are kept.
+        """
+        return replace(
+            self, payload_mass=float(payload_mass),
+            p_body_cg=np.array(p_body_cg, dtype=np.float64), _cache={},
+        )  # fmt: skip
 
     @property
     def n(self) -> int:

@@ -1,8 +1,13 @@
-"""The grasp matrix of eq. 5-7 and its (weighted) pseudo-inverse, pure numpy.
+"""The grasp matrix of eq. 5-7 and its (weighted) pseudo-inverse.
 
 ``W_i = [[I, 0], [hat(d_i), I]]`` maps drone i's contact wrench ``F_i = [f_i; tau_i]`` (at its
 mount point) to its contribution to the object wrench about the CG; ``d_i`` is the vector from
 the CG to mount i. ``F_o = W @ F`` with ``F = [F_1; ...; F_n]``.
+
+numpy, except what on-line estimation's feedback runs at its rate in compiled code: the moved
+pseudo-inverse (:func:`shift_pseudo_inverse_into`, a kernel that :func:`shifted_pseudo_inverse`
+calls) and ``W M^-1 W^T`` (:func:`grasp_gram`, plain Python to a Python caller), each written
+once.
 """
 
 from __future__ import annotations
@@ -10,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ct_pin.errors import AllocationError
+from ct_pin.jit import njit, register_jitable
 from ct_pin.spatial import FloatArray, skew
 
 
@@ -81,8 +87,65 @@ def shifted_pseudo_inverse(K: FloatArray, shift: FloatArray) -> FloatArray:
     ``W' = T W`` with ``T = [[1, 0], [-hat(shift), 1]]``, and (any weights) ``K' = K T^-1``:
     ``K`` applied to the wrench moved from c' to c, ``[f; tau + shift x f]``. The same matrix
     as recomputing it about c' to round-off, without the rank check (a CG shift keeps W's
-    rank), at a fraction of the cost.
+    rank), at a fraction of the cost. The arithmetic is :func:`shift_pseudo_inverse_into`.
     """
-    out = np.array(K, dtype=np.float64)
-    out[:, :3] += K[:, 3:] @ skew(np.asarray(shift, dtype=np.float64))
+    K = np.ascontiguousarray(K, dtype=np.float64)
+    out = np.empty_like(K)
+    shift_pseudo_inverse_into(K, np.ascontiguousarray(shift, dtype=np.float64), out)
     return out
+
+
+@njit(cache=True, fastmath=False)
+def shift_pseudo_inverse_into(
+    K: np.ndarray,  # (m, 6) a map of the object wrench [f; tau] about the CG c (m = 6n)
+    shift: np.ndarray,  # (3,) c' - c (m)
+    out: np.ndarray,  # (m, 6) out: K T^-1, the same map for the CG c' (may not alias K)
+) -> None:
+    """:func:`shifted_pseudo_inverse`'s arithmetic: ``out = [K_f + K_tau hat(shift) | K_tau]``.
+
+    ``T^-1 = [[1, 0], [hat(shift), 1]]``, so only the force columns change.
+    """
+    s0, s1, s2 = shift[0], shift[1], shift[2]
+    for r in range(K.shape[0]):
+        a0, a1, a2 = K[r, 3], K[r, 4], K[r, 5]
+        out[r, 0] = K[r, 0] + (a1 * s2 - a2 * s1)
+        out[r, 1] = K[r, 1] + (a2 * s0 - a0 * s2)
+        out[r, 2] = K[r, 2] + (a0 * s1 - a1 * s0)
+        out[r, 3] = a0
+        out[r, 4] = a1
+        out[r, 5] = a2
+
+
+@register_jitable
+def grasp_gram(
+    d_cg_mounts: np.ndarray,  # (n, 3) CG to mount vectors (m)
+    weights: np.ndarray,  # (n, 6) each drone's cost weights of [f; tau] (> 0)
+    G: np.ndarray,  # (6, 6) out
+) -> None:
+    """``G = W M^-1 W^T = sum_i W_i diag(1 / w_i) W_i^T`` (M = diag(weights)).
+
+    The matrix the weighted pseudo-inverse inverts (:func:`weighted_pseudo_inverse`), the QP's
+    coupling and its slack's normalisation (``ct_pin.control.allocation``) stand on. The same
+    in any frame the mounts are given in. Per drone, with ``D = hat(d_i)``, ``F = diag(1 /
+    w_f)`` and ``Q = diag(1 / w_tau)``: ``[[F, F D^T], [D F, D F D^T + Q]]``.
+    """
+    for j in range(6):
+        for k in range(6):
+            G[j, k] = 0.0
+    Wi = np.zeros((6, 6))
+    for i in range(d_cg_mounts.shape[0]):
+        x, y, z = d_cg_mounts[i, 0], d_cg_mounts[i, 1], d_cg_mounts[i, 2]
+        for k in range(6):
+            Wi[k, k] = 1.0
+        Wi[3, 1], Wi[3, 2] = -z, y
+        Wi[4, 0], Wi[4, 2] = z, -x
+        Wi[5, 0], Wi[5, 1] = -y, x
+        for j in range(6):
+            for k in range(j, 6):
+                acc = 0.0
+                for c in range(6):
+                    acc += Wi[j, c] * Wi[k, c] / weights[i, c]
+                G[j, k] += acc
+    for j in range(6):
+        for k in range(j):
+            G[j, k] = G[k, j]

@@ -23,7 +23,6 @@ is not rewritten); only the mass and the CG are fed back.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any, Protocol
@@ -32,8 +31,26 @@ import numpy as np
 import pinocchio as pin
 
 from ct_pin.config.scenario import Scenario
-from ct_pin.control.drone import DroneControllers, payload_parameters
-from ct_pin.control.gains import ControllerGains, assembly_inertia_cg, drone_bodies
+from ct_pin.control.allocation import (
+    PinvAllocator,
+    QpAllocator,
+    WeightedPinvAllocator,
+    slack_penalty_of,
+)
+from ct_pin.control.drone import (
+    GAIN_VECTOR_SIZE,
+    DroneControllers,
+    gain_vector_into,
+    payload_parameters,
+)
+from ct_pin.control.gains import (
+    GAIN_PACK_SIZE,
+    ControllerGains,
+    drone_bodies,
+    payload_scales_into,
+    scale_packed,
+)
+from ct_pin.control.qp_structured import set_payload_arrays
 from ct_pin.control.reference import reference_params
 from ct_pin.estimation.estimators import CONDITION_LIMIT, _Rls, share_maps
 from ct_pin.estimation.offline import EstimateHistory, identifiability_report
@@ -44,8 +61,9 @@ from ct_pin.estimation.online import (
     PARAMETER_COUNT,
     estimates_moved,
 )
+from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
-from ct_pin.model.grasp import shifted_pseudo_inverse
+from ct_pin.model.grasp import shift_pseudo_inverse_into, shifted_pseudo_inverse
 from ct_pin.sim.layout import Flag, Seg, Stat
 from ct_pin.spatial import FloatArray
 
@@ -60,7 +78,9 @@ class _Loop(Protocol):
     flags: np.ndarray
     _v: Callable[[Seg], FloatArray]
 
-    def believe_allocator(self, geo: AssemblyGeometry) -> None: ...
+    def believe_allocator(
+        self, payload_mass: float, p_body_cg: FloatArray, kernel_written: bool = False
+    ) -> None: ...
 
 
 #: Tolerances of the summary's time to converge: relative mass, CG distance (m).
@@ -69,6 +89,11 @@ CONVERGED_MASS, CONVERGED_CG_M = 0.05, 0.01
 #: feedback: relative mass, CG distance (m). Rebuilding the belief costs 0.2-0.7 ms in Python
 #: (the gains' rescaling, the pseudo-inverse), so once the estimates settle it stops costing.
 FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M = 1e-3, 1e-4
+
+# :func:`shared_belief`'s configuration vector
+(SB_SCALING, SB_REFERENCE_MASS, SB_GRAVITY, SB_THETA_MAX, SB_SLACK_WEIGHT, SB_QP,
+ SB_TILTED) = range(7)  # fmt: skip
+SB_SIZE = 7
 
 
 class OnlineEstimation:
@@ -131,6 +156,7 @@ class OnlineEstimation:
             geo, sim.sc.controller, self._written_gains, self._drones
         ).gain_set
         V(Seg.BELIEF_ALPHA_SCALE)[:] = 1.0
+        self._compiled = self._compiled_feedback(sim)
         # per-drone beliefs agree by a common pull toward the prior, for a while ("Agreement")
         self._pull = cfg.agreement_pull if self.beliefs else 0.0
         self._pull_steps = round((cfg.start_time + cfg.agreement_s) * control_hz)
@@ -138,6 +164,52 @@ class OnlineEstimation:
         fed[:, 0], fed[:, 1:] = geo.payload_mass, geo.p_body_cg
         self._fed_mass, self._fed_cg = fed[: self.k, 0], fed[: self.k, 1:]
         self._ok, self._moved = np.zeros(n), np.zeros(n)
+
+    def _compiled_feedback(self, sim: _Loop) -> tuple[Any, ...] | None:
+        """:func:`shared_belief`'s arguments after the estimates (None: the feedback is Python).
+
+        The shared belief is rebuilt by one compiled call when the allocator is a pseudo-inverse
+        (its matrix is ``PINV``) or the compiled QP (its payload's arrays); the per-drone
+        beliefs, a plug-in allocator and the Python QP solvers keep the Python rebuild.
+        """
+        if self.beliefs or not self.cfg.feed_back:
+            return None
+        al = getattr(sim, "allocator", None)
+        compiled_qp = isinstance(al, QpAllocator) and al._kernel is not None
+        if not (compiled_qp or type(al) in (PinvAllocator, WeightedPinvAllocator)):
+            return None  # a plug-in allocator or a QP solved in Python: told in Python
+        geo, cfg = self.geometry, sim.sc.controller
+        m_d, c_d, I_d = self._drones
+        config = np.zeros(SB_SIZE)
+        config[SB_SCALING] = cfg.gain_scaling == "payload"
+        config[SB_REFERENCE_MASS] = cfg.reference_mass if cfg.gain_scaling == "payload" else 1.0
+        config[SB_GRAVITY] = geo.gravity
+        config[SB_THETA_MAX] = float(np.deg2rad(cfg.fuzzy.theta_max_deg))
+        n = self.n
+        arrays: tuple[np.ndarray, ...]
+        if isinstance(al, QpAllocator) and al._kernel is not None:
+            kernel, model = al._kernel, al._model
+            config[SB_SLACK_WEIGHT] = al.limits.slack_weight
+            config[SB_QP] = 1.0
+            config[SB_TILTED] = float(al._tilted)
+            shift0 = np.ascontiguousarray(model._origin.shift_wpinv)
+            c0 = np.array(model._origin.geometry.p_body_cg)
+            arrays = (kernel.drone, kernel.rows, kernel.params, kernel.ws_i, kernel.ws_f,
+                      kernel.scratch)  # fmt: skip
+        else:  # placeholders of the QP's arrays' types
+            shift0, c0 = np.zeros((6 * n, 9)), np.array(geo.p_body_cg)
+            arrays = (np.zeros((n, 1)), np.zeros((n, 1, 1)), np.zeros((1, 6)),
+                      np.zeros(1, dtype=np.int64), np.zeros(1), np.zeros(1))  # fmt: skip
+        V = self.views
+        self._belief = np.zeros(4)
+        return (
+            config, self._written_gains.packed(), np.array(geo.payload_inertia_cg), m_d, c_d,
+            I_d, np.array([d.p_body_sensor for d in geo.drones], dtype=np.float64),
+            np.ascontiguousarray(self.K_body), np.array(geo.p_body_cg), shift0, c0,
+            V[Seg.GAINS], V[Seg.REF_PARAMS], V[Seg.D_BODY], V[Seg.M_SHARE], V[Seg.PINV],
+            *arrays,
+            self._belief,
+        )  # fmt: skip
 
     def compile(self) -> None:
         """Compile (or load from numba's cache) what the feedback calls itself."""
@@ -147,8 +219,9 @@ class OnlineEstimation:
         args = (self.k, V[Seg.EST_THETA], V[Seg.EST_FED], FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M,
                 self._ok, self._moved)  # fmt: skip
         estimates_moved.compile(tuple(numba.typeof(x) for x in args))
-        g = self.geometry  # the gains' rebuild at the feedback's rate, compiled
-        assembly_inertia_cg(g.payload_mass, g.p_body_cg, g.payload_inertia_cg, g, compiled=True)
+        if self._compiled is not None:
+            belief = (self.k, V[Seg.EST_THETA], self._ok, V[Seg.EST_FED], *self._compiled)
+            shared_belief.compile(tuple(numba.typeof(x) for x in belief))
 
     # ------------------------------------------------------------------ reading the bank
     def estimates(self) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -160,9 +233,7 @@ class OnlineEstimation:
 
     # ------------------------------------------------------------------ feedback
     def _believed(self, mass: float, p_body_cg: FloatArray) -> AssemblyGeometry:
-        return dataclasses.replace(
-            self.geometry, payload_mass=float(mass), p_body_cg=np.array(p_body_cg), _cache={}
-        )
+        return self.geometry.with_payload(mass, p_body_cg)
 
     def _allocation(self, p_body_cg: FloatArray) -> FloatArray:
         """The allocator's body-frame (weighted) pseudo-inverse about the CG ``p_body_cg``.
@@ -188,12 +259,22 @@ class OnlineEstimation:
             self._ok, self._moved,
         ):  # fmt: skip
             return
+        I_cg = self.geometry.payload_inertia_cg
+        if self._compiled is not None:  # the shared belief, by one compiled call
+            shared_belief(self.k, V[Seg.EST_THETA], self._ok, V[Seg.EST_FED], *self._compiled)
+            m_o, c = float(self._belief[0]), self._belief[1:]
+            V[Seg.OBJ_INERTIA][:] = pin.Inertia(m_o, c, I_cg).matrix()
+            V[Seg.OBJ_CG][:] = c
+            self.sim.believe_allocator(m_o, c, kernel_written=True)
+            if self.law == EST_SHARE:
+                V[Seg.EST_SHARE][:] = share_maps(self._believed(m_o, c), V[Seg.PINV])
+            self.feedbacks += 1
+            return
         mass, cg, _ = self.estimates()
         ok = self._ok[: self.k] > 0.0
         if self.beliefs:  # each drone whose own estimate moved rebuilds its own belief
             ok &= self._moved[: self.k] > 0.0
         self._fed_mass[ok], self._fed_cg[ok] = mass[ok], cg[ok]
-        I_cg = self.geometry.payload_inertia_cg
         shared = self._believed(float(np.mean(mass[ok])), np.mean(cg[ok], axis=0))
         # the shared belief: what every drone flies on without per-drone beliefs; with them,
         # only the log's shared F_o^d (no drone uses it), the mean of those just fed back
@@ -216,7 +297,8 @@ class OnlineEstimation:
         V[Seg.D_BODY][:] = pp.d_body
         V[Seg.M_SHARE][:] = pp.m_share
         V[Seg.PINV][:] = self._allocation(shared.p_body_cg)
-        sim.believe_allocator(shared)  # a QP's model (the pseudo-inverses need nothing more)
+        # a QP's model, a plug-in's belief (the pseudo-inverses need nothing more)
+        sim.believe_allocator(shared.payload_mass, shared.p_body_cg)
         if self.law == EST_SHARE:
             V[Seg.EST_SHARE][:] = share_maps(shared, V[Seg.PINV])
         self.feedbacks += 1
@@ -308,3 +390,104 @@ class OnlineEstimation:
             }
         )
         return out
+
+
+@njit(cache=True, fastmath=False)
+def shared_belief(
+    k: int,  # estimators in the bank
+    theta: np.ndarray,  # (n, 10) each estimator's last solved theta
+    ok: np.ndarray,  # (n,) 1.0 where the estimate is usable (:func:`estimates_moved`)
+    fed: np.ndarray,  # (n, 4) out: each usable estimate, now fed back: mass (kg), CG in B (m)
+    config: np.ndarray,  # (SB_SIZE,) the SB_* entries
+    reference_gains: np.ndarray,  # (43,) the written gains, packed (GAIN_PACK)
+    payload_inertia_cg: np.ndarray,  # (3, 3) the believed inertia about the CG, B axes
+    m_d: np.ndarray,  # (n,) the drones as bodies (DroneBodies)
+    c_d: np.ndarray,  # (n, 3)
+    I_d: np.ndarray,  # (n, 3, 3)
+    p_mounts: np.ndarray,  # (n, 3) the mounts in B (m)
+    K0: np.ndarray,  # (6n, 6) the allocation's pseudo-inverse about the CG c0
+    c_pinv: np.ndarray,  # (3,) the CG K0 is taken about (m, B)
+    shift0: np.ndarray,  # (6n, 9) the QP's tilted mounts' shift about the CG c_qp
+    c_qp: np.ndarray,  # (3,) the CG the QP's model was built about
+    gains: np.ndarray,  # (n, 32) out: GAINS
+    ref_params: np.ndarray,  # (16,) out: REF_PARAMS
+    d_body: np.ndarray,  # (n, 3) out: D_BODY
+    m_share: np.ndarray,  # (n,) out: M_SHARE
+    pinv: np.ndarray,  # (6n, 6) out: PINV
+    qp_drone: np.ndarray,  # the compiled QP's KernelData arrays (placeholders without one)
+    qp_rows: np.ndarray,
+    qp_params: np.ndarray,
+    qp_ws_i: np.ndarray,
+    qp_ws_f: np.ndarray,
+    qp_scratch: np.ndarray,
+    belief: np.ndarray,  # (4,) out: the belief's mass (kg) and CG in B (m)
+) -> None:
+    """The shared belief from the usable estimates: the feedback's rebuild, compiled.
+
+    The belief is the mean of the usable estimates (mass, CG). It writes what
+    :meth:`OnlineEstimation.feed_back` writes for it, by the stages' own arithmetic: the
+    drones' gain vector and the reference model's gains (:func:`~ct_pin.control.gains.
+    payload_scales_into`, :func:`~ct_pin.control.gains.scale_packed` with ``gain_scaling:
+    payload``; :func:`~ct_pin.control.drone.gain_vector_into`), the CG levers and shares, the
+    pseudo-inverse moved to the belief (:func:`~ct_pin.model.grasp.shift_pseudo_inverse_into`)
+    and, with the compiled QP, its payload's arrays (:func:`~ct_pin.control.qp_structured.
+    set_payload_arrays`, the slack's weight by :func:`~ct_pin.control.allocation.
+    slack_penalty_of`). The spatial inertia (Pinocchio's) and the allocator's own record of
+    the belief stay with the caller.
+    """
+    n = m_d.shape[0]
+    count = 0
+    mass = 0.0
+    cg = np.zeros(3)
+    for e in range(k):
+        if ok[e] > 0.0:
+            m = theta[e, 0]
+            fed[e, 0] = m
+            mass += m
+            for j in range(3):
+                c = theta[e, 1 + j] / m
+                fed[e, 1 + j] = c
+                cg[j] += c
+            count += 1
+    mass /= count
+    for j in range(3):
+        cg[j] /= count
+    belief[0] = mass
+    belief[1:4] = cg
+    for i in range(n):
+        for j in range(3):
+            d_body[i, j] = p_mounts[i, j] - cg[j]
+        m_share[i] = m_d[i] + mass / n
+    shift_pseudo_inverse_into(K0, cg - c_pinv, pinv)
+    scaled = np.empty(GAIN_PACK_SIZE)
+    if config[SB_SCALING] > 0.0:
+        rho_J = np.empty(3)
+        rho_m = payload_scales_into(
+            mass, config[SB_REFERENCE_MASS], cg, payload_inertia_cg, m_d, c_d, I_d, rho_J
+        )
+        scale_packed(reference_gains, rho_m, rho_J, scaled)
+    else:
+        scaled[:] = reference_gains
+    vector = np.empty(GAIN_VECTOR_SIZE)
+    fl = np.empty(3)
+    g = config[SB_GRAVITY]
+    gain_vector_into(scaled, mass, n, g, config[SB_THETA_MAX], vector, fl)
+    for i in range(gains.shape[0]):
+        gains[i, :] = vector
+    ref_params[:15] = scaled[:15]  # kp kd kp_eta kd_eta lam: GAIN_PACK's first 15
+    ref_params[15] = g
+    if config[SB_QP] > 0.0:
+        tilted = config[SB_TILTED] > 0.0
+        S = np.zeros((n, 6, 9))
+        if tilted:
+            moved = np.empty((6 * n, 6))
+            shift_pseudo_inverse_into(shift0[:, :6], cg - c_qp, moved)
+            for r in range(6 * n):
+                for j in range(6):
+                    S[r // 6, r % 6, j] = moved[r, j]
+                for j in range(6, 9):
+                    S[r // 6, r % 6, j] = shift0[r, j]
+        slack = slack_penalty_of(d_body, qp_drone[:, 3:9], config[SB_SLACK_WEIGHT])
+        set_payload_arrays(
+            qp_drone, qp_rows, qp_params, qp_ws_i, qp_ws_f, qp_scratch, d_body, S, tilted, slack
+        )

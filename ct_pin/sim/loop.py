@@ -525,35 +525,43 @@ class Simulation:
         hi = np.array(lim.workspace_max) + lim.workspace_margin
         return np.r_[math.radians(lim.max_tilt_deg), lim.ground_z, self.envelope_m, lo, hi]
 
-    def believe_allocator(self, geo: AssemblyGeometry) -> None:
-        """Let a QP allocator plan for the believed payload ``geo`` (estimation's feedback).
+    def believe_allocator(
+        self, payload_mass: float, p_body_cg: FloatArray, kernel_written: bool = False
+    ) -> None:
+        """Let the allocator plan for the believed payload (estimation's feedback).
 
-        A plug-in allocator is given ``geo`` through its ``set_believed_payload(geometry)``.
+        ``payload_mass`` (kg) and ``p_body_cg`` (in B, m, (3,)): the belief. A plug-in allocator
+        is given it as a geometry through its ``set_believed_payload(geometry)``.
 
-        The QP's model always follows ``geo``. Its limits are derived again for ``geo`` as at
+        The QP's model always follows the belief. Its limits are derived again for it as at
         construction (the margin from the believed payload's hover headroom; the drones'
         feedback allowance of the initial gains) only once the belief has moved by more than
         :data:`LIMITS_MASS_TOL` or :data:`LIMITS_CG_TOL_M` since they last were: the derivation
-        solves four LPs (about 10 ms), more than the feedback's whole budget at every solve. The
-        thrust box the step checks the realised thrusts against follows (``ALLOC_BOX``). The
-        pseudo-inverses (``PINV``) the feedback rewrites itself.
+        solves LPs (some milliseconds), more than the feedback's whole budget at every solve.
+        The thrust box the step checks the realised thrusts against follows (``ALLOC_BOX``).
+        The pseudo-inverses (``PINV``) the feedback rewrites itself. ``kernel_written``: the
+        compiled feedback has already rewritten the compiled QP's payload arrays
+        (:func:`ct_pin.sim.estimation.shared_belief`), so only the allocator's record follows.
         """
         al = self.allocator
         if not isinstance(al, QpAllocator):
             if not isinstance(al, Allocator):  # a plug-in: told of the belief (docs/api.md)
-                al.set_believed_payload(geo)
+                al.set_believed_payload(self.geometry.with_payload(payload_mass, p_body_cg))
             return
         m0, cg0 = self._limits_belief
         moved = (
-            abs(geo.payload_mass - m0) > LIMITS_MASS_TOL * m0
-            or float(np.linalg.norm(geo.p_body_cg - cg0)) > LIMITS_CG_TOL_M
+            abs(payload_mass - m0) > LIMITS_MASS_TOL * m0
+            or float(np.linalg.norm(p_body_cg - cg0)) > LIMITS_CG_TOL_M
         )
         if moved:
+            geo = self.geometry.with_payload(payload_mass, p_body_cg)
             al.set_believed_payload(geo, allocation_limits(self.sc, self.controllers, geo))
             self._limits_belief = (geo.payload_mass, geo.p_body_cg.copy())
             self.layout.write(self.buf, Seg.ALLOC_BOX, self._alloc_box())
+        elif kernel_written:
+            al.payload_arrays_written(payload_mass, p_body_cg)
         else:
-            al.set_believed_payload(geo)
+            al.set_believed_payload(self.geometry.with_payload(payload_mass, p_body_cg))
 
     def _implied_thrust_map(self) -> FloatArray:
         """``IMPLIED_THRUST_MAP``: ``[A_i | C_i]`` of the allocation model (docs/allocation.md).
