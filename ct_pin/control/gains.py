@@ -266,7 +266,11 @@ def payload_scales_into(
     J = np.empty((3, 3))
     J_ref = np.empty((3, 3))
     assembly_inertia_into(payload_mass, p_body_cg, payload_inertia_cg, m_d, c_d, I_d, J)
-    I_ref = payload_inertia_cg * (reference_mass / payload_mass)
+    I_ref = np.empty((3, 3))  # the same mass distribution at m_ref
+    ratio = reference_mass / payload_mass
+    for j in range(3):
+        for k in range(3):
+            I_ref[j, k] = payload_inertia_cg[j, k] * ratio
     assembly_inertia_into(reference_mass, p_body_cg, I_ref, m_d, c_d, I_d, J_ref)
     for k in range(3):
         rho_J[k] = J[k, k] / J_ref[k, k]

@@ -1761,21 +1761,21 @@ def set_payload_arrays(
     on the weights ``h``) and its Cholesky factor, the slack's weight, the shift and each row's
     offsets ``c^T S_i`` (the row's normal times the drone's shift); the warm start is zeroed.
     """
-    drone[:, 0:3] = d_body
-    if shifted:
-        for i in range(d_body.shape[0]):
-            for r in range(6):
-                for j in range(9):
-                    drone[i, 15 + 9 * r + j] = shift[i, r, j]
-            for row in range(rows.shape[1]):
-                for j in range(9):
-                    acc = 0.0
+    # element by element: numba compiles each broadcasting slice assignment into a loop nest
+    # of its own, seconds of a cold compile for these few copies
+    for i in range(d_body.shape[0]):
+        for k in range(3):
+            drone[i, k] = d_body[i, k]
+        for r in range(6):
+            for j in range(9):
+                drone[i, 15 + 9 * r + j] = shift[i, r, j]
+        for row in range(rows.shape[1]):
+            for j in range(9):
+                acc = 0.0
+                if shifted:  # the offsets c^T S_i; zero with level mounts
                     for c in range(6):
                         acc += rows[i, row, c] * shift[i, c, j]
-                    rows[i, row, 11 + j] = acc
-    else:  # level mounts: no shift, no offsets
-        drone[:, 15:] = 0.0
-        rows[:, :, 11:20] = 0.0
+                rows[i, row, 11 + j] = acc
     G = np.empty((6, 6))
     grasp_gram(d_body, drone[:, 3:9], G)
     params[0, P_SLACK] = slack_penalty
@@ -1790,9 +1790,9 @@ def set_payload_arrays(
         for k in range(6):
             params[1 + j, k] = G[j, k]
             params[7 + j, k] = L[j, k]
-    ws_i[:] = 0
-    ws_f[:] = 0.0
-    scratch[:] = 0.0
+    ws_i.fill(0)
+    ws_f.fill(0.0)
+    scratch.fill(0.0)
 
 
 def make_kernel_data(

@@ -19,6 +19,13 @@ step uses from the estimates:
 
 The payload's rotational inertia about its CG stays the initial belief's (``INERTIA_INV_BODY``
 is not rewritten); only the mass and the CG are fed back.
+
+The shared belief is rebuilt by one compiled call, :func:`shared_belief`, with a
+pseudo-inverse or the compiled QP (``docs/performance.md``, "The feedback's rebuild,
+compiled"): it runs the stages' own arithmetic (the gain rule, the gain vector, the moved
+pseudo-inverse, the QP's payload arrays), which their constructors run as plain Python
+(``register_jitable``), so each is written once. The per-drone beliefs, a plug-in allocator
+and the QP solved in Python are rebuilt in Python by the same functions.
 """
 
 from __future__ import annotations
@@ -86,8 +93,9 @@ class _Loop(Protocol):
 #: Tolerances of the summary's time to converge: relative mass, CG distance (m).
 CONVERGED_MASS, CONVERGED_CG_M = 0.05, 0.01
 #: A solve is fed back only when some estimate moved by more than this since the last
-#: feedback: relative mass, CG distance (m). Rebuilding the belief costs 0.2-0.7 ms in Python
-#: (the gains' rescaling, the pseudo-inverse), so once the estimates settle it stops costing.
+#: feedback: relative mass, CG distance (m). Rebuilding the shared belief costs some 0.1 ms
+#: (one compiled call, :func:`shared_belief`, and the allocator's record), a per-drone belief
+#: 0.2-0.7 ms in Python, so once the estimates settle it stops costing.
 FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M = 1e-3, 1e-4
 
 # :func:`shared_belief`'s configuration vector
@@ -199,7 +207,8 @@ class OnlineEstimation:
         else:  # placeholders of the QP's arrays' types
             shift0, c0 = np.zeros((6 * n, 9)), np.array(geo.p_body_cg)
             arrays = (np.zeros((n, 1)), np.zeros((n, 1, 1)), np.zeros((1, 6)),
-                      np.zeros(1, dtype=np.int64), np.zeros(1), np.zeros(1))  # fmt: skip
+                      np.zeros((n, 1), dtype=np.int64), np.zeros((n, 1, 1)),
+                      np.zeros((1, 6)))  # fmt: skip
         V = self.views
         self._belief = np.zeros(4)
         return (
@@ -219,9 +228,17 @@ class OnlineEstimation:
         args = (self.k, V[Seg.EST_THETA], V[Seg.EST_FED], FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M,
                 self._ok, self._moved)  # fmt: skip
         estimates_moved.compile(tuple(numba.typeof(x) for x in args))
-        if self._compiled is not None:
-            belief = (self.k, V[Seg.EST_THETA], self._ok, V[Seg.EST_FED], *self._compiled)
-            shared_belief.compile(tuple(numba.typeof(x) for x in belief))
+
+    def belief_call(self) -> tuple[Any, ...]:
+        """:func:`shared_belief`'s arguments in this run (empty: the feedback is Python).
+
+        The run loop compiles the kernel with the step's parts (a cold start's compile
+        helper can take it: ``Simulation.compile_plan``).
+        """
+        if self._compiled is None:
+            return ()
+        V = self.views
+        return (self.k, V[Seg.EST_THETA], self._ok, V[Seg.EST_FED], *self._compiled)
 
     # ------------------------------------------------------------------ reading the bank
     def estimates(self) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -261,7 +278,7 @@ class OnlineEstimation:
             return
         I_cg = self.geometry.payload_inertia_cg
         if self._compiled is not None:  # the shared belief, by one compiled call
-            shared_belief(self.k, V[Seg.EST_THETA], self._ok, V[Seg.EST_FED], *self._compiled)
+            shared_belief(*self.belief_call())
             m_o, c = float(self._belief[0]), self._belief[1:]
             V[Seg.OBJ_INERTIA][:] = pin.Inertia(m_o, c, I_cg).matrix()
             V[Seg.OBJ_CG][:] = c
@@ -453,12 +470,15 @@ def shared_belief(
     for j in range(3):
         cg[j] /= count
     belief[0] = mass
-    belief[1:4] = cg
+    shift = np.empty(3)  # the CG's move from where the pseudo-inverse was taken
+    for j in range(3):
+        belief[1 + j] = cg[j]
+        shift[j] = cg[j] - c_pinv[j]
     for i in range(n):
         for j in range(3):
             d_body[i, j] = p_mounts[i, j] - cg[j]
         m_share[i] = m_d[i] + mass / n
-    shift_pseudo_inverse_into(K0, cg - c_pinv, pinv)
+    shift_pseudo_inverse_into(K0, shift, pinv)
     scaled = np.empty(GAIN_PACK_SIZE)
     if config[SB_SCALING] > 0.0:
         rho_J = np.empty(3)
@@ -467,21 +487,27 @@ def shared_belief(
         )
         scale_packed(reference_gains, rho_m, rho_J, scaled)
     else:
-        scaled[:] = reference_gains
+        for j in range(GAIN_PACK_SIZE):
+            scaled[j] = reference_gains[j]
     vector = np.empty(GAIN_VECTOR_SIZE)
     fl = np.empty(3)
     g = config[SB_GRAVITY]
     gain_vector_into(scaled, mass, n, g, config[SB_THETA_MAX], vector, fl)
+    # element by element: a broadcasting slice assignment is a loop nest of its own to compile
     for i in range(gains.shape[0]):
-        gains[i, :] = vector
-    ref_params[:15] = scaled[:15]  # kp kd kp_eta kd_eta lam: GAIN_PACK's first 15
+        for j in range(GAIN_VECTOR_SIZE):
+            gains[i, j] = vector[j]
+    for j in range(15):  # kp kd kp_eta kd_eta lam: GAIN_PACK's first 15
+        ref_params[j] = scaled[j]
     ref_params[15] = g
     if config[SB_QP] > 0.0:
         tilted = config[SB_TILTED] > 0.0
         S = np.zeros((n, 6, 9))
         if tilted:
             moved = np.empty((6 * n, 6))
-            shift_pseudo_inverse_into(shift0[:, :6], cg - c_qp, moved)
+            for j in range(3):
+                shift[j] = cg[j] - c_qp[j]
+            shift_pseudo_inverse_into(shift0[:, :6], shift, moved)
             for r in range(6 * n):
                 for j in range(6):
                     S[r // 6, r % 6, j] = moved[r, j]

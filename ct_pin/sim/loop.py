@@ -96,7 +96,7 @@ def compile_helper_wanted() -> bool:
 COMPILE_CPU_S = {
     "allocate_qp": 21.0, "estimate_payload": 8.7, "control_drones": 7.0, "sense": 5.8,
     "apply_commands": 2.5, "allocate_pinv": 1.9, "prepare_readings": 1.5,
-    "rkmk_stage": 0.7, "state_check": 0.6,
+    "rkmk_stage": 0.7, "state_check": 0.6, "shared_belief": 7.5,
 }  # fmt: skip
 #: What a compile helper spends before its first compile (CPU s): its start and the compiled
 #: stages' imports.
@@ -643,6 +643,8 @@ class Simulation:
             "estimate_payload": args,
             # the plant's RKMK4 stage (called from Python four times a step), Plant or RailPlant
             "rkmk_stage": (1, float(p.dt), p._ws[0], p._ws[0], p._ws),
+            # the estimation's feedback: the shared belief's rebuild (after a step that solved)
+            "shared_belief": () if self.estimation is None else self.estimation.belief_call(),
         }
 
     def _signature(self, name: str) -> tuple[Any, ...]:
@@ -671,7 +673,8 @@ class Simulation:
             estimate = ["estimate_payload"] if self.estimation is not None else []
             entries = ["sense", *allocate, *estimate, *drones]
         plant = ["rkmk_stage"] if self.plant.integrator == "rk4" else []
-        return [(name, calls[name]) for name in [*entries, "state_check", *plant]]
+        feedback = ["shared_belief"] if calls["shared_belief"] else []
+        return [(name, calls[name]) for name in [*entries, "state_check", *plant, *feedback]]
 
     def compile(self, meanwhile: Callable[[], None] | None = None) -> None:
         """Compile (or load from numba's cache) what this scenario's step calls, without running.

@@ -595,7 +595,11 @@ def state_check(q: np.ndarray, v: np.ndarray, buf: np.ndarray, off: np.ndarray) 
 def kernel(name: str) -> Any:
     """The compiled function a simulation calls from Python by ``name`` (numba's dispatcher).
 
-    A stage of this module, or the plant's ``rkmk_stage``
-    (:meth:`ct_pin.sim.loop.Simulation.compile_plan` names them).
+    A stage of this module, the plant's ``rkmk_stage`` or the estimation feedback's
+    ``shared_belief`` (:meth:`ct_pin.sim.loop.Simulation.compile_plan` names them).
     """
+    if name == "shared_belief":  # imported here: a run without estimation never needs it
+        from ct_pin.sim.estimation import shared_belief
+
+        return shared_belief
     return rkmk_stage if name == "rkmk_stage" else globals()[name]

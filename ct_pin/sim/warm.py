@@ -21,8 +21,9 @@ def warm_up() -> None:
     """Compile every kernel a built-in scenario can call at the full tier, then mark it done.
 
     The paper triangle's step with the pseudo-inverse, with the structured QP, in parts
-    around a Python allocator, and with on-line estimation (``step_pinv_estimate``,
-    ``step_qp_estimate``; the kernels' types do not depend on the assembly); the READY
+    around a Python allocator, and with on-line estimation fed back (``step_pinv_estimate``,
+    ``step_qp_estimate``, ``shared_belief``; the kernels' types do not depend on the
+    assembly); the READY
     marker sits in the folder of the sources it was built from; the caches of earlier sources are
     removed.
     """
@@ -35,7 +36,10 @@ def warm_up() -> None:
         base = replace_field(replace_field(Scenario(), "urdf", str(urdf)), "duration", 0.01)
         ff = replace_field(base, "controller.thrust_law", "feedforward")
         qp = replace_field(ff, "allocator.type", "qp")
-        estimating = replace_field(ff, "estimation.type", "decentralised")
+        # fed back: the shared belief's rebuild (shared_belief) is compiled with the step
+        estimating = replace_field(
+            replace_field(ff, "estimation.type", "decentralised"), "estimation.feed_back", True
+        )
         qp_estimating = replace_field(estimating, "allocator.type", "qp")
         for sc in (base, qp, replace_field(qp, "allocator.solver", "daqp"), estimating,
                    qp_estimating):  # fmt: skip
