@@ -3,17 +3,26 @@ independent QP bisection, the allocators' own static model, and physically equal
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from ct_pin.config.scenario import load_scenario
-from ct_pin.control.allocation import AllocationLimits, make_allocator
+from ct_pin.control.allocation import (
+    HEADROOM_SHARE_BELOW,
+    HOVER_ROOM_SHARE,
+    AllocationLimits,
+    hover_margin_below,
+    limits_holding_hover,
+    make_allocator,
+)
 from ct_pin.model.feasibility import (
     HoverFeasibility,
     gravity_wrench_at_cg,
     hover_feasibility,
+    hover_max_min_thrust,
     rotor_wrench_matrix_at_cg,
 )
 from ct_pin.model.geometry import AssemblyGeometry, DroneGeometry
@@ -278,3 +287,61 @@ def test_a_repeated_question_is_answered_from_the_geometrys_cache() -> None:
 
         assert answer(got) == answer(fresh), (args, kwargs)
         assert answer(got) != answer(first), (args, kwargs)  # a stale answer would be caught
+
+
+def _fresh(geo: AssemblyGeometry) -> AssemblyGeometry:
+    """The same assembly with an empty cache: the LPs are solved again."""
+    return dataclasses.replace(geo, _cache={})
+
+
+def test_the_max_min_lp_alone_is_hover_feasibilitys_to_the_bit() -> None:
+    """``hover_max_min_thrust`` solves only the max-min LP: the number of the full answer to the
+    bit, on random assemblies with shared and per-drone bounds and weakened rotors; ``-inf``
+    where no thrusts below the bound balance the weight; the full answer's if it was asked."""
+    rng = np.random.default_rng(11)
+    for n in (3, 4, 6):
+        geo = random_geometry(rng, n)
+        share = geo.total_mass * G / (4 * n)
+        health = rng.uniform(0.5, 1.0, (n, 4))
+        for args in (
+            (0.0, 2.5 * share, 0.016),
+            (0.3 * share, 2.0 * share, 0.0),
+            (0.0, 3.0 * share, 0.016, health),
+            (rng.uniform(0.0, 0.4, n) * share, rng.uniform(1.5, 3.0, n) * share, 0.016),
+            (0.0, 0.95 * share, 0.016),  # too weak: no thrusts below the bound lift it
+        ):
+            alone = hover_max_min_thrust(_fresh(geo), *args)
+            full = hover_feasibility(_fresh(geo), *args)
+            assert alone == full.max_min_thrust, (n, args)
+            assert (alone >= full.thrust_min) == full.feasible
+        assert alone == -math.inf
+    far = rectangle(0.3, 0.3, 3.0, (2.0, 0.0, 0.0))  # the CG beyond the mounts: t < 0 needed
+    assert hover_max_min_thrust(far, 0.0, 1e6, 0.016) < 0.0
+    geo = rectangle(0.4, 0.25, 1.0, (0.1, 0.0, 0.0))
+    full = hover_feasibility(geo, 0.0, 8.0, 0.016)
+    assert hover_max_min_thrust(geo, 0.0, 8.0, 0.016) == full.max_min_thrust
+    with pytest.raises(ValueError, match="effectiveness"):
+        hover_max_min_thrust(geo, 0.0, 8.0, 0.016, np.full((4, 4), 1.5))
+
+
+@pytest.mark.parametrize("per_drone", [False, True])
+def test_the_qps_cap_below_is_the_max_min_of_the_full_hover_answer(per_drone: bool) -> None:
+    """``hover_margin_below`` solves one LP under the lowered top instead of two: the cap it
+    gives is the one the full answer under that top gives (its min-max side feasible, as the
+    cap's premise says), to the bit, where it binds (a heavy payload far off centre)."""
+    geo = rectangle(0.3, 0.2, 1.8, (0.19, 0.13, 0.0))
+    hi = (5.0, 4.6, 5.0, 5.4) if per_drone else None
+    limits = AllocationLimits(
+        0.0, 5.0, margin=0.28, margin_below=2.43, drag_coefficient=0.016, drone_thrust_max=hi
+    )
+    bounds = limits.rotor_bounds(geo.n)
+    hover = hover_feasibility(_fresh(geo), bounds[0], bounds[1], 0.016)
+    room = hover.thrust_max - hover.min_max_thrust - limits.margin
+    assert hover.feasible and room > 0.0
+    top = bounds[1] - limits.margin - HOVER_ROOM_SHARE * room
+    held = hover_feasibility(_fresh(geo), bounds[0], top, 0.016)
+    assert held.feasible
+    cap = hover_margin_below(geo, limits)
+    assert cap == max(0.0, HEADROOM_SHARE_BELOW * (held.max_min_thrust - held.thrust_min))
+    assert cap is not None and 0.0 < cap < limits.lower_margin  # it binds
+    assert limits_holding_hover(geo, limits).lower_margin == cap

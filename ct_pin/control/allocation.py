@@ -413,8 +413,8 @@ def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> 
     is the margin below that leaves a hover split inside the box with every rotor at most
     ``thrust_max - margin - HOVER_ROOM_SHARE * room`` (``room``: from the min-max split to the
     box's top): ``HEADROOM_SHARE_BELOW`` times the max-min LP's headroom below under that
-    upper bound (:func:`ct_pin.model.feasibility.hover_feasibility`, the geometry's payload,
-    every rotor healthy). With it (2.06 N) that point ends 0.26 mm from its goal at 30 s.
+    upper bound (:func:`ct_pin.model.feasibility.hover_max_min_thrust`, the geometry's
+    payload, every rotor healthy). With it (2.06 N) that point ends 0.26 mm from its goal at 30 s.
 
     It applies only where every rotor can idle (``thrust_min`` 0). Above a physical minimum
     the margin below is what keeps the plan off a bound the plant enforces: capped the same
@@ -438,10 +438,14 @@ def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> 
     if not room > 0.0:
         return None
     top = bounds[1] - limits.margin - HOVER_ROOM_SHARE * room
-    held = hover_feasibility(geometry, bounds[0], top, drag)
-    if not held.feasible:  # pragma: no cover - top lies above the min-max split
+    # Only the max-min LP under ``top``: the min-max split keeps every rotor ``room`` below
+    # ``thrust_max - margin``, so below ``top`` too, and the box holds a hover (no verdict).
+    from ct_pin.model.feasibility import hover_max_min_thrust
+
+    held = hover_max_min_thrust(geometry, bounds[0], top, drag)
+    if not np.isfinite(held):  # pragma: no cover - the min-max split lies under top
         return None
-    return float(max(0.0, HEADROOM_SHARE_BELOW * (held.max_min_thrust - held.thrust_min)))
+    return float(max(0.0, HEADROOM_SHARE_BELOW * (held - float(bounds[0].min()))))
 
 
 def limits_holding_hover(geometry: AssemblyGeometry, limits: AllocationLimits) -> AllocationLimits:

@@ -53,6 +53,7 @@ __all__ = [
     "HoverFeasibility",
     "gravity_wrench_at_cg",
     "hover_feasibility",
+    "hover_max_min_thrust",
     "rotor_wrench_matrix_at_cg",
 ]
 
@@ -233,6 +234,98 @@ def _linprog(
     return np.asarray(res.x, dtype=np.float64) if res.status == 0 else None
 
 
+@dataclass(frozen=True)
+class _HoverQuestion:
+    """One hover question, checked: what both LPs (module docstring) are built from.
+
+    Vectors run over the 4n rotors, drone by drone.
+    """
+
+    bounds: FloatArray  # (2, n, 4): each rotor's own [lo; hi] (N)
+    lo: FloatArray  # (4n,) each rotor's lower bound (N)
+    hi: FloatArray  # (4n,) each rotor's upper bound (N)
+    e: FloatArray  # (4n,) each rotor's effectiveness
+    mass: float  # the payload mass (kg)
+    cg: FloatArray  # the payload CG in B (m)
+    thrust_min: float  # the reference bounds the results are reported against (N)
+    thrust_max: float
+    key: str  # the question's numbers, for the geometry's cache
+
+
+def _hover_question(
+    geometry: AssemblyGeometry,
+    thrust_min: float | npt.ArrayLike,
+    thrust_max: float | npt.ArrayLike,
+    drag_coefficient: float,
+    effectiveness: npt.ArrayLike | None,
+    payload_mass: float | None,
+    p_body_cg: npt.ArrayLike | None,
+) -> _HoverQuestion:
+    """The arguments of :func:`hover_feasibility`, checked (it raises what this raises)."""
+    n4 = 4 * geometry.n
+    bounds = rotor_thrust_bounds(thrust_min, thrust_max, geometry.n)
+    lo, hi = bounds[0].ravel(), bounds[1].ravel()
+    # the reference bounds the results are reported against (the bounds, when shared)
+    t_min, t_max = float(lo.min()), float(hi.max())
+    if not t_max > 0:
+        raise ValueError(f"rotor bounds must be finite, thrust_max > 0, got {t_max!r}")
+    e = (
+        np.ones(n4)
+        if effectiveness is None
+        else np.asarray(effectiveness, dtype=np.float64).reshape(-1)
+    )
+    if e.shape != (n4,) or not np.all((e >= 0.0) & (e <= 1.0)):
+        raise ValueError(f"effectiveness must be ({geometry.n}, 4) values in [0, 1], got {e!r}")
+    mass, cg = _with_payload(geometry, payload_mass, p_body_cg)
+    key = (
+        f"{id(geometry.drones)}:"
+        + b"".join(
+            np.ascontiguousarray(x, dtype=np.float64).tobytes()
+            for x in (lo, hi, e, cg, [mass, drag_coefficient, geometry.gravity])
+        ).hex()
+    )
+    return _HoverQuestion(bounds, lo, hi, e, mass, cg, t_min, t_max, key)
+
+
+def _balance(
+    geometry: AssemblyGeometry, q: _HoverQuestion, drag_coefficient: float
+) -> tuple[FloatArray, FloatArray]:
+    """``A_eq x = b_eq`` over ``x = [t (4n); s]``: the rotors cancel the weight (``H t = -w``)."""
+    H = rotor_wrench_matrix_at_cg(geometry, drag_coefficient, q.cg)
+    w = gravity_wrench_at_cg(geometry, q.mass, q.cg)
+    return np.hstack([H, np.zeros((6, 1))]), -w
+
+
+def _min_max_lp(q: _HoverQuestion, A_eq: FloatArray, b_eq: FloatArray) -> FloatArray | None:
+    """The min-max LP at its optimum ``x = [t; s]``, None if infeasible (module docstring).
+
+    ``min s  s.t.  t_k - e_k s <= e_k (hi_k - thrust_max),  t_k >= e_k lo_k``.
+    """
+    n4 = q.e.size
+    cost = np.zeros(n4 + 1)
+    cost[-1] = 1.0
+    lower: list[tuple[float | None, float | None]] = [
+        (ek * lk, None) for ek, lk in zip(q.e, q.lo, strict=True)
+    ]
+    A_ub = np.hstack([np.eye(n4), -q.e[:, None]])
+    return _linprog(cost, A_ub, q.e * (q.hi - q.thrust_max), A_eq, b_eq, [*lower, (None, None)])
+
+
+def _max_min_lp(q: _HoverQuestion, A_eq: FloatArray, b_eq: FloatArray) -> FloatArray | None:
+    """The max-min LP at its optimum ``x = [t; s]``, None if infeasible (module docstring).
+
+    ``max s  s.t.  e_k s - t_k <= e_k (thrust_min - lo_k),  t_k <= e_k hi_k``.
+    """
+    n4 = q.e.size
+    cost = np.zeros(n4 + 1)
+    cost[-1] = -1.0
+    upper: list[tuple[float | None, float | None]] = [
+        (None, ek * hk) for ek, hk in zip(q.e, q.hi, strict=True)
+    ]
+    A_ub = np.hstack([-np.eye(n4), q.e[:, None]])
+    return _linprog(cost, A_ub, q.e * (q.thrust_min - q.lo), A_eq, b_eq, [*upper, (None, None)])
+
+
 def hover_feasibility(
     geometry: AssemblyGeometry,
     thrust_min: float | npt.ArrayLike,
@@ -263,73 +356,80 @@ def hover_feasibility(
     Raises:
         ValueError: bounds not ordered, or effectiveness of the wrong shape or outside [0, 1].
     """
-    n4 = 4 * geometry.n
-    bounds = rotor_thrust_bounds(thrust_min, thrust_max, geometry.n)
-    lo, hi = bounds[0].ravel(), bounds[1].ravel()
-    # the reference bounds the results are reported against (the bounds, when shared)
-    thrust_min, thrust_max = float(lo.min()), float(hi.max())
-    if not thrust_max > 0:
-        raise ValueError(f"rotor bounds must be finite, thrust_max > 0, got {thrust_max!r}")
-    e = (
-        np.ones(n4)
-        if effectiveness is None
-        else np.asarray(effectiveness, dtype=np.float64).reshape(-1)
+    q = _hover_question(
+        geometry, thrust_min, thrust_max, drag_coefficient, effectiveness, payload_mass, p_body_cg
     )
-    if e.shape != (n4,) or not np.all((e >= 0.0) & (e <= 1.0)):
-        raise ValueError(f"effectiveness must be ({geometry.n}, 4) values in [0, 1], got {e!r}")
-    mass, cg = _with_payload(geometry, payload_mass, p_body_cg)
     # The geometry is immutable: the same question asked of it again (the QP's margin and its
     # cap ask the same hover, at each feedback of a belief) is answered from its cache.
-    key = (
-        f"hover:{id(geometry.drones)}:"
-        + b"".join(
-            np.ascontiguousarray(x, dtype=np.float64).tobytes()
-            for x in (lo, hi, e, cg, [mass, drag_coefficient, geometry.gravity])
-        ).hex()
-    )
+    key = "hover:" + q.key
     cached: HoverFeasibility | None = geometry._cache.get(key)
     if cached is not None:
         return cached
-    H = rotor_wrench_matrix_at_cg(geometry, drag_coefficient, cg)
-    w = gravity_wrench_at_cg(geometry, mass, cg)
-    # Variables x = [t (4n); s]. A_eq x = -w: the rotors cancel the weight.
-    A_eq = np.hstack([H, np.zeros((6, 1))])
-    b_eq = -w
-    # min s  s.t.  t_k - e_k s <= e_k (hi_k - thrust_max),  t_k >= e_k lo_k
-    A_ub = np.hstack([np.eye(n4), -e[:, None]])
-    cost = np.zeros(n4 + 1)
-    cost[-1] = 1.0
-    lower: list[tuple[float | None, float | None]] = [
-        (ek * lk, None) for ek, lk in zip(e, lo, strict=True)
-    ]
-    x_up = _linprog(cost, A_ub, e * (hi - thrust_max), A_eq, b_eq, [*lower, (None, None)])
-    # max s  s.t.  e_k s - t_k <= e_k (thrust_min - lo_k),  t_k <= e_k hi_k
-    upper: list[tuple[float | None, float | None]] = [
-        (None, ek * hk) for ek, hk in zip(e, hi, strict=True)
-    ]
-    x_down = _linprog(-cost, -A_ub, e * (thrust_min - lo), A_eq, b_eq, [*upper, (None, None)])
+    A_eq, b_eq = _balance(geometry, q, drag_coefficient)
+    x_up = _min_max_lp(q, A_eq, b_eq)
+    x_down = _max_min_lp(q, A_eq, b_eq)
     min_max = float(x_up[-1]) if x_up is not None else math.inf
     max_min = float(x_down[-1]) if x_down is not None else -math.inf
-    tol = FEASIBILITY_TOL * thrust_max
+    t_min, t_max = q.thrust_min, q.thrust_max
+    tol = FEASIBILITY_TOL * t_max
     result = HoverFeasibility(
-        feasible=bool(min_max <= thrust_max + tol),
+        feasible=bool(min_max <= t_max + tol),
         min_max_thrust=min_max,
         max_min_thrust=max_min,
-        thrust_min=thrust_min,
-        thrust_max=thrust_max,
-        headroom_above=(thrust_max - min_max) / thrust_max,
-        headroom_below=(max_min - thrust_min) / thrust_max,
+        thrust_min=t_min,
+        thrust_max=t_max,
+        headroom_above=(t_max - min_max) / t_max,
+        headroom_below=(max_min - t_min) / t_max,
         thrusts_min_max=(
-            x_up[:n4].reshape(geometry.n, 4)
+            x_up[:-1].reshape(geometry.n, 4)
             if x_up is not None
             else np.full((geometry.n, 4), np.nan)
         ),
-        total_weight=float(-w[2]),
-        **_differing(bounds),
+        total_weight=float(b_eq[2]),
+        **_differing(q.bounds),
     )
     result.thrusts_min_max.flags.writeable = False  # shared by the cache's askers
     geometry._cache[key] = result
     return result
+
+
+def hover_max_min_thrust(
+    geometry: AssemblyGeometry,
+    thrust_min: float | npt.ArrayLike,
+    thrust_max: float | npt.ArrayLike,
+    drag_coefficient: float,
+    effectiveness: npt.ArrayLike | None = None,
+    *,
+    payload_mass: float | None = None,
+    p_body_cg: npt.ArrayLike | None = None,
+) -> float:
+    """:func:`hover_feasibility`'s ``max_min_thrust`` alone: one LP instead of two.
+
+    For a caller that knows the box holds a hover (so needs no verdict) and asks only how
+    high the lowest thrust can stay: the QP's cap on its margin below
+    (:func:`~ct_pin.control.allocation.hover_margin_below`). The same LP as
+    :func:`hover_feasibility`'s, so the same number to the bit; the arguments and errors are
+    its too.
+
+    Returns:
+        The largest possible smallest rotor thrust (N, per unit effectiveness; module
+        docstring), ``-inf`` if no thrusts below ``thrust_max`` balance the weight; reported
+        against ``thrust_min``, the lowest rotor bound.
+    """
+    q = _hover_question(
+        geometry, thrust_min, thrust_max, drag_coefficient, effectiveness, payload_mass, p_body_cg
+    )
+    full: HoverFeasibility | None = geometry._cache.get("hover:" + q.key)
+    if full is not None:
+        return full.max_min_thrust
+    key = "hover-max-min:" + q.key
+    cached: float | None = geometry._cache.get(key)
+    if cached is not None:
+        return cached
+    x_down = _max_min_lp(q, *_balance(geometry, q, drag_coefficient))
+    max_min = float(x_down[-1]) if x_down is not None else -math.inf
+    geometry._cache[key] = max_min
+    return max_min
 
 
 def _differing(bounds: FloatArray) -> dict[str, tuple[float, ...]]:
