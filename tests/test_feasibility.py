@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 
 import numpy as np
 import pytest
@@ -345,3 +346,128 @@ def test_the_qps_cap_below_is_the_max_min_of_the_full_hover_answer(per_drone: bo
     assert cap == max(0.0, HEADROOM_SHARE_BELOW * (held.max_min_thrust - held.thrust_min))
     assert cap is not None and 0.0 < cap < limits.lower_margin  # it binds
     assert limits_holding_hover(geo, limits).lower_margin == cap
+
+
+# ------------------------------------------------------------- the LPs against scipy's linprog
+def linprog_oracle(
+    geo: AssemblyGeometry, lo: np.ndarray, hi: np.ndarray, drag: float, e: np.ndarray
+) -> tuple[float, float]:
+    """Both LPs of the module docstring as ``scipy.optimize.linprog`` solves them, written here:
+    ``(min_max_thrust, max_min_thrust)``, ``inf`` / ``-inf`` where one is infeasible.
+
+    ``lo``, ``hi``, ``e`` per rotor (4n,); the largest common headroom ``d`` from each rotor's
+    own bound, reported against the extreme bounds (``max hi - d``, ``min lo + d``).
+    """
+    from scipy.optimize import linprog
+
+    m = lo.size
+    H = rotor_wrench_matrix_at_cg(geo, drag)
+    A_eq, b_eq = np.hstack([H, np.zeros((6, 1))]), -gravity_wrench_at_cg(geo)
+    A_ub = np.hstack([np.eye(m), e[:, None]])  # t_k + e_k d <= e_k hi_k
+    up = linprog(
+        np.r_[np.zeros(m), -1.0], A_ub=A_ub, b_ub=e * hi, A_eq=A_eq, b_eq=b_eq,
+        bounds=[*[(ek * x, None) for ek, x in zip(e, lo, strict=True)], (None, None)],
+        method="highs",
+    )  # fmt: skip
+    A_ub = np.hstack([-np.eye(m), e[:, None]])  # e_k d - t_k <= -e_k lo_k
+    down = linprog(
+        np.r_[np.zeros(m), -1.0], A_ub=A_ub, b_ub=-e * lo, A_eq=A_eq, b_eq=b_eq,
+        bounds=[*[(None, ek * x) for ek, x in zip(e, hi, strict=True)], (None, None)],
+        method="highs",
+    )  # fmt: skip
+    assert up.status in (0, 2) and down.status in (0, 2)  # optimal or infeasible
+    return (
+        float(hi.max() - up.x[-1]) if up.status == 0 else math.inf,
+        float(lo.min() + down.x[-1]) if down.status == 0 else -math.inf,
+    )
+
+
+Case = tuple[str, AssemblyGeometry, np.ndarray, np.ndarray, np.ndarray | None]
+
+
+def lp_cases() -> list[Case]:
+    """Assemblies of 3 to 12 drones with shared, per-drone and per-rotor bounds, weakened and
+    dead rotors, and infeasible ones (too weak, a floor too high, a lost side)."""
+    rng = np.random.default_rng(2027)
+    cases: list[Case] = []
+    for n in (3, 4, 6, 12):
+        geo = random_geometry(rng, n)
+        share = geo.total_mass * G / (4 * n)
+        weak = rng.uniform(0.4, 1.0, (n, 4))
+        weak[0, 1] = 0.0  # a dead rotor
+        zero = np.zeros(n)
+        lo_d, hi_d = rng.uniform(0, 0.5, n) * share, rng.uniform(1.2, 3, n) * share
+        cases += [
+            (f"n{n} shared", geo, zero, np.full(n, 2.5 * share), None),
+            (f"n{n} floor", geo, np.full(n, 0.4 * share), np.full(n, 2.0 * share), None),
+            (f"n{n} per drone", geo, lo_d, hi_d, None),
+            (f"n{n} per rotor", geo, np.zeros((n, 4)), rng.uniform(1.5, 3, (n, 4)) * share, None),
+            (f"n{n} weakened", geo, zero, np.full(n, 4.0 * share), weak),
+            (f"n{n} too weak", geo, zero, np.full(n, 0.97 * share), None),
+            (f"n{n} floor too high", geo, np.full(n, 1.03 * share), np.full(n, 3.0 * share), None),
+        ]  # fmt: skip
+    lost = np.ones((4, 4))
+    lost[0] = lost[3] = 0.0  # both +x drones of an offset CG: the rest cannot hold it
+    offset, far = rectangle(0.3, 0.3, 2.0, (0.2, 0.0, 0.0)), rectangle(0.3, 0.3, 3.0, (2.0, 0, 0))
+    cases += [
+        ("side lost", offset, np.zeros(4), np.full(4, 8.0), lost),
+        ("CG far out", far, np.zeros(4), np.full(4, 1e6), None),
+    ]
+    return cases
+
+
+@pytest.mark.parametrize("case", lp_cases(), ids=lambda c: c[0])
+def test_the_lps_are_scipys_linprog_of_the_same_problem(case: Case) -> None:
+    """HiGHS through highspy against scipy's linprog (its own HiGHS) on the same LPs: the same
+    optima to 1e-12, the same verdict, infeasible LPs found; the min-max split balances the
+    weight inside every rotor's box less the headroom (where the LP is degenerate another
+    solver may pick another such split)."""
+    _, geo, lo, hi, health = case
+    f = hover_feasibility(geo, lo, hi, 0.016, health)
+    lo4 = np.broadcast_to(lo.reshape(geo.n, -1), (geo.n, 4)).ravel()
+    hi4 = np.broadcast_to(hi.reshape(geo.n, -1), (geo.n, 4)).ravel()
+    e = np.ones(4 * geo.n) if health is None else health.ravel()
+    min_max, max_min = linprog_oracle(geo, lo4, hi4, 0.016, e)
+    scale = f.thrust_max
+    if math.isinf(min_max):
+        assert f.min_max_thrust == min_max
+    else:
+        assert f.min_max_thrust == pytest.approx(min_max, rel=1e-12, abs=1e-12 * scale)
+    if math.isinf(max_min):
+        assert f.max_min_thrust == max_min
+    else:
+        assert f.max_min_thrust == pytest.approx(max_min, rel=1e-12, abs=1e-12 * scale)
+    assert f.feasible == (min_max <= f.thrust_max + 1e-7 * scale)
+    assert f.feasible == (max_min >= f.thrust_min - 1e-7 * scale)  # the two verdicts agree
+    assert hover_max_min_thrust(_fresh(geo), lo, hi, 0.016, health) == f.max_min_thrust
+    if math.isinf(f.min_max_thrust):
+        assert np.isnan(f.thrusts_min_max).all()
+        return
+    t = f.thrusts_min_max.ravel()
+    H = rotor_wrench_matrix_at_cg(geo, 0.016)
+    np.testing.assert_allclose(H @ t, -gravity_wrench_at_cg(geo), atol=1e-9 * scale)
+    d = f.thrust_max - f.min_max_thrust  # the common headroom
+    assert np.all(t >= e * lo4 - 1e-9 * scale)
+    assert np.all(t <= e * (hi4 - d) + 1e-9 * scale)
+
+
+def test_an_answer_does_not_depend_on_what_was_solved_before() -> None:
+    """One HiGHS instance per thread solves every LP: the same questions asked in the opposite
+    order, or in another thread, get the same answers to the bit."""
+    cases = lp_cases()
+
+    def answers(order: list[int]) -> dict[int, tuple[float, float, bytes]]:
+        out = {}
+        for i in order:
+            _, geo, lo, hi, health = cases[i]
+            f = hover_feasibility(_fresh(geo), lo, hi, 0.016, health)
+            out[i] = (f.min_max_thrust, f.max_min_thrust, f.thrusts_min_max.tobytes())
+        return out
+
+    forward = answers(list(range(len(cases))))
+    assert answers(list(reversed(range(len(cases))))) == forward
+    other: dict[int, tuple[float, float, bytes]] = {}
+    thread = threading.Thread(target=lambda: other.update(answers(list(range(len(cases))))))
+    thread.start()
+    thread.join()
+    assert other == forward

@@ -17,7 +17,7 @@ drag torque ``-spin c t`` about the axis), ``R_BS`` its mount rotation and ``p_i
 point, so a tilted or yawed mount is handled exactly. Rotor k of drone i produces thrusts in
 ``e_ik [thrust_min, thrust_max]`` (``e`` its effectiveness, 1 healthy, 0 dead).
 
-Two LPs (``scipy.optimize.linprog``, HiGHS) answer the question:
+Two LPs (HiGHS, through ``highspy``) answer the question:
 
 - the smallest possible largest thrust ``min_t max_k t_k / e_k`` with ``t_k >= e_k thrust_min``
   (the thrust limit the rotors would need); hover is feasible iff it is <= ``thrust_max``;
@@ -39,8 +39,9 @@ headroom in newtons is the one margin the QP can keep on every rotor (the tighte
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -48,6 +49,9 @@ import numpy.typing as npt
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.mixer import rotor_thrust_bounds, rotor_wrench_matrix
 from ct_pin.spatial import FloatArray, skew
+
+if TYPE_CHECKING:  # imported where an LP is solved (the QP's limits, a run's report)
+    import highspy
 
 __all__ = [
     "HoverFeasibility",
@@ -216,22 +220,65 @@ def gravity_wrench_at_cg(
     return w
 
 
-def _linprog(
-    c: FloatArray,
-    A_ub: FloatArray,
-    b_ub: FloatArray,
-    A_eq: FloatArray,
-    b_eq: FloatArray,
-    bounds: list[tuple[float | None, float | None]],
-) -> FloatArray | None:
-    """``scipy.optimize.linprog`` with HiGHS; the solution, or None if the LP is infeasible."""
-    from scipy.optimize import linprog
+#: Each thread's HiGHS instance, made once: making one costs about as much as solving one of
+#: these LPs (60 us against 100 us). ``passModel`` replaces the model and drops the last
+#: basis and solution, so no answer depends on what the instance solved before.
+_THREAD_HIGHS = threading.local()
 
-    res = linprog(
-        c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds,
-        method="highs",
+
+def _highs() -> highspy.Highs:
+    """This thread's HiGHS instance: silent, otherwise HiGHS's defaults.
+
+    The defaults are what ``scipy.optimize.linprog(method="highs")`` ran, which this replaced:
+    the same optima and splits to the bit on every configuration. Without presolve an LP
+    solves 0.1 ms sooner, but its optima move by 1e-15 and it picks another of the equally
+    good splits where there are many (``thrusts_min_max``).
+    """
+    h: highspy.Highs | None = getattr(_THREAD_HIGHS, "highs", None)
+    if h is None:
+        import highspy
+
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        _THREAD_HIGHS.highs = h
+    return h
+
+
+def _solve_lp(
+    cost: FloatArray,
+    A: FloatArray,
+    row_lower: FloatArray,
+    row_upper: FloatArray,
+    col_lower: FloatArray,
+    col_upper: FloatArray,
+) -> FloatArray | None:
+    """``min cost x  s.t.  row_lower <= A x <= row_upper,  col_lower <= x <= col_upper``.
+
+    HiGHS through ``highspy``, the model passed as arrays: ``A`` dense, its nonzeros handed
+    over column by column (``scipy.optimize.linprog`` spent about 1.3 ms an LP checking and
+    converting the same arrays, HiGHS 0.2 ms solving). Infinite bounds are ``+-inf``.
+
+    Returns:
+        The optimal x, or None when HiGHS finds no optimum: these LPs are bounded whenever
+        they are feasible, so that is an infeasible one.
+    """
+    import highspy
+
+    m, nv = A.shape
+    cols, rows = np.nonzero(A.T)  # column-major order: exact zeros are no entries
+    h = _highs()
+    status = h.passModel(
+        nv, m, cols.size, int(highspy.MatrixFormat.kColwise), int(highspy.ObjSense.kMinimize), 0.0,
+        cost, col_lower, col_upper, row_lower, row_upper,
+        np.searchsorted(cols, np.arange(nv)).astype(np.int32), rows.astype(np.int32),
+        A.T[cols, rows], np.zeros(nv, dtype=np.int32),  # every column continuous
     )  # fmt: skip
-    return np.asarray(res.x, dtype=np.float64) if res.status == 0 else None
+    if status == highspy.HighsStatus.kError:  # never solve the last model in its place
+        raise RuntimeError(f"HiGHS refused the hover LP ({m} x {nv})")
+    h.run()
+    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        return None
+    return np.array(h.getSolution().col_value, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -304,11 +351,14 @@ def _min_max_lp(q: _HoverQuestion, A_eq: FloatArray, b_eq: FloatArray) -> FloatA
     n4 = q.e.size
     cost = np.zeros(n4 + 1)
     cost[-1] = 1.0
-    lower: list[tuple[float | None, float | None]] = [
-        (ek * lk, None) for ek, lk in zip(q.e, q.lo, strict=True)
-    ]
-    A_ub = np.hstack([np.eye(n4), -q.e[:, None]])
-    return _linprog(cost, A_ub, q.e * (q.hi - q.thrust_max), A_eq, b_eq, [*lower, (None, None)])
+    return _solve_lp(
+        cost,
+        np.vstack([np.hstack([np.eye(n4), -q.e[:, None]]), A_eq]),
+        np.r_[np.full(n4, -np.inf), b_eq],
+        np.r_[q.e * (q.hi - q.thrust_max), b_eq],
+        np.r_[q.e * q.lo, -np.inf],
+        np.full(n4 + 1, np.inf),
+    )
 
 
 def _max_min_lp(q: _HoverQuestion, A_eq: FloatArray, b_eq: FloatArray) -> FloatArray | None:
@@ -319,11 +369,14 @@ def _max_min_lp(q: _HoverQuestion, A_eq: FloatArray, b_eq: FloatArray) -> FloatA
     n4 = q.e.size
     cost = np.zeros(n4 + 1)
     cost[-1] = -1.0
-    upper: list[tuple[float | None, float | None]] = [
-        (None, ek * hk) for ek, hk in zip(q.e, q.hi, strict=True)
-    ]
-    A_ub = np.hstack([-np.eye(n4), q.e[:, None]])
-    return _linprog(cost, A_ub, q.e * (q.thrust_min - q.lo), A_eq, b_eq, [*upper, (None, None)])
+    return _solve_lp(
+        cost,
+        np.vstack([np.hstack([-np.eye(n4), q.e[:, None]]), A_eq]),
+        np.r_[np.full(n4, -np.inf), b_eq],
+        np.r_[q.e * (q.thrust_min - q.lo), b_eq],
+        np.full(n4 + 1, -np.inf),
+        np.r_[q.e * q.hi, np.inf],
+    )
 
 
 def hover_feasibility(
