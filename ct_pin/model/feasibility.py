@@ -337,10 +337,23 @@ def _hover_question(
 def _balance(
     geometry: AssemblyGeometry, q: _HoverQuestion, drag_coefficient: float
 ) -> tuple[FloatArray, FloatArray]:
-    """``A_eq x = b_eq`` over ``x = [t (4n); s]``: the rotors cancel the weight (``H t = -w``)."""
+    """``A_eq x = b_eq`` over ``x = [t (4n); s]``: the rotors cancel the weight (``H t = -w``).
+
+    Kept in the geometry's cache: the QP's margin and its cap ask the same payload under other
+    bounds, and building it (0.3-0.5 ms in a flight) cost as much as solving an LP.
+    """
+    key = f"hover-balance:{id(geometry.drones)}:" + (
+        np.array([*q.cg, q.mass, drag_coefficient, geometry.gravity]).tobytes().hex()
+    )
+    cached: tuple[FloatArray, FloatArray] | None = geometry._cache.get(key)
+    if cached is not None:
+        return cached
     H = rotor_wrench_matrix_at_cg(geometry, drag_coefficient, q.cg)
     w = gravity_wrench_at_cg(geometry, q.mass, q.cg)
-    return np.hstack([H, np.zeros((6, 1))]), -w
+    A_eq, b_eq = np.hstack([H, np.zeros((6, 1))]), -w
+    A_eq.flags.writeable = b_eq.flags.writeable = False  # shared by the cache's askers
+    geometry._cache[key] = (A_eq, b_eq)
+    return A_eq, b_eq
 
 
 def _min_max_lp(q: _HoverQuestion, A_eq: FloatArray, b_eq: FloatArray) -> FloatArray | None:
