@@ -439,7 +439,7 @@ def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> 
         return None
     top = bounds[1] - limits.margin - HOVER_ROOM_SHARE * room
     # Only the max-min LP under ``top``: the min-max split keeps every rotor ``room`` below
-    # ``thrust_max - margin``, so below ``top`` too, and the box holds a hover (no verdict).
+    # its own bound less ``margin``, so under ``top`` too: the box holds a hover (no verdict).
     from ct_pin.model.feasibility import hover_max_min_thrust
 
     held = hover_max_min_thrust(geometry, bounds[0], top, drag)

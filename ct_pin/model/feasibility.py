@@ -220,9 +220,9 @@ def gravity_wrench_at_cg(
     return w
 
 
-#: Each thread's HiGHS instance, made once: making one costs about as much as solving one of
-#: these LPs (60 us against 100 us). ``passModel`` replaces the model and drops the last
-#: basis and solution, so no answer depends on what the instance solved before.
+#: Each thread's HiGHS instance, made once: a new one for each LP cost half as much again
+#: (0.55 against 0.36 ms an LP). ``passModel`` replaces the model and drops the last basis and
+#: solution, so no answer depends on what the instance solved before.
 _THREAD_HIGHS = threading.local()
 
 
@@ -231,7 +231,7 @@ def _highs() -> highspy.Highs:
 
     The defaults are what ``scipy.optimize.linprog(method="highs")`` ran, which this replaced:
     the same optima and splits to the bit on every configuration. Without presolve an LP
-    solves 0.1 ms sooner, but its optima move by 1e-15 and it picks another of the equally
+    solves 0.1-0.2 ms sooner, but its optima move by 1e-15 and it picks another of the equally
     good splits where there are many (``thrusts_min_max``).
     """
     h: highspy.Highs | None = getattr(_THREAD_HIGHS, "highs", None)
