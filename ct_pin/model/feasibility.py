@@ -17,7 +17,7 @@ drag torque ``-spin c t`` about the axis), ``R_BS`` its mount rotation and ``p_i
 point, so a tilted or yawed mount is handled exactly. Rotor k of drone i produces thrusts in
 ``e_ik [thrust_min, thrust_max]`` (``e`` its effectiveness, 1 healthy, 0 dead).
 
-Two LPs (``scipy.optimize.linprog``, HiGHS) answer the question:
+Two LPs (HiGHS, through ``highspy``) answer the question:
 
 - the smallest possible largest thrust ``min_t max_k t_k / e_k`` with ``t_k >= e_k thrust_min``
   (the thrust limit the rotors would need); hover is feasible iff it is <= ``thrust_max``;
@@ -39,8 +39,9 @@ headroom in newtons is the one margin the QP can keep on every rotor (the tighte
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -49,10 +50,14 @@ from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.mixer import rotor_thrust_bounds, rotor_wrench_matrix
 from ct_pin.spatial import FloatArray, skew
 
+if TYPE_CHECKING:  # imported where an LP is solved (the QP's limits, a run's report)
+    import highspy
+
 __all__ = [
     "HoverFeasibility",
     "gravity_wrench_at_cg",
     "hover_feasibility",
+    "hover_max_min_thrust",
     "rotor_wrench_matrix_at_cg",
 ]
 
@@ -215,22 +220,176 @@ def gravity_wrench_at_cg(
     return w
 
 
-def _linprog(
-    c: FloatArray,
-    A_ub: FloatArray,
-    b_ub: FloatArray,
-    A_eq: FloatArray,
-    b_eq: FloatArray,
-    bounds: list[tuple[float | None, float | None]],
-) -> FloatArray | None:
-    """``scipy.optimize.linprog`` with HiGHS; the solution, or None if the LP is infeasible."""
-    from scipy.optimize import linprog
+#: Each thread's HiGHS instance, made once: a new one for each LP cost half as much again
+#: (0.55 against 0.36 ms an LP). ``passModel`` replaces the model and drops the last basis and
+#: solution, so no answer depends on what the instance solved before.
+_THREAD_HIGHS = threading.local()
 
-    res = linprog(
-        c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds,
-        method="highs",
+
+def _highs() -> highspy.Highs:
+    """This thread's HiGHS instance: silent, otherwise HiGHS's defaults.
+
+    The defaults are what ``scipy.optimize.linprog(method="highs")`` ran, which this replaced:
+    the same optima and splits to the bit on every configuration. Without presolve an LP
+    solves 0.1-0.2 ms sooner, but its optima move by 1e-15 and it picks another of the equally
+    good splits where there are many (``thrusts_min_max``).
+    """
+    h: highspy.Highs | None = getattr(_THREAD_HIGHS, "highs", None)
+    if h is None:
+        import highspy
+
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        _THREAD_HIGHS.highs = h
+    return h
+
+
+def _solve_lp(
+    cost: FloatArray,
+    A: FloatArray,
+    row_lower: FloatArray,
+    row_upper: FloatArray,
+    col_lower: FloatArray,
+    col_upper: FloatArray,
+) -> FloatArray | None:
+    """``min cost x  s.t.  row_lower <= A x <= row_upper,  col_lower <= x <= col_upper``.
+
+    HiGHS through ``highspy``, the model passed as arrays: ``A`` dense, its nonzeros handed
+    over column by column (``scipy.optimize.linprog`` spent about 1.3 ms an LP checking and
+    converting the same arrays, HiGHS 0.2 ms solving). Infinite bounds are ``+-inf``.
+
+    Returns:
+        The optimal x, or None when HiGHS finds no optimum: these LPs are bounded whenever
+        they are feasible, so that is an infeasible one.
+    """
+    import highspy
+
+    m, nv = A.shape
+    cols, rows = np.nonzero(A.T)  # column-major order: exact zeros are no entries
+    h = _highs()
+    status = h.passModel(
+        nv, m, cols.size, int(highspy.MatrixFormat.kColwise), int(highspy.ObjSense.kMinimize), 0.0,
+        cost, col_lower, col_upper, row_lower, row_upper,
+        np.searchsorted(cols, np.arange(nv)).astype(np.int32), rows.astype(np.int32),
+        A.T[cols, rows], np.zeros(nv, dtype=np.int32),  # every column continuous
     )  # fmt: skip
-    return np.asarray(res.x, dtype=np.float64) if res.status == 0 else None
+    if status == highspy.HighsStatus.kError:  # never solve the last model in its place
+        raise RuntimeError(f"HiGHS refused the hover LP ({m} x {nv})")
+    h.run()
+    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        return None
+    return np.array(h.getSolution().col_value, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class _HoverQuestion:
+    """One hover question, checked: what both LPs (module docstring) are built from.
+
+    Vectors run over the 4n rotors, drone by drone.
+    """
+
+    bounds: FloatArray  # (2, n, 4): each rotor's own [lo; hi] (N)
+    lo: FloatArray  # (4n,) each rotor's lower bound (N)
+    hi: FloatArray  # (4n,) each rotor's upper bound (N)
+    e: FloatArray  # (4n,) each rotor's effectiveness
+    mass: float  # the payload mass (kg)
+    cg: FloatArray  # the payload CG in B (m)
+    thrust_min: float  # the reference bounds the results are reported against (N)
+    thrust_max: float
+    key: str  # the question's numbers, for the geometry's cache
+
+
+def _hover_question(
+    geometry: AssemblyGeometry,
+    thrust_min: float | npt.ArrayLike,
+    thrust_max: float | npt.ArrayLike,
+    drag_coefficient: float,
+    effectiveness: npt.ArrayLike | None,
+    payload_mass: float | None,
+    p_body_cg: npt.ArrayLike | None,
+) -> _HoverQuestion:
+    """The arguments of :func:`hover_feasibility`, checked (it raises what this raises)."""
+    n4 = 4 * geometry.n
+    bounds = rotor_thrust_bounds(thrust_min, thrust_max, geometry.n)
+    lo, hi = bounds[0].ravel(), bounds[1].ravel()
+    # the reference bounds the results are reported against (the bounds, when shared)
+    t_min, t_max = float(lo.min()), float(hi.max())
+    if not t_max > 0:
+        raise ValueError(f"rotor bounds must be finite, thrust_max > 0, got {t_max!r}")
+    e = (
+        np.ones(n4)
+        if effectiveness is None
+        else np.asarray(effectiveness, dtype=np.float64).reshape(-1)
+    )
+    if e.shape != (n4,) or not np.all((e >= 0.0) & (e <= 1.0)):
+        raise ValueError(f"effectiveness must be ({geometry.n}, 4) values in [0, 1], got {e!r}")
+    mass, cg = _with_payload(geometry, payload_mass, p_body_cg)
+    key = (
+        f"{id(geometry.drones)}:"
+        + b"".join(
+            np.ascontiguousarray(x, dtype=np.float64).tobytes()
+            for x in (lo, hi, e, cg, [mass, drag_coefficient, geometry.gravity])
+        ).hex()
+    )
+    return _HoverQuestion(bounds, lo, hi, e, mass, cg, t_min, t_max, key)
+
+
+def _balance(
+    geometry: AssemblyGeometry, q: _HoverQuestion, drag_coefficient: float
+) -> tuple[FloatArray, FloatArray]:
+    """``A_eq x = b_eq`` over ``x = [t (4n); s]``: the rotors cancel the weight (``H t = -w``).
+
+    Kept in the geometry's cache: the QP's margin and its cap ask the same payload under other
+    bounds, and building it (0.3-0.5 ms in a flight) cost as much as solving an LP.
+    """
+    key = f"hover-balance:{id(geometry.drones)}:" + (
+        np.array([*q.cg, q.mass, drag_coefficient, geometry.gravity]).tobytes().hex()
+    )
+    cached: tuple[FloatArray, FloatArray] | None = geometry._cache.get(key)
+    if cached is not None:
+        return cached
+    H = rotor_wrench_matrix_at_cg(geometry, drag_coefficient, q.cg)
+    w = gravity_wrench_at_cg(geometry, q.mass, q.cg)
+    A_eq, b_eq = np.hstack([H, np.zeros((6, 1))]), -w
+    A_eq.flags.writeable = b_eq.flags.writeable = False  # shared by the cache's askers
+    geometry._cache[key] = (A_eq, b_eq)
+    return A_eq, b_eq
+
+
+def _min_max_lp(q: _HoverQuestion, A_eq: FloatArray, b_eq: FloatArray) -> FloatArray | None:
+    """The min-max LP at its optimum ``x = [t; s]``, None if infeasible (module docstring).
+
+    ``min s  s.t.  t_k - e_k s <= e_k (hi_k - thrust_max),  t_k >= e_k lo_k``.
+    """
+    n4 = q.e.size
+    cost = np.zeros(n4 + 1)
+    cost[-1] = 1.0
+    return _solve_lp(
+        cost,
+        np.vstack([np.hstack([np.eye(n4), -q.e[:, None]]), A_eq]),
+        np.r_[np.full(n4, -np.inf), b_eq],
+        np.r_[q.e * (q.hi - q.thrust_max), b_eq],
+        np.r_[q.e * q.lo, -np.inf],
+        np.full(n4 + 1, np.inf),
+    )
+
+
+def _max_min_lp(q: _HoverQuestion, A_eq: FloatArray, b_eq: FloatArray) -> FloatArray | None:
+    """The max-min LP at its optimum ``x = [t; s]``, None if infeasible (module docstring).
+
+    ``max s  s.t.  e_k s - t_k <= e_k (thrust_min - lo_k),  t_k <= e_k hi_k``.
+    """
+    n4 = q.e.size
+    cost = np.zeros(n4 + 1)
+    cost[-1] = -1.0
+    return _solve_lp(
+        cost,
+        np.vstack([np.hstack([-np.eye(n4), q.e[:, None]]), A_eq]),
+        np.r_[np.full(n4, -np.inf), b_eq],
+        np.r_[q.e * (q.thrust_min - q.lo), b_eq],
+        np.full(n4 + 1, -np.inf),
+        np.r_[q.e * q.hi, np.inf],
+    )
 
 
 def hover_feasibility(
@@ -263,73 +422,80 @@ def hover_feasibility(
     Raises:
         ValueError: bounds not ordered, or effectiveness of the wrong shape or outside [0, 1].
     """
-    n4 = 4 * geometry.n
-    bounds = rotor_thrust_bounds(thrust_min, thrust_max, geometry.n)
-    lo, hi = bounds[0].ravel(), bounds[1].ravel()
-    # the reference bounds the results are reported against (the bounds, when shared)
-    thrust_min, thrust_max = float(lo.min()), float(hi.max())
-    if not thrust_max > 0:
-        raise ValueError(f"rotor bounds must be finite, thrust_max > 0, got {thrust_max!r}")
-    e = (
-        np.ones(n4)
-        if effectiveness is None
-        else np.asarray(effectiveness, dtype=np.float64).reshape(-1)
+    q = _hover_question(
+        geometry, thrust_min, thrust_max, drag_coefficient, effectiveness, payload_mass, p_body_cg
     )
-    if e.shape != (n4,) or not np.all((e >= 0.0) & (e <= 1.0)):
-        raise ValueError(f"effectiveness must be ({geometry.n}, 4) values in [0, 1], got {e!r}")
-    mass, cg = _with_payload(geometry, payload_mass, p_body_cg)
     # The geometry is immutable: the same question asked of it again (the QP's margin and its
     # cap ask the same hover, at each feedback of a belief) is answered from its cache.
-    key = (
-        f"hover:{id(geometry.drones)}:"
-        + b"".join(
-            np.ascontiguousarray(x, dtype=np.float64).tobytes()
-            for x in (lo, hi, e, cg, [mass, drag_coefficient, geometry.gravity])
-        ).hex()
-    )
+    key = "hover:" + q.key
     cached: HoverFeasibility | None = geometry._cache.get(key)
     if cached is not None:
         return cached
-    H = rotor_wrench_matrix_at_cg(geometry, drag_coefficient, cg)
-    w = gravity_wrench_at_cg(geometry, mass, cg)
-    # Variables x = [t (4n); s]. A_eq x = -w: the rotors cancel the weight.
-    A_eq = np.hstack([H, np.zeros((6, 1))])
-    b_eq = -w
-    # min s  s.t.  t_k - e_k s <= e_k (hi_k - thrust_max),  t_k >= e_k lo_k
-    A_ub = np.hstack([np.eye(n4), -e[:, None]])
-    cost = np.zeros(n4 + 1)
-    cost[-1] = 1.0
-    lower: list[tuple[float | None, float | None]] = [
-        (ek * lk, None) for ek, lk in zip(e, lo, strict=True)
-    ]
-    x_up = _linprog(cost, A_ub, e * (hi - thrust_max), A_eq, b_eq, [*lower, (None, None)])
-    # max s  s.t.  e_k s - t_k <= e_k (thrust_min - lo_k),  t_k <= e_k hi_k
-    upper: list[tuple[float | None, float | None]] = [
-        (None, ek * hk) for ek, hk in zip(e, hi, strict=True)
-    ]
-    x_down = _linprog(-cost, -A_ub, e * (thrust_min - lo), A_eq, b_eq, [*upper, (None, None)])
+    A_eq, b_eq = _balance(geometry, q, drag_coefficient)
+    x_up = _min_max_lp(q, A_eq, b_eq)
+    x_down = _max_min_lp(q, A_eq, b_eq)
     min_max = float(x_up[-1]) if x_up is not None else math.inf
     max_min = float(x_down[-1]) if x_down is not None else -math.inf
-    tol = FEASIBILITY_TOL * thrust_max
+    t_min, t_max = q.thrust_min, q.thrust_max
+    tol = FEASIBILITY_TOL * t_max
     result = HoverFeasibility(
-        feasible=bool(min_max <= thrust_max + tol),
+        feasible=bool(min_max <= t_max + tol),
         min_max_thrust=min_max,
         max_min_thrust=max_min,
-        thrust_min=thrust_min,
-        thrust_max=thrust_max,
-        headroom_above=(thrust_max - min_max) / thrust_max,
-        headroom_below=(max_min - thrust_min) / thrust_max,
+        thrust_min=t_min,
+        thrust_max=t_max,
+        headroom_above=(t_max - min_max) / t_max,
+        headroom_below=(max_min - t_min) / t_max,
         thrusts_min_max=(
-            x_up[:n4].reshape(geometry.n, 4)
+            x_up[:-1].reshape(geometry.n, 4)
             if x_up is not None
             else np.full((geometry.n, 4), np.nan)
         ),
-        total_weight=float(-w[2]),
-        **_differing(bounds),
+        total_weight=float(b_eq[2]),
+        **_differing(q.bounds),
     )
     result.thrusts_min_max.flags.writeable = False  # shared by the cache's askers
     geometry._cache[key] = result
     return result
+
+
+def hover_max_min_thrust(
+    geometry: AssemblyGeometry,
+    thrust_min: float | npt.ArrayLike,
+    thrust_max: float | npt.ArrayLike,
+    drag_coefficient: float,
+    effectiveness: npt.ArrayLike | None = None,
+    *,
+    payload_mass: float | None = None,
+    p_body_cg: npt.ArrayLike | None = None,
+) -> float:
+    """:func:`hover_feasibility`'s ``max_min_thrust`` alone: one LP instead of two.
+
+    For a caller that knows the box holds a hover (so needs no verdict) and asks only how
+    high the lowest thrust can stay: the QP's cap on its margin below
+    (:func:`~ct_pin.control.allocation.hover_margin_below`). The same LP as
+    :func:`hover_feasibility`'s, so the same number to the bit; the arguments and errors are
+    its too.
+
+    Returns:
+        The largest possible smallest rotor thrust (N, per unit effectiveness; module
+        docstring), ``-inf`` if no thrusts below ``thrust_max`` balance the weight; reported
+        against ``thrust_min``, the lowest rotor bound.
+    """
+    q = _hover_question(
+        geometry, thrust_min, thrust_max, drag_coefficient, effectiveness, payload_mass, p_body_cg
+    )
+    full: HoverFeasibility | None = geometry._cache.get("hover:" + q.key)
+    if full is not None:
+        return full.max_min_thrust
+    key = "hover-max-min:" + q.key
+    cached: float | None = geometry._cache.get(key)
+    if cached is not None:
+        return cached
+    x_down = _max_min_lp(q, *_balance(geometry, q, drag_coefficient))
+    max_min = float(x_down[-1]) if x_down is not None else -math.inf
+    geometry._cache[key] = max_min
+    return max_min
 
 
 def _differing(bounds: FloatArray) -> dict[str, tuple[float, ...]]:
