@@ -38,7 +38,7 @@ import numpy as np
 
 from ct_pin.errors import AllocationError
 from ct_pin.jit import njit, register_jitable
-from ct_pin.model.feasibility import hover_feasibility
+from ct_pin.model.feasibility import hover_feasibility, hover_max_min_thrust
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.grasp import (
     grasp_gram,
@@ -441,8 +441,6 @@ def hover_margin_below(geometry: AssemblyGeometry, limits: AllocationLimits) -> 
     top = bounds[1] - limits.margin - HOVER_ROOM_SHARE * room
     # Only the max-min LP under ``top``: the min-max split keeps every rotor ``room`` below
     # its own bound less ``margin``, so under ``top`` too: the box holds a hover (no verdict).
-    from ct_pin.model.feasibility import hover_max_min_thrust
-
     held = hover_max_min_thrust(geometry, bounds[0], top, drag)
     if not np.isfinite(held):  # pragma: no cover - the min-max split lies under top
         return None
@@ -1335,7 +1333,8 @@ class QpAllocator(Allocator):
             geometry: the same assembly with the believed payload mass and CG.
             limits: the limits for it, before the hover cap (as given to the constructor);
                 None keeps the limits it plans with and the drones' part of its model (no
-                LP, no rotor maps: about 0.1 ms with the compiled solver instead of 10-15 ms).
+                LP, no rotor maps: well under 0.1 ms with the compiled solver, its model built
+                only when asked for, instead of about 4 ms).
 
         Raises:
             AllocationError: as the constructor.

@@ -193,7 +193,8 @@ def allocation_limits(
 
 #: A QP's limits are derived again for the believed payload (estimation's feedback) once the
 #: belief moved by more than this since they last were: relative mass, CG distance (m)
-#: (:meth:`Simulation.believe_allocator`). The derivation solves LPs (about 10 ms), and the
+#: (:meth:`Simulation.believe_allocator`). The derivation solves three LPs and builds a new
+#: allocator (about 4 ms in a flight, against 0.1 ms for a rebuild that keeps them), and the
 #: margin it gives moves slowly with the belief: on ``upper_bound_cg_wrong`` 0.9 mN per mm of
 #: CG (0.142 to 0.226 N over 96 mm), so 2 cm moves it by under 0.4 % of the 4.6 N bound
 #: (docs/estimation.md, "The QP with the belief fed back").
