@@ -736,3 +736,32 @@ def test_a_compiled_qp_told_a_belief_holds_the_arrays_of_one_built_for_it(config
     assert not kernel.ws_f.any() and not kernel.ws_i.any() and not kernel.scratch.any()
     if config == "rectangle_canted_20.yaml":
         assert kernel.params[0, 5] == 1.0  # the tilted mounts' shift is in use
+
+
+@pytest.mark.parametrize("n", [1, 3, 7])
+def test_the_grasp_gram_and_the_moved_pseudo_inverse_match_their_definitions(n: int) -> None:
+    """``grasp_gram`` (the blocks in closed form) equals ``W M^-1 W^T`` built from
+    ``grasp_matrix``, as plain Python and compiled; ``shifted_pseudo_inverse`` equals the
+    weighted pseudo-inverse recomputed about the moved CG, and ``slack_penalty_of`` is the slack
+    weight over the smallest eigenvalue of that matrix, to round-off."""
+    from numba import njit
+
+    from ct_pin.control.allocation import slack_penalty_of
+    from ct_pin.model.grasp import grasp_gram, shifted_pseudo_inverse
+
+    rng = np.random.default_rng(n)
+    d = rng.normal(scale=0.4, size=(n, 3))
+    w = rng.uniform(0.2, 5.0, size=(n, 6))
+    W = grasp_matrix(d)
+    expected = (W / w.ravel()) @ W.T
+    compiled = njit(lambda d, w, G: grasp_gram(d, w, G))
+    for gram in (grasp_gram, compiled):
+        G = np.empty((6, 6))
+        gram(d, w, G)
+        np.testing.assert_allclose(G, expected, rtol=0, atol=1e-13 * np.abs(expected).max())
+    shift = rng.normal(scale=0.1, size=3)
+    K = weighted_pseudo_inverse(W, w.ravel())
+    moved = weighted_pseudo_inverse(grasp_matrix(d - shift), w.ravel())
+    np.testing.assert_allclose(shifted_pseudo_inverse(K, shift), moved, rtol=0, atol=1e-12)
+    lam = np.linalg.eigvalsh(expected)[0]
+    assert slack_penalty_of(d, w, 7.0) == pytest.approx(7.0 / lam, rel=1e-12)

@@ -459,6 +459,15 @@ def limits_holding_hover(geometry: AssemblyGeometry, limits: AllocationLimits) -
     return replace(limits, margin_below=cap)
 
 
+def _same_but_margins(a: AllocationLimits, b: AllocationLimits) -> bool:
+    """Whether ``a`` and ``b`` differ at most in their margins, which no model depends on.
+
+    :class:`_AllocationModel` reads the rotor bounds, the weights, the drag and the simple
+    boxes of its limits; the thrust box its allocator plans in takes the margins at each use.
+    """
+    return replace(a, margin=0.0, margin_below=None) == replace(b, margin=0.0, margin_below=None)
+
+
 def available_qp_solvers() -> list[str]:
     """Names of the installed qpsolvers backends (``qpsolvers.available_solvers``)."""
     import qpsolvers
@@ -1362,6 +1371,8 @@ class QpAllocator(Allocator):
                 return
             model = self._model.for_payload(geometry)
             fresh = QpAllocator(geometry, self.limits, hover_capped=True, _model=model)
+        elif _same_but_margins(limits, self.limits):  # the drones' part of the model is kept
+            fresh = QpAllocator(geometry, limits, _model=self._model.for_payload(geometry))
         else:
             fresh = QpAllocator(geometry, limits)
         fresh._effectiveness = self._effectiveness

@@ -243,6 +243,9 @@ class DroneControllers:
         else:  # the linear map needs no surface
             self.surface_values = np.zeros((2, 2))
             self.surface_range = np.array([-1.0, 1.0, 1.0])
+        # the FL's largest output |FL| (1 for the linear map), read at every derivation of a
+        # QP's limits (feedback_thrust_allowance): a max over the surface's grid is 0.3 ms
+        self._fl_max = float(np.max(np.abs(self.surface_values))) if cfg.type == "fuzzy" else 1.0
         #: the kernel's gain vector (see :func:`drone_step`)
         self.gains = pp.gains
 
@@ -256,8 +259,7 @@ class DroneControllers:
         of each rotor's range free where the hover headroom allows (:func:`derived_margin
         <ct_pin.control.allocation.derived_margin>`).
         """
-        fl_max = float(np.max(np.abs(self.surface_values))) if self.cfg.type == "fuzzy" else 1.0
-        torque = self.kp_att[:2] * self.theta_max * fl_max  # (2,) N m, roll and pitch
+        torque = self.kp_att[:2] * self.theta_max * self._fl_max  # (2,) N m, roll and pitch
         per_rotor = np.abs(self.mixers[:, :, 1:3]) @ torque  # (n, 4) N
         return float(per_rotor.max())
 

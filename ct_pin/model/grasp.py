@@ -132,20 +132,24 @@ def grasp_gram(
     for j in range(6):
         for k in range(6):
             G[j, k] = 0.0
-    Wi = np.zeros((6, 6))
-    for i in range(d_cg_mounts.shape[0]):
+    for i in range(d_cg_mounts.shape[0]):  # the blocks in closed form: few operations
         x, y, z = d_cg_mounts[i, 0], d_cg_mounts[i, 1], d_cg_mounts[i, 2]
-        for k in range(6):
-            Wi[k, k] = 1.0
-        Wi[3, 1], Wi[3, 2] = -z, y
-        Wi[4, 0], Wi[4, 2] = z, -x
-        Wi[5, 0], Wi[5, 1] = -y, x
-        for j in range(6):
-            for k in range(j, 6):
-                acc = 0.0
-                for c in range(6):
-                    acc += Wi[j, c] * Wi[k, c] / weights[i, c]
-                G[j, k] += acc
+        f0, f1, f2 = 1.0 / weights[i, 0], 1.0 / weights[i, 1], 1.0 / weights[i, 2]
+        G[0, 0] += f0
+        G[1, 1] += f1
+        G[2, 2] += f2
+        G[0, 4] += f0 * z  # F D^T
+        G[0, 5] -= f0 * y
+        G[1, 3] -= f1 * z
+        G[1, 5] += f1 * x
+        G[2, 3] += f2 * y
+        G[2, 4] -= f2 * x
+        G[3, 3] += f1 * z * z + f2 * y * y + 1.0 / weights[i, 3]  # D F D^T + Q
+        G[4, 4] += f0 * z * z + f2 * x * x + 1.0 / weights[i, 4]
+        G[5, 5] += f0 * y * y + f1 * x * x + 1.0 / weights[i, 5]
+        G[3, 4] -= f2 * x * y
+        G[3, 5] -= f1 * x * z
+        G[4, 5] -= f0 * y * z
     for j in range(6):
         for k in range(j):
             G[j, k] = G[k, j]
