@@ -51,6 +51,7 @@ from ct_pin.control.drone import (
     payload_parameters,
 )
 from ct_pin.control.gains import (
+    G_KP_ETA,
     GAIN_PACK_SIZE,
     ControllerGains,
     drone_bodies,
@@ -68,7 +69,7 @@ from ct_pin.estimation.online import (
     PARAMETER_COUNT,
     estimates_moved,
 )
-from ct_pin.jit import njit
+from ct_pin.jit import njit, register_jitable
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.grasp import shift_pseudo_inverse_into, shifted_pseudo_inverse
 from ct_pin.sim.layout import Flag, Seg, Stat
@@ -165,6 +166,7 @@ class OnlineEstimation:
         ).gain_set
         V(Seg.BELIEF_ALPHA_SCALE)[:] = 1.0
         self._compiled = self._compiled_feedback(sim)
+        self._own = self._compiled_own_beliefs()
         # per-drone beliefs agree by a common pull toward the prior, for a while ("Agreement")
         self._pull = cfg.agreement_pull if self.beliefs else 0.0
         self._pull_steps = round((cfg.start_time + cfg.agreement_s) * control_hz)
@@ -219,6 +221,36 @@ class OnlineEstimation:
             *arrays,
             self._belief,
         )  # fmt: skip
+
+    def _compiled_own_beliefs(self) -> tuple[Any, ...] | None:
+        """:func:`own_beliefs`' arguments after the estimates (None: no per-drone beliefs)."""
+        if not self.beliefs:
+            return None
+        cfg, geo, V = self.sim.sc.controller, self.geometry, self.views
+        config = np.zeros(SB_SIZE)
+        config[SB_SCALING] = cfg.gain_scaling == "payload"
+        config[SB_REFERENCE_MASS] = cfg.reference_mass if cfg.gain_scaling == "payload" else 1.0
+        config[SB_GRAVITY] = geo.gravity
+        config[SB_THETA_MAX] = float(np.deg2rad(cfg.fuzzy.theta_max_deg))
+        prior = np.concatenate([self._prior_gains.kp_eta, self._prior_gains.kd_eta])
+        nonzero = np.flatnonzero(prior)  # the factor's reference: the first nonzero one
+        prior_alpha = np.array([nonzero[0], prior[nonzero[0]]] if nonzero.size else [-1.0, 1.0])
+        m_d, c_d, I_d = self._drones
+        self._shared_fed = np.zeros(4)
+        return (
+            config, self._written_gains.packed(), prior_alpha, np.array(geo.payload_inertia_cg),
+            m_d, c_d, I_d, np.array([d.p_body_sensor for d in geo.drones], dtype=np.float64),
+            np.ascontiguousarray(self.K_body), np.array(geo.p_body_cg), V[Seg.GAINS],
+            V[Seg.D_BODY], V[Seg.M_SHARE], V[Seg.BELIEF_PINV_ROWS], V[Seg.BELIEF_OBJ_CG],
+            V[Seg.BELIEF_ALPHA_SCALE], self._shared_fed,
+        )  # fmt: skip
+
+    def own_call(self) -> tuple[Any, ...]:
+        """:func:`own_beliefs`' arguments in this run (empty: no per-drone beliefs)."""
+        if self._own is None:
+            return ()
+        V = self.views
+        return (self.k, V[Seg.EST_THETA], self._ok, self._moved, V[Seg.EST_FED], *self._own)
 
     def compile(self) -> None:
         """Compile (or load from numba's cache) what the feedback calls itself."""
@@ -287,21 +319,29 @@ class OnlineEstimation:
                 V[Seg.EST_SHARE][:] = share_maps(self._believed(m_o, c), V[Seg.PINV])
             self.feedbacks += 1
             return
-        mass, cg, _ = self.estimates()
-        ok = self._ok[: self.k] > 0.0
-        if self.beliefs:  # each drone whose own estimate moved rebuilds its own belief
-            ok &= self._moved[: self.k] > 0.0
-        self._fed_mass[ok], self._fed_cg[ok] = mass[ok], cg[ok]
-        shared = self._believed(float(np.mean(mass[ok])), np.mean(cg[ok], axis=0))
-        # the shared belief: what every drone flies on without per-drone beliefs; with them,
-        # only the log's shared F_o^d (no drone uses it), the mean of those just fed back
-        V[Seg.OBJ_INERTIA][:] = pin.Inertia(shared.payload_mass, shared.p_body_cg, I_cg).matrix()
-        V[Seg.OBJ_CG][:] = shared.p_body_cg
-        if self.beliefs:
-            for i in np.nonzero(ok)[0]:
-                self._own_belief(int(i), self._believed(mass[i], cg[i]))
+        if self._own is not None:  # each moved drone's own belief, by one compiled call
+            own_beliefs(*self.own_call())
+            fed = np.flatnonzero((self._ok[: self.k] > 0.0) & (self._moved[: self.k] > 0.0))
+            for i in fed:
+                V[Seg.BELIEF_OBJ_INERTIA][i] = pin.Inertia(
+                    float(self._fed_mass[i]), self._fed_cg[i], I_cg
+                ).matrix()
+                if self.law == EST_SHARE:  # drone i's share map needs its whole allocation
+                    c = self._fed_cg[i]
+                    own = self._believed(float(self._fed_mass[i]), c)
+                    V[Seg.EST_SHARE][i] = share_maps(own, self._allocation(c))[i]
+            m_o, c = float(self._shared_fed[0]), self._shared_fed[1:]
+            V[Seg.OBJ_INERTIA][:] = pin.Inertia(m_o, c, I_cg).matrix()  # the log's F_o^d
+            V[Seg.OBJ_CG][:] = c
             self.feedbacks += 1
             return
+        # the shared belief in Python: a plug-in allocator, the QP solved in Python
+        mass, cg, _ = self.estimates()
+        ok = self._ok[: self.k] > 0.0
+        self._fed_mass[ok], self._fed_cg[ok] = mass[ok], cg[ok]
+        shared = self._believed(float(np.mean(mass[ok])), np.mean(cg[ok], axis=0))
+        V[Seg.OBJ_INERTIA][:] = pin.Inertia(shared.payload_mass, shared.p_body_cg, I_cg).matrix()
+        V[Seg.OBJ_CG][:] = shared.p_body_cg
         sim = self.sim
         # only what depends on the mass and the CG, by the constructors' own functions
         # (DroneControllers, ReferenceModel): not their mixers, surface or inertia
@@ -319,41 +359,6 @@ class OnlineEstimation:
         if self.law == EST_SHARE:
             V[Seg.EST_SHARE][:] = share_maps(shared, V[Seg.PINV])
         self.feedbacks += 1
-
-    def _own_belief(self, i: int, geo: AssemblyGeometry) -> None:
-        """Drone i's belief from its own estimate ``geo`` (its rows of the step's parameters).
-
-        Its F_o^d (spatial inertia and CG), its rows of its own pseudo-inverse about its CG,
-        its CG lever and share, its gains (rescaled with ``gain_scaling: payload``, with the
-        automatic FL force scale and eq. 26's offset from its own mass) and its eq. 18 gains
-        (the factor on the shared ``REF_PARAMS``' alpha, which stays the prior's).
-        """
-        V = self.views
-        cg = geo.p_body_cg
-        K = self._allocation(cg)
-        V[Seg.BELIEF_OBJ_INERTIA][i] = pin.Inertia(
-            geo.payload_mass, cg, self.geometry.payload_inertia_cg
-        ).matrix()
-        V[Seg.BELIEF_OBJ_CG][i] = cg
-        V[Seg.BELIEF_PINV_ROWS][i] = K[6 * i : 6 * i + 6]
-        pp = payload_parameters(geo, self.sim.sc.controller, self._written_gains, self._drones)
-        V[Seg.D_BODY][i] = pp.d_body[i]
-        V[Seg.M_SHARE][i] = pp.m_share[i]
-        V[Seg.GAINS][i] = pp.gains
-        V[Seg.BELIEF_ALPHA_SCALE][i] = self._alpha_scale(pp.gain_set)
-        if self.law == EST_SHARE:
-            V[Seg.EST_SHARE][i] = share_maps(geo, K)[i]
-
-    def _alpha_scale(self, gains: ControllerGains) -> float:
-        """Eq. 18's gains ``gains`` over those in ``REF_PARAMS`` (the prior's): one factor.
-
-        The gain rule scales ``kp_eta`` and ``kd_eta`` by the same mass factor
-        (:func:`~ct_pin.control.gains.scale_gains`); 1 when the prior's are all zero.
-        """
-        prior = np.concatenate([self._prior_gains.kp_eta, self._prior_gains.kd_eta])
-        own = np.concatenate([gains.kp_eta, gains.kd_eta])
-        k = np.flatnonzero(prior)
-        return float(own[k[0]] / prior[k[0]]) if k.size else 1.0
 
     # ------------------------------------------------------------------ the report
     def report(self, log: dict[str, np.ndarray], truth: AssemblyGeometry) -> dict[str, Any]:
@@ -479,20 +484,10 @@ def shared_belief(
             d_body[i, j] = p_mounts[i, j] - cg[j]
         m_share[i] = m_d[i] + mass / n
     shift_pseudo_inverse_into(K0, shift, pinv)
-    scaled = np.empty(GAIN_PACK_SIZE)
-    if config[SB_SCALING] > 0.0:
-        rho_J = np.empty(3)
-        rho_m = payload_scales_into(
-            mass, config[SB_REFERENCE_MASS], cg, payload_inertia_cg, m_d, c_d, I_d, rho_J
-        )
-        scale_packed(reference_gains, rho_m, rho_J, scaled)
-    else:
-        for j in range(GAIN_PACK_SIZE):
-            scaled[j] = reference_gains[j]
-    vector = np.empty(GAIN_VECTOR_SIZE)
-    fl = np.empty(3)
+    scaled, vector = np.empty(GAIN_PACK_SIZE), np.empty(GAIN_VECTOR_SIZE)
+    _belief_gains(mass, cg, config, reference_gains, payload_inertia_cg, m_d, c_d, I_d, scaled,
+                  vector)  # fmt: skip
     g = config[SB_GRAVITY]
-    gain_vector_into(scaled, mass, n, g, config[SB_THETA_MAX], vector, fl)
     # element by element: a broadcasting slice assignment is a loop nest of its own to compile
     for i in range(gains.shape[0]):
         for j in range(GAIN_VECTOR_SIZE):
@@ -517,3 +512,112 @@ def shared_belief(
         set_payload_arrays(
             qp_drone, qp_rows, qp_params, qp_ws_i, qp_ws_f, qp_scratch, d_body, S, tilted, slack
         )
+
+
+@register_jitable
+def _belief_gains(
+    mass: float,  # the believed payload mass (kg)
+    cg: np.ndarray,  # (3,) its CG in B (m)
+    config: np.ndarray,  # (SB_SIZE,)
+    reference_gains: np.ndarray,  # (43,) the written gains, packed
+    payload_inertia_cg: np.ndarray,  # (3, 3)
+    m_d: np.ndarray,
+    c_d: np.ndarray,
+    I_d: np.ndarray,
+    scaled: np.ndarray,  # (43,) out: the gains for the belief, packed
+    vector: np.ndarray,  # (32,) out: the drone kernel's gain vector for it
+) -> None:
+    """``payload_parameters``' gains for a belief, by its own arithmetic (both kernels')."""
+    if config[SB_SCALING] > 0.0:
+        rho_J = np.empty(3)
+        rho_m = payload_scales_into(
+            mass, config[SB_REFERENCE_MASS], cg, payload_inertia_cg, m_d, c_d, I_d, rho_J
+        )
+        scale_packed(reference_gains, rho_m, rho_J, scaled)
+    else:
+        for j in range(GAIN_PACK_SIZE):
+            scaled[j] = reference_gains[j]
+    fl = np.empty(3)
+    gain_vector_into(scaled, mass, m_d.shape[0], config[SB_GRAVITY], config[SB_THETA_MAX],
+                     vector, fl)  # fmt: skip
+
+
+@njit(cache=True, fastmath=False)
+def own_beliefs(
+    k: int,  # estimators in the bank (n)
+    theta: np.ndarray,  # (n, 10) each estimator's last solved theta
+    ok: np.ndarray,  # (n,) 1.0 where the estimate is usable (:func:`estimates_moved`)
+    moved: np.ndarray,  # (n,) 1.0 where it moved since it was last fed back
+    fed: np.ndarray,  # (n, 4) out: each estimate fed back now: mass (kg), CG in B (m)
+    config: np.ndarray,  # (SB_SIZE,) the SB_* entries (no QP: per-drone beliefs need a pinv)
+    reference_gains: np.ndarray,  # (43,) the written gains, packed (GAIN_PACK)
+    prior_alpha: np.ndarray,  # (2,) eq. 18's first nonzero prior gain: its index in
+    #   [kp_eta, kd_eta] (-1: none) and its value (the prior's, REF_PARAMS')
+    payload_inertia_cg: np.ndarray,  # (3, 3)
+    m_d: np.ndarray,  # (n,) the drones as bodies (DroneBodies)
+    c_d: np.ndarray,  # (n, 3)
+    I_d: np.ndarray,  # (n, 3, 3)
+    p_mounts: np.ndarray,  # (n, 3) the mounts in B (m)
+    K0: np.ndarray,  # (6n, 6) the allocation's pseudo-inverse about the CG c_pinv
+    c_pinv: np.ndarray,  # (3,)
+    gains: np.ndarray,  # (n, 32) out: GAINS, the rows of the drones fed back
+    d_body: np.ndarray,  # (n, 3) out: D_BODY, likewise
+    m_share: np.ndarray,  # (n,) out: M_SHARE
+    pinv_rows: np.ndarray,  # (n, 6, 6) out: BELIEF_PINV_ROWS
+    belief_cg: np.ndarray,  # (n, 3) out: BELIEF_OBJ_CG
+    alpha_scale: np.ndarray,  # (n,) out: BELIEF_ALPHA_SCALE
+    shared: np.ndarray,  # (4,) out: the mean of the beliefs fed back now (the log's F_o^d)
+) -> int:
+    """Each moved drone's own belief from its own estimate, compiled (``per_drone_belief``).
+
+    For every usable estimate that moved, drone i's rows of the step's parameters: its CG,
+    its rows of its own pseudo-inverse about that CG
+    (:func:`~ct_pin.model.grasp.shift_pseudo_inverse_into` on its 6 rows), its CG lever and
+    share, its gain vector (:func:`_belief_gains`: ``gain_scaling: payload`` rescales it; the
+    automatic FL force scale and eq. 26's offset follow its own mass) and its eq. 18 gains as
+    one factor on the shared ``REF_PARAMS``' alpha, which stays the prior's (the rule scales
+    ``kp_eta`` and ``kd_eta`` by one mass factor: its first nonzero one over the prior's).
+    Returns how many were fed back. Their spatial inertias (Pinocchio's) stay with the caller.
+    """
+    n = m_d.shape[0]
+    count = 0
+    mass = 0.0
+    cg = np.zeros(3)
+    own = np.empty(3)
+    shift = np.empty(3)
+    K_rows = np.empty((6, 6))
+    out_rows = np.empty((6, 6))
+    scaled, vector = np.empty(GAIN_PACK_SIZE), np.empty(GAIN_VECTOR_SIZE)
+    index, prior = int(prior_alpha[0]), prior_alpha[1]
+    for e in range(k):
+        if not (ok[e] > 0.0 and moved[e] > 0.0):
+            continue
+        m = theta[e, 0]
+        fed[e, 0] = m
+        for j in range(3):
+            own[j] = theta[e, 1 + j] / m
+            fed[e, 1 + j] = own[j]
+            belief_cg[e, j] = own[j]
+            d_body[e, j] = p_mounts[e, j] - own[j]
+            shift[j] = own[j] - c_pinv[j]
+            cg[j] += own[j]
+        mass += m
+        count += 1
+        m_share[e] = m_d[e] + m / n
+        for r in range(6):
+            for j in range(6):
+                K_rows[r, j] = K0[6 * e + r, j]
+        shift_pseudo_inverse_into(K_rows, shift, out_rows)
+        for r in range(6):
+            for j in range(6):
+                pinv_rows[e, r, j] = out_rows[r, j]
+        _belief_gains(m, own, config, reference_gains, payload_inertia_cg, m_d, c_d, I_d,
+                      scaled, vector)  # fmt: skip
+        for j in range(GAIN_VECTOR_SIZE):
+            gains[e, j] = vector[j]
+        alpha_scale[e] = scaled[G_KP_ETA + index] / prior if index >= 0 else 1.0
+    if count > 0:
+        shared[0] = mass / count
+        for j in range(3):
+            shared[1 + j] = cg[j] / count
+    return count

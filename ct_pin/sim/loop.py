@@ -97,6 +97,7 @@ COMPILE_CPU_S = {
     "allocate_qp": 21.0, "estimate_payload": 8.7, "control_drones": 7.0, "sense": 5.8,
     "apply_commands": 2.5, "allocate_pinv": 1.9, "prepare_readings": 1.5,
     "rkmk_stage": 0.7, "state_check": 0.6, "shared_belief": 7.5,
+    "own_beliefs": 3.0,
 }  # fmt: skip
 #: What a compile helper spends before its first compile (CPU s): its start and the compiled
 #: stages' imports.
@@ -646,6 +647,7 @@ class Simulation:
             "rkmk_stage": (1, float(p.dt), p._ws[0], p._ws[0], p._ws),
             # the estimation's feedback: the shared belief's rebuild (after a step that solved)
             "shared_belief": () if self.estimation is None else self.estimation.belief_call(),
+            "own_beliefs": () if self.estimation is None else self.estimation.own_call(),
         }
 
     def _signature(self, name: str) -> tuple[Any, ...]:
@@ -674,7 +676,7 @@ class Simulation:
             estimate = ["estimate_payload"] if self.estimation is not None else []
             entries = ["sense", *allocate, *estimate, *drones]
         plant = ["rkmk_stage"] if self.plant.integrator == "rk4" else []
-        feedback = ["shared_belief"] if calls["shared_belief"] else []
+        feedback = [name for name in ("shared_belief", "own_beliefs") if calls[name]]
         return [(name, calls[name]) for name in [*entries, "state_check", *plant, *feedback]]
 
     def compile(self, meanwhile: Callable[[], None] | None = None) -> None:

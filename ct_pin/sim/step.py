@@ -596,10 +596,11 @@ def kernel(name: str) -> Any:
     """The compiled function a simulation calls from Python by ``name`` (numba's dispatcher).
 
     A stage of this module, the plant's ``rkmk_stage`` or the estimation feedback's
-    ``shared_belief`` (:meth:`ct_pin.sim.loop.Simulation.compile_plan` names them).
+    ``shared_belief`` and ``own_beliefs`` (:meth:`ct_pin.sim.loop.Simulation.compile_plan`
+    names them).
     """
-    if name == "shared_belief":  # imported here: a run without estimation never needs it
-        from ct_pin.sim.estimation import shared_belief
+    if name in ("shared_belief", "own_beliefs"):  # runs without estimation never need them
+        from ct_pin.sim import estimation
 
-        return shared_belief
+        return getattr(estimation, name)
     return rkmk_stage if name == "rkmk_stage" else globals()[name]

@@ -21,9 +21,9 @@ def warm_up() -> None:
     """Compile every kernel a built-in scenario can call at the full tier, then mark it done.
 
     The paper triangle's step with the pseudo-inverse, with the structured QP, in parts
-    around a Python allocator, and with on-line estimation fed back (``step_pinv_estimate``,
-    ``step_qp_estimate``, ``shared_belief``; the kernels' types do not depend on the
-    assembly); the READY
+    around a Python allocator, and with on-line estimation fed back, shared and per drone
+    (``step_pinv_estimate``, ``step_qp_estimate``, ``shared_belief``, ``own_beliefs``; the
+    kernels' types do not depend on the assembly); the READY
     marker sits in the folder of the sources it was built from; the caches of earlier sources are
     removed.
     """
@@ -41,8 +41,9 @@ def warm_up() -> None:
             replace_field(ff, "estimation.type", "decentralised"), "estimation.feed_back", True
         )
         qp_estimating = replace_field(estimating, "allocator.type", "qp")
+        own = replace_field(estimating, "estimation.per_drone_belief", True)  # own_beliefs
         for sc in (base, qp, replace_field(qp, "allocator.solver", "daqp"), estimating,
-                   qp_estimating):  # fmt: skip
+                   qp_estimating, own):  # fmt: skip
             Simulation(sc).compile()
     if stamp == jit.source_stamp():  # no source changed while compiling
         (jit.tier_folder(root, "full", stamp) / "READY").write_text(time.strftime("%FT%T"))
