@@ -38,8 +38,8 @@ Writes a Markdown table (default ``benchmarks/results/estimation_study.md``) and
 a figure of each drone's estimate against the truth (default ``docs/estimation_study.png``).
 Then measures the estimator's cost per control step on ``both_wrong`` (``--cost-only``: that
 alone): the same scenario without estimation and with the bank (no feedback, so both fly the
-same states) in alternating rounds of 5000 steps (``--cost-repeats`` rounds, the median of
-the thread's CPU time), and the Python feedback timed over the whole fed-back flight (run with
+same states) in rounds of 2000 steps, the two in turn (``--cost-repeats`` rounds, the median
+of the rounds' ratios of the thread's CPU time), and the feedback timed over the whole fed-back flight (run with
 ``CT_PIN_JIT=full``, the default).
 Runs one simulation at a time.
 """
@@ -160,38 +160,52 @@ def figure(results: dict[str, dict[str, RunResult]], path: Path) -> None:
     plt.close(fig)
 
 
-def _bank_cost(sc: Scenario, rounds: int, steps: int = 5000) -> tuple[float, float]:
-    """Median CPU time per control step (s) without and with the bank, in alternating rounds.
+def _bank_cost(sc: Scenario, rounds: int, steps: int = 2000) -> tuple[float, float, float]:
+    """CPU time per control step (s) without and with the bank, in alternating rounds.
 
     Two Simulations of ``sc`` without the feedback, so they fly the same states: one without
     estimation (``estimation.type: none``: the whole-step kernel ``step_pinv``), one with the
-    bank (``step_pinv_estimate``). Alternating rounds of ``steps`` steps, timed by the thread's
-    CPU time (``time.thread_time``: the other jobs of a shared machine are not counted, their
-    contention is), so the load hits both alike.
+    bank (``step_pinv_estimate``). Rounds of ``steps`` steps, the two sides in turn and the
+    order swapped every round, timed by the thread's CPU time (``time.thread_time``: the other
+    jobs of a shared machine are not counted, their contention is). Returns the median of
+    each side and the median of the rounds' ratios (with the bank over without): a slow
+    stretch of a shared machine then falls on both sides of most ratios. The flights start
+    again before their end.
     """
+    from ct_pin.sim.layout import Stat
     from ct_pin.sim.loop import Simulation
 
     beliefs = sc.estimation.feed_back and sc.estimation.per_drone_belief
-    sims = [
-        Simulation(replace_field(sc, "estimation.type", "none")),
-        # per-drone beliefs: their allocation stage runs, their Python rebuild does not (the
-        # beliefs stay the prior, as the shared one does)
-        Simulation(sc if beliefs else replace_field(sc, "estimation.feed_back", False)),
-    ]
-    if beliefs:
-        sims[1]._feed_back = None
-    for sim in sims:
-        sim.compile()
-        for _ in range(1000):
-            sim.step()
+
+    def pair() -> list[Simulation]:
+        sims = [
+            Simulation(replace_field(sc, "estimation.type", "none")),
+            # per-drone beliefs: their allocation stage runs, their rebuild does not (the
+            # beliefs stay the prior, as the shared one does)
+            Simulation(sc if beliefs else replace_field(sc, "estimation.feed_back", False)),
+        ]
+        if beliefs:
+            sims[1]._feed_back = None
+        for sim in sims:
+            sim.compile()
+            for _ in range(1000):
+                sim.step()
+        return sims
+
+    sims = pair()
+    last = round(sc.duration * sc.rates.control_hz) - steps
     times: list[list[float]] = [[], []]
-    for _ in range(rounds):
-        for sim, out in zip(sims, times, strict=True):
+    for r in range(rounds):
+        if round(sims[0].stats[Stat.STEPS]) > last:  # the flight's end is near
+            sims = pair()
+        for side in (0, 1) if r % 2 == 0 else (1, 0):
+            sim = sims[side]
             t0 = time.thread_time()
             for _ in range(steps):
                 sim.step()
-            out.append((time.thread_time() - t0) / steps)
-    return float(np.median(times[0])), float(np.median(times[1]))
+            times[side].append((time.thread_time() - t0) / steps)
+    ratio = float(np.median(np.divide(times[1], times[0])))
+    return float(np.median(times[0])), float(np.median(times[1])), ratio
 
 
 def _feedback_cost(sc: Scenario) -> tuple[int, int, int, float]:
@@ -241,16 +255,16 @@ def cost(rounds: int) -> str:
             f", sample at {e.sample_hz or sc.rates.control_hz:g} Hz (control "
             f"{sc.rates.control_hz:g} Hz), solve at {e.rate_hz:g} Hz"
         )
-        off, on = _bank_cost(sc, rounds)
+        off, on, ratio = _bank_cost(sc, rounds)
         fb_cell = "-" if fb_sc is None else f"{100 * fb_sc / off:+.1f} %"
-        total = on - off + (fb_sc or 0.0)
+        total = ratio - 1.0 + (fb_sc or 0.0) / off
         lines.append(
-            f"| {label} | {1e6 * off:.2f} | {1e6 * on:.2f} | {100 * (on / off - 1):+.1f} % | "
-            f"{fb_cell} | {100 * total / off:+.1f} % |"
+            f"| {label} | {1e6 * off:.2f} | {1e6 * on:.2f} | {100 * (ratio - 1):+.1f} % | "
+            f"{fb_cell} | {100 * total:+.1f} % |"
         )
     lines += [
         "",
-        f"Feedback (Python, after each solve; decentralised, fed back): {calls} calls in the "
+        f"Feedback (after each solve; decentralised, fed back): {calls} calls in the "
         f"{base.duration:g} s flight ({steps} control steps), {rebuilds} of them rebuilding the "
         f"belief; {1e3 * spent:.1f} ms CPU in all, {1e6 * spent / max(rebuilds, 1):.0f} us per "
         f"rebuild, {1e6 * fb:.3f} us per control step on average. Own beliefs: "
@@ -407,12 +421,12 @@ def qp_study() -> str:
     return "\n".join(lines)
 
 
-def qp_cost(rounds: int = 5) -> str:
+def qp_cost(rounds: int = 15) -> str:
     """A QP step without estimation and with the bank and its feedback, on
     ``upper_bound_cg_wrong`` and on ``both_wrong`` with the qp, measured two ways:
 
     - as section 6 measures pinv's (:func:`cost`): the bank on the same states (its feedback
-      off, ``rounds`` alternating rounds of 5000 steps) plus the feedback timed over the whole
+      off, ``rounds`` alternating rounds of 2000 steps) plus the feedback timed over the whole
       fed-back flight, per control step;
     - whole flights: ``rounds`` rounds of the flight without estimation and the fed-back one,
       the order alternating; the medians of each side and of the rounds' ratios (a slow minute
@@ -422,7 +436,8 @@ def qp_cost(rounds: int = 5) -> str:
     """
     lines = [
         "Cost with the qp (thread CPU time per control step). Bank and feedback as section 6 "
-        f"measures them ({rounds} alternating rounds of 5000 steps on the same states; the "
+        f"measures them ({rounds} alternating rounds of 2000 steps on the same states, the "
+        "median of their ratios; the "
         "feedback over the fed-back flight), then whole flights (the two sides alternating, "
         f"{rounds} rounds; the median of each side and of the rounds' ratios):",
         "",
@@ -434,7 +449,7 @@ def qp_cost(rounds: int = 5) -> str:
         sc = replace_field(
             load_scenario(ROOT / "configs" / "estimation" / f"{name}.yaml"), "allocator.type", "qp"
         )
-        off, on = _bank_cost(sc, rounds)
+        off, _, bank = _bank_cost(sc, rounds)
         steps, _, rebuilds, spent = _feedback_cost(sc)
         fb = spent / steps
         plain = replace_field(sc, "estimation.type", "none")
@@ -445,9 +460,9 @@ def qp_cost(rounds: int = 5) -> str:
         p, e = (float(np.median(times[k])) for k in ("plain", "estimated"))
         ratio = float(np.median(np.divide(times["estimated"], times["plain"])))
         lines.append(
-            f"| {name} | {1e6 * off:.1f} | {100 * (on / off - 1):+.1f} % | {rebuilds}, "
+            f"| {name} | {1e6 * off:.1f} | {100 * (bank - 1):+.1f} % | {rebuilds}, "
             f"{1e3 * spent:.1f} | {100 * fb / off:+.1f} % | "
-            f"{100 * (on - off + fb) / off:+.1f} % | {p:.1f} / {e:.1f} | {100 * (ratio - 1):+.0f} % |"
+            f"{100 * (bank - 1 + fb / off):+.1f} % | {p:.1f} / {e:.1f} | {100 * (ratio - 1):+.0f} % |"
         )
         print(lines[-1], file=sys.stderr)
     return "\n".join(lines)
@@ -487,7 +502,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/estimation_study.md")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs/estimation_study.png")
-    ap.add_argument("--cost-repeats", type=int, default=5)
+    ap.add_argument("--cost-repeats", type=int, default=15)
     ap.add_argument("--moving-only", action="store_true", help="fly moving_mass alone")
     ap.add_argument("--cost-only", action="store_true", help="measure the cost alone")
     ap.add_argument("--drift-only", action="store_true", help="the moving CG's excursion")
@@ -530,7 +545,8 @@ def main(argv: list[str] | None = None) -> int:
         qp_study(),
     ]
     if args.cost_repeats > 0:
-        parts += ["", "Cost (both_wrong, median of alternating rounds of 5000 steps):", "",
+        parts += ["", "Cost (both_wrong, the median ratio of alternating rounds of 2000 steps):",
+                  "",
                   cost(args.cost_repeats)]  # fmt: skip
     text = "\n".join(parts) + "\n"
     args.out.parent.mkdir(parents=True, exist_ok=True)
