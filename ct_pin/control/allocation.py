@@ -1264,7 +1264,9 @@ class QpAllocator(Allocator):
             ]
 
     def _health_changed(self) -> None:
-        self._lo, self._hi = self._model.thrust_box(
+        # the rotor bounds: the drones' part of the model, the same before a pending belief
+        # settles (no need to settle it)
+        self._lo, self._hi = self._model_now.thrust_box(
             self._effectiveness, self.limits.margin, self.limits.lower_margin
         )
         if self._kernel is not None:
@@ -1349,13 +1351,27 @@ class QpAllocator(Allocator):
             AllocationError: as the constructor.
 
         """
+        if (
+            limits is not None
+            and self._kernel is not None
+            and _same_but_margins(limits, self.limits)
+        ):
+            # only the margins move: the payload's arrays as below, then the limits capped
+            # for the belief and the thrust box they leave (nothing else depends on them)
+            capped = limits_holding_hover(geometry, limits)
+            self.set_believed_payload(geometry)
+            self.limits = capped
+            self._health_changed()
+            return
         if limits is None:  # the same limits: the drones' part of the model is kept too
             if self._kernel is not None:
                 # the compiled solver: its payload's arrays rewritten in place, nothing else
                 # (what the constructor derives beyond the model follows the limits, or is
                 # the same for any CG: a CG shift keeps the force grasp's rank and the tilt);
                 # the model itself follows when first asked for (a QP step never asks)
-                model = self._model  # the one the moves are taken from
+                # the moves are taken from its origin; the weights are the drones' (a pending
+                # belief need not settle)
+                model = self._model_now
                 d_body = np.ascontiguousarray(geometry.d_body_cg_mounts)
                 s = (
                     np.asarray(geometry.p_body_cg, dtype=np.float64)
