@@ -428,22 +428,27 @@ def qp_cost(rounds: int = 15) -> str:
     - as section 6 measures pinv's (:func:`cost`): the bank on the same states (its feedback
       off, ``rounds`` alternating rounds of 2000 steps) plus the feedback timed over the whole
       fed-back flight, per control step;
-    - whole flights: ``rounds`` rounds of the flight without estimation and the fed-back one,
-      the order alternating; the medians of each side and of the rounds' ratios (a slow minute
-      of a shared machine then falls on both sides of most ratios). This also counts what the
-      QP's own work changes because the fed-back flight flies other states (fewer steps with
-      a bound active, a warm start dropped at every rebuild).
+    - whole flights: ``rounds`` rounds of the flight without estimation (the wrong belief),
+      the fed-back one and the known payload's without estimation, each first in turn; the
+      medians of each side and of the rounds' ratios (a slow minute of a shared machine then
+      falls on both sides of most ratios). This also counts what the QP's own work changes
+      because the fed-back flight flies other states (other bounds active, a warm start
+      dropped at every rebuild); the known payload's flight, which the fed-back one converges
+      to, shows how much of that is the belief's and not the estimator's.
     """
     lines = [
         "Cost with the qp (thread CPU time per control step). Bank and feedback as section 6 "
         f"measures them ({rounds} alternating rounds of 2000 steps on the same states, the "
         "median of their ratios; the "
-        "feedback over the fed-back flight), then whole flights (the two sides alternating, "
-        f"{rounds} rounds; the median of each side and of the rounds' ratios):",
+        "feedback over the fed-back flight), then whole flights (the believed-wrong flight "
+        "without estimation, the fed-back one and the known payload's without estimation, "
+        f"each first in turn, {rounds} rounds; the median of each side and of the rounds' "
+        "ratios):",
         "",
         "| scenario | no estimation [us] | bank | feedback: rebuilds, ms in all | feedback, "
-        "flight average | total | whole flights: no estimation / fed back [us] | added |",
-        "|---|---|---|---|---|---|---|---|",
+        "flight average | total | whole flights: no estimation / fed back / known payload [us] "
+        "| added | fed back over known |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name in (QP_SCENARIO, "both_wrong"):
         sc = replace_field(
@@ -453,16 +458,20 @@ def qp_cost(rounds: int = 15) -> str:
         steps, _, rebuilds, spent = _feedback_cost(sc)
         fb = spent / steps
         plain = replace_field(sc, "estimation.type", "none")
-        times: dict[str, list[float]] = {"plain": [], "estimated": []}
+        flights = {"plain": plain, "estimated": sc, "known": variant(sc, "known")}
+        times: dict[str, list[float]] = {side: [] for side in flights}
+        order = list(flights)
         for k in range(rounds):
-            for side in ("plain", "estimated") if k % 2 == 0 else ("estimated", "plain"):
-                times[side].append(flight_cpu_us(plain if side == "plain" else sc)[0])
-        p, e = (float(np.median(times[k])) for k in ("plain", "estimated"))
+            for side in order[k % 3 :] + order[: k % 3]:  # each side first in turn
+                times[side].append(flight_cpu_us(flights[side])[0])
+        p, e, known = (float(np.median(times[k])) for k in ("plain", "estimated", "known"))
         ratio = float(np.median(np.divide(times["estimated"], times["plain"])))
+        over_known = float(np.median(np.divide(times["estimated"], times["known"])))
         lines.append(
             f"| {name} | {1e6 * off:.1f} | {100 * (bank - 1):+.1f} % | {rebuilds}, "
             f"{1e3 * spent:.1f} | {100 * fb / off:+.1f} % | "
-            f"{100 * (bank - 1 + fb / off):+.1f} % | {p:.1f} / {e:.1f} | {100 * (ratio - 1):+.0f} % |"
+            f"{100 * (bank - 1 + fb / off):+.1f} % | {p:.1f} / {e:.1f} / {known:.1f} | "
+            f"{100 * (ratio - 1):+.0f} % | {100 * (over_known - 1):+.0f} % |"
         )
         print(lines[-1], file=sys.stderr)
     return "\n".join(lines)
