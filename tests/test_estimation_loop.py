@@ -208,9 +208,10 @@ def test_per_drone_beliefs_agree_and_converge_with_the_agreement_pull() -> None:
 def test_per_drone_feedback_writes_each_drones_own_belief() -> None:
     """With ``per_drone_belief`` drone i's rows are those the constructors build for its own
     estimate, bit for bit: its gains (``gain_scaling: payload``, the automatic FL force scale
-    and eq. 26's offset from its own mass), CG lever and share; its object wrench and its rows
-    of its own pseudo-inverse; its eq. 18 gains as a factor on the prior's ``REF_PARAMS``,
-    which no drone's estimate rewrites (nothing is shared)."""
+    and eq. 26's offset from its own mass), CG lever and share; its object wrench (Pinocchio's
+    spatial inertia to round-off) and its rows of its own pseudo-inverse; its eq. 18 gains as
+    a factor on the prior's ``REF_PARAMS``, which no drone's estimate rewrites (nothing is
+    shared)."""
     sc = _with(load_scenario(BOTH_WRONG), estimation__per_drone_belief=True)
     sim = Simulation(sc)
     est = sim.estimation
@@ -248,8 +249,9 @@ def test_per_drone_feedback_writes_each_drones_own_belief() -> None:
         np.testing.assert_allclose(rows, K[6 * i : 6 * i + 6], rtol=0,
                                    atol=1e-12 * np.abs(K).max())  # fmt: skip
         assert not np.allclose(rows, K0[6 * i : 6 * i + 6])
-        inertia = pin.Inertia(mass[i], cg[i], prior.payload_inertia_cg).matrix()
-        np.testing.assert_array_equal(V[Seg.BELIEF_OBJ_INERTIA][i], inertia)
+        inertia = pin.Inertia(mass[i], cg[i], prior.payload_inertia_cg).matrix()  # Pinocchio's
+        np.testing.assert_allclose(V[Seg.BELIEF_OBJ_INERTIA][i], inertia, rtol=0,
+                                   atol=1e-15 * np.abs(inertia).max())  # fmt: skip
         np.testing.assert_array_equal(V[Seg.BELIEF_OBJ_CG][i], cg[i])
 
 

@@ -143,3 +143,24 @@ def test_compiled_reference_matches_the_oracle() -> None:
             rb = oracle.update(st, goal, psi, 1e-3, v_d, a_d)
             for f in ("rddot_or", "rdot_or", "eta_or", "alpha_or", "omega_or", "s_o", "e_o"):
                 np.testing.assert_allclose(getattr(ra, f), getattr(rb, f), rtol=1e-12, atol=1e-12)
+
+
+def test_the_spatial_inertia_kernel_is_pinocchios() -> None:
+    """``spatial_inertia_into`` (the believed payload's, written by estimation's compiled
+    feedback) equals ``pin.Inertia(m, c, I_c).matrix()`` to round-off, as plain Python and
+    compiled, on random payloads (a CG up to 0.6 m off the origin)."""
+    from numba import njit
+
+    from ct_pin.control.object_wrench import spatial_inertia_into
+
+    compiled = njit(lambda m, c, I, out: spatial_inertia_into(m, c, I, out))
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        A = rng.normal(size=(3, 3))
+        inertia = A @ A.T + 0.05 * np.eye(3)
+        mass, cg = float(rng.uniform(0.05, 5.0)), rng.normal(scale=0.3, size=3)
+        expected = pin.Inertia(mass, cg, inertia).matrix()
+        for f in (spatial_inertia_into, compiled):
+            out = np.full((6, 6), np.nan)
+            f(mass, cg, inertia, out)
+            np.testing.assert_allclose(out, expected, rtol=0, atol=1e-14 * np.abs(expected).max())

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ct_pin.jit import njit
+from ct_pin.jit import njit, register_jitable
 from ct_pin.model.urdf import AssemblyModel
 from ct_pin.spatial import FloatArray
 
@@ -37,6 +37,38 @@ class ObjectWrench:
         self.spatial_inertia: FloatArray = np.ascontiguousarray(self.inertia.matrix())
         self.p_body_cg: FloatArray = np.array(self.inertia.lever)
         self.gravity: FloatArray = np.array(am.model.gravity.linear)
+
+
+@register_jitable
+def spatial_inertia_into(
+    mass: float,  # m (kg)
+    p_cg: np.ndarray,  # (3,) the CG c in the frame's axes (m), from its origin
+    inertia_cg: np.ndarray,  # (3, 3) the rotational inertia about the CG (kg m^2)
+    out: np.ndarray,  # (6, 6) out: the spatial inertia at the origin, [linear; angular]
+) -> None:
+    """``pin.Inertia(mass, p_cg, inertia_cg).matrix()``, to round-off (not always to the bit).
+
+    ``[[m 1, -m hat(c)], [m hat(c), I_c - m hat(c)^2]]`` (tested against Pinocchio).
+
+    For the believed payload that on-line estimation's feedback rewrites in compiled code
+    (``ct_pin.sim.estimation``); the model's own comes from Pinocchio (:class:`ObjectWrenchModel`).
+    """
+    x, y, z = p_cg[0], p_cg[1], p_cg[2]
+    cc = x * x + y * y + z * z
+    for j in range(6):
+        for k in range(6):
+            out[j, k] = 0.0
+    for j in range(3):
+        out[j, j] = mass
+    mx, my, mz = mass * x, mass * y, mass * z
+    out[3, 1], out[3, 2] = -mz, my  # m hat(c)
+    out[4, 0], out[4, 2] = mz, -mx
+    out[5, 0], out[5, 1] = -my, mx
+    for j in range(3):
+        for k in range(3):
+            out[k, 3 + j] = out[3 + j, k]  # its transpose, -m hat(c)
+            out[3 + j, 3 + k] = inertia_cg[j, k] - mass * p_cg[j] * p_cg[k]
+        out[3 + j, 3 + j] += mass * cc
 
 
 @njit(cache=True, fastmath=False)

@@ -35,7 +35,6 @@ from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
-import pinocchio as pin
 
 from ct_pin.config.scenario import Scenario
 from ct_pin.control.allocation import (
@@ -58,6 +57,7 @@ from ct_pin.control.gains import (
     payload_scales_into,
     scale_packed,
 )
+from ct_pin.control.object_wrench import spatial_inertia_into
 from ct_pin.control.qp_structured import set_payload_arrays
 from ct_pin.control.reference import reference_params
 from ct_pin.estimation.estimators import CONDITION_LIMIT, _Rls, share_maps
@@ -218,7 +218,7 @@ class OnlineEstimation:
             I_d, np.array([d.p_body_sensor for d in geo.drones], dtype=np.float64),
             np.ascontiguousarray(self.K_body), np.array(geo.p_body_cg), shift0, c0,
             V[Seg.GAINS], V[Seg.REF_PARAMS], V[Seg.D_BODY], V[Seg.M_SHARE], V[Seg.PINV],
-            *arrays,
+            V[Seg.OBJ_INERTIA], V[Seg.OBJ_CG], *arrays,
             self._belief,
         )  # fmt: skip
 
@@ -242,7 +242,8 @@ class OnlineEstimation:
             m_d, c_d, I_d, np.array([d.p_body_sensor for d in geo.drones], dtype=np.float64),
             np.ascontiguousarray(self.K_body), np.array(geo.p_body_cg), V[Seg.GAINS],
             V[Seg.D_BODY], V[Seg.M_SHARE], V[Seg.BELIEF_PINV_ROWS], V[Seg.BELIEF_OBJ_CG],
-            V[Seg.BELIEF_ALPHA_SCALE], self._shared_fed,
+            V[Seg.BELIEF_OBJ_INERTIA], V[Seg.BELIEF_ALPHA_SCALE], V[Seg.OBJ_INERTIA],
+            V[Seg.OBJ_CG], self._shared_fed,
         )  # fmt: skip
 
     def own_call(self) -> tuple[Any, ...]:
@@ -308,12 +309,9 @@ class OnlineEstimation:
             self._ok, self._moved,
         ):  # fmt: skip
             return
-        I_cg = self.geometry.payload_inertia_cg
         if self._compiled is not None:  # the shared belief, by one compiled call
             shared_belief(*self.belief_call())
             m_o, c = float(self._belief[0]), self._belief[1:]
-            V[Seg.OBJ_INERTIA][:] = pin.Inertia(m_o, c, I_cg).matrix()
-            V[Seg.OBJ_CG][:] = c
             self.sim.believe_allocator(m_o, c, kernel_written=True)
             if self.law == EST_SHARE:
                 V[Seg.EST_SHARE][:] = share_maps(self._believed(m_o, c), V[Seg.PINV])
@@ -321,18 +319,12 @@ class OnlineEstimation:
             return
         if self._own is not None:  # each moved drone's own belief, by one compiled call
             own_beliefs(*self.own_call())
-            fed = np.flatnonzero((self._ok[: self.k] > 0.0) & (self._moved[: self.k] > 0.0))
-            for i in fed:
-                V[Seg.BELIEF_OBJ_INERTIA][i] = pin.Inertia(
-                    float(self._fed_mass[i]), self._fed_cg[i], I_cg
-                ).matrix()
-                if self.law == EST_SHARE:  # drone i's share map needs its whole allocation
+            if self.law == EST_SHARE:  # drone i's share map needs its whole allocation
+                ok, moved = self._ok[: self.k] > 0.0, self._moved[: self.k] > 0.0
+                for i in np.flatnonzero(ok & moved):
                     c = self._fed_cg[i]
                     own = self._believed(float(self._fed_mass[i]), c)
                     V[Seg.EST_SHARE][i] = share_maps(own, self._allocation(c))[i]
-            m_o, c = float(self._shared_fed[0]), self._shared_fed[1:]
-            V[Seg.OBJ_INERTIA][:] = pin.Inertia(m_o, c, I_cg).matrix()  # the log's F_o^d
-            V[Seg.OBJ_CG][:] = c
             self.feedbacks += 1
             return
         # the shared belief in Python: a plug-in allocator, the QP solved in Python
@@ -340,7 +332,8 @@ class OnlineEstimation:
         ok = self._ok[: self.k] > 0.0
         self._fed_mass[ok], self._fed_cg[ok] = mass[ok], cg[ok]
         shared = self._believed(float(np.mean(mass[ok])), np.mean(cg[ok], axis=0))
-        V[Seg.OBJ_INERTIA][:] = pin.Inertia(shared.payload_mass, shared.p_body_cg, I_cg).matrix()
+        spatial_inertia_into(shared.payload_mass, shared.p_body_cg,
+                             self.geometry.payload_inertia_cg, V[Seg.OBJ_INERTIA])  # fmt: skip
         V[Seg.OBJ_CG][:] = shared.p_body_cg
         sim = self.sim
         # only what depends on the mass and the CG, by the constructors' own functions
@@ -436,6 +429,8 @@ def shared_belief(
     d_body: np.ndarray,  # (n, 3) out: D_BODY
     m_share: np.ndarray,  # (n,) out: M_SHARE
     pinv: np.ndarray,  # (6n, 6) out: PINV
+    obj_inertia: np.ndarray,  # (6, 6) out: OBJ_INERTIA, the belief's spatial inertia at B
+    obj_cg: np.ndarray,  # (3,) out: OBJ_CG
     qp_drone: np.ndarray,  # the compiled QP's KernelData arrays (placeholders without one)
     qp_rows: np.ndarray,
     qp_params: np.ndarray,
@@ -454,8 +449,8 @@ def shared_belief(
     pseudo-inverse moved to the belief (:func:`~ct_pin.model.grasp.shift_pseudo_inverse_into`)
     and, with the compiled QP, its payload's arrays (:func:`~ct_pin.control.qp_structured.
     set_payload_arrays`, the slack's weight by :func:`~ct_pin.control.allocation.
-    slack_penalty_of`). The spatial inertia (Pinocchio's) and the allocator's own record of
-    the belief stay with the caller.
+    slack_penalty_of`) and the spatial inertia (:func:`~ct_pin.control.object_wrench.
+    spatial_inertia_into`). The allocator's own record of the belief stays with the caller.
     """
     n = m_d.shape[0]
     count = 0
@@ -478,7 +473,9 @@ def shared_belief(
     shift = np.empty(3)  # the CG's move from where the pseudo-inverse was taken
     for j in range(3):
         belief[1 + j] = cg[j]
+        obj_cg[j] = cg[j]
         shift[j] = cg[j] - c_pinv[j]
+    spatial_inertia_into(mass, cg, payload_inertia_cg, obj_inertia)
     for i in range(n):
         for j in range(3):
             d_body[i, j] = p_mounts[i, j] - cg[j]
@@ -565,8 +562,11 @@ def own_beliefs(
     m_share: np.ndarray,  # (n,) out: M_SHARE
     pinv_rows: np.ndarray,  # (n, 6, 6) out: BELIEF_PINV_ROWS
     belief_cg: np.ndarray,  # (n, 3) out: BELIEF_OBJ_CG
+    belief_inertia: np.ndarray,  # (n, 6, 6) out: BELIEF_OBJ_INERTIA
     alpha_scale: np.ndarray,  # (n,) out: BELIEF_ALPHA_SCALE
-    shared: np.ndarray,  # (4,) out: the mean of the beliefs fed back now (the log's F_o^d)
+    obj_inertia: np.ndarray,  # (6, 6) out: OBJ_INERTIA, of the mean of the beliefs fed back
+    obj_cg: np.ndarray,  # (3,) out: OBJ_CG, likewise (the log's F_o^d; no drone flies it)
+    shared: np.ndarray,  # (4,) out: that mean: mass (kg), CG in B (m)
 ) -> int:
     """Each moved drone's own belief from its own estimate, compiled (``per_drone_belief``).
 
@@ -576,8 +576,9 @@ def own_beliefs(
     share, its gain vector (:func:`_belief_gains`: ``gain_scaling: payload`` rescales it; the
     automatic FL force scale and eq. 26's offset follow its own mass) and its eq. 18 gains as
     one factor on the shared ``REF_PARAMS``' alpha, which stays the prior's (the rule scales
-    ``kp_eta`` and ``kd_eta`` by one mass factor: its first nonzero one over the prior's).
-    Returns how many were fed back. Their spatial inertias (Pinocchio's) stay with the caller.
+    ``kp_eta`` and ``kd_eta`` by one mass factor: its first nonzero one over the prior's), and
+    its spatial inertia (:func:`~ct_pin.control.object_wrench.spatial_inertia_into`).
+    Returns how many were fed back.
     """
     n = m_d.shape[0]
     count = 0
@@ -604,6 +605,7 @@ def own_beliefs(
         mass += m
         count += 1
         m_share[e] = m_d[e] + m / n
+        spatial_inertia_into(m, own, payload_inertia_cg, belief_inertia[e])
         for r in range(6):
             for j in range(6):
                 K_rows[r, j] = K0[6 * e + r, j]
@@ -620,4 +622,6 @@ def own_beliefs(
         shared[0] = mass / count
         for j in range(3):
             shared[1 + j] = cg[j] / count
+            obj_cg[j] = shared[1 + j]
+        spatial_inertia_into(shared[0], obj_cg, payload_inertia_cg, obj_inertia)
     return count

@@ -553,7 +553,7 @@ class Simulation:
         m0, cg0 = self._limits_belief
         moved = (
             abs(payload_mass - m0) > LIMITS_MASS_TOL * m0
-            or float(np.linalg.norm(p_body_cg - cg0)) > LIMITS_CG_TOL_M
+            or math.dist(p_body_cg, cg0) > LIMITS_CG_TOL_M
         )
         if moved:
             geo = self.geometry.with_payload(payload_mass, p_body_cg)

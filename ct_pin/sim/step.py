@@ -205,17 +205,21 @@ def estimate_payload(
     tolerances since it was last fed back (``EST_FED``; :func:`estimates_moved`): the
     feedback is due. Else 0.
     """
-    n = flags[Flag.N]
     k = int(_s(buf, off, Seg.STATS)[Stat.STEPS]) - flags[Flag.EST_START]
     if k < 0:
         return 0
+    sample = k % flags[Flag.EST_SAMPLE_EVERY] == 0
+    solve = (k + 1) % flags[Flag.EST_EVERY] == 0
+    if not (sample or solve):  # most steps at sample_hz below the control rate: no views
+        return 0
+    n = flags[Flag.N]
     law, p = flags[Flag.ESTIMATION], flags[Flag.EST_PARAMS]
     scale, row_scale = _s(buf, off, Seg.EST_SCALE), _s(buf, off, Seg.EST_ROW_SCALE)
     config = _s(buf, off, Seg.EST_CONFIG)
     belief = _s(buf, off, Seg.EST_THETA_BELIEF).reshape((n, 10))
     info = _s(buf, off, Seg.EST_INFO).reshape((n, 10, 10))
     vec = _s(buf, off, Seg.EST_VEC).reshape((n, 10))
-    if k % flags[Flag.EST_SAMPLE_EVERY] == 0:
+    if sample:
         bank_sample(
             _s(buf, off, Seg.R).reshape((3, 3)), v, a, law, p, _s(buf, off, Seg.GRAVITY_VEC),
             _s(buf, off, Seg.P_MOUNT).reshape((n, 3)), _s(buf, off, Seg.F_MEAS).reshape((n, 6)),
@@ -226,7 +230,7 @@ def estimate_payload(
             info, vec, _s(buf, off, Seg.EST_SAMPLES), _s(buf, off, Seg.EST_WORK),
             _s(buf, off, Seg.EST_THETA).reshape((n, 10)), config[4],
         )  # fmt: skip
-    if (k + 1) % flags[Flag.EST_EVERY] == 0:
+    if solve:
         bank_solve(
             1 if law == EST_CENTRALISED else n, p, scale, config[1], belief, info, vec,
             _s(buf, off, Seg.EST_THETA).reshape((n, 10)),
