@@ -20,12 +20,13 @@ step uses from the estimates:
 The payload's rotational inertia about its CG stays the initial belief's (``INERTIA_INV_BODY``
 is not rewritten); only the mass and the CG are fed back.
 
-The shared belief is rebuilt by one compiled call, :func:`shared_belief`, with a
-pseudo-inverse or the compiled QP (``docs/performance.md``, "The feedback's rebuild,
-compiled"): it runs the stages' own arithmetic (the gain rule, the gain vector, the moved
-pseudo-inverse, the QP's payload arrays), which their constructors run as plain Python
-(``register_jitable``), so each is written once. The per-drone beliefs, a plug-in allocator
-and the QP solved in Python are rebuilt in Python by the same functions.
+A belief is rebuilt by one compiled call (``docs/performance.md``, "The feedback's rebuild,
+compiled"): :func:`shared_belief` for the shared one, with a pseudo-inverse or the compiled
+QP, and :func:`own_beliefs` for per-drone beliefs. They run the stages' own arithmetic (the
+gain rule, the gain vector, the moved pseudo-inverse, the spatial inertia, the QP's payload
+arrays), which the constructors run as plain Python (``register_jitable``), so each is
+written once. With a plug-in allocator or the QP solved in Python the shared belief is
+rebuilt in Python by the same functions.
 """
 
 from __future__ import annotations
@@ -94,9 +95,8 @@ class _Loop(Protocol):
 #: Tolerances of the summary's time to converge: relative mass, CG distance (m).
 CONVERGED_MASS, CONVERGED_CG_M = 0.05, 0.01
 #: A solve is fed back only when some estimate moved by more than this since the last
-#: feedback: relative mass, CG distance (m). Rebuilding the shared belief costs some 0.1 ms
-#: (one compiled call, :func:`shared_belief`, and the allocator's record), a per-drone belief
-#: 0.2-0.7 ms in Python, so once the estimates settle it stops costing.
+#: feedback: relative mass, CG distance (m). A rebuild costs some 0.1 ms in a flight (one
+#: compiled call and the allocator's record), and once the estimates settle it stops costing.
 FEEDBACK_MASS_TOL, FEEDBACK_CG_TOL_M = 1e-3, 1e-4
 
 # :func:`shared_belief`'s configuration vector
