@@ -71,6 +71,21 @@ def spatial_inertia_into(
         out[3 + j, 3 + j] += mass * cc
 
 
+@register_jitable
+def _row6(
+    M: np.ndarray, r: int, x0: float, x1: float, x2: float, x3: float, x4: float, x5: float
+) -> float:
+    """Row r of the 6x6 ``M`` times ``x``, summed from 0 in column order."""
+    s = 0.0
+    s += M[r, 0] * x0
+    s += M[r, 1] * x1
+    s += M[r, 2] * x2
+    s += M[r, 3] * x3
+    s += M[r, 4] * x4
+    s += M[r, 5] * x5
+    return s
+
+
 @njit(cache=True, fastmath=False)
 def object_wrench(
     R: np.ndarray,  # (3, 3) broadcast R_world_body
@@ -82,36 +97,46 @@ def object_wrench(
     gvec: np.ndarray,  # (3,) gravity, world (m/s^2)
     out: np.ndarray,  # (6,) out: F_o^d about the CG, world axes (N, N m)
 ) -> None:
-    """Eq. 20: ``tau = I (a_ref - g_local) + v_ref x* I v_ref`` in B, moved to the CG, to world."""
-    vb = np.empty(6)
-    ab = np.empty(6)
-    for k in range(3):
-        vb[k] = R[0, k] * ref_vel[0] + R[1, k] * ref_vel[1] + R[2, k] * ref_vel[2]
-        vb[3 + k] = 0.0  # omega_or = 0
-        ab[k] = R[0, k] * (ref_acc[0] - gvec[0]) + R[1, k] * (ref_acc[1] - gvec[1])
-        ab[k] += R[2, k] * (ref_acc[2] - gvec[2])
-        ab[3 + k] = R[0, k] * ref_alpha[0] + R[1, k] * ref_alpha[1] + R[2, k] * ref_alpha[2]
-    h = np.empty(6)
-    f = np.empty(6)
-    for r in range(6):
-        sh = 0.0
-        sf = 0.0
-        for k in range(6):
-            sh += I6[r, k] * vb[k]
-            sf += I6[r, k] * ab[k]
-        h[r] = sh
-        f[r] = sf
-    vl0, vl1, vl2, w0, w1, w2 = vb[0], vb[1], vb[2], vb[3], vb[4], vb[5]
-    f[0] += w1 * h[2] - w2 * h[1]
-    f[1] += w2 * h[0] - w0 * h[2]
-    f[2] += w0 * h[1] - w1 * h[0]
-    f[3] += w1 * h[5] - w2 * h[4] + vl1 * h[2] - vl2 * h[1]
-    f[4] += w2 * h[3] - w0 * h[5] + vl2 * h[0] - vl0 * h[2]
-    f[5] += w0 * h[4] - w1 * h[3] + vl0 * h[1] - vl1 * h[0]
+    """Eq. 20: ``tau = I (a_ref - g_local) + v_ref x* I v_ref`` in B, moved to the CG, to world.
+
+    In scalars, no arrays: with per-drone beliefs each drone calls it every step, and each
+    small array was a heap allocation (the same arithmetic in the same order as with them).
+    """
+    vl0 = R[0, 0] * ref_vel[0] + R[1, 0] * ref_vel[1] + R[2, 0] * ref_vel[2]
+    vl1 = R[0, 1] * ref_vel[0] + R[1, 1] * ref_vel[1] + R[2, 1] * ref_vel[2]
+    vl2 = R[0, 2] * ref_vel[0] + R[1, 2] * ref_vel[1] + R[2, 2] * ref_vel[2]
+    w0 = w1 = w2 = 0.0  # omega_or = 0
+    a0 = R[0, 0] * (ref_acc[0] - gvec[0]) + R[1, 0] * (ref_acc[1] - gvec[1])
+    a0 += R[2, 0] * (ref_acc[2] - gvec[2])
+    a1 = R[0, 1] * (ref_acc[0] - gvec[0]) + R[1, 1] * (ref_acc[1] - gvec[1])
+    a1 += R[2, 1] * (ref_acc[2] - gvec[2])
+    a2 = R[0, 2] * (ref_acc[0] - gvec[0]) + R[1, 2] * (ref_acc[1] - gvec[1])
+    a2 += R[2, 2] * (ref_acc[2] - gvec[2])
+    a3 = R[0, 0] * ref_alpha[0] + R[1, 0] * ref_alpha[1] + R[2, 0] * ref_alpha[2]
+    a4 = R[0, 1] * ref_alpha[0] + R[1, 1] * ref_alpha[1] + R[2, 1] * ref_alpha[2]
+    a5 = R[0, 2] * ref_alpha[0] + R[1, 2] * ref_alpha[1] + R[2, 2] * ref_alpha[2]
+    h0 = _row6(I6, 0, vl0, vl1, vl2, w0, w1, w2)  # I v
+    h1 = _row6(I6, 1, vl0, vl1, vl2, w0, w1, w2)
+    h2 = _row6(I6, 2, vl0, vl1, vl2, w0, w1, w2)
+    h3 = _row6(I6, 3, vl0, vl1, vl2, w0, w1, w2)
+    h4 = _row6(I6, 4, vl0, vl1, vl2, w0, w1, w2)
+    h5 = _row6(I6, 5, vl0, vl1, vl2, w0, w1, w2)
+    f0 = _row6(I6, 0, a0, a1, a2, a3, a4, a5)  # I a
+    f1 = _row6(I6, 1, a0, a1, a2, a3, a4, a5)
+    f2 = _row6(I6, 2, a0, a1, a2, a3, a4, a5)
+    f3 = _row6(I6, 3, a0, a1, a2, a3, a4, a5)
+    f4 = _row6(I6, 4, a0, a1, a2, a3, a4, a5)
+    f5 = _row6(I6, 5, a0, a1, a2, a3, a4, a5)
+    f0 += w1 * h2 - w2 * h1
+    f1 += w2 * h0 - w0 * h2
+    f2 += w0 * h1 - w1 * h0
+    f3 += w1 * h5 - w2 * h4 + vl1 * h2 - vl2 * h1
+    f4 += w2 * h3 - w0 * h5 + vl2 * h0 - vl0 * h2
+    f5 += w0 * h4 - w1 * h3 + vl0 * h1 - vl1 * h0
     # moment about the CG: m - c x f
-    m0 = f[3] - (c[1] * f[2] - c[2] * f[1])
-    m1 = f[4] - (c[2] * f[0] - c[0] * f[2])
-    m2 = f[5] - (c[0] * f[1] - c[1] * f[0])
+    m0 = f3 - (c[1] * f2 - c[2] * f1)
+    m1 = f4 - (c[2] * f0 - c[0] * f2)
+    m2 = f5 - (c[0] * f1 - c[1] * f0)
     for r in range(3):
-        out[r] = R[r, 0] * f[0] + R[r, 1] * f[1] + R[r, 2] * f[2]
+        out[r] = R[r, 0] * f0 + R[r, 1] * f1 + R[r, 2] * f2
         out[3 + r] = R[r, 0] * m0 + R[r, 1] * m1 + R[r, 2] * m2
