@@ -172,16 +172,14 @@ def _allocate_beliefs(buf: np.ndarray, off: np.ndarray, n: int) -> None:
     fod = _s(buf, off, Seg.BELIEF_WRENCH_OBJ_DES).reshape((n, 6))
     fdes = _s(buf, off, Seg.F_DES).reshape((n, 6))
     alpha_scale = _s(buf, off, Seg.BELIEF_ALPHA_SCALE)
-    one = np.empty((1, 6))
     alpha_i = np.empty(3)
     for i in range(n):
         # eq. 18's alpha is linear in kp_eta and kd_eta, which drone i's gain scaling rescales
         for k in range(3):
             alpha_i[k] = alpha[k] * alpha_scale[i]
         object_wrench(R, ref_vel, acc, alpha_i, inertia[i], cg[i], gvec, fod[i])
-        pinv_allocate(R, fod[i], rows[i], one)
-        for k in range(6):  # not ``fdes[i, :] = one[0]`` (docs/performance.md, "Cold start")
-            fdes[i, k] = one[0, k]
+        # into its own row: a leading-axis slice of a C array is C, pinv_allocate's own type
+        pinv_allocate(R, fod[i], rows[i], fdes[i : i + 1])
     _s(buf, off, Seg.UNALLOCATED)[:] = 0.0
 
 
