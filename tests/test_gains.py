@@ -27,6 +27,7 @@ from ct_pin.control.fuzzy import FuzzySurface, mamdani_exact, paper_rule_base
 from ct_pin.control.gains import (
     ControllerGains,
     assembly_inertia_cg,
+    assembly_inertia_into,
     controller_gains,
     drone_bodies,
     payload_scales,
@@ -34,6 +35,7 @@ from ct_pin.control.gains import (
 from ct_pin.control.reference import Reference
 from ct_pin.errors import ConfigError
 from ct_pin.io import read_yaml
+from ct_pin.jit import njit
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.model.shapes import write_shape
 from ct_pin.model.urdf import AssemblyModel
@@ -266,6 +268,10 @@ def test_assembly_inertia_equals_the_per_body_sum_and_pinocchio(tmp_path: Path) 
     np.testing.assert_allclose(J, J_loop, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(J, _inertia_about_cg(am), rtol=0, atol=1e-12 * scale)
     np.testing.assert_array_equal(assembly_inertia_cg(m_o, c, I_o, geo, drone_bodies(geo)), J)
-    # the interpreted original (a cold start's) and the kernel (the feedback's) agree to the bit
-    for compiled in (False, True):
-        np.testing.assert_array_equal(assembly_inertia_cg(m_o, c, I_o, geo, compiled=compiled), J)
+    # plain Python (the constructors') and compiled (estimation's feedback) agree to the bit
+    compiled = njit(
+        lambda m, c, I, md, cd, Id, out: assembly_inertia_into(m, c, I, md, cd, Id, out)
+    )
+    J_compiled = np.empty((3, 3))
+    compiled(m_o, np.array(c), np.array(I_o), *drone_bodies(geo), J_compiled)
+    np.testing.assert_array_equal(J_compiled, J)

@@ -44,7 +44,7 @@ import numpy as np
 
 from ct_pin.config.scenario import ControllerConfig
 from ct_pin.errors import ConfigError
-from ct_pin.jit import njit, register_jitable
+from ct_pin.jit import register_jitable
 from ct_pin.model.geometry import AssemblyGeometry
 from ct_pin.spatial import FloatArray
 
@@ -234,23 +234,6 @@ def assembly_inertia_into(
                     J[j, k] += I_d[b - 1, j, k]
 
 
-@njit(cache=True, fastmath=False)
-def _assembly_inertia_cg(
-    payload_mass: float,
-    p_body_cg: np.ndarray,
-    payload_inertia_cg: np.ndarray,
-    m_d: np.ndarray,
-    c_d: np.ndarray,
-    I_d: np.ndarray,
-    J: np.ndarray,
-) -> None:
-    """:func:`assembly_inertia_into`, compiled.
-
-    A per-drone belief's feedback calls it at its rate; in numpy this cost some 100 us a call.
-    """
-    assembly_inertia_into(payload_mass, p_body_cg, payload_inertia_cg, m_d, c_d, I_d, J)
-
-
 @register_jitable
 def payload_scales_into(
     payload_mass: float,  # m_o, the believed payload's mass (kg, > 0)
@@ -275,23 +258,6 @@ def payload_scales_into(
     for k in range(3):
         rho_J[k] = J[k, k] / J_ref[k, k]
     return payload_mass / reference_mass
-
-
-@njit(cache=True, fastmath=False)
-def _payload_scales(
-    payload_mass: float,
-    reference_mass: float,
-    p_body_cg: np.ndarray,
-    payload_inertia_cg: np.ndarray,
-    m_d: np.ndarray,
-    c_d: np.ndarray,
-    I_d: np.ndarray,
-    rho_J: np.ndarray,
-) -> float:
-    """:func:`payload_scales_into`, compiled."""
-    return payload_scales_into(
-        payload_mass, reference_mass, p_body_cg, payload_inertia_cg, m_d, c_d, I_d, rho_J
-    )
 
 
 @register_jitable
@@ -325,7 +291,6 @@ def assembly_inertia_cg(
     payload_inertia_cg: FloatArray,
     geometry: AssemblyGeometry,
     drones: DroneBodies | None = None,
-    compiled: bool | None = None,
 ) -> FloatArray:
     """The whole assembly's rotational inertia about its own CG, B axes (kg m^2), (3, 3).
 
@@ -333,23 +298,15 @@ def assembly_inertia_cg(
     B axes ``payload_inertia_cg``) plus ``geometry``'s drones (their masses, CoMs and
     inertias; ``drones``: :func:`drone_bodies` of ``geometry``, when the caller has them);
     ``geometry``'s own payload is not used. Parallel-axis theorem, ``sum_b I_b + m_b (|r_b|^2 1
-    - r_b r_b^T)`` over the bodies, r_b from the assembly CG to body b's CoM.
-
-    ``compiled``: True runs (and first compiles) the numba kernel, as an estimator's feedback
-    wants, which calls this at its rate; False numba's interpreted original, the same
-    arithmetic and the same result to the bit (tested), with no compile on a cold start; None
-    (the default) the kernel once this process has it, else the original.
+    - r_b r_b^T)`` over the bodies, r_b from the assembly CG to body b's CoM. The arithmetic
+    is :func:`assembly_inertia_into`'s (compiled inline by estimation's feedback, the same
+    result to the bit: tested).
     """
     m_d, c_d, I_d = drone_bodies(geometry) if drones is None else drones
     J = np.empty((3, 3))
-    if compiled is None:
-        compiled = bool(_assembly_inertia_cg.signatures)
-    kernel = _assembly_inertia_cg if compiled else _assembly_inertia_cg.py_func
-    # writable copies: a read-only array (the geometry's own) is another type to numba, and
-    # another compile on a first run
-    kernel(
-        float(payload_mass), np.array(p_body_cg, dtype=np.float64),
-        np.array(payload_inertia_cg, dtype=np.float64), m_d, c_d, I_d, J,
+    assembly_inertia_into(
+        float(payload_mass), np.asarray(p_body_cg, dtype=np.float64),
+        np.asarray(payload_inertia_cg, dtype=np.float64), m_d, c_d, I_d, J,
     )  # fmt: skip
     return J
 
@@ -381,13 +338,9 @@ def payload_scales(
         )
     m_d, c_d, I_d = drone_bodies(geometry) if drones is None else drones
     rho_J = np.empty(3)
-    # the kernel once this process has it (a per-drone belief's feedback), else plain Python;
-    # writable copies: a read-only array (the geometry's own) is another type to numba
-    kernel = _payload_scales if _payload_scales.signatures else payload_scales_into
-    rho_m = kernel(
-        m_o, m_ref, np.array(geometry.p_body_cg, dtype=np.float64),
-        np.array(geometry.payload_inertia_cg, dtype=np.float64), m_d, c_d, I_d, rho_J,
-    )  # fmt: skip
+    rho_m = payload_scales_into(
+        m_o, m_ref, geometry.p_body_cg, geometry.payload_inertia_cg, m_d, c_d, I_d, rho_J
+    )
     return PayloadScales(mass=rho_m, inertia=rho_J)
 
 
