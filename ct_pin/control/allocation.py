@@ -1326,7 +1326,11 @@ class QpAllocator(Allocator):
         self._pending = (float(payload_mass), np.array(p_body_cg, dtype=np.float64))
 
     def set_believed_payload(
-        self, geometry: AssemblyGeometry, limits: AllocationLimits | None = None
+        self,
+        geometry: AssemblyGeometry,
+        limits: AllocationLimits | None = None,
+        *,
+        arrays_written: bool = False,
     ) -> None:
         """Plan from now on for the believed payload ``geometry`` (on-line estimation's feedback).
 
@@ -1345,7 +1349,10 @@ class QpAllocator(Allocator):
             limits: the limits for it, before the hover cap (as given to the constructor);
                 None keeps the limits it plans with and the drones' part of its model (no
                 LP, no rotor maps: well under 0.1 ms with the compiled solver, its model built
-                only when asked for, instead of about 4 ms).
+                only when asked for, instead of some milliseconds).
+            arrays_written: the compiled solver's payload arrays already hold ``geometry``'s
+                (the compiled feedback wrote them, ``ct_pin.sim.estimation``): only the rest
+                follows, as after :meth:`payload_arrays_written`.
 
         Raises:
             AllocationError: as the constructor.
@@ -1359,11 +1366,14 @@ class QpAllocator(Allocator):
             # only the margins move: the payload's arrays as below, then the limits capped
             # for the belief and the thrust box they leave (nothing else depends on them)
             capped = limits_holding_hover(geometry, limits)
-            self.set_believed_payload(geometry)
+            self.set_believed_payload(geometry, arrays_written=arrays_written)
             self.limits = capped
             self._health_changed()
             return
         if limits is None:  # the same limits: the drones' part of the model is kept too
+            if self._kernel is not None and arrays_written:
+                self._pending = geometry
+                return
             if self._kernel is not None:
                 # the compiled solver: its payload's arrays rewritten in place, nothing else
                 # (what the constructor derives beyond the model follows the limits, or is

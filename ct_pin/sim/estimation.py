@@ -175,30 +175,37 @@ class OnlineEstimation:
         self._fed_mass, self._fed_cg = fed[: self.k, 0], fed[: self.k, 1:]
         self._ok, self._moved = np.zeros(n), np.zeros(n)
 
-    def _compiled_feedback(self, sim: _Loop) -> tuple[Any, ...] | None:
-        """:func:`shared_belief`'s arguments after the estimates (None: the feedback is Python).
-
-        The shared belief is rebuilt by one compiled call when the allocator is a pseudo-inverse
-        (its matrix is ``PINV``) or the compiled QP (its payload's arrays); the per-drone
-        beliefs, a plug-in allocator and the Python QP solvers keep the Python rebuild.
-        """
-        if self.beliefs or not self.cfg.feed_back:
-            return None
-        al = getattr(sim, "allocator", None)
-        compiled_qp = isinstance(al, QpAllocator) and al._kernel is not None
-        if not (compiled_qp or type(al) in (PinvAllocator, WeightedPinvAllocator)):
-            return None  # a plug-in allocator or a QP solved in Python: told in Python
-        geo, cfg = self.geometry, sim.sc.controller
-        m_d, c_d, I_d = self._drones
+    def _belief_config(self) -> FloatArray:
+        """The ``SB_*`` configuration vector both rebuild kernels read (no QP entries)."""
+        cfg, geo = self.sim.sc.controller, self.geometry
         config = np.zeros(SB_SIZE)
         config[SB_SCALING] = cfg.gain_scaling == "payload"
         config[SB_REFERENCE_MASS] = cfg.reference_mass if cfg.gain_scaling == "payload" else 1.0
         config[SB_GRAVITY] = geo.gravity
         config[SB_THETA_MAX] = float(np.deg2rad(cfg.fuzzy.theta_max_deg))
+        return config
+
+    def _compiled_feedback(self, sim: _Loop) -> tuple[Any, ...] | None:
+        """:func:`shared_belief`'s arguments after the estimates (None: no compiled rebuild).
+
+        None with per-drone beliefs (:func:`own_beliefs`) or without feedback. The shared
+        belief is rebuilt by one compiled call when the allocator is a pseudo-inverse (its
+        matrix is ``PINV``) or the compiled QP (its payload's arrays); a plug-in allocator and
+        the QP solved in Python keep the Python rebuild.
+        """
+        if self.beliefs or not self.cfg.feed_back:
+            return None
+        al = getattr(sim, "allocator", None)
+        kernel = al._kernel if isinstance(al, QpAllocator) else None
+        if kernel is None and type(al) not in (PinvAllocator, WeightedPinvAllocator):
+            return None  # a plug-in allocator or a QP solved in Python: told in Python
+        geo = self.geometry
+        m_d, c_d, I_d = self._drones
+        config = self._belief_config()
         n = self.n
         arrays: tuple[np.ndarray, ...]
-        if isinstance(al, QpAllocator) and al._kernel is not None:
-            kernel, model = al._kernel, al._model
+        if isinstance(al, QpAllocator) and kernel is not None:
+            model = al._model
             config[SB_SLACK_WEIGHT] = al.limits.slack_weight
             config[SB_QP] = 1.0
             config[SB_TILTED] = float(al._tilted)
@@ -226,12 +233,8 @@ class OnlineEstimation:
         """:func:`own_beliefs`' arguments after the estimates (None: no per-drone beliefs)."""
         if not self.beliefs:
             return None
-        cfg, geo, V = self.sim.sc.controller, self.geometry, self.views
-        config = np.zeros(SB_SIZE)
-        config[SB_SCALING] = cfg.gain_scaling == "payload"
-        config[SB_REFERENCE_MASS] = cfg.reference_mass if cfg.gain_scaling == "payload" else 1.0
-        config[SB_GRAVITY] = geo.gravity
-        config[SB_THETA_MAX] = float(np.deg2rad(cfg.fuzzy.theta_max_deg))
+        geo, V = self.geometry, self.views
+        config = self._belief_config()
         prior = np.concatenate([self._prior_gains.kp_eta, self._prior_gains.kd_eta])
         nonzero = np.flatnonzero(prior)  # the factor's reference: the first nonzero one
         prior_alpha = np.array([nonzero[0], prior[nonzero[0]]] if nonzero.size else [-1.0, 1.0])

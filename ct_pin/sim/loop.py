@@ -557,7 +557,8 @@ class Simulation:
         )
         if moved:
             geo = self.geometry.with_payload(payload_mass, p_body_cg)
-            al.set_believed_payload(geo, allocation_limits(self.sc, self.controllers, geo))
+            limits = allocation_limits(self.sc, self.controllers, geo)
+            al.set_believed_payload(geo, limits, arrays_written=kernel_written)
             self._limits_belief = (geo.payload_mass, geo.p_body_cg.copy())
             self.layout.write(self.buf, Seg.ALLOC_BOX, self._alloc_box())
         elif kernel_written:
